@@ -1,0 +1,51 @@
+/// The scalar backend: the reference traversal, one ray per task on every CPU core.
+#pragma once
+
+#include "shell/parallel.hpp"
+#include "shell/queries.hpp"
+#include "shell/ray.hpp"
+#include "shell/walker.hpp"
+
+#include <span>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace shell::scalar {
+
+template <class Q>
+using result_t = std::decay_t<decltype(std::declval<const Q&>().result(std::declval<const ray&>()))>;
+
+/// Throws invalid_ray naming the first ray no walk can serve.
+inline void require_valid(std::span<const ray> rays) {
+    for (std::size_t i = 0; i < rays.size(); ++i)
+        if (const char* problem = ray_problem(rays[i]))
+            throw invalid_ray("ray " + std::to_string(i) + " is invalid: " + problem);
+}
+
+/// Walks every ray with a fresh copy of `prototype` and returns each ray's result, in order.
+template <class Structure, walk_query Q>
+std::vector<result_t<Q>> trace(const Structure& s, std::span<const ray> rays, const Q& prototype) {
+    require_valid(rays);
+    std::vector<result_t<Q>> results(rays.size());
+    parallel_for(rays.size(), [&](std::size_t i) {
+        Q q = prototype;
+        walk(s, rays[i], q);
+        results[i] = q.result(rays[i]);
+    });
+    return results;
+}
+
+template <class Structure>
+std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays) {
+    return trace(s, rays, path_integral<typename Structure::attribute_type>{});
+}
+
+template <class Structure>
+std::vector<std::vector<region_segment>> region_lists(const Structure& s,
+                                                      std::span<const ray> rays) {
+    return trace(s, rays,
+                 region_list<typename Structure::attribute_type, typename Structure::layout_type>{s});
+}
+
+} // namespace shell::scalar

@@ -1,0 +1,316 @@
+/// The per-step arithmetic of a Shell walk, written once in a C subset that compiles both as
+/// C++ (the scalar backend, the builder) and as OpenCL C 1.2 (the device backend).
+///
+/// Everything here works on values: no allocation, no recursion, no library calls beyond
+/// floor/ceil/fmin/fmax. Coordinates are in *index space*: voxel (i,j,k) covers
+/// [i,i+1) x [j,j+1) x [k,k+1). The layout these formulas address is explained once, with a
+/// diagram, in shell/shell_layout.hpp.
+#ifndef SHELL_DEVICE_SHELL_STEP_H
+#define SHELL_DEVICE_SHELL_STEP_H
+
+/// shell_real is the precision of a walk's arithmetic: double in C++ (the scalar backend is the
+/// reference), float on a device unless SHELL_REAL_DOUBLE is defined for one with fp64.
+#ifdef __OPENCL_C_VERSION__
+#define SHELL_FN static inline
+#define SHELL_GLOBAL __global
+typedef uint shell_u32;
+typedef int shell_i32;
+#ifdef SHELL_REAL_DOUBLE
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double shell_real;
+#else
+typedef float shell_real;
+#endif
+#define SHELL_INFINITY ((shell_real)INFINITY)
+#else
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#define SHELL_FN inline
+#define SHELL_GLOBAL
+typedef std::uint32_t shell_u32;
+typedef std::int32_t shell_i32;
+typedef double shell_real;
+#define SHELL_INFINITY (std::numeric_limits<shell_real>::infinity())
+using std::ceil;
+using std::floor;
+using std::fmax;
+using std::fmin;
+#endif
+
+/// Bits of a packed voxel coordinate: x in bits 0-9, y in 10-20, z in 21-31 (DESIGN.md §3).
+#define SHELL_BITS_X 10
+#define SHELL_BITS_Y 11
+#define SHELL_BITS_Z 11
+#define SHELL_MAX_NX (1 << SHELL_BITS_X)
+#define SHELL_MAX_NY (1 << SHELL_BITS_Y)
+#define SHELL_MAX_NZ (1 << SHELL_BITS_Z)
+
+/// Base of an out-of-scene shell unit (OSU): the voxel lies outside the grid.
+#define SHELL_OUTSIDE 0xFFFFFFFFu
+
+/// One shell unit: 16 bytes, one aligned load (a uint4 on a device).
+typedef struct {
+    shell_u32 lo;        ///< packed lower corner of the neighbour region's box (inclusive)
+    shell_u32 hi;        ///< packed upper corner (inclusive)
+    shell_u32 base;      ///< first unit of the neighbour's shell region, or SHELL_OUTSIDE
+    shell_u32 attribute; ///< 32 bits of attribute: shell_real bits of a density, or a table index
+} shell_unit;
+
+/// An inclusive voxel box [lo, hi].
+typedef struct {
+    shell_i32 lo_x, lo_y, lo_z, hi_x, hi_y, hi_z;
+} shell_box;
+
+/// A ray in index space; inverse components are 0 where the direction component is 0.
+typedef struct {
+    shell_real ox, oy, oz;
+    shell_real dx, dy, dz;
+    shell_real ix, iy, iz;
+} shell_index_ray;
+
+/// Where a ray leaves a box: the parameter and the outside voxel it enters next.
+typedef struct {
+    shell_real t;
+    shell_i32 x, y, z;
+} shell_exit;
+
+#define SHELL_ENTRY_MISS 0
+#define SHELL_ENTRY_FACE 1
+#define SHELL_ENTRY_INSIDE 2
+
+/// How a ray meets the grid: a miss, an entry through a face at t (with the face, 0..5 as
+/// x-,x+,y-,y+,z-,z+), or a start inside the grid at t = t_min. t_end is where it leaves the
+/// grid or reaches t_max; (x,y,z) is the first voxel.
+typedef struct {
+    shell_i32 status;
+    shell_i32 face;
+    shell_real t;
+    shell_real t_end;
+    shell_i32 x, y, z;
+} shell_entry;
+
+SHELL_FN shell_u32 shell_pack_voxel(shell_i32 x, shell_i32 y, shell_i32 z) {
+    return (shell_u32)x | ((shell_u32)y << SHELL_BITS_X) |
+           ((shell_u32)z << (SHELL_BITS_X + SHELL_BITS_Y));
+}
+
+SHELL_FN shell_box shell_unpack_box(shell_u32 lo, shell_u32 hi) {
+    shell_box b;
+    b.lo_x = (shell_i32)(lo & (SHELL_MAX_NX - 1));
+    b.lo_y = (shell_i32)((lo >> SHELL_BITS_X) & (SHELL_MAX_NY - 1));
+    b.lo_z = (shell_i32)(lo >> (SHELL_BITS_X + SHELL_BITS_Y));
+    b.hi_x = (shell_i32)(hi & (SHELL_MAX_NX - 1));
+    b.hi_y = (shell_i32)((hi >> SHELL_BITS_X) & (SHELL_MAX_NY - 1));
+    b.hi_z = (shell_i32)(hi >> (SHELL_BITS_X + SHELL_BITS_Y));
+    return b;
+}
+
+SHELL_FN int shell_box_contains(shell_box b, shell_i32 x, shell_i32 y, shell_i32 z) {
+    return x >= b.lo_x && x <= b.hi_x && y >= b.lo_y && y <= b.hi_y && z >= b.lo_z &&
+           z <= b.hi_z;
+}
+
+/// Units in the shell region of a box of extent (dx,dy,dz): (Dx+2)(Dy+2)(Dz+2) - DxDyDz.
+SHELL_FN shell_u32 shell_region_units(shell_u32 dx, shell_u32 dy, shell_u32 dz) {
+    return 2u * (dy * dz + dx * dz + dx * dy) + 4u * (dx + dy + dz) + 8u;
+}
+
+/// Offset of a face unit. Faces come in the order x-, x+, y-, y+, z-, z+ (face = 2*axis+side);
+/// within a face the two remaining coordinates increase, the lower axis fastest.
+/// (rx,ry,rz) is relative to the box's lower corner; the coordinate on the face's axis is unused.
+SHELL_FN shell_u32 shell_face_offset(shell_i32 face, shell_i32 rx, shell_i32 ry, shell_i32 rz,
+                                     shell_u32 dx, shell_u32 dy, shell_u32 dz) {
+    shell_i32 axis = face >> 1;
+    shell_u32 side = (shell_u32)(face & 1);
+    if (axis == 0) return side * dy * dz + (shell_u32)ry + dy * (shell_u32)rz;
+    if (axis == 1) return 2u * dy * dz + side * dx * dz + (shell_u32)rx + dx * (shell_u32)rz;
+    return 2u * (dy * dz + dx * dz) + side * dx * dy + (shell_u32)rx + dx * (shell_u32)ry;
+}
+
+/// Side of one relative coordinate r in [-1, d]: 0 below the box, 1 above it, 2 within it.
+SHELL_FN shell_i32 shell_side(shell_i32 r, shell_u32 d) {
+    return r < 0 ? 0 : (r >= (shell_i32)d ? 1 : 2);
+}
+
+/// Offset, inside a box's shell region, of the unit at the outside voxel lo + (rx,ry,rz), each
+/// r in [-1, D] and at least one of them outside [0, D-1]. Faces, then the 12 edges (4 along x,
+/// 4 along y, 4 along z; within a group ordered by the sides of the two other axes, the lower axis
+/// fastest), then the 8 corners (sx + 2 sy + 4 sz). The paper's equations 1-3 are three cases.
+SHELL_FN shell_u32 shell_unit_offset(shell_i32 rx, shell_i32 ry, shell_i32 rz, shell_u32 dx,
+                                     shell_u32 dy, shell_u32 dz) {
+    shell_i32 sx = shell_side(rx, dx);
+    shell_i32 sy = shell_side(ry, dy);
+    shell_i32 sz = shell_side(rz, dz);
+    shell_i32 outside = (sx != 2) + (sy != 2) + (sz != 2);
+    shell_u32 faces = 2u * (dy * dz + dx * dz + dx * dy);
+    if (outside == 1) {
+        shell_i32 face = sx != 2 ? sx : (sy != 2 ? 2 + sy : 4 + sz);
+        return shell_face_offset(face, rx, ry, rz, dx, dy, dz);
+    }
+    if (outside == 2) {
+        if (sx == 2) return faces + (shell_u32)(sy + 2 * sz) * dx + (shell_u32)rx;
+        if (sy == 2) return faces + 4u * dx + (shell_u32)(sx + 2 * sz) * dy + (shell_u32)ry;
+        return faces + 4u * (dx + dy) + (shell_u32)(sx + 2 * sy) * dz + (shell_u32)rz;
+    }
+    return faces + 4u * (dx + dy + dz) + (shell_u32)(sx + 2 * sy + 4 * sz);
+}
+
+/// Units of the entry table: the six faces of the grid's boundary layer, seen from inside.
+SHELL_FN shell_u32 shell_entry_units(shell_u32 nx, shell_u32 ny, shell_u32 nz) {
+    return 2u * (ny * nz + nx * nz + nx * ny);
+}
+
+SHELL_FN shell_real shell_inverse(shell_real d) { return d != 0 ? (shell_real)1 / d : 0; }
+
+/// The voxel a ray is in just after parameter t on one axis: floor for a forward ray, ceil - 1 for
+/// a backward one (so a ray on a voxel boundary belongs to the voxel it moves into), the voxel of
+/// the origin for a ray parallel to the axis. Clamped to [lo, hi] in shell_real, before the conversion to int.
+SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real t, shell_i32 lo, shell_i32 hi) {
+    shell_real p = d == 0 ? o : o + t * d;
+    p = fmin(fmax(p, (shell_real)lo - 1), (shell_real)hi + 2);
+    shell_i32 v = d < 0 ? (shell_i32)ceil(p) - 1 : (shell_i32)floor(p);
+    return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/// Parameter where the ray crosses the far plane of [lo, hi+1] on one axis; +inf if parallel.
+SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, shell_i32 lo, shell_i32 hi) {
+    if (d > 0) return ((shell_real)(hi + 1) - o) * inv;
+    if (d < 0) return ((shell_real)lo - o) * inv;
+    return SHELL_INFINITY;
+}
+
+/// Next voxel on one axis. On an exit axis it is the outside neighbour; on another axis it is the
+/// voxel after t, clamped between the entry voxel e and the box's far side: a walk never moves
+/// backwards on any axis, so every step raises sum(sign(d) * voxel) by at least one and no walk
+/// can loop (the step bound nx + ny + nz + 3 follows).
+SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real t, shell_i32 lo, shell_i32 hi,
+                                   shell_i32 e, int is_exit) {
+    if (is_exit) return d > 0 ? hi + 1 : lo - 1;
+    if (d > 0) return shell_voxel_after(o, d, t, e, hi);
+    if (d < 0) return shell_voxel_after(o, d, t, lo, e);
+    return e;
+}
+
+/// Algorithm 1's step: where the ray leaves box b, having entered it in voxel (ex,ey,ez). Ties
+/// between axes (exact equality of the computed parameters) leave through an edge or a corner.
+SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex, shell_i32 ey,
+                                   shell_i32 ez) {
+    shell_real tx = shell_axis_exit(r.ox, r.dx, r.ix, b.lo_x, b.hi_x);
+    shell_real ty = shell_axis_exit(r.oy, r.dy, r.iy, b.lo_y, b.hi_y);
+    shell_real tz = shell_axis_exit(r.oz, r.dz, r.iz, b.lo_z, b.hi_z);
+    shell_exit out;
+    out.t = fmin(tx, fmin(ty, tz));
+    out.x = shell_axis_next(r.ox, r.dx, out.t, b.lo_x, b.hi_x, ex, tx == out.t);
+    out.y = shell_axis_next(r.oy, r.dy, out.t, b.lo_y, b.hi_y, ey, ty == out.t);
+    out.z = shell_axis_next(r.oz, r.dz, out.t, b.lo_z, b.hi_z, ez, tz == out.t);
+    return out;
+}
+
+/// Parameter where the ray enters the slab [0, n] on one axis; -inf if parallel.
+SHELL_FN shell_real shell_slab_near(shell_real o, shell_real d, shell_real inv, shell_i32 n) {
+    if (d > 0) return (0 - o) * inv;
+    if (d < 0) return ((shell_real)n - o) * inv;
+    return -SHELL_INFINITY;
+}
+
+/// A ray parallel to an axis misses the grid unless its origin lies in [0, n) on that axis.
+SHELL_FN int shell_slab_misses(shell_real o, shell_real d, shell_i32 n) {
+    return d == 0 && !(o >= 0 && o < (shell_real)n);
+}
+
+/// How the ray [t_min, t_max] meets the grid (nx,ny,nz). An entry through an edge or a corner
+/// takes the first tied face in the order x, y, z: the entry table holds the voxel on each.
+SHELL_FN shell_entry shell_enter_grid(shell_index_ray r, shell_i32 nx, shell_i32 ny, shell_i32 nz,
+                                      shell_real t_min, shell_real t_max) {
+    shell_real near_x = shell_slab_near(r.ox, r.dx, r.ix, nx);
+    shell_real near_y = shell_slab_near(r.oy, r.dy, r.iy, ny);
+    shell_real near_z = shell_slab_near(r.oz, r.dz, r.iz, nz);
+    shell_real t_near = fmax(near_x, fmax(near_y, near_z));
+    shell_real t_far = fmin(shell_axis_exit(r.ox, r.dx, r.ix, 0, nx - 1),
+                       fmin(shell_axis_exit(r.oy, r.dy, r.iy, 0, ny - 1),
+                            shell_axis_exit(r.oz, r.dz, r.iz, 0, nz - 1)));
+    shell_entry e;
+    e.status = SHELL_ENTRY_MISS;
+    e.face = 0;
+    e.t = fmax(t_near, t_min);
+    e.t_end = fmin(t_far, t_max);
+    e.x = e.y = e.z = 0;
+    if (shell_slab_misses(r.ox, r.dx, nx) || shell_slab_misses(r.oy, r.dy, ny) ||
+        shell_slab_misses(r.oz, r.dz, nz) || !(e.t < e.t_end))
+        return e;
+    e.x = shell_voxel_after(r.ox, r.dx, e.t, 0, nx - 1);
+    e.y = shell_voxel_after(r.oy, r.dy, e.t, 0, ny - 1);
+    e.z = shell_voxel_after(r.oz, r.dz, e.t, 0, nz - 1);
+    if (t_min > t_near) {
+        e.status = SHELL_ENTRY_INSIDE;
+        return e;
+    }
+    e.status = SHELL_ENTRY_FACE;
+    if (r.dx != 0 && near_x == t_near) {
+        e.face = r.dx > 0 ? 0 : 1;
+        e.x = r.dx > 0 ? 0 : nx - 1;
+    } else if (r.dy != 0 && near_y == t_near) {
+        e.face = r.dy > 0 ? 2 : 3;
+        e.y = r.dy > 0 ? 0 : ny - 1;
+    } else {
+        e.face = r.dz > 0 ? 4 : 5;
+        e.z = r.dz > 0 ? 0 : nz - 1;
+    }
+    return e;
+}
+
+/// Offset in the entry table of the boundary voxel (x,y,z) on the given face of the grid.
+SHELL_FN shell_u32 shell_entry_offset(shell_i32 face, shell_i32 x, shell_i32 y, shell_i32 z,
+                                      shell_i32 nx, shell_i32 ny, shell_i32 nz) {
+    return shell_face_offset(face, x, y, z, (shell_u32)nx, (shell_u32)ny, (shell_u32)nz);
+}
+
+/// Point location for a ray that starts inside the grid: walk a line parallel to one axis from the
+/// nearest grid face to voxel (x,y,z), one unit per region on the way. Only integer arithmetic,
+/// so it is exact; at most n reads along the chosen axis, added to *reads. Returns the unit naming
+/// the region.
+SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32 x, shell_i32 y,
+                                 shell_i32 z, shell_i32 nx, shell_i32 ny, shell_i32 nz,
+                                 shell_u32* reads) {
+    shell_i32 dist[6];
+    dist[0] = x;
+    dist[1] = nx - 1 - x;
+    dist[2] = y;
+    dist[3] = ny - 1 - y;
+    dist[4] = z;
+    dist[5] = nz - 1 - z;
+    shell_i32 face = 0;
+    for (shell_i32 f = 1; f < 6; ++f)
+        if (dist[f] < dist[face]) face = f;
+    shell_i32 axis = face >> 1;
+    shell_i32 high = face & 1;
+    shell_i32 v[3];
+    v[0] = x;
+    v[1] = y;
+    v[2] = z;
+    shell_i32 target = v[axis];
+    v[axis] = high ? (axis == 0 ? nx : (axis == 1 ? ny : nz)) - 1 : 0;
+    shell_unit u = units[shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz)];
+    *reads += 1;
+    for (;;) {
+        shell_box b = shell_unpack_box(u.lo, u.hi);
+        shell_i32 lo[3];
+        shell_i32 hi[3];
+        lo[0] = b.lo_x;
+        lo[1] = b.lo_y;
+        lo[2] = b.lo_z;
+        hi[0] = b.hi_x;
+        hi[1] = b.hi_y;
+        hi[2] = b.hi_z;
+        if (target >= lo[axis] && target <= hi[axis]) return u;
+        v[axis] = high ? lo[axis] - 1 : hi[axis] + 1;
+        *reads += 1;
+        u = units[u.base + shell_unit_offset(v[0] - b.lo_x, v[1] - b.lo_y, v[2] - b.lo_z,
+                                             (shell_u32)(hi[0] - lo[0] + 1),
+                                             (shell_u32)(hi[1] - lo[1] + 1),
+                                             (shell_u32)(hi[2] - lo[2] + 1))];
+    }
+}
+
+#endif

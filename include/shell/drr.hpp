@@ -1,0 +1,70 @@
+/// Cone-beam DRR geometry with plastimatch's names and meanings (DESIGN.md §9).
+///
+/// source = iso + sad * n; plt = unit(n x vup); pup = unit(plt x n); detector centre =
+/// source - sid * n; pixel (c, r) at centre + (c - c0) (Wmm/W) (-plt) + (r - r0) (Hmm/H) (-pup);
+/// row 0 lies on the vup side. A pixel's ray runs from the source to the pixel, so its path
+/// integral covers the whole volume between them, in value x mm.
+#pragma once
+
+#include "shell/grid.hpp"
+#include "shell/ray.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <vector>
+
+namespace shell {
+
+struct drr_geometry {
+    double sad = 1000.0;                 ///< source to isocenter, mm
+    double sid = 1500.0;                 ///< source to detector, mm
+    vec3 normal{0.0, -1.0, 0.0};         ///< isocenter -> source direction
+    vec3 vup{0.0, 0.0, 1.0};             ///< detector up
+    std::array<int, 2> resolution{512, 512};      ///< W, H pixels
+    std::array<double, 2> size_mm{400.0, 400.0};  ///< detector width, height
+    std::array<double, 2> center_px{-1.0, -1.0};  ///< c0, r0; negative means (W-1)/2, (H-1)/2
+    vec3 isocenter{0.0, 0.0, 0.0};
+};
+
+namespace detail {
+inline vec3 cross(const vec3& a, const vec3& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+inline vec3 unit(const vec3& a, const char* what) {
+    const double n = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (!(n > 0.0) || !std::isfinite(n)) throw std::invalid_argument(what);
+    return {a[0] / n, a[1] / n, a[2] / n};
+}
+} // namespace detail
+
+/// One ray per pixel, row 0 first, x (column) fastest.
+inline std::vector<ray> drr_rays(const drr_geometry& g) {
+    const int w = g.resolution[0], h = g.resolution[1];
+    if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
+    const vec3 n = detail::unit(g.normal, "DRR normal must be a non-zero vector");
+    const vec3 plt = detail::unit(detail::cross(n, g.vup), "DRR vup must not be parallel to the normal");
+    const vec3 pup = detail::unit(detail::cross(plt, n), "DRR vup must not be parallel to the normal");
+    const double c0 = g.center_px[0] < 0.0 ? 0.5 * (w - 1) : g.center_px[0];
+    const double r0 = g.center_px[1] < 0.0 ? 0.5 * (h - 1) : g.center_px[1];
+    const double du = g.size_mm[0] / w, dv = g.size_mm[1] / h;
+    vec3 src, det;
+    for (int a = 0; a < 3; ++a) {
+        src[a] = g.isocenter[a] + g.sad * n[a];
+        det[a] = src[a] - g.sid * n[a];
+    }
+    std::vector<ray> rays(std::size_t(w) * std::size_t(h));
+    for (int r = 0; r < h; ++r)
+        for (int c = 0; c < w; ++c) {
+            ray& out = rays[std::size_t(r) * w + c];
+            for (int a = 0; a < 3; ++a) {
+                const double pixel = det[a] - (c - c0) * du * plt[a] - (r - r0) * dv * pup[a];
+                out.origin[a] = float(src[a]);
+                out.direction[a] = float(pixel - src[a]);
+            }
+            out.t_min = 0.0f;
+            out.t_max = 1.0f;
+        }
+    return rays;
+}
+
+} // namespace shell

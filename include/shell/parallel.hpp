@@ -1,0 +1,29 @@
+/// Work on every CPU core: chunks of an index range handed out on demand, so fast threads take
+/// more and none idles while work is left.
+#pragma once
+
+#include <algorithm>
+#include <atomic>
+#include <cstddef>
+#include <thread>
+#include <vector>
+
+namespace shell {
+
+/// Runs f(i) for every i in [0, n) on all hardware threads; returns when all are done.
+template <class F>
+void parallel_for(std::size_t n, F&& f, std::size_t chunk = 256) {
+    const std::size_t workers =
+        std::min<std::size_t>(std::max(1u, std::thread::hardware_concurrency()),
+                              (n + chunk - 1) / chunk);
+    std::atomic<std::size_t> next{0};
+    auto work = [&] {
+        for (std::size_t start; (start = next.fetch_add(chunk)) < n;)
+            for (std::size_t i = start; i < std::min(n, start + chunk); ++i) f(i);
+    };
+    std::vector<std::jthread> pool;
+    for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+    work();
+}
+
+} // namespace shell

@@ -1,0 +1,114 @@
+/// Partitions of a grid into box regions, the `partitioner` concept, and the validator.
+///
+/// A partitioner cuts a volume into non-overlapping boxes that cover the grid exactly; an
+/// attribute policy then forms each region's value from its voxels. Models shipped with the
+/// library: `partitioners::octree`, `partitioners::voxels`, `partitioners::custom`.
+#pragma once
+
+#include "shell/attributes.hpp"
+#include "shell/box.hpp"
+#include "shell/grid.hpp"
+
+#include <concepts>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shell {
+
+/// An invalid partition: the message names the offending boxes or voxel.
+struct partition_error : std::invalid_argument {
+    using std::invalid_argument::invalid_argument;
+};
+
+/// A partitioner turns a volume into boxes; `name()` says which one it is in reports.
+template <class P>
+concept partitioner = requires(const P& p, const volume<float>& v) {
+    { p.partition(v) } -> std::convertible_to<std::vector<box>>;
+    { p.name() } -> std::convertible_to<std::string>;
+};
+
+/// Region ids of every voxel (x fastest): what the builder needs to name each outside voxel's
+/// region, and what a validated partition guarantees exists.
+using region_map = std::vector<std::uint32_t>;
+
+inline constexpr std::uint32_t no_region = std::numeric_limits<std::uint32_t>::max();
+
+/// Checks that `boxes` are non-empty, inside the grid, pairwise disjoint and cover every voxel;
+/// returns the region id of every voxel. Throws partition_error naming the first problem.
+inline region_map validate_partition(const grid& g, std::span<const box> boxes) {
+    validate(g);
+    if (boxes.size() >= no_region)
+        throw partition_error("partition has " + std::to_string(boxes.size()) +
+                              " regions; at most 2^32 - 2 are supported");
+    region_map map(g.voxel_count(), no_region);
+    for (std::size_t id = 0; id < boxes.size(); ++id) {
+        const box& b = boxes[id];
+        if (b.empty())
+            throw partition_error("box " + std::to_string(id) + " " + to_string(b) + " is empty");
+        if (!g.contains(b.lo) || !g.contains(b.hi))
+            throw partition_error("box " + std::to_string(id) + " " + to_string(b) +
+                                  " lies outside the grid " + to_string(g.dims));
+        for (int z = b.lo[2]; z <= b.hi[2]; ++z)
+            for (int y = b.lo[1]; y <= b.hi[1]; ++y)
+                for (int x = b.lo[0]; x <= b.hi[0]; ++x) {
+                    std::uint32_t& slot = map[g.linear_index(x, y, z)];
+                    if (slot != no_region)
+                        throw partition_error(
+                            "boxes " + std::to_string(slot) + " " + to_string(boxes[slot]) +
+                            " and " + std::to_string(id) + " " + to_string(b) +
+                            " overlap at voxel (" + std::to_string(x) + "," + std::to_string(y) +
+                            "," + std::to_string(z) + ")");
+                    slot = std::uint32_t(id);
+                }
+    }
+    std::size_t uncovered = 0;
+    std::size_t first = 0;
+    for (std::size_t i = map.size(); i-- > 0;)
+        if (map[i] == no_region) ++uncovered, first = i;
+    if (uncovered) {
+        const std::size_t nx = std::size_t(g.dims[0]), ny = std::size_t(g.dims[1]);
+        throw partition_error("partition leaves a gap: voxel (" + std::to_string(first % nx) +
+                              "," + std::to_string((first / nx) % ny) + "," +
+                              std::to_string(first / (nx * ny)) + ") is in no box (" +
+                              std::to_string(uncovered) + " voxels uncovered)");
+    }
+    return map;
+}
+
+/// Boxes with their attribute values, over a grid.
+template <attribute A>
+struct partition {
+    using attribute_type = A;
+    shell::grid grid;
+    std::vector<box> boxes;
+    std::vector<typename A::value_type> values;
+
+    std::size_t regions() const { return boxes.size(); }
+    double mean_voxels_per_region() const {
+        return boxes.empty() ? 0.0 : double(grid.voxel_count()) / double(boxes.size());
+    }
+};
+
+/// Validates the volume and the boxes, and forms each region's value with the attribute policy A.
+template <attribute A>
+partition<A> make_partition(const volume<float>& v, std::vector<box> boxes) {
+    require_finite(v);
+    validate_partition(v.grid, boxes);
+    partition<A> p{v.grid, std::move(boxes), {}};
+    p.values.reserve(p.boxes.size());
+    for (const box& b : p.boxes) p.values.push_back(A::form(v, b));
+    return p;
+}
+
+/// Partitions a volume with a partitioner and forms the region values with A.
+template <attribute A, partitioner P>
+partition<A> make_partition(const volume<float>& v, const P& p) {
+    require_finite(v);
+    return make_partition<A>(v, p.partition(v));
+}
+
+} // namespace shell

@@ -1,0 +1,72 @@
+/// Rays in world space, their validation, and their image in the grid's index space.
+#pragma once
+
+#include "shell/device/shell_step.h"
+#include "shell/grid.hpp"
+
+#include <array>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace shell {
+
+/// A ray origin + t * direction for t in [t_min, t_max], in world units (mm). Lengths are
+/// reported in world units whatever the direction's length; t values in the ray's own parameter.
+struct ray {
+    std::array<float, 3> origin{0.0f, 0.0f, 0.0f};
+    std::array<float, 3> direction{0.0f, 0.0f, 1.0f};
+    float t_min = 0.0f;
+    float t_max = std::numeric_limits<float>::infinity();
+};
+
+/// A ray no walk can serve: NaN or infinite origin or direction, a zero direction, a NaN bound,
+/// or t_min > t_max.
+struct invalid_ray : std::invalid_argument {
+    using std::invalid_argument::invalid_argument;
+};
+
+/// Why the ray is invalid, or nullptr if it is valid.
+inline const char* ray_problem(const ray& r) {
+    bool zero = true;
+    for (int a = 0; a < 3; ++a) {
+        if (!std::isfinite(r.origin[a])) return "origin is not finite";
+        if (!std::isfinite(r.direction[a])) return "direction is not finite";
+        zero = zero && r.direction[a] == 0.0f;
+    }
+    if (zero) return "direction is zero";
+    if (std::isnan(r.t_min) || std::isnan(r.t_max)) return "t_min or t_max is NaN";
+    if (r.t_min > r.t_max) return "t_min is greater than t_max";
+    return nullptr;
+}
+
+inline void require_valid(const ray& r) {
+    if (const char* problem = ray_problem(r)) throw invalid_ray(std::string("invalid ray: ") + problem);
+}
+
+/// Euclidean length of the world direction: the factor from the ray parameter to millimetres.
+inline double world_length(const ray& r) {
+    return std::sqrt(double(r.direction[0]) * r.direction[0] +
+                     double(r.direction[1]) * r.direction[1] +
+                     double(r.direction[2]) * r.direction[2]);
+}
+
+/// The ray in index space, same parameter t. Direction components too small for a finite inverse
+/// are treated as 0 (the ray is parallel to that axis at the walk's precision). Throws invalid_ray if
+/// nothing is left of the direction.
+inline shell_index_ray to_index_space(const grid& g, const ray& r) {
+    shell_real o[3], d[3], inv[3];
+    bool zero = true;
+    for (int a = 0; a < 3; ++a) {
+        o[a] = shell_real((double(r.origin[a]) - g.origin[a]) / g.spacing[a] + 0.5);
+        d[a] = shell_real(double(r.direction[a]) / g.spacing[a]);
+        inv[a] = shell_inverse(d[a]);
+        if (!std::isfinite(inv[a])) d[a] = inv[a] = 0;
+        zero = zero && d[a] == 0;
+    }
+    if (zero) throw invalid_ray("invalid ray: direction is zero at the walk's precision");
+    return {o[0], o[1], o[2], d[0], d[1], d[2], inv[0], inv[1], inv[2]};
+}
+
+} // namespace shell

@@ -1,0 +1,35 @@
+/// A built Shell structure: the unit array of shell/shell_layout.hpp and the host-side tables
+/// that map results back to regions.
+#pragma once
+
+#include "shell/attributes.hpp"
+#include "shell/box.hpp"
+#include "shell/grid.hpp"
+#include "shell/shell_layout.hpp"
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+
+namespace shell {
+
+template <attribute A = density, class Layout = paper_layout>
+struct shell_structure {
+    using attribute_type = A;
+    using layout_type = Layout;
+
+    shell::grid grid;
+    std::vector<shell_unit> units;  ///< entry table at 0, then one SR per region
+    std::vector<box> boxes;         ///< region boxes by region id
+    std::vector<std::uint32_t> bases; ///< first unit of each region's SR, increasing with the id
+
+    std::size_t regions() const { return boxes.size(); }
+    std::size_t bytes() const { return units.size() * sizeof(shell_unit); }
+
+    /// The region whose SR starts at `base` (a walk reports regions by their base).
+    std::uint32_t region_of_base(std::uint32_t base) const {
+        return std::uint32_t(std::lower_bound(bases.begin(), bases.end(), base) - bases.begin());
+    }
+};
+
+} // namespace shell

@@ -1,0 +1,93 @@
+/// The Shell walk (the paper's Algorithm 1), one template over compile-time queries.
+///
+/// Enter the grid with one read of the entry table (or locate the start voxel of a ray that
+/// starts inside), then per region: compute the exit face and point from the box and the ray,
+/// address the outside voxel's unit in the region's SR by a closed formula, read it — one 16-byte
+/// load — and continue in the region it names until the ray leaves the grid, reaches t_max, or
+/// the query stops it. The per-step arithmetic lives in shell/device/shell_step.h.
+#pragma once
+
+#include "shell/ray.hpp"
+#include "shell/shell_structure.hpp"
+
+#include <concepts>
+#include <cstdint>
+#include <stdexcept>
+
+namespace shell {
+
+/// One region on a ray: its SR base (the region's handle during a walk), where the ray is inside
+/// it, and its encoded attribute.
+struct region_visit {
+    std::uint32_t base;
+    shell_real t_enter;
+    shell_real t_exit;
+    std::uint32_t attribute;
+};
+
+/// A walk query sees every region in order and may stop the walk by returning false; its
+/// `result(ray)` is what a backend hands back per ray.
+template <class Q>
+concept walk_query = std::copy_constructible<Q> && requires(Q& q, const region_visit& v,
+                                                            const ray& r) {
+    { q.visit(v) } -> std::convertible_to<bool>;
+    q.result(r);
+};
+
+/// What a walk did: regions visited, shell units read (the paper's count: one per region, and
+/// one more where the last region's exit is the scene's edge at float precision only), and the
+/// reads spent locating the start of a ray that begins inside the grid.
+struct walk_stats {
+    std::uint32_t regions = 0;
+    std::uint32_t reads = 0;
+    std::uint32_t locate_reads = 0;
+};
+
+/// Longest possible walk: every step raises sum(sign(d) * voxel) by at least one.
+inline std::uint32_t step_bound(const grid& g) {
+    return std::uint32_t(g.dims[0] + g.dims[1] + g.dims[2] + 3);
+}
+
+/// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.
+template <walk_query Q, attribute A, class L>
+walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
+    require_valid(r);
+    const shell_index_ray ir = to_index_space(s.grid, r);
+    const index3 n = s.grid.dims;
+    const shell_unit* units = s.units.data();
+    walk_stats stats;
+
+    const shell_entry e = shell_enter_grid(ir, n[0], n[1], n[2], r.t_min, r.t_max);
+    if (e.status == SHELL_ENTRY_MISS) return stats;
+    shell_unit u;
+    if (e.status == SHELL_ENTRY_FACE) {
+        u = units[shell_entry_offset(e.face, e.x, e.y, e.z, n[0], n[1], n[2])];
+        stats.reads = 1;
+    } else {
+        u = shell_locate(units, e.x, e.y, e.z, n[0], n[1], n[2], &stats.locate_reads);
+    }
+
+    const std::uint32_t bound = step_bound(s.grid);
+    shell_real t = e.t;
+    shell_i32 vx = e.x, vy = e.y, vz = e.z;
+    for (;;) {
+        const shell_box b = shell_unpack_box(u.lo, u.hi);
+        const shell_exit x = shell_exit_box(ir, b, vx, vy, vz);
+        const shell_real t_out = fmin(fmax(x.t, t), e.t_end);
+        if (++stats.regions > bound) throw std::logic_error("Shell walk exceeded its step bound");
+        if (!q.visit(region_visit{u.base, t, t_out, u.attribute}) || x.t >= e.t_end) break;
+        const shell_unit next =
+            units[u.base + shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
+                                             shell_u32(b.hi_x - b.lo_x + 1),
+                                             shell_u32(b.hi_y - b.lo_y + 1),
+                                             shell_u32(b.hi_z - b.lo_z + 1))];
+        ++stats.reads;
+        if (next.base == SHELL_OUTSIDE) break;
+        u = next;
+        t = t_out;
+        vx = x.x, vy = x.y, vz = x.z;
+    }
+    return stats;
+}
+
+} // namespace shell

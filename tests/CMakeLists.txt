@@ -1,0 +1,61 @@
+find_package(doctest REQUIRED)
+include(doctest)
+
+# Warnings are errors in tests. GCC 12 reports a false -Wrestrict inside std::string's operator+
+# at -O3 (GCC bug 105651), so that warning is off there.
+set(shell_warnings -Wall -Wextra -Wpedantic -Werror)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    list(APPEND shell_warnings -Wno-restrict)
+endif()
+
+add_executable(shell_tests
+    main.cpp
+    layout_tests.cpp
+    partition_tests.cpp
+    walker_tests.cpp
+    lung_tests.cpp)
+target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(shell_tests PRIVATE shell::shell shell::scalar shell::partitioners doctest::doctest)
+target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_options(shell_tests PRIVATE ${shell_warnings})
+doctest_discover_tests(shell_tests)
+
+# Every public header compiles on its own.
+file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
+    ${PROJECT_SOURCE_DIR}/include/shell/*.hpp ${PROJECT_SOURCE_DIR}/include/shell/*.h
+    ${PROJECT_SOURCE_DIR}/partitioners/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp)
+set(header_sources)
+foreach(header ${shell_public_headers})
+    string(REGEX REPLACE "^(.*/)?include/" "" include_name ${header})
+    string(MAKE_C_IDENTIFIER ${include_name} stem)
+    set(source ${CMAKE_CURRENT_BINARY_DIR}/headers/${stem}.cpp)
+    file(WRITE ${source}.in "#include \"${include_name}\"\n")
+    configure_file(${source}.in ${source} COPYONLY)
+    list(APPEND header_sources ${source})
+endforeach()
+add_library(shell_header_check OBJECT ${header_sources})
+target_link_libraries(shell_header_check PRIVATE shell::shell shell::scalar shell::partitioners)
+target_compile_options(shell_header_check PRIVATE ${shell_warnings})
+add_test(NAME headers.compile_alone
+         COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target shell_header_check)
+
+# The installed package works for a consumer: install into the build tree, then configure,
+# build and run tests/consumer against it alone.
+set(consumer_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer-install)
+add_test(NAME package.install
+         COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${consumer_prefix})
+add_test(NAME package.consumer_configure
+         COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/consumer
+                 -B ${CMAKE_CURRENT_BINARY_DIR}/consumer-build
+                 -DCMAKE_PREFIX_PATH=${consumer_prefix} -DCMAKE_BUILD_TYPE=Release)
+add_test(NAME package.consumer_build
+         COMMAND ${CMAKE_COMMAND} --build ${CMAKE_CURRENT_BINARY_DIR}/consumer-build)
+add_test(NAME package.consumer_run COMMAND ${CMAKE_CURRENT_BINARY_DIR}/consumer-build/shell_consumer)
+set_tests_properties(package.install PROPERTIES FIXTURES_SETUP shell_installed)
+set_tests_properties(package.consumer_configure PROPERTIES
+    FIXTURES_REQUIRED shell_installed FIXTURES_SETUP consumer_configured)
+set_tests_properties(package.consumer_build PROPERTIES
+    FIXTURES_REQUIRED consumer_configured FIXTURES_SETUP consumer_built)
+set_tests_properties(package.consumer_run PROPERTIES
+    FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "consumer: ok")

@@ -1,0 +1,195 @@
+// The paper layout: closed-form addressing, the content of every unit, the entry table, limits.
+#include "support/custom_partitions.hpp"
+#include "support/scenes.hpp"
+
+#include "shell/partitioners/octree.hpp"
+#include "shell/phantom.hpp"
+
+#include <doctest/doctest.h>
+
+#include <vector>
+
+using namespace shell;
+
+namespace {
+
+/// Every voxel of the layer just outside a box of extent d, relative to lo.
+std::vector<index3> shell_voxels(const index3& d) {
+    std::vector<index3> out;
+    for (int z = -1; z <= d[2]; ++z)
+        for (int y = -1; y <= d[1]; ++y)
+            for (int x = -1; x <= d[0]; ++x)
+                if (x < 0 || y < 0 || z < 0 || x >= d[0] || y >= d[1] || z >= d[2])
+                    out.push_back({x, y, z});
+    return out;
+}
+
+std::uint32_t offset(const index3& r, const index3& d) {
+    return shell_unit_offset(r[0], r[1], r[2], std::uint32_t(d[0]), std::uint32_t(d[1]),
+                             std::uint32_t(d[2]));
+}
+
+} // namespace
+
+TEST_CASE("shell region size is (Dx+2)(Dy+2)(Dz+2) - DxDyDz") {
+    for (int x = 1; x <= 9; ++x)
+        for (int y = 1; y <= 9; ++y)
+            for (int z = 1; z <= 9; ++z) {
+                const std::uint64_t expected =
+                    std::uint64_t(x + 2) * (y + 2) * (z + 2) - std::uint64_t(x) * y * z;
+                CHECK(shell_region_units(x, y, z) == expected);
+                CHECK(paper_layout::region_units({x, y, z}) == expected);
+            }
+    CHECK(shell_region_units(2, 2, 2) == 56); // the paper's 896 bytes for a 2^3 region
+}
+
+TEST_CASE("unit offsets are a bijection onto the shell region, in faces-edges-corners order") {
+    const std::vector<index3> extents{{1, 1, 1}, {2, 2, 2}, {1, 3, 2}, {5, 1, 4}, {3, 4, 5},
+                                      {7, 2, 1}, {16, 16, 16}, {1, 1, 9}};
+    for (const index3& d : extents) {
+        CAPTURE(d);
+        const std::uint32_t size = shell_region_units(d[0], d[1], d[2]);
+        const std::uint32_t faces = 2 * (d[1] * d[2] + d[0] * d[2] + d[0] * d[1]);
+        const std::uint32_t edges = 4 * (d[0] + d[1] + d[2]);
+        std::vector<int> hits(size, 0);
+        for (const index3& r : shell_voxels(d)) {
+            const std::uint32_t o = offset(r, d);
+            REQUIRE(o < size);
+            ++hits[o];
+            int outside = 0;
+            for (int a = 0; a < 3; ++a) outside += (r[a] < 0 || r[a] >= d[a]);
+            if (outside == 1) CHECK(o < faces);
+            if (outside == 2) CHECK((o >= faces && o < faces + edges));
+            if (outside == 3) CHECK(o >= faces + edges);
+        }
+        for (int h : hits) CHECK(h == 1);
+    }
+}
+
+TEST_CASE("face units follow the documented order: x-, x+, y-, y+, z-, z+, lower axis fastest") {
+    const index3 d{3, 4, 5};
+    CHECK(offset({-1, 0, 0}, d) == 0);
+    CHECK(offset({-1, 1, 0}, d) == 1);
+    CHECK(offset({-1, 0, 1}, d) == 4);
+    CHECK(offset({3, 0, 0}, d) == 20);
+    CHECK(offset({0, -1, 0}, d) == 40);
+    CHECK(offset({1, -1, 0}, d) == 41);
+    CHECK(offset({0, -1, 1}, d) == 43);
+    CHECK(offset({0, 4, 0}, d) == 55);
+    CHECK(offset({0, 0, -1}, d) == 70);
+    CHECK(offset({0, 1, -1}, d) == 73);
+    CHECK(offset({0, 0, 5}, d) == 82);
+    CHECK(offset({0, -1, -1}, d) == 94);          // first edge along x
+    CHECK(offset({0, 4, -1}, d) == 97);           // the y+ z- edge along x
+    CHECK(offset({-1, 0, -1}, d) == 94 + 12);     // first edge along y
+    CHECK(offset({-1, -1, 0}, d) == 94 + 12 + 16);// first edge along z
+    CHECK(offset({-1, -1, -1}, d) == 94 + 48);    // first corner
+    CHECK(offset({3, 4, 5}, d) == 94 + 48 + 7);   // last corner
+}
+
+TEST_CASE("boxes pack into 10/11/11 bits and unpack unchanged") {
+    const std::vector<box> boxes{{{0, 0, 0}, {0, 0, 0}},
+                                 {{1023, 2047, 2047}, {1023, 2047, 2047}},
+                                 {{5, 600, 2000}, {1000, 2046, 2047}}};
+    for (const box& b : boxes) {
+        const shell_box u = shell_unpack_box(shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
+                                             shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2]));
+        CHECK(u.lo_x == b.lo[0]);
+        CHECK(u.lo_y == b.lo[1]);
+        CHECK(u.lo_z == b.lo[2]);
+        CHECK(u.hi_x == b.hi[0]);
+        CHECK(u.hi_y == b.hi[1]);
+        CHECK(u.hi_z == b.hi[2]);
+    }
+}
+
+namespace {
+
+/// Every unit of every SR and of the entry table names the region that contains its voxel, or is
+/// the out-of-scene sentinel; checked against a region map the test paints itself.
+void check_units_name_their_regions(const test::scene& s) {
+    const auto& st = s.structure;
+    const grid& g = st.grid;
+    std::size_t wrong = 0;
+    auto check_unit = [&](const shell_unit& u, const index3& v) {
+        if (!g.contains(v)) {
+            wrong += u.base != SHELL_OUTSIDE;
+            return;
+        }
+        const std::uint32_t id = s.region_of_voxel[g.linear_index(v[0], v[1], v[2])];
+        const box& b = s.parts.boxes[id];
+        const shell_box ub = shell_unpack_box(u.lo, u.hi);
+        wrong += !(ub.lo_x == b.lo[0] && ub.lo_y == b.lo[1] && ub.lo_z == b.lo[2] &&
+                   ub.hi_x == b.hi[0] && ub.hi_y == b.hi[1] && ub.hi_z == b.hi[2] &&
+                   u.base == st.bases[id] &&
+                   u.attribute == density::encode(s.parts.values[id]) && b.contains(v));
+    };
+    std::uint64_t expected_units = paper_layout::entry_units(g.dims);
+    for (std::size_t id = 0; id < st.boxes.size(); ++id) {
+        const box& b = st.boxes[id];
+        const index3 d = b.extent();
+        CHECK(st.bases[id] == expected_units);
+        expected_units += paper_layout::region_units(d);
+        for (const index3& r : shell_voxels(d))
+            check_unit(st.units[st.bases[id] + offset(r, d)],
+                       {b.lo[0] + r[0], b.lo[1] + r[1], b.lo[2] + r[2]});
+    }
+    CHECK(st.units.size() == expected_units);
+    for (int face = 0; face < 6; ++face) {
+        const int axis = face / 2;
+        box layer{{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}};
+        layer.lo[axis] = layer.hi[axis] = face % 2 ? g.dims[axis] - 1 : 0;
+        for_each_voxel(layer, [&](const index3& v) {
+            const std::uint32_t o =
+                shell_entry_offset(face, v[0], v[1], v[2], g.dims[0], g.dims[1], g.dims[2]);
+            REQUIRE(o < paper_layout::entry_units(g.dims));
+            check_unit(st.units[o], v);
+        });
+    }
+    CHECK(wrong == 0);
+}
+
+} // namespace
+
+TEST_CASE("every shell unit names the region containing its voxel") {
+    const volume<float> ct = thorax_phantom({23, 17, 11});
+    SUBCASE("octree") {
+        check_units_name_their_regions(test::make_scene(
+            ct, partitioners::octree(partitioners::max_deviation(40.0)).partition(ct)));
+    }
+    SUBCASE("guillotine") {
+        check_units_name_their_regions(test::make_scene(ct, test::guillotine_boxes(ct.grid, 30, 7)));
+    }
+    SUBCASE("pinwheel") {
+        check_units_name_their_regions(test::make_scene(ct, test::pinwheel_boxes(ct.grid)));
+    }
+    SUBCASE("one region") {
+        check_units_name_their_regions(
+            test::make_scene(ct, {{{0, 0, 0}, {22, 16, 10}}}));
+    }
+    SUBCASE("1x1x1 grid") {
+        const volume<float> one(grid{{1, 1, 1}, {1, 1, 1}, {0, 0, 0}}, 3.0f);
+        check_units_name_their_regions(test::make_scene(one, {{{0, 0, 0}, {0, 0, 0}}}));
+    }
+}
+
+TEST_CASE("grids beyond the packing limit are refused with the limit in the message") {
+    for (const index3 dims : {index3{1025, 1, 1}, index3{1, 2049, 1}, index3{1, 1, 2049}}) {
+        const grid g{dims, {1, 1, 1}, {0, 0, 0}};
+        partition<density> p{g, {{{0, 0, 0}, {dims[0] - 1, dims[1] - 1, dims[2] - 1}}}, {1.0f}};
+        CHECK_THROWS_WITH_AS(build_shell(p), doctest::Contains("packing limit 1024x2048x2048"),
+                             layout_error);
+    }
+    const grid largest{{1024, 1, 1}, {1, 1, 1}, {0, 0, 0}};
+    partition<density> p{largest, {{{0, 0, 0}, {1023, 0, 0}}}, {1.0f}};
+    CHECK(build_shell(p).regions() == 1);
+}
+
+TEST_CASE("a structure beyond 32-bit offsets is refused before anything is allocated") {
+    // 2048 one-voxel slabs of 1024x2048: 8.6e9 units, 137 GB; the region map alone would be 17 GB.
+    const grid g{{1024, 2048, 2048}, {1, 1, 1}, {0, 0, 0}};
+    partition<density> p{g, {}, {}};
+    for (int z = 0; z < 2048; ++z) p.boxes.push_back({{0, 0, z}, {1023, 2047, z}});
+    p.values.assign(p.boxes.size(), 0.0f);
+    CHECK_THROWS_WITH_AS(build_shell(p), doctest::Contains("32-bit offsets"), layout_error);
+}

@@ -1,0 +1,66 @@
+// The real lung CT (../shared/data/lung-t0.mha, 256x256x128 int16 HU): every partitioner against
+// the oracle. Skipped, with a message, where the file is absent.
+#include "support/metaimage.hpp"
+#include "support/oracle_checks.hpp"
+
+#include "shell/partitioners/octree.hpp"
+#include "shell/partitioners/voxels.hpp"
+
+#include <doctest/doctest.h>
+
+#include <limits>
+
+using namespace shell;
+using partitioners::max_deviation;
+using partitioners::octree;
+using partitioners::std_dev_threshold;
+
+namespace {
+
+const std::optional<volume<float>>& lung() {
+    static const std::optional<volume<float>> ct = test::lung_ct();
+    return ct;
+}
+
+std::vector<ray> lung_rays(const grid& g) {
+    std::vector<ray> rays = test::random_rays(g, 1500, 101);
+    for (const ray& r : test::inside_rays(g, 500, 102)) rays.push_back(r);
+    for (const ray& r : test::adversarial_rays(g)) rays.push_back(r);
+    return rays;
+}
+
+} // namespace
+
+TEST_CASE("lung CT: the grid is read as documented") {
+    if (!lung()) {
+        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        return;
+    }
+    const grid& g = lung()->grid;
+    CHECK(g.dims == index3{256, 256, 128});
+    CHECK(g.spacing[2] == doctest::Approx(2.5));
+    CHECK(g.origin[0] == doctest::Approx(-249.512));
+}
+
+TEST_CASE("lung CT: every partitioner traces like the oracle") {
+    if (!lung()) {
+        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        return;
+    }
+    const volume<float>& ct = *lung();
+    const std::vector<ray> rays = lung_rays(ct.grid);
+    auto check = [&](const std::vector<box>& boxes, double epsilon) {
+        const test::scene s = test::make_scene(ct, boxes);
+        MESSAGE(s.parts.regions(), " regions, ", s.parts.mean_voxels_per_region(),
+                " voxels per region, ", s.structure.bytes() / 1e6, " MB");
+        test::check_path_integrals(s, rays, epsilon);
+        test::check_region_lists(s, rays);
+        test::check_walk_counts(s, rays);
+    };
+    SUBCASE("octree, lossless") { check(octree(max_deviation(0.0)).partition(ct), 0.0); }
+    SUBCASE("octree, max deviation 20 HU") { check(octree(max_deviation(20.0)).partition(ct), 20.0); }
+    SUBCASE("octree, std-dev threshold 10 HU") {
+        check(octree(std_dev_threshold(10.0)).partition(ct), std::numeric_limits<double>::infinity());
+    }
+    SUBCASE("voxels") { check(partitioners::voxels{}.partition(ct), 0.0); }
+}

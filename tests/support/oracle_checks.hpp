@@ -1,0 +1,154 @@
+/// Checks of a scene's Shell walks against the oracle, with doctest assertions.
+#pragma once
+
+#include "support/scenes.hpp"
+
+#include "shell/backends/scalar.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <span>
+#include <string>
+
+namespace shell::test {
+
+/// Error bound of a float walk against a double oracle: relative to the integral of magnitudes.
+inline constexpr double lossless_tolerance = 1e-5;
+
+/// Shell's path integrals equal the oracle's over the partition's piecewise-constant volume
+/// (exact for any partition) and, within epsilon x length, over the original volume. epsilon 0
+/// means the partition is lossless and both must agree within the relative tolerance; an
+/// infinite epsilon (a criterion without a bound) checks the first only.
+inline void check_path_integrals(const scene& s, std::span<const ray> rays, double epsilon) {
+    const std::vector<float> shell = scalar::path_integrals(s.structure, rays);
+    const oracle::raw_grid piecewise = raw(s.piecewise), original = raw(s.original);
+    std::size_t failures = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        const oracle::ray r = to_oracle(rays[i]);
+        const oracle::integral exact = oracle::line_integral(piecewise, r);
+        const oracle::integral truth = oracle::line_integral(original, r);
+        double length = 0.0;
+        for (const oracle::voxel_segment& v : oracle::voxel_walk(original, r))
+            length += (v.t_exit - v.t_enter);
+        length *= double(world_length(rays[i]));
+        const double float_error = lossless_tolerance * exact.magnitude + 1e-6;
+        const bool exact_ok = std::fabs(shell[i] - exact.value) <= float_error;
+        const double bound = epsilon * length + lossless_tolerance * truth.magnitude + 1e-6;
+        const bool bound_ok = std::isinf(epsilon) || std::fabs(shell[i] - truth.value) <= bound;
+        if ((!exact_ok || !bound_ok) && ++failures <= 5) {
+            INFO("ray ", i, " origin (", rays[i].origin[0], ",", rays[i].origin[1], ",",
+                 rays[i].origin[2], ") direction (", rays[i].direction[0], ",",
+                 rays[i].direction[1], ",", rays[i].direction[2], ") t [", rays[i].t_min, ",",
+                 rays[i].t_max, "]");
+            CHECK(shell[i] == doctest::Approx(exact.value));
+            CHECK(bound_ok);
+        }
+    }
+    CHECK(failures == 0);
+}
+
+/// Shell's region lists equal the oracle's voxel walk mapped to regions: the same regions in the
+/// same order, with matching intervals. Segments shorter than 1e-3 voxel are dropped on both
+/// sides: a walk may cross an exact edge as two faces with a rounding-sized sliver between them.
+inline void check_region_lists(const scene& s, std::span<const ray> rays) {
+    const auto lists = scalar::region_lists(s.structure, rays);
+    const oracle::raw_grid original = raw(s.original);
+    std::size_t failures = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        const shell_index_ray ir = to_index_space(s.original.grid, rays[i]);
+        const double index_speed = std::sqrt(double(ir.dx) * ir.dx + double(ir.dy) * ir.dy +
+                                             double(ir.dz) * ir.dz);
+        const double sliver = 1e-3 / index_speed;
+        std::vector<region_segment> expected;
+        for (const oracle::voxel_segment& v : oracle::voxel_walk(original, to_oracle(rays[i]))) {
+            const std::uint32_t id = s.region_of_voxel[s.original.grid.linear_index(
+                int(v.voxel[0]), int(v.voxel[1]), int(v.voxel[2]))];
+            if (!expected.empty() && expected.back().region == id)
+                expected.back().t_exit = v.t_exit;
+            else
+                expected.push_back({id, v.t_enter, v.t_exit, 0});
+        }
+        auto significant = [&](std::vector<region_segment> list) {
+            std::vector<region_segment> kept;
+            for (const region_segment& seg : list) {
+                if (seg.t_exit - seg.t_enter < sliver) continue;
+                if (!kept.empty() && kept.back().region == seg.region)
+                    kept.back().t_exit = seg.t_exit;
+                else
+                    kept.push_back(seg);
+            }
+            return kept;
+        };
+        const std::vector<region_segment> want = significant(expected), got = significant(lists[i]);
+        bool same = want.size() == got.size();
+        for (std::size_t k = 0; same && k < want.size(); ++k) {
+            const double tol = 1e-9 * (1.0 + std::fabs(want[k].t_exit));
+            same = want[k].region == got[k].region &&
+                   std::fabs(want[k].t_enter - got[k].t_enter) <= tol &&
+                   std::fabs(want[k].t_exit - got[k].t_exit) <= tol &&
+                   got[k].attribute == density::encode(s.parts.values[got[k].region]);
+        }
+        if (!same && ++failures <= 5) {
+            std::string text;
+            for (const region_segment& seg : want)
+                text += " " + std::to_string(seg.region) + "[" + std::to_string(seg.t_enter) + "," +
+                        std::to_string(seg.t_exit) + "]";
+            text += "  vs shell";
+            for (const region_segment& seg : got)
+                text += " " + std::to_string(seg.region) + "[" + std::to_string(seg.t_enter) + "," +
+                        std::to_string(seg.t_exit) + "]";
+            INFO("ray ", i, ": oracle", text);
+            CHECK(same);
+        }
+    }
+    CHECK(failures == 0);
+}
+
+/// Records every visit, zero-length ones included.
+struct visit_recorder {
+    std::vector<region_visit> visits;
+    bool visit(const region_visit& v) {
+        visits.push_back(v);
+        return true;
+    }
+    std::size_t result(const ray&) const { return visits.size(); }
+};
+
+/// No walk loops or revisits a region, every walk stays within the step bound, and a walk reads
+/// one unit per region it visits (one more at most, for the scene's edge), beside its point
+/// location's reads.
+inline void check_walk_counts(const scene& s, std::span<const ray> rays) {
+    const std::uint32_t bound = step_bound(s.original.grid);
+    std::size_t failures = 0;
+    for (const ray& r : rays) {
+        visit_recorder q;
+        walk_stats stats;
+        REQUIRE_NOTHROW(stats = walk(s.structure, r, q));
+        std::vector<std::uint32_t> bases;
+        for (const region_visit& v : q.visits) bases.push_back(v.base);
+        std::sort(bases.begin(), bases.end());
+        const bool distinct = std::adjacent_find(bases.begin(), bases.end()) == bases.end();
+        const bool counted = stats.regions == q.visits.size() && stats.regions <= bound &&
+                             (stats.regions == 0 ? stats.reads == 0
+                                                 : stats.reads + (stats.locate_reads ? 1 : 0) >=
+                                                           stats.regions &&
+                                                       stats.reads + (stats.locate_reads ? 1 : 0) <=
+                                                           stats.regions + 1);
+        bool monotone = true;
+        for (std::size_t k = 0; k < q.visits.size(); ++k) {
+            monotone = monotone && q.visits[k].t_exit >= q.visits[k].t_enter;
+            if (k) monotone = monotone && q.visits[k].t_enter == q.visits[k - 1].t_exit;
+        }
+        if (!(distinct && counted && monotone) && ++failures <= 5) {
+            INFO("regions ", stats.regions, " reads ", stats.reads, " locate ", stats.locate_reads);
+            CHECK(distinct);
+            CHECK(counted);
+            CHECK(monotone);
+        }
+    }
+    CHECK(failures == 0);
+}
+
+} // namespace shell::test

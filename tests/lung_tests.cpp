@@ -1,6 +1,6 @@
 // The real lung CT (../shared/data/lung-t0.mha, 256x256x128 int16 HU): every partitioner against
 // the oracle. Skipped, with a message, where the file is absent.
-#include "support/metaimage.hpp"
+#include "support/lung.hpp"
 #include "support/oracle_checks.hpp"
 
 #include "shell/partitioners/octree.hpp"

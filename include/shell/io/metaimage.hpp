@@ -1,20 +1,21 @@
-/// A minimal MetaImage (.mha) reader for the tests: uncompressed, little-endian MET_SHORT or
-/// MET_FLOAT, identity orientation. The product's readers (ITK) live in shell::io.
+/// A dependency-free reader for the simplest MetaImage files: one .mha with LOCAL data,
+/// uncompressed, little-endian MET_SHORT, MET_USHORT, MET_UCHAR or MET_FLOAT, identity orientation.
+/// Anything else is refused with a message naming the file and the problem.
 #pragma once
 
 #include "shell/grid.hpp"
 
+#include <bit>
 #include <cstdint>
-#include <cstring>
 #include <fstream>
-#include <optional>
 #include <sstream>
 #include <stdexcept>
 #include <string>
 
-namespace shell::test {
+namespace shell::io {
 
 inline volume<float> read_metaimage(const std::string& path) {
+    static_assert(std::endian::native == std::endian::little, "MetaImage data is read as little-endian");
     std::ifstream in(path, std::ios::binary);
     if (!in) throw std::runtime_error("cannot open " + path);
     grid g;
@@ -50,27 +51,24 @@ inline volume<float> read_metaimage(const std::string& path) {
         }
     }
     if (!local) throw std::runtime_error(path + ": no ElementDataFile = LOCAL");
-    volume<float> v(g);
-    if (type == "MET_SHORT") {
-        std::vector<std::int16_t> raw(v.values.size());
-        in.read(reinterpret_cast<char*>(raw.data()), std::streamsize(raw.size() * 2));
-        if (!in) throw std::runtime_error(path + ": truncated data");
-        for (std::size_t i = 0; i < raw.size(); ++i) v.values[i] = raw[i];
-    } else if (type == "MET_FLOAT") {
-        in.read(reinterpret_cast<char*>(v.values.data()), std::streamsize(v.values.size() * 4));
-        if (!in) throw std::runtime_error(path + ": truncated data");
-    } else {
-        throw std::runtime_error(path + ": element type " + type + " not supported");
+    try {
+        validate(g);
+    } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(path + ": " + e.what());
     }
+    volume<float> v(g);
+    auto read_as = [&](auto sample) {
+        std::vector<decltype(sample)> raw(v.values.size());
+        in.read(reinterpret_cast<char*>(raw.data()), std::streamsize(raw.size() * sizeof(sample)));
+        if (!in) throw std::runtime_error(path + ": truncated data");
+        for (std::size_t i = 0; i < raw.size(); ++i) v.values[i] = float(raw[i]);
+    };
+    if (type == "MET_SHORT") read_as(std::int16_t{});
+    else if (type == "MET_USHORT") read_as(std::uint16_t{});
+    else if (type == "MET_UCHAR") read_as(std::uint8_t{});
+    else if (type == "MET_FLOAT") read_as(float{});
+    else throw std::runtime_error(path + ": element type '" + type + "' not supported");
     return v;
 }
 
-/// The shared lung CT, if this checkout sits beside ../shared (SHELL_LUNG_CT overrides the path).
-inline std::optional<volume<float>> lung_ct() {
-    const char* env = std::getenv("SHELL_LUNG_CT");
-    const std::string path = env ? env : SHELL_SOURCE_DIR "/../shared/data/lung-t0.mha";
-    if (!std::ifstream(path)) return std::nullopt;
-    return read_metaimage(path);
-}
-
-} // namespace shell::test
+} // namespace shell::io

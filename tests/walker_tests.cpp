@@ -157,3 +157,29 @@ TEST_CASE("denormal direction components trace like the oracle") {
     test::check_region_lists(s, rays);
     test::check_walk_counts(s, rays);
 }
+
+TEST_CASE("exact edge and corner crossings take one read through the edge or corner unit") {
+    // World = index space exactly (spacing 1, voxel centres at integer + 0.5), so diagonal rays
+    // through lattice points tie exactly between axes, and rays starting on a plane and moving
+    // backwards must start in the voxel below it.
+    volume<float> ct(grid{{8, 8, 8}, {1, 1, 1}, {0.5, 0.5, 0.5}});
+    for (std::size_t i = 0; i < ct.values.size(); ++i) ct.values[i] = float(i % 17);
+    const auto s = test::make_scene(ct, partitioners::voxels{}.partition(ct));
+    const std::vector<ray> rays{
+        ray{{-2.0f, -2.0f, 3.5f}, {1, 1, 0}},  ray{{-2.0f, 3.5f, -2.0f}, {1, 0, 1}},
+        ray{{3.5f, -2.0f, -2.0f}, {0, 1, 1}},  ray{{-1.0f, -1.0f, -1.0f}, {1, 1, 1}},
+        ray{{9.0f, 9.0f, 9.0f}, {-1, -1, -1}}, ray{{-1.0f, 9.0f, -1.0f}, {1, -1, 1}},
+        ray{{-2.0f, 0.0f, 4.0f}, {2, 1, 0}},   ray{{4.0f, 4.0f, 4.0f}, {1, 1, 1}},
+        ray{{4.0f, 4.0f, 4.0f}, {-1, -1, -1}}, ray{{4.0f, 2.5f, 2.5f}, {-1, 0, 0}},
+        ray{{3.0f, 5.0f, 2.5f}, {-1, -2, 0}},  ray{{9.0f, 2.0f, 2.5f}, {-1, 0, 0}}};
+    for (const ray& r : rays) {
+        test::visit_recorder q;
+        const walk_stats stats = walk(s.structure, r, q);
+        CHECK(stats.regions > 0);
+        std::size_t empty = 0;
+        for (const region_visit& v : q.visits) empty += !(v.t_exit > v.t_enter);
+        CHECK(empty == 0);
+    }
+    test::check_path_integrals(s, rays, 0.0);
+    test::check_region_lists(s, rays);
+}

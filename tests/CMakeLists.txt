@@ -40,6 +40,20 @@ target_compile_options(shell_header_check PRIVATE ${shell_warnings})
 add_test(NAME headers.compile_alone
          COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target shell_header_check)
 
+# The per-step header compiles as OpenCL C 1.2, in float and in double (clang's OpenCL front end;
+# scripts/install-deps installs clang).
+find_program(SHELL_CLANG clang REQUIRED)
+foreach(precision float double)
+    set(defines)
+    if(precision STREQUAL "double")
+        set(defines -DSHELL_REAL_DOUBLE)
+    endif()
+    add_test(NAME device_header.compiles_as_opencl_c_${precision}
+             COMMAND ${SHELL_CLANG} -x cl -cl-std=CL1.2 -Xclang -finclude-default-header
+                     -Werror -fsyntax-only ${defines} -I${PROJECT_SOURCE_DIR}/include
+                     ${CMAKE_CURRENT_SOURCE_DIR}/device/step_probe.cl)
+endforeach()
+
 # The installed package works for a consumer: install into the build tree, then configure,
 # build and run tests/consumer against it alone.
 set(consumer_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer-install)

@@ -1,0 +1,29 @@
+// Compiled as OpenCL C 1.2 by the test suite (no device needed): the per-step header must stay
+// inside the C subset both languages share, in float and in double.
+#include "shell/device/shell_step.h"
+
+__kernel void step_probe(__global const shell_unit* units, __global const float* rays,
+                         __global float* out) {
+    size_t i = get_global_id(0);
+    shell_index_ray r;
+    r.ox = rays[6 * i];
+    r.oy = rays[6 * i + 1];
+    r.oz = rays[6 * i + 2];
+    r.dx = rays[6 * i + 3];
+    r.dy = rays[6 * i + 4];
+    r.dz = rays[6 * i + 5];
+    r.ix = shell_inverse(r.dx);
+    r.iy = shell_inverse(r.dy);
+    r.iz = shell_inverse(r.dz);
+    shell_entry e = shell_enter_grid(r, 4, 4, 4, 0, SHELL_INFINITY);
+    shell_u32 reads = 0;
+    shell_unit u = e.status == SHELL_ENTRY_FACE
+                       ? units[shell_entry_offset(e.face, e.x, e.y, e.z, 4, 4, 4)]
+                       : shell_locate(units, e.x, e.y, e.z, 4, 4, 4, &reads);
+    shell_box b = shell_unpack_box(u.lo, u.hi);
+    shell_exit x = shell_exit_box(r, b, e.x, e.y, e.z);
+    out[i] = (float)x.t + (float)shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
+                                                   (shell_u32)(b.hi_x - b.lo_x + 1),
+                                                   (shell_u32)(b.hi_y - b.lo_y + 1),
+                                                   (shell_u32)(b.hi_z - b.lo_z + 1));
+}

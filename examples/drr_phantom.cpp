@@ -39,7 +39,8 @@ const char* usage = "usage: drr_phantom [-o FILE.png] [--force] [--size NX NY NZ
 int to_int(const char* text, const char* what) {
     char* end = nullptr;
     const long v = std::strtol(text, &end, 10);
-    if (*end || v < 1 || v > 4096) throw std::invalid_argument(std::string(what) + " must be an integer in [1, 4096]");
+    if (*end || v < 1 || v > 4096)
+        throw std::invalid_argument(std::string(what) + " must be an integer in [1, 4096]");
     return int(v);
 }
 
@@ -48,14 +49,18 @@ options parse(int argc, char** argv) {
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
         auto need = [&](int n) {
-            if (i + n >= argc) throw std::invalid_argument(a + " needs " + std::to_string(n) + " value(s)");
+            if (i + n >= argc)
+                throw std::invalid_argument(a + " needs " + std::to_string(n) + " value(s)");
         };
-        if (a == "-o") need(1), o.output = argv[++i];
-        else if (a == "--force") o.force = true;
+        if (a == "-o")
+            need(1), o.output = argv[++i];
+        else if (a == "--force")
+            o.force = true;
         else if (a == "--size") {
             need(3);
             for (int k = 0; k < 3; ++k) o.size[k] = to_int(argv[++i], "--size");
-        } else if (a == "--pixels") need(1), o.pixels = to_int(argv[++i], "--pixels");
+        } else if (a == "--pixels")
+            need(1), o.pixels = to_int(argv[++i], "--pixels");
         else if (a == "--max-deviation") {
             need(1);
             char* end = nullptr;
@@ -65,7 +70,8 @@ options parse(int argc, char** argv) {
         } else if (a == "-h" || a == "--help") {
             std::fputs(usage, stdout);
             std::exit(0);
-        } else throw std::invalid_argument("unknown argument " + a);
+        } else
+            throw std::invalid_argument("unknown argument " + a);
     }
     return o;
 }
@@ -102,13 +108,17 @@ int main(int argc, char** argv) try {
 
     // The exact oracle over the original volume, on every 97th pixel.
     const shell::oracle::raw_grid raw{{mu.grid.dims[0], mu.grid.dims[1], mu.grid.dims[2]},
-                                      mu.grid.spacing, mu.grid.origin, mu.values};
+                                      mu.grid.spacing,
+                                      mu.grid.origin,
+                                      mu.values};
     double worst = 0.0;
     std::size_t sampled = 0, outside_bound = 0;
     for (std::size_t i = 0; i < rays.size(); i += 97, ++sampled) {
         const shell::ray& r = rays[i];
         const shell::oracle::ray o{{r.origin[0], r.origin[1], r.origin[2]},
-                                   {r.direction[0], r.direction[1], r.direction[2]}, r.t_min, r.t_max};
+                                   {r.direction[0], r.direction[1], r.direction[2]},
+                                   r.t_min,
+                                   r.t_max};
         const double exact = shell::oracle::line_integral(raw, o).value;
         double length = 0.0;
         for (const auto& s : shell::oracle::voxel_walk(raw, o)) length += s.t_exit - s.t_enter;
@@ -129,9 +139,10 @@ int main(int argc, char** argv) try {
                 2.0 * mu.grid.voxel_count() / 1e6, build_s);
     std::printf("DRR %dx%d written to %s; peak line integral %.3f (mu x mm)\n", opt.pixels,
                 opt.pixels, opt.output.c_str(), double(peak));
-    std::printf("against the exact oracle on %zu pixels: max relative error %.2e (pixels through the "
-                "body), %zu outside the bound max-deviation x length\n",
-                sampled, worst, outside_bound);
+    std::printf(
+        "against the exact oracle on %zu pixels: max relative error %.2e (pixels through the "
+        "body), %zu outside the bound max-deviation x length\n",
+        sampled, worst, outside_bound);
     std::printf("scalar backend, %u threads: %.3g rays/s (%.3f s)\n",
                 std::max(1u, std::thread::hardware_concurrency()), double(rays.size()) / trace_s,
                 trace_s);

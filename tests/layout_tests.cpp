@@ -44,8 +44,8 @@ TEST_CASE("shell region size is (Dx+2)(Dy+2)(Dz+2) - DxDyDz") {
 }
 
 TEST_CASE("unit offsets are a bijection onto the shell region, in faces-edges-corners order") {
-    const std::vector<index3> extents{{1, 1, 1}, {2, 2, 2}, {1, 3, 2}, {5, 1, 4}, {3, 4, 5},
-                                      {7, 2, 1}, {16, 16, 16}, {1, 1, 9}};
+    const std::vector<index3> extents{{1, 1, 1}, {2, 2, 2}, {1, 3, 2},    {5, 1, 4},
+                                      {3, 4, 5}, {7, 2, 1}, {16, 16, 16}, {1, 1, 9}};
     for (const index3& d : extents) {
         CAPTURE(d);
         const std::uint32_t size = shell_region_units(d[0], d[1], d[2]);
@@ -79,12 +79,12 @@ TEST_CASE("face units follow the documented order: x-, x+, y-, y+, z-, z+, lower
     CHECK(offset({0, 0, -1}, d) == 70);
     CHECK(offset({0, 1, -1}, d) == 73);
     CHECK(offset({0, 0, 5}, d) == 82);
-    CHECK(offset({0, -1, -1}, d) == 94);          // first edge along x
-    CHECK(offset({0, 4, -1}, d) == 97);           // the y+ z- edge along x
-    CHECK(offset({-1, 0, -1}, d) == 94 + 12);     // first edge along y
-    CHECK(offset({-1, -1, 0}, d) == 94 + 12 + 16);// first edge along z
-    CHECK(offset({-1, -1, -1}, d) == 94 + 48);    // first corner
-    CHECK(offset({3, 4, 5}, d) == 94 + 48 + 7);   // last corner
+    CHECK(offset({0, -1, -1}, d) == 94);           // first edge along x
+    CHECK(offset({0, 4, -1}, d) == 97);            // the y+ z- edge along x
+    CHECK(offset({-1, 0, -1}, d) == 94 + 12);      // first edge along y
+    CHECK(offset({-1, -1, 0}, d) == 94 + 12 + 16); // first edge along z
+    CHECK(offset({-1, -1, -1}, d) == 94 + 48);     // first corner
+    CHECK(offset({3, 4, 5}, d) == 94 + 48 + 7);    // last corner
 }
 
 TEST_CASE("boxes pack into 10/11/11 bits and unpack unchanged") {
@@ -121,8 +121,8 @@ void check_units_name_their_regions(const test::scene& s) {
         const shell_box ub = shell_unpack_box(u.lo, u.hi);
         wrong += !(ub.lo_x == b.lo[0] && ub.lo_y == b.lo[1] && ub.lo_z == b.lo[2] &&
                    ub.hi_x == b.hi[0] && ub.hi_y == b.hi[1] && ub.hi_z == b.hi[2] &&
-                   u.base == st.bases[id] &&
-                   u.attribute == density::encode(s.parts.values[id]) && b.contains(v));
+                   u.base == st.bases[id] && u.attribute == density::encode(s.parts.values[id]) &&
+                   b.contains(v));
     };
     std::uint64_t expected_units = paper_layout::entry_units(g.dims);
     for (std::size_t id = 0; id < st.boxes.size(); ++id) {
@@ -158,14 +158,14 @@ TEST_CASE("every shell unit names the region containing its voxel") {
             ct, partitioners::octree(partitioners::max_deviation(40.0)).partition(ct)));
     }
     SUBCASE("guillotine") {
-        check_units_name_their_regions(test::make_scene(ct, test::guillotine_boxes(ct.grid, 30, 7)));
+        check_units_name_their_regions(
+            test::make_scene(ct, test::guillotine_boxes(ct.grid, 30, 7)));
     }
     SUBCASE("pinwheel") {
         check_units_name_their_regions(test::make_scene(ct, test::pinwheel_boxes(ct.grid)));
     }
     SUBCASE("one region") {
-        check_units_name_their_regions(
-            test::make_scene(ct, {{{0, 0, 0}, {22, 16, 10}}}));
+        check_units_name_their_regions(test::make_scene(ct, {{{0, 0, 0}, {22, 16, 10}}}));
     }
     SUBCASE("1x1x1 grid") {
         const volume<float> one(grid{{1, 1, 1}, {1, 1, 1}, {0, 0, 0}}, 3.0f);

@@ -57,10 +57,17 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
         test::check_region_lists(s, rays);
         test::check_walk_counts(s, rays);
     };
-    SUBCASE("octree, lossless") { check(octree(max_deviation(0.0)).partition(ct), 0.0); }
-    SUBCASE("octree, max deviation 20 HU") { check(octree(max_deviation(20.0)).partition(ct), 20.0); }
-    SUBCASE("octree, std-dev threshold 10 HU") {
-        check(octree(std_dev_threshold(10.0)).partition(ct), std::numeric_limits<double>::infinity());
+    SUBCASE("octree, lossless") {
+        check(octree(max_deviation(0.0)).partition(ct), 0.0);
     }
-    SUBCASE("voxels") { check(partitioners::voxels{}.partition(ct), 0.0); }
+    SUBCASE("octree, max deviation 20 HU") {
+        check(octree(max_deviation(20.0)).partition(ct), 20.0);
+    }
+    SUBCASE("octree, std-dev threshold 10 HU") {
+        check(octree(std_dev_threshold(10.0)).partition(ct),
+              std::numeric_limits<double>::infinity());
+    }
+    SUBCASE("voxels") {
+        check(partitioners::voxels{}.partition(ct), 0.0);
+    }
 }

@@ -60,9 +60,10 @@ TEST_CASE("custom decompositions trace like the oracle over their piecewise-cons
     const volume<float> ct = thorax_phantom({37, 29, 23});
     const std::vector<ray> rays = all_rays(ct.grid, 1500, 21);
     SUBCASE("random guillotine cuts") {
-        check_scene(test::make_scene(ct, partitioners::custom(test::guillotine_boxes(ct.grid, 40, 5))
-                                             .partition(ct)),
-                    rays, unbounded);
+        check_scene(
+            test::make_scene(
+                ct, partitioners::custom(test::guillotine_boxes(ct.grid, 40, 5)).partition(ct)),
+            rays, unbounded);
     }
     SUBCASE("pinwheel slabs, which no tree describes") {
         check_scene(test::make_scene(ct, test::pinwheel_boxes(ct.grid)), rays, unbounded);
@@ -81,8 +82,9 @@ TEST_CASE("lossy octrees stay within epsilon x length of the oracle") {
 }
 
 TEST_CASE("degenerate and odd grids") {
-    for (const index3 dims : {index3{1, 1, 1}, index3{1, 9, 1}, index3{7, 1, 1}, index3{1, 1, 5},
-                              index3{2, 2, 2}, index3{3, 5, 7}, index3{1, 13, 6}, index3{17, 2, 3}}) {
+    for (const index3 dims :
+         {index3{1, 1, 1}, index3{1, 9, 1}, index3{7, 1, 1}, index3{1, 1, 5}, index3{2, 2, 2},
+          index3{3, 5, 7}, index3{1, 13, 6}, index3{17, 2, 3}}) {
         CAPTURE(dims);
         const volume<float> ct = thorax_phantom(dims, {0.7, 1.3, 2.1});
         const std::vector<ray> rays = all_rays(ct.grid, 300, 41);
@@ -101,7 +103,7 @@ TEST_CASE("a ray that misses, or ends before the grid, sees nothing") {
         test::index_ray(ct.grid, {-1, 4, 4}, {0, 1, 0}),
         test::index_ray(ct.grid, {4, 8, 4}, {1, 0, 0}),        // on the grid's upper y face
         test::index_ray(ct.grid, {-3, 4, 4}, {1, 0, 0}, 0, 2), // ends before the grid
-        test::index_ray(ct.grid, {-1, 1, 4}, {1, -1, 0}),       // touches an edge only
+        test::index_ray(ct.grid, {-1, 1, 4}, {1, -1, 0}),      // touches an edge only
     };
     for (const ray& r : rays) {
         path_integral<> q;

@@ -19,8 +19,8 @@ struct box {
         return std::size_t(d[0]) * std::size_t(d[1]) * std::size_t(d[2]);
     }
     bool contains(const index3& v) const {
-        return v[0] >= lo[0] && v[0] <= hi[0] && v[1] >= lo[1] && v[1] <= hi[1] &&
-               v[2] >= lo[2] && v[2] <= hi[2];
+        return v[0] >= lo[0] && v[0] <= hi[0] && v[1] >= lo[1] && v[1] <= hi[1] && v[2] >= lo[2] &&
+               v[2] <= hi[2];
     }
     bool empty() const { return hi[0] < lo[0] || hi[1] < lo[1] || hi[2] < lo[2]; }
     friend bool operator==(const box&, const box&) = default;

@@ -16,13 +16,13 @@
 namespace shell {
 
 struct drr_geometry {
-    double sad = 1000.0;                 ///< source to isocenter, mm
-    double sid = 1500.0;                 ///< source to detector, mm
-    vec3 normal{0.0, -1.0, 0.0};         ///< isocenter -> source direction
-    vec3 vup{0.0, 0.0, 1.0};             ///< detector up
-    std::array<int, 2> resolution{512, 512};      ///< W, H pixels
-    std::array<double, 2> size_mm{400.0, 400.0};  ///< detector width, height
-    std::array<double, 2> center_px{-1.0, -1.0};  ///< c0, r0; negative means (W-1)/2, (H-1)/2
+    double sad = 1000.0;                         ///< source to isocenter, mm
+    double sid = 1500.0;                         ///< source to detector, mm
+    vec3 normal{0.0, -1.0, 0.0};                 ///< isocenter -> source direction
+    vec3 vup{0.0, 0.0, 1.0};                     ///< detector up
+    std::array<int, 2> resolution{512, 512};     ///< W, H pixels
+    std::array<double, 2> size_mm{400.0, 400.0}; ///< detector width, height
+    std::array<double, 2> center_px{-1.0, -1.0}; ///< c0, r0; negative means (W-1)/2, (H-1)/2
     vec3 isocenter{0.0, 0.0, 0.0};
 };
 
@@ -42,8 +42,10 @@ inline std::vector<ray> drr_rays(const drr_geometry& g) {
     const int w = g.resolution[0], h = g.resolution[1];
     if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
     const vec3 n = detail::unit(g.normal, "DRR normal must be a non-zero vector");
-    const vec3 plt = detail::unit(detail::cross(n, g.vup), "DRR vup must not be parallel to the normal");
-    const vec3 pup = detail::unit(detail::cross(plt, n), "DRR vup must not be parallel to the normal");
+    const vec3 plt =
+        detail::unit(detail::cross(n, g.vup), "DRR vup must not be parallel to the normal");
+    const vec3 pup =
+        detail::unit(detail::cross(plt, n), "DRR vup must not be parallel to the normal");
     const double c0 = g.center_px[0] < 0.0 ? 0.5 * (w - 1) : g.center_px[0];
     const double r0 = g.center_px[1] < 0.0 ? 0.5 * (h - 1) : g.center_px[1];
     const double du = g.size_mm[0] / w, dv = g.size_mm[1] / h;

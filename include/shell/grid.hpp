@@ -85,10 +85,9 @@ inline void require_finite(const volume<float>& v) {
     for (std::size_t i = 0; i < v.values.size(); ++i)
         if (!std::isfinite(v.values[i])) {
             const std::size_t nx = std::size_t(v.grid.dims[0]), ny = std::size_t(v.grid.dims[1]);
-            throw std::invalid_argument(
-                "volume value at voxel (" + std::to_string(i % nx) + "," +
-                std::to_string((i / nx) % ny) + "," + std::to_string(i / (nx * ny)) +
-                ") is not finite");
+            throw std::invalid_argument("volume value at voxel (" + std::to_string(i % nx) + "," +
+                                        std::to_string((i / nx) % ny) + "," +
+                                        std::to_string(i / (nx * ny)) + ") is not finite");
         }
 }
 

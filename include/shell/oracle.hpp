@@ -105,9 +105,9 @@ struct integral {
 };
 
 inline integral line_integral(const raw_grid& g, const ray& r) {
-    const double scale = std::sqrt(r.direction[0] * r.direction[0] +
-                                   r.direction[1] * r.direction[1] +
-                                   r.direction[2] * r.direction[2]);
+    const double scale =
+        std::sqrt(r.direction[0] * r.direction[0] + r.direction[1] * r.direction[1] +
+                  r.direction[2] * r.direction[2]);
     integral sum;
     for (const voxel_segment& s : voxel_walk(g, r)) {
         const std::size_t index = std::size_t(s.voxel[0]) +

@@ -13,9 +13,8 @@ namespace shell {
 /// Runs f(i) for every i in [0, n) on all hardware threads; returns when all are done.
 template <class F>
 void parallel_for(std::size_t n, F&& f, std::size_t chunk = 256) {
-    const std::size_t workers =
-        std::min<std::size_t>(std::max(1u, std::thread::hardware_concurrency()),
-                              (n + chunk - 1) / chunk);
+    const std::size_t workers = std::min<std::size_t>(
+        std::max(1u, std::thread::hardware_concurrency()), (n + chunk - 1) / chunk);
     std::atomic<std::size_t> next{0};
     auto work = [&] {
         for (std::size_t start; (start = next.fetch_add(chunk)) < n;)

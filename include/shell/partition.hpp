@@ -57,11 +57,11 @@ inline region_map validate_partition(const grid& g, std::span<const box> boxes) 
                 for (int x = b.lo[0]; x <= b.hi[0]; ++x) {
                     std::uint32_t& slot = map[g.linear_index(x, y, z)];
                     if (slot != no_region)
-                        throw partition_error(
-                            "boxes " + std::to_string(slot) + " " + to_string(boxes[slot]) +
-                            " and " + std::to_string(id) + " " + to_string(b) +
-                            " overlap at voxel (" + std::to_string(x) + "," + std::to_string(y) +
-                            "," + std::to_string(z) + ")");
+                        throw partition_error("boxes " + std::to_string(slot) + " " +
+                                              to_string(boxes[slot]) + " and " +
+                                              std::to_string(id) + " " + to_string(b) +
+                                              " overlap at voxel (" + std::to_string(x) + "," +
+                                              std::to_string(y) + "," + std::to_string(z) + ")");
                     slot = std::uint32_t(id);
                 }
     }
@@ -71,8 +71,8 @@ inline region_map validate_partition(const grid& g, std::span<const box> boxes) 
         if (map[i] == no_region) ++uncovered, first = i;
     if (uncovered) {
         const std::size_t nx = std::size_t(g.dims[0]), ny = std::size_t(g.dims[1]);
-        throw partition_error("partition leaves a gap: voxel (" + std::to_string(first % nx) +
-                              "," + std::to_string((first / nx) % ny) + "," +
+        throw partition_error("partition leaves a gap: voxel (" + std::to_string(first % nx) + "," +
+                              std::to_string((first / nx) % ny) + "," +
                               std::to_string(first / (nx * ny)) + ") is in no box (" +
                               std::to_string(uncovered) + " voxels uncovered)");
     }

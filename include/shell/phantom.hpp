@@ -15,7 +15,9 @@ namespace shell {
 
 namespace detail {
 
-inline double squared(double x) { return x * x; }
+inline double squared(double x) {
+    return x * x;
+}
 
 inline bool in_ellipsoid(double u, double v, double w, double cu, double cv, double cw, double ru,
                          double rv, double rw) {

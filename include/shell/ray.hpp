@@ -42,7 +42,8 @@ inline const char* ray_problem(const ray& r) {
 }
 
 inline void require_valid(const ray& r) {
-    if (const char* problem = ray_problem(r)) throw invalid_ray(std::string("invalid ray: ") + problem);
+    if (const char* problem = ray_problem(r))
+        throw invalid_ray(std::string("invalid ray: ") + problem);
 }
 
 /// Euclidean length of the world direction: the factor from the ray parameter to millimetres.
@@ -53,8 +54,8 @@ inline double world_length(const ray& r) {
 }
 
 /// The ray in index space, same parameter t. Direction components too small for a finite inverse
-/// are treated as 0 (the ray is parallel to that axis at the walk's precision). Throws invalid_ray if
-/// nothing is left of the direction.
+/// are treated as 0 (the ray is parallel to that axis at the walk's precision). Throws invalid_ray
+/// if nothing is left of the direction.
 inline shell_index_ray to_index_space(const grid& g, const ray& r) {
     shell_real o[3], d[3], inv[3];
     bool zero = true;

@@ -5,8 +5,8 @@
 #include "shell/partition.hpp"
 #include "shell/shell_structure.hpp"
 
-#include <span>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -23,8 +23,8 @@ std::uint64_t planned_units(const grid& g, std::span<const box> boxes) {
 namespace detail {
 
 inline shell_unit unit_for_region(const box& b, std::uint32_t base, std::uint32_t attribute) {
-    return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]), shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2]),
-            base, attribute};
+    return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
+            shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2]), base, attribute};
 }
 
 inline constexpr shell_unit outside_unit{0, 0, SHELL_OUTSIDE, 0};

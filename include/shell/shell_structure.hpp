@@ -19,8 +19,8 @@ struct shell_structure {
     using layout_type = Layout;
 
     shell::grid grid;
-    std::vector<shell_unit> units;  ///< entry table at 0, then one SR per region
-    std::vector<box> boxes;         ///< region boxes by region id
+    std::vector<shell_unit> units;    ///< entry table at 0, then one SR per region
+    std::vector<box> boxes;           ///< region boxes by region id
     std::vector<std::uint32_t> bases; ///< first unit of each region's SR, increasing with the id
 
     std::size_t regions() const { return boxes.size(); }

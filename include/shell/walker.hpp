@@ -28,8 +28,8 @@ struct region_visit {
 /// A walk query sees every region in order and may stop the walk by returning false; its
 /// `result(ray)` is what a backend hands back per ray.
 template <class Q>
-concept walk_query = std::copy_constructible<Q> && requires(Q& q, const region_visit& v,
-                                                            const ray& r) {
+concept walk_query = std::copy_constructible<Q> &&
+    requires(Q& q, const region_visit& v, const ray& r) {
     { q.visit(v) } -> std::convertible_to<bool>;
     q.result(r);
 };

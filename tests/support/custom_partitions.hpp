@@ -12,7 +12,8 @@ namespace shell::test {
 
 /// Recursively cuts the grid at random positions on random axes until boxes hold at most
 /// `max_voxels` voxels.
-inline std::vector<box> guillotine_boxes(const grid& g, std::size_t max_voxels, std::uint32_t seed) {
+inline std::vector<box> guillotine_boxes(const grid& g, std::size_t max_voxels,
+                                         std::uint32_t seed) {
     std::mt19937 rng(seed);
     std::vector<box> todo{{{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}}}, done;
     while (!todo.empty()) {

@@ -58,8 +58,8 @@ inline void check_region_lists(const scene& s, std::span<const ray> rays) {
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const shell_index_ray ir = to_index_space(s.original.grid, rays[i]);
-        const double index_speed = std::sqrt(double(ir.dx) * ir.dx + double(ir.dy) * ir.dy +
-                                             double(ir.dz) * ir.dz);
+        const double index_speed =
+            std::sqrt(double(ir.dx) * ir.dx + double(ir.dy) * ir.dy + double(ir.dz) * ir.dz);
         const double sliver = 1e-3 / index_speed;
         std::vector<region_segment> expected;
         for (const oracle::voxel_segment& v : oracle::voxel_walk(original, to_oracle(rays[i]))) {
@@ -130,12 +130,12 @@ inline void check_walk_counts(const scene& s, std::span<const ray> rays) {
         for (const region_visit& v : q.visits) bases.push_back(v.base);
         std::sort(bases.begin(), bases.end());
         const bool distinct = std::adjacent_find(bases.begin(), bases.end()) == bases.end();
-        const bool counted = stats.regions == q.visits.size() && stats.regions <= bound &&
-                             (stats.regions == 0 ? stats.reads == 0
-                                                 : stats.reads + (stats.locate_reads ? 1 : 0) >=
-                                                           stats.regions &&
-                                                       stats.reads + (stats.locate_reads ? 1 : 0) <=
-                                                           stats.regions + 1);
+        const bool counted =
+            stats.regions == q.visits.size() && stats.regions <= bound &&
+            (stats.regions == 0
+                 ? stats.reads == 0
+                 : stats.reads + (stats.locate_reads ? 1 : 0) >= stats.regions &&
+                       stats.reads + (stats.locate_reads ? 1 : 0) <= stats.regions + 1);
         bool monotone = true;
         for (std::size_t k = 0; k < q.visits.size(); ++k) {
             monotone = monotone && q.visits[k].t_exit >= q.visits[k].t_enter;

@@ -36,10 +36,8 @@ inline scene make_scene(const volume<float>& v, std::vector<box> boxes) {
 }
 
 inline oracle::raw_grid raw(const volume<float>& v) {
-    return {{v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]},
-            v.grid.spacing,
-            v.grid.origin,
-            v.values};
+    return {
+        {v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]}, v.grid.spacing, v.grid.origin, v.values};
 }
 
 inline oracle::ray to_oracle(const ray& r) {
@@ -123,7 +121,7 @@ inline std::vector<ray> adversarial_rays(const grid& g) {
                 }
     }
     // Diagonals through lattice points: they cross edges and corners exactly.
-    const vec3 diagonals[] = {{1, 1, 0}, {1, 0, 1}, {0, 1, 1}, {1, 1, 1},  {1, -1, 1},
+    const vec3 diagonals[] = {{1, 1, 0},    {1, 0, 1}, {0, 1, 1}, {1, 1, 1},  {1, -1, 1},
                               {-1, -1, -1}, {2, 1, 0}, {1, 2, 2}, {-1, 1, 0}, {3, -2, 1}};
     for (const vec3& d : diagonals)
         for (int k = -2; k <= int(n[2]); k += std::max(1, g.dims[2] / 4)) {
@@ -135,7 +133,8 @@ inline std::vector<ray> adversarial_rays(const grid& g) {
     // Starting inside: at integer corners (region corners for aligned partitions), voxel centres,
     // on the grid's faces, with and without t_max inside the grid.
     for (const vec3& d : diagonals) {
-        rays.push_back(index_ray(g, {std::floor(n[0] / 2), std::floor(n[1] / 2), std::floor(n[2] / 2)}, d));
+        rays.push_back(
+            index_ray(g, {std::floor(n[0] / 2), std::floor(n[1] / 2), std::floor(n[2] / 2)}, d));
         rays.push_back(index_ray(g, {0.0, 0.0, 0.0}, d));
         rays.push_back(index_ray(g, {n[0] / 2 + 0.5, 0.5, n[2] - 0.5}, d, 0.0f, 1.5f));
         rays.push_back(index_ray(g, {1.0, 1.0, 1.0}, d, 0.25f));

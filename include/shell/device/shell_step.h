@@ -107,8 +107,7 @@ SHELL_FN shell_box shell_unpack_box(shell_u32 lo, shell_u32 hi) {
 }
 
 SHELL_FN int shell_box_contains(shell_box b, shell_i32 x, shell_i32 y, shell_i32 z) {
-    return x >= b.lo_x && x <= b.hi_x && y >= b.lo_y && y <= b.hi_y && z >= b.lo_z &&
-           z <= b.hi_z;
+    return x >= b.lo_x && x <= b.hi_x && y >= b.lo_y && y <= b.hi_y && z >= b.lo_z && z <= b.hi_z;
 }
 
 /// Units in the shell region of a box of extent (dx,dy,dz): (Dx+2)(Dy+2)(Dz+2) - DxDyDz.
@@ -161,12 +160,16 @@ SHELL_FN shell_u32 shell_entry_units(shell_u32 nx, shell_u32 ny, shell_u32 nz) {
     return 2u * (ny * nz + nx * nz + nx * ny);
 }
 
-SHELL_FN shell_real shell_inverse(shell_real d) { return d != 0 ? (shell_real)1 / d : 0; }
+SHELL_FN shell_real shell_inverse(shell_real d) {
+    return d != 0 ? (shell_real)1 / d : 0;
+}
 
 /// The voxel a ray is in just after parameter t on one axis: floor for a forward ray, ceil - 1 for
 /// a backward one (so a ray on a voxel boundary belongs to the voxel it moves into), the voxel of
-/// the origin for a ray parallel to the axis. Clamped to [lo, hi] in shell_real, before the conversion to int.
-SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real t, shell_i32 lo, shell_i32 hi) {
+/// the origin for a ray parallel to the axis. Clamped to [lo, hi] in shell_real, before the
+/// conversion to int.
+SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real t, shell_i32 lo,
+                                     shell_i32 hi) {
     shell_real p = d == 0 ? o : o + t * d;
     p = fmin(fmax(p, (shell_real)lo - 1), (shell_real)hi + 2);
     shell_i32 v = d < 0 ? (shell_i32)ceil(p) - 1 : (shell_i32)floor(p);
@@ -174,7 +177,8 @@ SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real t, s
 }
 
 /// Parameter where the ray crosses the far plane of [lo, hi+1] on one axis; +inf if parallel.
-SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, shell_i32 lo, shell_i32 hi) {
+SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, shell_i32 lo,
+                                    shell_i32 hi) {
     if (d > 0) return ((shell_real)(hi + 1) - o) * inv;
     if (d < 0) return ((shell_real)lo - o) * inv;
     return SHELL_INFINITY;
@@ -184,8 +188,8 @@ SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, 
 /// voxel after t, clamped between the entry voxel e and the box's far side: a walk never moves
 /// backwards on any axis, so every step raises sum(sign(d) * voxel) by at least one and no walk
 /// can loop (the step bound nx + ny + nz + 3 follows).
-SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real t, shell_i32 lo, shell_i32 hi,
-                                   shell_i32 e, int is_exit) {
+SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real t, shell_i32 lo,
+                                   shell_i32 hi, shell_i32 e, int is_exit) {
     if (is_exit) return d > 0 ? hi + 1 : lo - 1;
     if (d > 0) return shell_voxel_after(o, d, t, e, hi);
     if (d < 0) return shell_voxel_after(o, d, t, lo, e);
@@ -228,8 +232,8 @@ SHELL_FN shell_entry shell_enter_grid(shell_index_ray r, shell_i32 nx, shell_i32
     shell_real near_z = shell_slab_near(r.oz, r.dz, r.iz, nz);
     shell_real t_near = fmax(near_x, fmax(near_y, near_z));
     shell_real t_far = fmin(shell_axis_exit(r.ox, r.dx, r.ix, 0, nx - 1),
-                       fmin(shell_axis_exit(r.oy, r.dy, r.iy, 0, ny - 1),
-                            shell_axis_exit(r.oz, r.dz, r.iz, 0, nz - 1)));
+                            fmin(shell_axis_exit(r.oy, r.dy, r.iy, 0, ny - 1),
+                                 shell_axis_exit(r.oz, r.dz, r.iz, 0, nz - 1)));
     shell_entry e;
     e.status = SHELL_ENTRY_MISS;
     e.face = 0;

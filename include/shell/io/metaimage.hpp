@@ -15,7 +15,8 @@
 namespace shell::io {
 
 inline volume<float> read_metaimage(const std::string& path) {
-    static_assert(std::endian::native == std::endian::little, "MetaImage data is read as little-endian");
+    static_assert(std::endian::native == std::endian::little,
+                  "MetaImage data is read as little-endian");
     std::ifstream in(path, std::ios::binary);
     if (!in) throw std::runtime_error("cannot open " + path);
     grid g;
@@ -63,11 +64,16 @@ inline volume<float> read_metaimage(const std::string& path) {
         if (!in) throw std::runtime_error(path + ": truncated data");
         for (std::size_t i = 0; i < raw.size(); ++i) v.values[i] = float(raw[i]);
     };
-    if (type == "MET_SHORT") read_as(std::int16_t{});
-    else if (type == "MET_USHORT") read_as(std::uint16_t{});
-    else if (type == "MET_UCHAR") read_as(std::uint8_t{});
-    else if (type == "MET_FLOAT") read_as(float{});
-    else throw std::runtime_error(path + ": element type '" + type + "' not supported");
+    if (type == "MET_SHORT")
+        read_as(std::int16_t{});
+    else if (type == "MET_USHORT")
+        read_as(std::uint16_t{});
+    else if (type == "MET_UCHAR")
+        read_as(std::uint8_t{});
+    else if (type == "MET_FLOAT")
+        read_as(float{});
+    else
+        throw std::runtime_error(path + ": element type '" + type + "' not supported");
     return v;
 }
 

@@ -12,7 +12,7 @@
 namespace shell::partitioners {
 
 class custom {
-public:
+  public:
     explicit custom(std::vector<box> boxes) : boxes_(std::move(boxes)) {}
 
     std::string name() const { return "custom"; }
@@ -22,7 +22,7 @@ public:
         return boxes_;
     }
 
-private:
+  private:
     std::vector<box> boxes_;
 };
 

@@ -23,7 +23,7 @@ namespace shell::partitioners {
 
 template <homogeneity_criterion Criterion>
 class octree {
-public:
+  public:
     explicit octree(Criterion criterion) : criterion_(criterion) {}
 
     std::string name() const { return "octree"; }
@@ -61,7 +61,7 @@ public:
         return boxes;
     }
 
-private:
+  private:
     Criterion criterion_;
 };
 

@@ -16,7 +16,9 @@ struct voxels {
         std::vector<box> boxes;
         boxes.reserve(v.grid.voxel_count());
         for_each_voxel(box{{0, 0, 0}, {v.grid.dims[0] - 1, v.grid.dims[1] - 1, v.grid.dims[2] - 1}},
-                       [&](const index3& p) { boxes.push_back({p, p}); });
+                       [&](const index3& p) {
+                           boxes.push_back({p, p});
+                       });
         return boxes;
     }
 };

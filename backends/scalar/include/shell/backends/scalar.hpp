@@ -14,7 +14,8 @@
 namespace shell::scalar {
 
 template <class Q>
-using result_t = std::decay_t<decltype(std::declval<const Q&>().result(std::declval<const ray&>()))>;
+using result_t =
+    std::decay_t<decltype(std::declval<const Q&>().result(std::declval<const ray&>()))>;
 
 /// Throws invalid_ray naming the first ray no walk can serve.
 inline void require_valid(std::span<const ray> rays) {
@@ -44,8 +45,9 @@ std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays)
 template <class Structure>
 std::vector<std::vector<region_segment>> region_lists(const Structure& s,
                                                       std::span<const ray> rays) {
-    return trace(s, rays,
-                 region_list<typename Structure::attribute_type, typename Structure::layout_type>{s});
+    return trace(
+        s, rays,
+        region_list<typename Structure::attribute_type, typename Structure::layout_type>{s});
 }
 
 } // namespace shell::scalar

@@ -9,7 +9,7 @@
 ///             rx = -1    0     1     2     3
 ///                 +-----+-----+-----+-----+-----+
 ///       ry =  2   | E   | F3  | F3  | F3  | E   |     F0..F5  face units  (x-, x+, y-, y+, z-, z+)
-///                 +-----+=====+=====+=====+-----+     E       edge units  (slices with rz in [0,D))
+///                 +-----+=====+=====+=====+-----+     E       edge units  (rz in [0,D))
 ///       ry =  1   | F0  #     region      # F1  |     C       corner units (slices rz = -1, D)
 ///                 +-----+     box of      +-----+
 ///       ry =  0   | F0  #     3 x 2       # F1  |

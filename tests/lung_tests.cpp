@@ -49,25 +49,23 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
     }
     const volume<float>& ct = *lung();
     const std::vector<ray> rays = lung_rays(ct.grid);
-    auto check = [&](const std::vector<box>& boxes, double epsilon) {
-        const test::scene s = test::make_scene(ct, boxes);
+    auto check = [&](hierarchical_partition hp, double epsilon) {
+        const test::scene s = test::make_tree_scene(ct, std::move(hp));
         MESSAGE(s.parts.regions(), " regions, ", s.parts.mean_voxels_per_region(),
                 " voxels per region, ", s.structure.bytes() / 1e6, " MB");
-        test::check_path_integrals(s, rays, epsilon);
-        test::check_region_lists(s, rays);
-        test::check_walk_counts(s, rays);
+        test::check_all_structures(s, rays, epsilon);
     };
     SUBCASE("octree, lossless") {
-        check(octree(max_deviation(0.0)).partition(ct), 0.0);
+        check(octree(max_deviation(0.0)).partition_tree(ct), 0.0);
     }
     SUBCASE("octree, max deviation 20 HU") {
-        check(octree(max_deviation(20.0)).partition(ct), 20.0);
+        check(octree(max_deviation(20.0)).partition_tree(ct), 20.0);
     }
     SUBCASE("octree, std-dev threshold 10 HU") {
-        check(octree(std_dev_threshold(10.0)).partition(ct),
+        check(octree(std_dev_threshold(10.0)).partition_tree(ct),
               std::numeric_limits<double>::infinity());
     }
     SUBCASE("voxels") {
-        check(partitioners::voxels{}.partition(ct), 0.0);
+        check(partitioners::voxels{}.partition_tree(ct), 0.0);
     }
 }

@@ -26,11 +26,10 @@ std::vector<ray> all_rays(const grid& g, std::size_t random, std::uint32_t seed)
     return rays;
 }
 
-/// Path integrals (lossless or within epsilon), region lists and walk counts.
+/// Path integrals (lossless or within epsilon), region lists and walk counts, for Shell and the
+/// baselines.
 void check_scene(const test::scene& s, const std::vector<ray>& rays, double epsilon) {
-    test::check_path_integrals(s, rays, epsilon);
-    test::check_region_lists(s, rays);
-    test::check_walk_counts(s, rays);
+    test::check_all_structures(s, rays, epsilon);
 }
 
 constexpr double unbounded = std::numeric_limits<double>::infinity();
@@ -41,18 +40,21 @@ TEST_CASE("lossless partitions of the phantom trace exactly like the oracle") {
     const volume<float> ct = thorax_phantom({37, 29, 23});
     const std::vector<ray> rays = all_rays(ct.grid, 1500, 11);
     SUBCASE("octree, max deviation 0") {
-        check_scene(test::make_scene(ct, octree(max_deviation(0.0)).partition(ct)), rays, 0.0);
+        check_scene(test::make_tree_scene(ct, octree(max_deviation(0.0)).partition_tree(ct)), rays,
+                    0.0);
     }
     SUBCASE("octree, std-dev threshold 0") {
-        check_scene(test::make_scene(ct, octree(std_dev_threshold(0.0)).partition(ct)), rays, 0.0);
+        check_scene(test::make_tree_scene(ct, octree(std_dev_threshold(0.0)).partition_tree(ct)),
+                    rays, 0.0);
     }
     SUBCASE("voxels") {
-        check_scene(test::make_scene(ct, partitioners::voxels{}.partition(ct)), rays, 0.0);
+        check_scene(test::make_tree_scene(ct, partitioners::voxels{}.partition_tree(ct)), rays,
+                    0.0);
     }
     SUBCASE("octree on the noise-free phantom (large uniform regions)") {
         const volume<float> clean = thorax_phantom({37, 29, 23}, {1.953, 1.953, 2.5}, 0.0);
-        check_scene(test::make_scene(clean, octree(max_deviation(0.0)).partition(clean)), rays,
-                    0.0);
+        check_scene(test::make_tree_scene(clean, octree(max_deviation(0.0)).partition_tree(clean)),
+                    rays, 0.0);
     }
 }
 
@@ -75,9 +77,10 @@ TEST_CASE("lossy octrees stay within epsilon x length of the oracle") {
     const std::vector<ray> rays = all_rays(ct.grid, 1500, 31);
     for (double eps : {10.0, 50.0, 300.0}) {
         CAPTURE(eps);
-        check_scene(test::make_scene(ct, octree(max_deviation(eps)).partition(ct)), rays, eps);
+        check_scene(test::make_tree_scene(ct, octree(max_deviation(eps)).partition_tree(ct)), rays,
+                    eps);
     }
-    check_scene(test::make_scene(ct, octree(std_dev_threshold(25.0)).partition(ct)), rays,
+    check_scene(test::make_tree_scene(ct, octree(std_dev_threshold(25.0)).partition_tree(ct)), rays,
                 unbounded);
 }
 
@@ -88,8 +91,10 @@ TEST_CASE("degenerate and odd grids") {
         CAPTURE(dims);
         const volume<float> ct = thorax_phantom(dims, {0.7, 1.3, 2.1});
         const std::vector<ray> rays = all_rays(ct.grid, 300, 41);
-        check_scene(test::make_scene(ct, partitioners::voxels{}.partition(ct)), rays, 0.0);
-        check_scene(test::make_scene(ct, octree(max_deviation(0.0)).partition(ct)), rays, 0.0);
+        check_scene(test::make_tree_scene(ct, partitioners::voxels{}.partition_tree(ct)), rays,
+                    0.0);
+        check_scene(test::make_tree_scene(ct, octree(max_deviation(0.0)).partition_tree(ct)), rays,
+                    0.0);
         check_scene(test::make_scene(ct, {{{0, 0, 0}, {dims[0] - 1, dims[1] - 1, dims[2] - 1}}}),
                     rays, unbounded);
     }
@@ -155,9 +160,9 @@ TEST_CASE("denormal direction components trace like the oracle") {
                                 ray{{0.5f, 0.5f, 0.5f}, {1e-45f, 0, 0}},
                                 test::index_ray(ct.grid, {4.5, 4.5, 4.5}, {1e-40, 1e-41, -1e-39})};
     const auto values = scalar::path_integrals(s.structure, rays);
-    test::check_path_integrals(s, rays, 0.0);
-    test::check_region_lists(s, rays);
-    test::check_walk_counts(s, rays);
+    test::check_path_integrals(s, s.structure, rays, 0.0);
+    test::check_region_lists(s, s.structure, rays);
+    test::check_walk_counts(s, s.structure, rays);
 }
 
 TEST_CASE("exact edge and corner crossings take one read through the edge or corner unit") {
@@ -182,6 +187,6 @@ TEST_CASE("exact edge and corner crossings take one read through the edge or cor
         for (const region_visit& v : q.visits) empty += !(v.t_exit > v.t_enter);
         CHECK(empty == 0);
     }
-    test::check_path_integrals(s, rays, 0.0);
-    test::check_region_lists(s, rays);
+    test::check_path_integrals(s, s.structure, rays, 0.0);
+    test::check_region_lists(s, s.structure, rays);
 }

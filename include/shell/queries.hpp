@@ -31,13 +31,14 @@ struct region_segment {
 };
 
 /// The sequence of regions a ray crosses with positive length, with their intervals: the paper's
-/// output L. Regions touched only at an edge or a corner (zero length) are left out.
-template <attribute A = density, class L = paper_layout>
+/// output L. Regions touched only at an edge or a corner (zero length) are left out. Works over
+/// any structure that maps a walk's region handle to a region id (`region_of_base`).
+template <class Structure>
 struct region_list {
-    const shell_structure<A, L>* structure = nullptr;
+    const Structure* structure = nullptr;
     std::vector<region_segment> segments;
 
-    explicit region_list(const shell_structure<A, L>& s) : structure(&s) {}
+    explicit region_list(const Structure& s) : structure(&s) {}
 
     bool visit(const region_visit& v) {
         if (v.t_exit > v.t_enter) segments.push_back({v.base, v.t_enter, v.t_exit, v.attribute});

@@ -34,13 +34,14 @@ concept walk_query = std::copy_constructible<Q> &&
     q.result(r);
 };
 
-/// What a walk did: regions visited, shell units read (the paper's count: one per region, and
-/// one more where the last region's exit is the scene's edge at float precision only), and the
-/// reads spent locating the start of a ray that begins inside the grid.
+/// What a walk did: regions visited, structure reads (for Shell the paper's count: one unit per
+/// region, and one more where the last region's exit is the scene's edge only after rounding),
+/// the reads spent locating the start of a ray that begins inside the grid, and all bytes read.
 struct walk_stats {
     std::uint32_t regions = 0;
     std::uint32_t reads = 0;
     std::uint32_t locate_reads = 0;
+    std::uint64_t bytes = 0;
 };
 
 /// Longest possible walk: every step raises sum(sign(d) * voxel) by at least one.
@@ -87,6 +88,7 @@ walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
         t = t_out;
         vx = x.x, vy = x.y, vz = x.z;
     }
+    stats.bytes = std::uint64_t(stats.reads + stats.locate_reads) * sizeof(shell_unit);
     return stats;
 }
 

@@ -1,9 +1,11 @@
-/// Checks of a scene's Shell walks against the oracle, with doctest assertions.
+/// Checks of a scene's walks (Shell, Kd-rope, 3D-DDA) against the oracle, with doctest assertions.
 #pragma once
 
 #include "support/scenes.hpp"
 
 #include "shell/backends/scalar.hpp"
+#include "shell/baselines/dda.hpp"
+#include "shell/baselines/kdrope.hpp"
 
 #include <doctest/doctest.h>
 
@@ -11,6 +13,7 @@
 #include <cmath>
 #include <span>
 #include <string>
+#include <type_traits>
 
 namespace shell::test {
 
@@ -21,8 +24,10 @@ inline constexpr double lossless_tolerance = 1e-5;
 /// (exact for any partition) and, within epsilon x length, over the original volume. epsilon 0
 /// means the partition is lossless and both must agree within the relative tolerance; an
 /// infinite epsilon (a criterion without a bound) checks the first only.
-inline void check_path_integrals(const scene& s, std::span<const ray> rays, double epsilon) {
-    const std::vector<float> shell = scalar::path_integrals(s.structure, rays);
+template <class Structure>
+void check_path_integrals(const scene& s, const Structure& structure, std::span<const ray> rays,
+                          double epsilon) {
+    const std::vector<float> shell = scalar::path_integrals(structure, rays);
     const oracle::raw_grid piecewise = raw(s.piecewise), original = raw(s.original);
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
@@ -49,11 +54,31 @@ inline void check_path_integrals(const scene& s, std::span<const ray> rays, doub
     CHECK(failures == 0);
 }
 
-/// Shell's region lists equal the oracle's voxel walk mapped to regions: the same regions in the
+/// A walk's region list in partition region ids: the 3D-DDA's regions are voxels.
+template <class Structure>
+std::vector<region_segment> partition_regions(const scene&, const Structure&,
+                                              std::vector<region_segment> list) {
+    return list;
+}
+inline std::vector<region_segment> partition_regions(const scene& s, const dda_structure<>&,
+                                                     const std::vector<region_segment>& voxels) {
+    std::vector<region_segment> out;
+    for (const region_segment& v : voxels) {
+        const std::uint32_t id = s.region_of_voxel[v.region];
+        if (!out.empty() && out.back().region == id && out.back().t_exit == v.t_enter)
+            out.back().t_exit = v.t_exit;
+        else
+            out.push_back({id, v.t_enter, v.t_exit, v.attribute});
+    }
+    return out;
+}
+
+/// A walk's region lists mapped to regions: the same regions in the
 /// same order, with matching intervals. Segments shorter than 1e-3 voxel are dropped on both
 /// sides: a walk may cross an exact edge as two faces with a rounding-sized sliver between them.
-inline void check_region_lists(const scene& s, std::span<const ray> rays) {
-    const auto lists = scalar::region_lists(s.structure, rays);
+template <class Structure>
+void check_region_lists(const scene& s, const Structure& structure, std::span<const ray> rays) {
+    const auto lists = scalar::region_lists(structure, rays);
     const oracle::raw_grid original = raw(s.original);
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
@@ -81,7 +106,9 @@ inline void check_region_lists(const scene& s, std::span<const ray> rays) {
             }
             return kept;
         };
-        const std::vector<region_segment> want = significant(expected), got = significant(lists[i]);
+        const std::vector<region_segment> want = significant(expected),
+                                          got = significant(
+                                              partition_regions(s, structure, lists[i]));
         bool same = want.size() == got.size();
         for (std::size_t k = 0; same && k < want.size(); ++k) {
             const double tol = 1e-9 * (1.0 + std::fabs(want[k].t_exit));
@@ -116,26 +143,31 @@ struct visit_recorder {
     std::size_t result(const ray&) const { return visits.size(); }
 };
 
-/// No walk loops or revisits a region, every walk stays within the step bound, and a walk reads
-/// one unit per region it visits (one more at most, for the scene's edge), beside its point
-/// location's reads.
-inline void check_walk_counts(const scene& s, std::span<const ray> rays) {
+/// No walk loops or revisits a region, every walk stays within the step bound, and a Shell walk
+/// reads one unit per region it visits (one more at most, for the scene's edge), beside its point
+/// location's reads; the baselines read at least once per region.
+template <class Structure>
+void check_walk_counts(const scene& s, const Structure& structure, std::span<const ray> rays) {
     const std::uint32_t bound = step_bound(s.original.grid);
     std::size_t failures = 0;
     for (const ray& r : rays) {
         visit_recorder q;
         walk_stats stats;
-        REQUIRE_NOTHROW(stats = walk(s.structure, r, q));
+        REQUIRE_NOTHROW(stats = walk(structure, r, q));
         std::vector<std::uint32_t> bases;
         for (const region_visit& v : q.visits) bases.push_back(v.base);
         std::sort(bases.begin(), bases.end());
         const bool distinct = std::adjacent_find(bases.begin(), bases.end()) == bases.end();
-        const bool counted =
-            stats.regions == q.visits.size() && stats.regions <= bound &&
-            (stats.regions == 0
-                 ? stats.reads == 0
-                 : stats.reads + (stats.locate_reads ? 1 : 0) >= stats.regions &&
-                       stats.reads + (stats.locate_reads ? 1 : 0) <= stats.regions + 1);
+        bool counted = stats.regions == q.visits.size() && stats.regions <= bound &&
+                       (stats.regions == 0) == (stats.reads + stats.locate_reads == 0);
+        if constexpr (std::is_same_v<Structure, shell_structure<>>) {
+            // The paper's claim: one unit per region.
+            const std::uint32_t reads = stats.reads + (stats.locate_reads ? 1 : 0);
+            counted = counted && (stats.regions == 0 ||
+                                  (reads >= stats.regions && reads <= stats.regions + 1));
+        } else {
+            counted = counted && stats.reads >= stats.regions;
+        }
         bool monotone = true;
         for (std::size_t k = 0; k < q.visits.size(); ++k) {
             monotone = monotone && q.visits[k].t_exit >= q.visits[k].t_enter;
@@ -149,6 +181,23 @@ inline void check_walk_counts(const scene& s, std::span<const ray> rays) {
         }
     }
     CHECK(failures == 0);
+}
+
+/// Every check, for Shell, for the Kd-rope over the scene's split tree where it has one, and for
+/// the 3D-DDA over the partition's piecewise-constant volume.
+inline void check_all_structures(const scene& s, std::span<const ray> rays, double epsilon) {
+    auto check = [&](const char* name, const auto& structure) {
+        INFO("structure: ", std::string(name));
+        check_path_integrals(s, structure, rays, epsilon);
+        check_region_lists(s, structure, rays);
+        check_walk_counts(s, structure, rays);
+    };
+    check("shell", s.structure);
+    if (s.tree)
+        check("kd-rope", build_kdrope(s.parts, *s.tree));
+    else
+        MESSAGE("no split tree: the Kd-rope cannot serve this partition");
+    check("3d-dda", build_dda(s.piecewise));
 }
 
 } // namespace shell::test

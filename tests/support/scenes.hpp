@@ -6,9 +6,11 @@
 
 #include "shell/oracle.hpp"
 #include "shell/shell.hpp"
+#include "shell/split_tree.hpp"
 
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -21,10 +23,19 @@ struct scene {
     shell_structure<density> structure;
     std::vector<std::uint32_t> region_of_voxel; ///< painted here, not by the library
     volume<float> piecewise;                    ///< every voxel set to its region's value
+    std::optional<split_tree> tree;             ///< for the Kd-rope, where the partition has one
 };
 
-inline scene make_scene(const volume<float>& v, std::vector<box> boxes) {
-    scene s{v, make_partition<density>(v, std::move(boxes)), {}, {}, v};
+/// A scene from boxes; without a tree, one is derived where the partition is a guillotine one.
+inline scene make_scene(const volume<float>& v, std::vector<box> boxes,
+                        std::optional<split_tree> tree = std::nullopt) {
+    scene s{v, make_partition<density>(v, std::move(boxes)), {}, {}, v, std::move(tree)};
+    if (!s.tree) {
+        try {
+            s.tree = derive_split_tree(v.grid, s.parts.boxes);
+        } catch (const partition_error&) {
+        }
+    }
     s.structure = build_shell(s.parts);
     s.region_of_voxel.assign(v.grid.voxel_count(), 0);
     for (std::size_t id = 0; id < s.parts.boxes.size(); ++id)
@@ -33,6 +44,10 @@ inline scene make_scene(const volume<float>& v, std::vector<box> boxes) {
             s.piecewise.at(p) = s.parts.values[id];
         });
     return s;
+}
+
+inline scene make_tree_scene(const volume<float>& v, hierarchical_partition hp) {
+    return make_scene(v, std::move(hp.boxes), std::move(hp.tree));
 }
 
 inline oracle::raw_grid raw(const volume<float>& v) {

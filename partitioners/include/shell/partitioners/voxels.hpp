@@ -3,7 +3,9 @@
 
 #include "shell/box.hpp"
 #include "shell/grid.hpp"
+#include "shell/split_tree.hpp"
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -12,14 +14,42 @@ namespace shell::partitioners {
 struct voxels {
     std::string name() const { return "voxels"; }
 
-    std::vector<box> partition(const volume<float>& v) const {
-        std::vector<box> boxes;
-        boxes.reserve(v.grid.voxel_count());
-        for_each_voxel(box{{0, 0, 0}, {v.grid.dims[0] - 1, v.grid.dims[1] - 1, v.grid.dims[2] - 1}},
-                       [&](const index3& p) {
-                           boxes.push_back({p, p});
-                       });
-        return boxes;
+    std::vector<box> partition(const volume<float>& v) const { return partition_tree(v).boxes; }
+
+    /// The voxels as leaves of a balanced tree: every cell is halved on its longest axis.
+    hierarchical_partition partition_tree(const volume<float>& v) const {
+        hierarchical_partition out;
+        out.boxes.reserve(v.grid.voxel_count());
+        out.tree.nodes.reserve(2 * v.grid.voxel_count());
+        const index3 n = v.grid.dims;
+        struct item {
+            std::uint32_t node;
+            box cell;
+        };
+        out.tree.nodes.emplace_back();
+        std::vector<item> todo{{0, {{0, 0, 0}, {n[0] - 1, n[1] - 1, n[2] - 1}}}};
+        while (!todo.empty()) {
+            const item it = todo.back();
+            todo.pop_back();
+            if (it.cell.voxel_count() == 1) {
+                out.tree.nodes[it.node].region = std::uint32_t(out.boxes.size());
+                out.boxes.push_back(it.cell);
+                continue;
+            }
+            const index3 d = it.cell.extent();
+            const int axis = d[0] >= d[1] && d[0] >= d[2] ? 0 : (d[1] >= d[2] ? 1 : 2);
+            const int cut = it.cell.lo[axis] + d[axis] / 2;
+            box left = it.cell, right = it.cell;
+            left.hi[axis] = cut - 1;
+            right.lo[axis] = cut;
+            const std::uint32_t first = std::uint32_t(out.tree.nodes.size());
+            out.tree.nodes[it.node] = {axis, cut, first, first + 1, no_region};
+            out.tree.nodes.emplace_back();
+            out.tree.nodes.emplace_back();
+            todo.push_back({first + 1, right});
+            todo.push_back({first, left});
+        }
+        return out;
     }
 };
 

@@ -45,9 +45,7 @@ std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays)
 template <class Structure>
 std::vector<std::vector<region_segment>> region_lists(const Structure& s,
                                                       std::span<const ray> rays) {
-    return trace(
-        s, rays,
-        region_list<typename Structure::attribute_type, typename Structure::layout_type>{s});
+    return trace(s, rays, region_list<Structure>{s});
 }
 
 } // namespace shell::scalar

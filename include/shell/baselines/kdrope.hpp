@@ -1,0 +1,157 @@
+/// The Kd-rope baseline (Popov, Günther, Seidel, Slusallek 2007), the paper's comparison: a
+/// kd-tree over the *same* regions as a Shell, with compact nodes (8-byte inner nodes, 48-byte
+/// leaves holding box, attribute and six ropes) and Popov's rope optimisation (a rope points to
+/// the deepest node containing the whole face's outside neighbourhood). The stackless walk leaves
+/// a leaf through its exit face, follows that face's rope and descends to the leaf holding the
+/// next voxel — the same voxel Shell's step computes, so both visit the same regions.
+#pragma once
+
+#include "shell/attributes.hpp"
+#include "shell/device/kdrope_step.h"
+#include "shell/partition.hpp"
+#include "shell/ray.hpp"
+#include "shell/split_tree.hpp"
+#include "shell/walker.hpp"
+
+#include <array>
+#include <cstdint>
+#include <stdexcept>
+#include <vector>
+
+namespace shell {
+
+static_assert(sizeof(kdrope_node) == 8 && sizeof(kdrope_leaf) == 48, "Kd-rope node layouts");
+
+template <attribute A = density>
+struct kdrope_structure {
+    using attribute_type = A;
+
+    shell::grid grid;
+    std::vector<kdrope_node> nodes;  ///< root at 0; an inner node's children are adjacent
+    std::vector<kdrope_leaf> leaves; ///< one per region, by region id
+    std::size_t depth = 0;
+
+    std::size_t bytes() const {
+        return nodes.size() * sizeof(kdrope_node) + leaves.size() * sizeof(kdrope_leaf);
+    }
+    /// A walk reports regions by their leaf index, which is the region id.
+    std::uint32_t region_of_base(std::uint32_t base) const { return base; }
+};
+
+/// Builds the Kd-rope structure of a partition from its split tree (validated first).
+template <attribute A>
+kdrope_structure<A> build_kdrope(const partition<A>& p, const split_tree& tree) {
+    validate_partition(p.grid, p.boxes);
+    validate_split_tree(p.grid, tree, p.boxes);
+    if (p.boxes.size() > KDROPE_POSITION_MASK)
+        throw layout_error("Kd-rope leaf indices are 30-bit; the partition has too many regions");
+    kdrope_structure<A> s;
+    s.grid = p.grid;
+    s.depth = tree.depth();
+    s.leaves.resize(p.boxes.size());
+    s.nodes.resize(1);
+
+    using ropes = std::array<std::uint32_t, 6>;
+    struct item {
+        std::uint32_t source; ///< node in `tree`
+        std::uint32_t target; ///< node in s.nodes
+        ropes rope;
+    };
+    std::vector<item> todo{{0,
+                            0,
+                            {KDROPE_NO_ROPE, KDROPE_NO_ROPE, KDROPE_NO_ROPE, KDROPE_NO_ROPE,
+                             KDROPE_NO_ROPE, KDROPE_NO_ROPE}}};
+    std::vector<std::pair<std::uint32_t, ropes>> leaf_ropes;
+    while (!todo.empty()) {
+        const item it = todo.back();
+        todo.pop_back();
+        const split_node& n = tree.nodes[it.source];
+        if (n.is_leaf()) {
+            s.nodes[it.target] = {KDROPE_LEAF_AXIS << 30 | n.region, 0};
+            leaf_ropes.push_back({n.region, it.rope});
+            continue;
+        }
+        const std::uint32_t left = std::uint32_t(s.nodes.size());
+        s.nodes.resize(s.nodes.size() + 2);
+        s.nodes[it.target] = {std::uint32_t(n.axis) << 30 | std::uint32_t(n.position), left};
+        item l{n.left, left, it.rope}, r{n.right, left + 1, it.rope};
+        l.rope[2 * n.axis + 1] = left + 1;
+        r.rope[2 * n.axis] = left;
+        todo.push_back(l);
+        todo.push_back(r);
+    }
+
+    // Popov's optimisation: push every rope down while one child holds the whole face.
+    for (auto& [region, rope] : leaf_ropes) {
+        const box& b = p.boxes[region];
+        for (int face = 0; face < 6; ++face) {
+            const int axis = face / 2;
+            std::uint32_t at = rope[face];
+            while (at != KDROPE_NO_ROPE && (s.nodes[at].meta >> 30) != KDROPE_LEAF_AXIS) {
+                const kdrope_node& n = s.nodes[at];
+                const int cut_axis = int(n.meta >> 30);
+                const int cut = int(n.meta & KDROPE_POSITION_MASK);
+                if (cut_axis == axis)
+                    at = n.left + (face % 2 ? 0u : 1u);
+                else if (b.hi[cut_axis] < cut)
+                    at = n.left;
+                else if (b.lo[cut_axis] >= cut)
+                    at = n.left + 1;
+                else
+                    break;
+            }
+            rope[face] = at;
+        }
+        kdrope_leaf& leaf = s.leaves[region];
+        leaf.lo = shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]);
+        leaf.hi = shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2]);
+        leaf.attribute = A::encode(p.values[region]);
+        leaf.reserved = 0;
+        for (int face = 0; face < 6; ++face) leaf.rope[face] = rope[face];
+        leaf.padding[0] = leaf.padding[1] = 0;
+    }
+    return s;
+}
+
+template <walk_query Q, attribute A>
+walk_stats walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
+    require_valid(r);
+    const shell_index_ray ir = to_index_space(s.grid, r);
+    const index3 n = s.grid.dims;
+    walk_stats stats;
+    std::uint32_t node_reads = 0;
+    const shell_entry e = shell_enter_grid(ir, n[0], n[1], n[2], r.t_min, r.t_max);
+    if (e.status == SHELL_ENTRY_MISS) return stats;
+
+    const std::uint32_t bound = step_bound(s.grid);
+    shell_i32 vx = e.x, vy = e.y, vz = e.z;
+    std::uint32_t leaf = kdrope_descend(s.nodes.data(), 0, vx, vy, vz, &node_reads);
+    shell_real t = e.t;
+    for (;;) {
+        const kdrope_leaf& l = s.leaves[leaf];
+        ++stats.reads;
+        const shell_box b = shell_unpack_box(l.lo, l.hi);
+        if (!shell_box_contains(b, vx, vy, vz)) {
+            // An edge or corner exit: the rope's subtree holds the face neighbour; one more rope
+            // from there reaches the voxel.
+            const std::uint32_t rope = l.rope[kdrope_face_towards(b, vx, vy, vz)];
+            leaf = kdrope_descend(s.nodes.data(), rope, vx, vy, vz, &node_reads);
+            continue;
+        }
+        const shell_exit x = shell_exit_box(ir, b, vx, vy, vz);
+        const shell_real t_out = fmin(fmax(x.t, t), e.t_end);
+        if (++stats.regions > bound) throw std::logic_error("Kd-rope walk exceeded its step bound");
+        if (!q.visit(region_visit{leaf, t, t_out, l.attribute}) || x.t >= e.t_end) break;
+        if (!s.grid.contains({x.x, x.y, x.z})) break;
+        const std::uint32_t rope = l.rope[kdrope_face_towards(b, x.x, x.y, x.z)];
+        vx = x.x, vy = x.y, vz = x.z;
+        t = t_out;
+        leaf = kdrope_descend(s.nodes.data(), rope, vx, vy, vz, &node_reads);
+    }
+    stats.reads += node_reads;
+    stats.bytes = std::uint64_t(node_reads) * sizeof(kdrope_node) +
+                  std::uint64_t(stats.reads - node_reads) * sizeof(kdrope_leaf);
+    return stats;
+}
+
+} // namespace shell

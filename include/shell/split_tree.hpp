@@ -1,0 +1,166 @@
+/// Binary split trees over a partition's regions: what hierarchical partitioners yield besides
+/// their boxes, and what the Kd-rope baseline traverses. Shell itself needs no tree.
+///
+/// An inner node cuts its cell on one axis at an integer position p: voxels with coordinate < p
+/// go to the left child, the others to the right. A leaf names one region, whose box is the leaf's
+/// cell. An octree node becomes three binary levels (x, then y, then z).
+#pragma once
+
+#include "shell/box.hpp"
+#include "shell/grid.hpp"
+#include "shell/partition.hpp"
+
+#include <algorithm>
+#include <cstdint>
+#include <numeric>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shell {
+
+struct split_node {
+    std::int32_t axis = -1;    ///< 0, 1, 2 for an inner node; -1 for a leaf
+    std::int32_t position = 0; ///< the cut: left holds coordinates < position
+    std::uint32_t left = 0;    ///< child node indices (inner nodes)
+    std::uint32_t right = 0;
+    std::uint32_t region = no_region; ///< the region (leaves)
+
+    bool is_leaf() const { return axis < 0; }
+};
+
+/// nodes[0] is the root.
+struct split_tree {
+    std::vector<split_node> nodes;
+
+    std::size_t depth() const {
+        std::size_t deepest = 0;
+        std::vector<std::pair<std::uint32_t, std::size_t>> todo{{0, 1}};
+        while (!todo.empty()) {
+            const auto [n, d] = todo.back();
+            todo.pop_back();
+            deepest = std::max(deepest, d);
+            if (!nodes[n].is_leaf()) {
+                todo.push_back({nodes[n].left, d + 1});
+                todo.push_back({nodes[n].right, d + 1});
+            }
+        }
+        return deepest;
+    }
+};
+
+/// The boxes of a hierarchical partition and the tree whose leaves they are.
+struct hierarchical_partition {
+    std::vector<box> boxes;
+    split_tree tree;
+};
+
+/// A partitioner that also yields its split tree.
+template <class P>
+concept hierarchical_partitioner = partitioner<P> && requires(const P& p, const volume<float>& v) {
+    { p.partition_tree(v) } -> std::convertible_to<hierarchical_partition>;
+};
+
+/// Throws std::invalid_argument unless every leaf's cell is exactly its region's box and every
+/// region is the leaf of exactly one node.
+inline void validate_split_tree(const grid& g, const split_tree& t, std::span<const box> boxes) {
+    if (t.nodes.empty()) throw std::invalid_argument("split tree has no nodes");
+    std::vector<int> seen(boxes.size(), 0);
+    struct item {
+        std::uint32_t node;
+        box cell;
+    };
+    std::vector<item> todo{{0, {{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}}}};
+    while (!todo.empty()) {
+        const item it = todo.back();
+        todo.pop_back();
+        if (it.node >= t.nodes.size()) throw std::invalid_argument("split tree child out of range");
+        const split_node& n = t.nodes[it.node];
+        if (n.is_leaf()) {
+            if (n.region >= boxes.size() || !(boxes[n.region] == it.cell))
+                throw std::invalid_argument("split tree leaf " + std::to_string(it.node) +
+                                            " cell " + to_string(it.cell) +
+                                            " is not its region's box");
+            ++seen[n.region];
+            continue;
+        }
+        if (n.axis > 2 || n.position <= it.cell.lo[n.axis] || n.position > it.cell.hi[n.axis])
+            throw std::invalid_argument("split tree node " + std::to_string(it.node) +
+                                        " cuts outside its cell " + to_string(it.cell));
+        box left = it.cell, right = it.cell;
+        left.hi[n.axis] = n.position - 1;
+        right.lo[n.axis] = n.position;
+        todo.push_back({n.left, left});
+        todo.push_back({n.right, right});
+    }
+    for (std::size_t id = 0; id < seen.size(); ++id)
+        if (seen[id] != 1)
+            throw std::invalid_argument("region " + std::to_string(id) + " is a leaf " +
+                                        std::to_string(seen[id]) + " times in the split tree");
+}
+
+/// A split tree for any guillotine partition: at every node, the cut that separates its boxes
+/// nearest the middle of the cell. Throws partition_error for a partition no cut separates (a
+/// pinwheel), which no tree describes.
+inline split_tree derive_split_tree(const grid& g, std::span<const box> boxes) {
+    split_tree t;
+    struct item {
+        std::uint32_t node;
+        box cell;
+        std::vector<std::uint32_t> regions;
+    };
+    std::vector<std::uint32_t> all(boxes.size());
+    std::iota(all.begin(), all.end(), 0u);
+    t.nodes.emplace_back();
+    std::vector<item> todo;
+    todo.push_back({0, {{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}}, std::move(all)});
+    while (!todo.empty()) {
+        item it = std::move(todo.back());
+        todo.pop_back();
+        if (it.regions.size() == 1) {
+            t.nodes[it.node].region = it.regions[0];
+            continue;
+        }
+        int best_axis = -1, best_position = 0;
+        double best_distance = 0.0;
+        for (int a = 0; a < 3; ++a) {
+            std::vector<std::uint32_t> order = it.regions;
+            std::sort(order.begin(), order.end(), [&](std::uint32_t x, std::uint32_t y) {
+                return boxes[x].lo[a] < boxes[y].lo[a];
+            });
+            int reach = boxes[order[0]].hi[a];
+            const double middle = 0.5 * (it.cell.lo[a] + it.cell.hi[a] + 1);
+            for (std::size_t i = 1; i < order.size(); ++i) {
+                const int lo = boxes[order[i]].lo[a];
+                if (reach < lo) {
+                    const double distance = std::abs(lo - middle);
+                    if (best_axis < 0 || distance < best_distance)
+                        best_axis = a, best_position = lo, best_distance = distance;
+                }
+                reach = std::max(reach, boxes[order[i]].hi[a]);
+            }
+        }
+        if (best_axis < 0)
+            throw partition_error("no axis-aligned cut separates the " +
+                                  std::to_string(it.regions.size()) + " boxes of cell " +
+                                  to_string(it.cell) + ": the partition has no split tree");
+        item left{std::uint32_t(t.nodes.size()), it.cell, {}};
+        item right{std::uint32_t(t.nodes.size() + 1), it.cell, {}};
+        left.cell.hi[best_axis] = best_position - 1;
+        right.cell.lo[best_axis] = best_position;
+        for (std::uint32_t r : it.regions)
+            (boxes[r].lo[best_axis] < best_position ? left : right).regions.push_back(r);
+        t.nodes[it.node].axis = best_axis;
+        t.nodes[it.node].position = best_position;
+        t.nodes[it.node].left = left.node;
+        t.nodes[it.node].right = right.node;
+        t.nodes.emplace_back();
+        t.nodes.emplace_back();
+        todo.push_back(std::move(left));
+        todo.push_back(std::move(right));
+    }
+    return t;
+}
+
+} // namespace shell

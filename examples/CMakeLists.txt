@@ -14,3 +14,8 @@ target_compile_options(drr_phantom PRIVATE ${example_warnings})
 add_executable(structure_report structure_report.cpp)
 target_link_libraries(structure_report PRIVATE shell::shell shell::partitioners)
 target_compile_options(structure_report PRIVATE ${example_warnings})
+
+# The paper's evaluation on the CPU: Shell vs Kd-rope vs 3D-DDA, the four ray sets (docs/benchmarks.md).
+add_executable(shell_bench bench.cpp)
+target_link_libraries(shell_bench PRIVATE shell::scalar shell::partitioners)
+target_compile_options(shell_bench PRIVATE ${example_warnings})

@@ -48,4 +48,35 @@ std::vector<std::vector<region_segment>> region_lists(const Structure& s,
     return trace(s, rays, region_list<Structure>{s});
 }
 
+/// Totals of an instrumented run: what the paper counts, per ray set.
+struct walk_totals {
+    std::size_t rays = 0;
+    std::uint64_t regions = 0;
+    std::uint64_t reads = 0; ///< structure reads, point location included
+    std::uint64_t bytes = 0;
+
+    double regions_per_ray() const { return rays ? double(regions) / double(rays) : 0.0; }
+    double reads_per_ray() const { return rays ? double(reads) / double(rays) : 0.0; }
+    double bytes_per_ray() const { return rays ? double(bytes) / double(rays) : 0.0; }
+};
+
+/// Walks every ray once, counting regions visited, reads and bytes read.
+template <class Structure>
+walk_totals count_walks(const Structure& s, std::span<const ray> rays) {
+    require_valid(rays);
+    std::vector<walk_stats> stats(rays.size());
+    parallel_for(rays.size(), [&](std::size_t i) {
+        path_integral<typename Structure::attribute_type> q;
+        stats[i] = walk(s, rays[i], q);
+    });
+    walk_totals totals;
+    totals.rays = rays.size();
+    for (const walk_stats& w : stats) {
+        totals.regions += w.regions;
+        totals.reads += w.reads + w.locate_reads;
+        totals.bytes += w.bytes;
+    }
+    return totals;
+}
+
 } // namespace shell::scalar

@@ -38,9 +38,16 @@ target_include_directories(shell_partitioners INTERFACE
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(shell_partitioners INTERFACE shell CGAL::CGAL)
 
+# The conformance suite and its oracle checks, for users testing their own partitioners
+# (doctest-based: the consumer brings doctest).
+add_library(shell_testing INTERFACE)
+add_library(shell::testing ALIAS shell_testing)
+set_target_properties(shell_testing PROPERTIES EXPORT_NAME testing)
+target_link_libraries(shell_testing INTERFACE shell_scalar)
+
 install(DIRECTORY include/ partitioners/include/ backends/scalar/include/
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS shell shell_scalar shell_partitioners EXPORT shellTargets)
+install(TARGETS shell shell_scalar shell_partitioners shell_testing EXPORT shellTargets)
 set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 install(EXPORT shellTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 configure_package_config_file(cmake/shellConfig.cmake.in

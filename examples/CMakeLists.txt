@@ -19,3 +19,9 @@ target_compile_options(structure_report PRIVATE ${example_warnings})
 add_executable(shell_bench bench.cpp)
 target_link_libraries(shell_bench PRIVATE shell::scalar shell::partitioners)
 target_compile_options(shell_bench PRIVATE ${example_warnings})
+
+# A user's own decomposition run through the conformance suite (also run by ctest).
+find_package(doctest REQUIRED)
+add_executable(custom_partitioner custom_partitioner.cpp)
+target_link_libraries(custom_partitioner PRIVATE shell::testing doctest::doctest)
+target_compile_options(custom_partitioner PRIVATE ${example_warnings})

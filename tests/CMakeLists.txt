@@ -13,9 +13,10 @@ add_executable(shell_tests
     layout_tests.cpp
     partition_tests.cpp
     walker_tests.cpp
-    lung_tests.cpp)
+    lung_tests.cpp
+    conformance_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(shell_tests PRIVATE shell::shell shell::scalar shell::partitioners doctest::doctest)
+target_link_libraries(shell_tests PRIVATE shell::testing shell::partitioners doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
@@ -35,7 +36,7 @@ foreach(header ${shell_public_headers})
     list(APPEND header_sources ${source})
 endforeach()
 add_library(shell_header_check OBJECT ${header_sources})
-target_link_libraries(shell_header_check PRIVATE shell::shell shell::scalar shell::partitioners)
+target_link_libraries(shell_header_check PRIVATE shell::testing shell::partitioners doctest::doctest)
 target_compile_options(shell_header_check PRIVATE ${shell_warnings})
 add_test(NAME headers.compile_alone
          COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target shell_header_check)
@@ -53,6 +54,25 @@ foreach(precision float double)
                      -Werror -fsyntax-only ${defines} -I${PROJECT_SOURCE_DIR}/include
                      ${CMAKE_CURRENT_SOURCE_DIR}/device/step_probe.cl)
 endforeach()
+
+# The example of a user's own partitioner passes the conformance suite.
+if(TARGET custom_partitioner)
+    add_test(NAME example.custom_partitioner COMMAND custom_partitioner)
+endif()
+
+# A policy that does not meet its concept fails to compile with the requirement spelled out.
+get_target_property(doctest_includes doctest::doctest INTERFACE_INCLUDE_DIRECTORIES)
+function(shell_compile_fail name message)
+    add_test(NAME compile_fail.${name}
+             COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
+                     -I${PROJECT_SOURCE_DIR}/include -I${PROJECT_SOURCE_DIR}/partitioners/include
+                     -I${PROJECT_SOURCE_DIR}/backends/scalar/include -I${doctest_includes}
+                     ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/${name}.cpp)
+    set_tests_properties(compile_fail.${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
+endfunction()
+shell_compile_fail(not_a_partitioner "P must model shell::partitioner")
+shell_compile_fail(not_an_attribute "A must model shell::attribute")
+shell_compile_fail(not_a_conformance_policy "a partitioner policy needs static name, epsilon")
 
 # The installed package works for a consumer: install into the build tree, then configure,
 # build and run tests/consumer against it alone.

@@ -1,6 +1,6 @@
 // The paper layout: closed-form addressing, the content of every unit, the entry table, limits.
+#include "shell/testing/scenes.hpp"
 #include "support/custom_partitions.hpp"
-#include "support/scenes.hpp"
 
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
@@ -107,7 +107,7 @@ namespace {
 
 /// Every unit of every SR and of the entry table names the region that contains its voxel, or is
 /// the out-of-scene sentinel; checked against a region map the test paints itself.
-void check_units_name_their_regions(const test::scene& s) {
+void check_units_name_their_regions(const testing::scene<>& s) {
     const auto& st = s.structure;
     const grid& g = st.grid;
     std::size_t wrong = 0;
@@ -154,22 +154,22 @@ void check_units_name_their_regions(const test::scene& s) {
 TEST_CASE("every shell unit names the region containing its voxel") {
     const volume<float> ct = thorax_phantom({23, 17, 11});
     SUBCASE("octree") {
-        check_units_name_their_regions(test::make_scene(
+        check_units_name_their_regions(testing::make_scene(
             ct, partitioners::octree(partitioners::max_deviation(40.0)).partition(ct)));
     }
     SUBCASE("guillotine") {
         check_units_name_their_regions(
-            test::make_scene(ct, test::guillotine_boxes(ct.grid, 30, 7)));
+            testing::make_scene(ct, test::guillotine_boxes(ct.grid, 30, 7)));
     }
     SUBCASE("pinwheel") {
-        check_units_name_their_regions(test::make_scene(ct, test::pinwheel_boxes(ct.grid)));
+        check_units_name_their_regions(testing::make_scene(ct, test::pinwheel_boxes(ct.grid)));
     }
     SUBCASE("one region") {
-        check_units_name_their_regions(test::make_scene(ct, {{{0, 0, 0}, {22, 16, 10}}}));
+        check_units_name_their_regions(testing::make_scene(ct, {{{0, 0, 0}, {22, 16, 10}}}));
     }
     SUBCASE("1x1x1 grid") {
         const volume<float> one(grid{{1, 1, 1}, {1, 1, 1}, {0, 0, 0}}, 3.0f);
-        check_units_name_their_regions(test::make_scene(one, {{{0, 0, 0}, {0, 0, 0}}}));
+        check_units_name_their_regions(testing::make_scene(one, {{{0, 0, 0}, {0, 0, 0}}}));
     }
 }
 

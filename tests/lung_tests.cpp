@@ -1,7 +1,7 @@
 // The real lung CT (../shared/data/lung-t0.mha, 256x256x128 int16 HU): every partitioner against
 // the oracle. Skipped, with a message, where the file is absent.
+#include "shell/testing/oracle_checks.hpp"
 #include "support/lung.hpp"
-#include "support/oracle_checks.hpp"
 
 #include "shell/partitioners/octree.hpp"
 #include "shell/partitioners/voxels.hpp"
@@ -23,9 +23,9 @@ const std::optional<volume<float>>& lung() {
 }
 
 std::vector<ray> lung_rays(const grid& g) {
-    std::vector<ray> rays = test::random_rays(g, 1500, 101);
-    for (const ray& r : test::inside_rays(g, 500, 102)) rays.push_back(r);
-    for (const ray& r : test::adversarial_rays(g)) rays.push_back(r);
+    std::vector<ray> rays = testing::random_rays(g, 1500, 101);
+    for (const ray& r : testing::inside_rays(g, 500, 102)) rays.push_back(r);
+    for (const ray& r : testing::adversarial_rays(g)) rays.push_back(r);
     return rays;
 }
 
@@ -50,10 +50,10 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
     const volume<float>& ct = *lung();
     const std::vector<ray> rays = lung_rays(ct.grid);
     auto check = [&](hierarchical_partition hp, double epsilon) {
-        const test::scene s = test::make_tree_scene(ct, std::move(hp));
+        const testing::scene s = testing::make_tree_scene(ct, std::move(hp));
         MESSAGE(s.parts.regions(), " regions, ", s.parts.mean_voxels_per_region(),
                 " voxels per region, ", s.structure.bytes() / 1e6, " MB");
-        test::check_all_structures(s, rays, epsilon);
+        testing::check_all_structures(s, rays, epsilon);
     };
     SUBCASE("octree, lossless") {
         check(octree(max_deviation(0.0)).partition_tree(ct), 0.0);

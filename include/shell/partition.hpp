@@ -104,9 +104,16 @@ partition<A> make_partition(const volume<float>& v, std::vector<box> boxes) {
     return p;
 }
 
-/// Partitions a volume with a partitioner and forms the region values with A.
-template <attribute A, partitioner P>
-partition<A> make_partition(const volume<float>& v, const P& p) {
+/// Partitions a volume with a partitioner and forms the region values with A. The policies are
+/// checked here, so a type that is not one fails with the requirement spelled out.
+template <class A, class P>
+auto make_partition(const volume<float>& v, const P& p) {
+    static_assert(attribute<A>, "shell::make_partition<A>: A must model shell::attribute: a "
+                                "value_type, encode(value) -> uint32_t, decode(uint32_t) -> "
+                                "value_type and form(volume, box) -> value_type");
+    static_assert(partitioner<P>, "shell::make_partition: P must model shell::partitioner: "
+                                  "partition(const volume<float>&) -> std::vector<box> and "
+                                  "name() -> std::string");
     require_finite(v);
     return make_partition<A>(v, p.partition(v));
 }

@@ -1,7 +1,7 @@
-/// Test scenes and rays: partitions built every way the library offers, a region map painted by
-/// the test itself, the piecewise-constant volume a partition stands for, and ray sets — random,
-/// starting inside, and adversarial (axis-aligned on integer coordinates, through edges and
-/// corners, grazing faces, missing, ending inside).
+/// Scenes and rays for testing a partition: the partition with its Shell, a region map painted
+/// here rather than by the library, the piecewise-constant volume the partition stands for, and ray
+/// sets — random, starting inside, and adversarial (axis-aligned on integer coordinates, through
+/// edges and corners, grazing faces, missing, ending inside).
 #pragma once
 
 #include "shell/oracle.hpp"
@@ -14,22 +14,24 @@
 #include <random>
 #include <vector>
 
-namespace shell::test {
+namespace shell::testing {
 
 /// A partition, its structure, and what the oracle needs to judge it.
+template <attribute A = density>
 struct scene {
     volume<float> original;
-    partition<density> parts;
-    shell_structure<density> structure;
+    partition<A> parts;
+    shell_structure<A> structure;
     std::vector<std::uint32_t> region_of_voxel; ///< painted here, not by the library
     volume<float> piecewise;                    ///< every voxel set to its region's value
     std::optional<split_tree> tree;             ///< for the Kd-rope, where the partition has one
 };
 
 /// A scene from boxes; without a tree, one is derived where the partition is a guillotine one.
-inline scene make_scene(const volume<float>& v, std::vector<box> boxes,
-                        std::optional<split_tree> tree = std::nullopt) {
-    scene s{v, make_partition<density>(v, std::move(boxes)), {}, {}, v, std::move(tree)};
+template <attribute A = density>
+scene<A> make_scene(const volume<float>& v, std::vector<box> boxes,
+                    std::optional<split_tree> tree = std::nullopt) {
+    scene<A> s{v, make_partition<A>(v, std::move(boxes)), {}, {}, v, std::move(tree)};
     if (!s.tree) {
         try {
             s.tree = derive_split_tree(v.grid, s.parts.boxes);
@@ -41,13 +43,14 @@ inline scene make_scene(const volume<float>& v, std::vector<box> boxes,
     for (std::size_t id = 0; id < s.parts.boxes.size(); ++id)
         for_each_voxel(s.parts.boxes[id], [&](const index3& p) {
             s.region_of_voxel[v.grid.linear_index(p[0], p[1], p[2])] = std::uint32_t(id);
-            s.piecewise.at(p) = s.parts.values[id];
+            s.piecewise.at(p) = float(s.parts.values[id]);
         });
     return s;
 }
 
-inline scene make_tree_scene(const volume<float>& v, hierarchical_partition hp) {
-    return make_scene(v, std::move(hp.boxes), std::move(hp.tree));
+template <attribute A = density>
+scene<A> make_tree_scene(const volume<float>& v, hierarchical_partition hp) {
+    return make_scene<A>(v, std::move(hp.boxes), std::move(hp.tree));
 }
 
 inline oracle::raw_grid raw(const volume<float>& v) {
@@ -167,4 +170,4 @@ inline std::vector<ray> adversarial_rays(const grid& g) {
     return rays;
 }
 
-} // namespace shell::test
+} // namespace shell::testing

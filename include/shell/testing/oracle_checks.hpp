@@ -1,7 +1,7 @@
 /// Checks of a scene's walks (Shell, Kd-rope, 3D-DDA) against the oracle, with doctest assertions.
 #pragma once
 
-#include "support/scenes.hpp"
+#include "shell/testing/scenes.hpp"
 
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
@@ -15,7 +15,7 @@
 #include <string>
 #include <type_traits>
 
-namespace shell::test {
+namespace shell::testing {
 
 /// Error bound of a float walk against a double oracle: relative to the integral of magnitudes.
 inline constexpr double lossless_tolerance = 1e-5;
@@ -24,10 +24,24 @@ inline constexpr double lossless_tolerance = 1e-5;
 /// (exact for any partition) and, within epsilon x length, over the original volume. epsilon 0
 /// means the partition is lossless and both must agree within the relative tolerance; an
 /// infinite epsilon (a criterion without a bound) checks the first only.
-template <class Structure>
-void check_path_integrals(const scene& s, const Structure& structure, std::span<const ray> rays,
+/// The scalar backend as a policy of the checks; other backends provide the same two functions.
+struct scalar_backend {
+    static constexpr const char* name = "scalar";
+    template <class Structure>
+    static std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays) {
+        return scalar::path_integrals(s, rays);
+    }
+    template <class Structure>
+    static std::vector<std::vector<region_segment>> region_lists(const Structure& s,
+                                                                 std::span<const ray> rays) {
+        return scalar::region_lists(s, rays);
+    }
+};
+
+template <class Backend = scalar_backend, attribute A, class Structure>
+void check_path_integrals(const scene<A>& s, const Structure& structure, std::span<const ray> rays,
                           double epsilon) {
-    const std::vector<float> shell = scalar::path_integrals(structure, rays);
+    const std::vector<float> shell = Backend::path_integrals(structure, rays);
     const oracle::raw_grid piecewise = raw(s.piecewise), original = raw(s.original);
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
@@ -55,13 +69,14 @@ void check_path_integrals(const scene& s, const Structure& structure, std::span<
 }
 
 /// A walk's region list in partition region ids: the 3D-DDA's regions are voxels.
-template <class Structure>
-std::vector<region_segment> partition_regions(const scene&, const Structure&,
+template <attribute A, class Structure>
+std::vector<region_segment> partition_regions(const scene<A>&, const Structure&,
                                               std::vector<region_segment> list) {
     return list;
 }
-inline std::vector<region_segment> partition_regions(const scene& s, const dda_structure<>&,
-                                                     const std::vector<region_segment>& voxels) {
+template <attribute A>
+std::vector<region_segment> partition_regions(const scene<A>& s, const dda_structure<A>&,
+                                              const std::vector<region_segment>& voxels) {
     std::vector<region_segment> out;
     for (const region_segment& v : voxels) {
         const std::uint32_t id = s.region_of_voxel[v.region];
@@ -76,9 +91,9 @@ inline std::vector<region_segment> partition_regions(const scene& s, const dda_s
 /// A walk's region lists mapped to regions: the same regions in the
 /// same order, with matching intervals. Segments shorter than 1e-3 voxel are dropped on both
 /// sides: a walk may cross an exact edge as two faces with a rounding-sized sliver between them.
-template <class Structure>
-void check_region_lists(const scene& s, const Structure& structure, std::span<const ray> rays) {
-    const auto lists = scalar::region_lists(structure, rays);
+template <class Backend = scalar_backend, attribute A, class Structure>
+void check_region_lists(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
+    const auto lists = Backend::region_lists(structure, rays);
     const oracle::raw_grid original = raw(s.original);
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
@@ -115,7 +130,7 @@ void check_region_lists(const scene& s, const Structure& structure, std::span<co
             same = want[k].region == got[k].region &&
                    std::fabs(want[k].t_enter - got[k].t_enter) <= tol &&
                    std::fabs(want[k].t_exit - got[k].t_exit) <= tol &&
-                   got[k].attribute == density::encode(s.parts.values[got[k].region]);
+                   got[k].attribute == A::encode(s.parts.values[got[k].region]);
         }
         if (!same && ++failures <= 5) {
             std::string text;
@@ -146,8 +161,8 @@ struct visit_recorder {
 /// No walk loops or revisits a region, every walk stays within the step bound, and a Shell walk
 /// reads one unit per region it visits (one more at most, for the scene's edge), beside its point
 /// location's reads; the baselines read at least once per region.
-template <class Structure>
-void check_walk_counts(const scene& s, const Structure& structure, std::span<const ray> rays) {
+template <attribute A, class Structure>
+void check_walk_counts(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
     const std::uint32_t bound = step_bound(s.original.grid);
     std::size_t failures = 0;
     for (const ray& r : rays) {
@@ -160,7 +175,7 @@ void check_walk_counts(const scene& s, const Structure& structure, std::span<con
         const bool distinct = std::adjacent_find(bases.begin(), bases.end()) == bases.end();
         bool counted = stats.regions == q.visits.size() && stats.regions <= bound &&
                        (stats.regions == 0) == (stats.reads + stats.locate_reads == 0);
-        if constexpr (std::is_same_v<Structure, shell_structure<>>) {
+        if constexpr (std::is_same_v<Structure, shell_structure<A>>) {
             // The paper's claim: one unit per region.
             const std::uint32_t reads = stats.reads + (stats.locate_reads ? 1 : 0);
             counted = counted && (stats.regions == 0 ||
@@ -185,7 +200,8 @@ void check_walk_counts(const scene& s, const Structure& structure, std::span<con
 
 /// Every check, for Shell, for the Kd-rope over the scene's split tree where it has one, and for
 /// the 3D-DDA over the partition's piecewise-constant volume.
-inline void check_all_structures(const scene& s, std::span<const ray> rays, double epsilon) {
+template <attribute A>
+void check_all_structures(const scene<A>& s, std::span<const ray> rays, double epsilon) {
     auto check = [&](const char* name, const auto& structure) {
         INFO("structure: ", std::string(name));
         check_path_integrals(s, structure, rays, epsilon);
@@ -197,7 +213,7 @@ inline void check_all_structures(const scene& s, std::span<const ray> rays, doub
         check("kd-rope", build_kdrope(s.parts, *s.tree));
     else
         MESSAGE("no split tree: the Kd-rope cannot serve this partition");
-    check("3d-dda", build_dda(s.piecewise));
+    check("3d-dda", build_dda<A>(s.piecewise));
 }
 
-} // namespace shell::test
+} // namespace shell::testing

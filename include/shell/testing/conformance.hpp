@@ -1,0 +1,175 @@
+/// The conformance suite: one doctest template test over the product partitioner x attribute x
+/// structure x backend, enumerated with Boost.Hana. Every combination must agree with the exact
+/// oracle (within the partitioner's error bound) and with Shell on the same partition.
+///
+/// Run it on your own partitioner (include this header in one test source):
+///
+///     struct my_policy {
+///         static constexpr const char* name = "my boxes";
+///         static constexpr double epsilon = 0.0; // 0: lossless; infinity: no bound to check
+///         static my_partitioner make() { return {}; }
+///     };
+///     TEST_CASE_TEMPLATE_APPLY(shell_conformance, shell::testing::conformance_suite<my_policy>);
+#pragma once
+
+#include "shell/baselines/dda.hpp"
+#include "shell/baselines/kdrope.hpp"
+#include "shell/phantom.hpp"
+#include "shell/split_tree.hpp"
+#include "shell/testing/oracle_checks.hpp"
+
+#include <boost/hana.hpp>
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <limits>
+#include <optional>
+#include <tuple>
+#include <vector>
+
+namespace shell::testing {
+
+/// What the suite needs of a partitioner policy.
+template <class P>
+concept partitioner_policy = requires {
+    { P::name } -> std::convertible_to<const char*>;
+    { P::epsilon } -> std::convertible_to<double>;
+    P::make();
+}
+&&partitioner<decltype(P::make())>;
+
+/// Structure policies: each builds its structure over a scene's partition (nullopt where it
+/// cannot serve it: the Kd-rope needs a split tree).
+struct shell_policy {
+    static constexpr const char* name = "shell";
+    template <attribute A>
+    static std::optional<shell_structure<A>> build(const scene<A>& s) {
+        return s.structure;
+    }
+};
+struct kdrope_policy {
+    static constexpr const char* name = "kd-rope";
+    template <attribute A>
+    static std::optional<kdrope_structure<A>> build(const scene<A>& s) {
+        if (!s.tree) return std::nullopt;
+        return build_kdrope(s.parts, *s.tree);
+    }
+};
+struct dda_policy {
+    static constexpr const char* name = "3d-dda";
+    template <attribute A>
+    static std::optional<dda_structure<A>> build(const scene<A>& s) {
+        return build_dda<A>(s.piecewise);
+    }
+};
+
+/// The volume each attribute is tried on: the noisy thorax (HU) for densities, its tissue
+/// classes for labels. Odd, non-power-of-two sizes on purpose.
+template <attribute A>
+volume<float> suite_volume() {
+    volume<float> v = thorax_phantom({37, 29, 23});
+    if constexpr (std::is_same_v<A, label>) {
+        const volume<float> clean = thorax_phantom({37, 29, 23}, {1.953, 1.953, 2.5}, 0.0);
+        for (std::size_t i = 0; i < v.values.size(); ++i)
+            v.values[i] =
+                clean.values[i] < -500.0f ? 0.0f : (clean.values[i] < 100.0f ? 1.0f : 2.0f);
+    }
+    return v;
+}
+
+template <class Partitioner, class Attribute, class Structure, class Backend>
+struct combination {
+    using partitioner = Partitioner;
+    using attribute = Attribute;
+    using structure = Structure;
+    using backend = Backend;
+};
+
+namespace detail {
+namespace hana = boost::hana;
+
+/// A label needs uniform regions: lossy partitioners are tried with densities only.
+template <class P, class A>
+constexpr bool meaningful = P::epsilon == 0.0 || !std::is_same_v<A, label>;
+
+template <class Partitioners, class Attributes, class Structures, class Backends>
+constexpr auto combinations() {
+    const auto product = hana::cartesian_product(
+        hana::make_tuple(Partitioners{}, Attributes{}, Structures{}, Backends{}));
+    const auto kept = hana::filter(product, [](auto c) {
+        using P = typename decltype(+hana::at_c<0>(c))::type;
+        using A = typename decltype(+hana::at_c<1>(c))::type;
+        return hana::bool_c<meaningful<P, A>>;
+    });
+    return hana::unpack(kept, [](auto... c) {
+        return hana::type_c<std::tuple<combination<typename decltype(+hana::at_c<0>(c))::type,
+                                                   typename decltype(+hana::at_c<1>(c))::type,
+                                                   typename decltype(+hana::at_c<2>(c))::type,
+                                                   typename decltype(+hana::at_c<3>(c))::type>...>>;
+    });
+}
+} // namespace detail
+
+/// Every meaningful combination of the given policies, as the std::tuple doctest applies.
+template <class Partitioners,
+          class Attributes =
+              boost::hana::tuple<boost::hana::type<density>, boost::hana::type<label>>,
+          class Structures =
+              boost::hana::tuple<boost::hana::type<shell_policy>, boost::hana::type<kdrope_policy>,
+                                 boost::hana::type<dda_policy>>,
+          class Backends = boost::hana::tuple<boost::hana::type<scalar_backend>>>
+using combinations_of =
+    typename decltype(detail::combinations<Partitioners, Attributes, Structures, Backends>())::type;
+
+/// The whole suite for some partitioner policies, over every attribute, structure and backend.
+template <partitioner_policy... Partitioners>
+using conformance_suite = combinations_of<boost::hana::tuple<boost::hana::type<Partitioners>...>>;
+
+/// One combination: builds its scene, checks path integrals, region lists and walk counts
+/// against the oracle, and path integrals against Shell's on the same partition.
+template <class C>
+void check_combination() {
+    using P = typename C::partitioner;
+    using A = typename C::attribute;
+    using S = typename C::structure;
+    using B = typename C::backend;
+    static_assert(partitioner_policy<P>, "shell: a partitioner policy needs static name, epsilon "
+                                         "and make() returning a model of shell::partitioner");
+    INFO("partitioner ", std::string(P::name), ", structure ", std::string(S::name), ", backend ",
+         std::string(B::name));
+    const volume<float> v = suite_volume<A>();
+    const auto p = P::make();
+    scene<A> s = [&] {
+        if constexpr (hierarchical_partitioner<decltype(p)>)
+            return make_tree_scene<A>(v, p.partition_tree(v));
+        else
+            return make_scene<A>(v, p.partition(v));
+    }();
+    std::vector<ray> rays = random_rays(v.grid, 600, 7);
+    for (const ray& r : inside_rays(v.grid, 300, 8)) rays.push_back(r);
+    for (const ray& r : adversarial_rays(v.grid)) rays.push_back(r);
+
+    const auto structure = S::build(s);
+    if (!structure) {
+        MESSAGE("skipped: ", std::string(S::name), " cannot serve partition ",
+                std::string(P::name));
+        return;
+    }
+    check_path_integrals<B>(s, *structure, rays, P::epsilon);
+    check_region_lists<B>(s, *structure, rays);
+    check_walk_counts(s, *structure, rays);
+    const std::vector<float> mine = B::path_integrals(*structure, rays);
+    const std::vector<float> theirs = B::path_integrals(s.structure, rays);
+    std::size_t disagreements = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i)
+        disagreements +=
+            std::fabs(double(mine[i]) - theirs[i]) > 1e-5 * (1.0 + std::fabs(theirs[i]));
+    CHECK(disagreements == 0);
+}
+
+TEST_CASE_TEMPLATE_DEFINE("conformance: every combination agrees with the oracle and with Shell", C,
+                          shell_conformance) {
+    check_combination<C>();
+}
+
+} // namespace shell::testing

@@ -1,0 +1,49 @@
+// The conformance suite over the library's own partitioners (include/shell/testing/conformance.hpp).
+#include "support/custom_partitions.hpp"
+
+#include "shell/partitioners/custom.hpp"
+#include "shell/partitioners/octree.hpp"
+#include "shell/partitioners/voxels.hpp"
+#include "shell/testing/conformance.hpp"
+
+#include <limits>
+
+namespace {
+
+using namespace shell;
+
+struct octree_lossless {
+    static constexpr const char* name = "octree, max deviation 0";
+    static constexpr double epsilon = 0.0;
+    static auto make() { return partitioners::octree(partitioners::max_deviation(0.0)); }
+};
+struct octree_bounded {
+    static constexpr const char* name = "octree, max deviation 40";
+    static constexpr double epsilon = 40.0;
+    static auto make() { return partitioners::octree(partitioners::max_deviation(40.0)); }
+};
+struct octree_paper {
+    static constexpr const char* name = "octree, std-dev threshold 30";
+    static constexpr double epsilon = std::numeric_limits<double>::infinity();
+    static auto make() { return partitioners::octree(partitioners::std_dev_threshold(30.0)); }
+};
+struct voxel_regions {
+    static constexpr const char* name = "voxels";
+    static constexpr double epsilon = 0.0;
+    static auto make() { return partitioners::voxels{}; }
+};
+struct guillotine_boxes {
+    static constexpr const char* name = "custom guillotine boxes";
+    static constexpr double epsilon = std::numeric_limits<double>::infinity();
+    static auto make() {
+        return partitioners::custom(
+            test::guillotine_boxes(testing::suite_volume<density>().grid, 25, 9));
+    }
+};
+
+} // namespace
+
+TEST_CASE_TEMPLATE_APPLY(
+    shell::testing::shell_conformance,
+    shell::testing::conformance_suite<octree_lossless, octree_bounded, octree_paper, voxel_regions,
+                                      guillotine_boxes>);

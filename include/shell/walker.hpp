@@ -49,16 +49,26 @@ inline std::uint32_t step_bound(const grid& g) {
     return std::uint32_t(g.dims[0] + g.dims[1] + g.dims[2] + 3);
 }
 
+/// What every walk starts from: the validated ray in index space and how it meets the grid.
+struct walk_start {
+    shell_index_ray ray;
+    shell_entry entry;
+};
+
+/// Throws invalid_ray for an invalid ray.
+inline walk_start start_walk(const grid& g, const ray& r) {
+    require_valid(r);
+    const shell_index_ray ir = to_index_space(g, r);
+    return {ir, shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max)};
+}
+
 /// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.
 template <walk_query Q, attribute A, class L>
 walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
-    require_valid(r);
-    const shell_index_ray ir = to_index_space(s.grid, r);
+    const auto [ir, e] = start_walk(s.grid, r);
     const index3 n = s.grid.dims;
     const shell_unit* units = s.units.data();
     walk_stats stats;
-
-    const shell_entry e = shell_enter_grid(ir, n[0], n[1], n[2], r.t_min, r.t_max);
     if (e.status == SHELL_ENTRY_MISS) return stats;
     shell_unit u;
     if (e.status == SHELL_ENTRY_FACE) {

@@ -1,5 +1,8 @@
-// Compiled as OpenCL C 1.2 by the test suite (no device needed): the per-step header must stay
-// inside the C subset both languages share, in float and in double.
+// Compiled as OpenCL C 1.2 by the test suite (no device needed): the per-step headers of Shell,
+// the Kd-rope and the 3D-DDA must stay inside the C subset both languages share, in float and in
+// double.
+#include "shell/device/dda_step.h"
+#include "shell/device/kdrope_step.h"
 #include "shell/device/shell_step.h"
 
 __kernel void step_probe(__global const shell_unit* units, __global const float* rays,
@@ -26,4 +29,26 @@ __kernel void step_probe(__global const shell_unit* units, __global const float*
                                                    (shell_u32)(b.hi_x - b.lo_x + 1),
                                                    (shell_u32)(b.hi_y - b.lo_y + 1),
                                                    (shell_u32)(b.hi_z - b.lo_z + 1));
+}
+
+__kernel void baseline_probe(__global const kdrope_node* nodes, __global const kdrope_leaf* leaves,
+                             __global float* out) {
+    size_t i = get_global_id(0);
+    shell_index_ray r;
+    r.ox = -1;
+    r.oy = 0.5f;
+    r.oz = 0.5f;
+    r.dx = 1;
+    r.dy = 0.25f;
+    r.dz = 0;
+    r.ix = shell_inverse(r.dx);
+    r.iy = shell_inverse(r.dy);
+    r.iz = shell_inverse(r.dz);
+    shell_u32 reads = 0;
+    shell_u32 leaf = kdrope_descend(nodes, 0u, 0, 0, (shell_i32)i, &reads);
+    kdrope_leaf l = leaves[leaf];
+    shell_box b = shell_unpack_box(l.lo, l.hi);
+    dda_state s = dda_start(r, 0, 0, 0);
+    dda_advance(r, &s);
+    out[i] = (float)dda_exit_t(s) + (float)l.rope[kdrope_face_towards(b, s.x, s.y, s.z)];
 }

@@ -37,11 +37,8 @@ dda_structure<A> build_dda(const volume<float>& v) {
 
 template <walk_query Q, attribute A>
 walk_stats walk(const dda_structure<A>& s, const ray& r, Q& q) {
-    require_valid(r);
-    const shell_index_ray ir = to_index_space(s.grid, r);
-    const index3 n = s.grid.dims;
+    const auto [ir, e] = start_walk(s.grid, r);
     walk_stats stats;
-    const shell_entry e = shell_enter_grid(ir, n[0], n[1], n[2], r.t_min, r.t_max);
     if (e.status == SHELL_ENTRY_MISS) return stats;
     dda_state state = dda_start(ir, e.x, e.y, e.z);
     shell_real t = e.t;

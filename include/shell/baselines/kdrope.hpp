@@ -115,12 +115,9 @@ kdrope_structure<A> build_kdrope(const partition<A>& p, const split_tree& tree) 
 
 template <walk_query Q, attribute A>
 walk_stats walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
-    require_valid(r);
-    const shell_index_ray ir = to_index_space(s.grid, r);
-    const index3 n = s.grid.dims;
+    const auto [ir, e] = start_walk(s.grid, r);
     walk_stats stats;
     std::uint32_t node_reads = 0;
-    const shell_entry e = shell_enter_grid(ir, n[0], n[1], n[2], r.t_min, r.t_max);
     if (e.status == SHELL_ENTRY_MISS) return stats;
 
     const std::uint32_t bound = step_bound(s.grid);

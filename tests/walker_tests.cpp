@@ -10,7 +10,9 @@
 
 #include <doctest/doctest.h>
 
+#include <atomic>
 #include <limits>
+#include <stdexcept>
 
 using namespace shell;
 using partitioners::max_deviation;
@@ -191,4 +193,15 @@ TEST_CASE("exact edge and corner crossings take one read through the edge or cor
     }
     testing::check_path_integrals(s, s.structure, rays, 0.0);
     testing::check_region_lists(s, s.structure, rays);
+}
+
+TEST_CASE("an exception inside a parallel batch reaches the caller") {
+    std::atomic<int> done{0};
+    CHECK_THROWS_WITH_AS(parallel_for(100000,
+                                      [&](std::size_t i) {
+                                          if (i == 77777) throw std::runtime_error("ray 77777");
+                                          ++done;
+                                      }),
+                         "ray 77777", std::runtime_error);
+    CHECK(done < 100000);
 }

@@ -5,24 +5,38 @@
 #include <algorithm>
 #include <atomic>
 #include <cstddef>
+#include <exception>
+#include <mutex>
 #include <thread>
 #include <vector>
 
 namespace shell {
 
-/// Runs f(i) for every i in [0, n) on all hardware threads; returns when all are done.
+/// Runs f(i) for every i in [0, n) on all hardware threads; returns when all are done. The first
+/// exception thrown by f stops the hand-out of work and is rethrown here, on the caller's thread.
 template <class F>
 void parallel_for(std::size_t n, F&& f, std::size_t chunk = 256) {
     const std::size_t workers = std::min<std::size_t>(
         std::max(1u, std::thread::hardware_concurrency()), (n + chunk - 1) / chunk);
     std::atomic<std::size_t> next{0};
+    std::exception_ptr failure;
+    std::mutex failure_mutex;
     auto work = [&] {
-        for (std::size_t start; (start = next.fetch_add(chunk)) < n;)
-            for (std::size_t i = start; i < std::min(n, start + chunk); ++i) f(i);
+        try {
+            for (std::size_t start; (start = next.fetch_add(chunk)) < n;)
+                for (std::size_t i = start; i < std::min(n, start + chunk); ++i) f(i);
+        } catch (...) {
+            const std::lock_guard lock(failure_mutex);
+            if (!failure) failure = std::current_exception();
+            next = n;
+        }
     };
-    std::vector<std::jthread> pool;
-    for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
-    work();
+    {
+        std::vector<std::jthread> pool;
+        for (std::size_t w = 1; w < workers; ++w) pool.emplace_back(work);
+        work();
+    }
+    if (failure) std::rethrow_exception(failure);
 }
 
 } // namespace shell

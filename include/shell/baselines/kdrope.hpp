@@ -10,6 +10,7 @@
 #include "shell/device/kdrope_step.h"
 #include "shell/partition.hpp"
 #include "shell/ray.hpp"
+#include "shell/shell_layout.hpp"
 #include "shell/split_tree.hpp"
 #include "shell/walker.hpp"
 
@@ -41,6 +42,7 @@ struct kdrope_structure {
 /// Builds the Kd-rope structure of a partition from its split tree (validated first).
 template <attribute A>
 kdrope_structure<A> build_kdrope(const partition<A>& p, const split_tree& tree) {
+    paper_layout::check_grid(p.grid); // leaves pack their boxes like shell units
     validate_partition(p.grid, p.boxes);
     validate_split_tree(p.grid, tree, p.boxes);
     if (p.boxes.size() > KDROPE_POSITION_MASK)

@@ -119,11 +119,10 @@ int main(int argc, char** argv) try {
                                    {r.direction[0], r.direction[1], r.direction[2]},
                                    r.t_min,
                                    r.t_max};
-        const double exact = shell::oracle::line_integral(raw, o).value;
-        double length = 0.0;
-        for (const auto& s : shell::oracle::voxel_walk(raw, o)) length += s.t_exit - s.t_enter;
+        const shell::oracle::integral oracle = shell::oracle::line_integral(raw, o);
+        const double exact = oracle.value;
         const double error = std::fabs(image[i] - exact);
-        outside_bound += error > epsilon * length * shell::world_length(r) + 1e-5 * exact + 1e-6;
+        outside_bound += error > epsilon * oracle.length + 1e-5 * exact + 1e-6;
         if (exact > 0.1) worst = std::max(worst, error / exact);
     }
     const float peak = *std::max_element(image.begin(), image.end());

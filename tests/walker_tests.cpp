@@ -205,3 +205,15 @@ TEST_CASE("an exception inside a parallel batch reaches the caller") {
                          "ray 77777", std::runtime_error);
     CHECK(done < 100000);
 }
+
+TEST_CASE("the oracle's length is the ray's length inside the grid in world units") {
+    const std::vector<float> values{1, 2, 3, 4};
+    const oracle::raw_grid g{{4, 1, 1}, {2.0, 1.0, 1.0}, {0.0, 0.0, 0.0}, values};
+    const oracle::integral through = oracle::line_integral(g, {{-5.0, 0.0, 0.0}, {0.5, 0.0, 0.0}});
+    CHECK(through.length == doctest::Approx(8.0));
+    CHECK(through.value == doctest::Approx(20.0));
+    const oracle::integral half =
+        oracle::line_integral(g, {{-1.0, 0.0, 0.0}, {1.0, 0.0, 0.0}, 0.0, 4.0});
+    CHECK(half.length == doctest::Approx(4.0));
+    CHECK(half.value == doctest::Approx(2.0 * 1 + 2.0 * 2));
+}

@@ -102,6 +102,7 @@ inline std::vector<voxel_segment> voxel_walk(const raw_grid& g, const ray& r) {
 struct integral {
     double value = 0.0;     ///< sum of voxel value x length, in value x world units
     double magnitude = 0.0; ///< sum of |voxel value| x length
+    double length = 0.0;    ///< length of the ray inside the grid, in world units
 };
 
 inline integral line_integral(const raw_grid& g, const ray& r) {
@@ -116,6 +117,7 @@ inline integral line_integral(const raw_grid& g, const ray& r) {
         const double length = (s.t_exit - s.t_enter) * scale;
         sum.value += double(g.values[index]) * length;
         sum.magnitude += std::fabs(double(g.values[index])) * length;
+        sum.length += length;
     }
     return sum;
 }

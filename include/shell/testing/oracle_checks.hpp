@@ -20,10 +20,6 @@ namespace shell::testing {
 /// Error bound of a float walk against a double oracle: relative to the integral of magnitudes.
 inline constexpr double lossless_tolerance = 1e-5;
 
-/// Shell's path integrals equal the oracle's over the partition's piecewise-constant volume
-/// (exact for any partition) and, within epsilon x length, over the original volume. epsilon 0
-/// means the partition is lossless and both must agree within the relative tolerance; an
-/// infinite epsilon (a criterion without a bound) checks the first only.
 /// The scalar backend as a policy of the checks; other backends provide the same two functions.
 struct scalar_backend {
     static constexpr const char* name = "scalar";
@@ -38,6 +34,10 @@ struct scalar_backend {
     }
 };
 
+/// A walk's path integrals equal the oracle's over the partition's piecewise-constant volume
+/// (exact for any partition) and, within epsilon x length, over the original volume. epsilon 0
+/// means the partition is lossless and both must agree within the relative tolerance; an
+/// infinite epsilon (a criterion without a bound) checks the first only.
 template <class Backend = scalar_backend, attribute A, class Structure>
 void check_path_integrals(const scene<A>& s, const Structure& structure, std::span<const ray> rays,
                           double epsilon) {
@@ -48,13 +48,9 @@ void check_path_integrals(const scene<A>& s, const Structure& structure, std::sp
         const oracle::ray r = to_oracle(rays[i]);
         const oracle::integral exact = oracle::line_integral(piecewise, r);
         const oracle::integral truth = oracle::line_integral(original, r);
-        double length = 0.0;
-        for (const oracle::voxel_segment& v : oracle::voxel_walk(original, r))
-            length += (v.t_exit - v.t_enter);
-        length *= double(world_length(rays[i]));
         const double float_error = lossless_tolerance * exact.magnitude + 1e-6;
         const bool exact_ok = std::fabs(shell[i] - exact.value) <= float_error;
-        const double bound = epsilon * length + lossless_tolerance * truth.magnitude + 1e-6;
+        const double bound = epsilon * truth.length + lossless_tolerance * truth.magnitude + 1e-6;
         const bool bound_ok = std::isinf(epsilon) || std::fabs(shell[i] - truth.value) <= bound;
         if ((!exact_ok || !bound_ok) && ++failures <= 5) {
             INFO("ray ", i, " origin (", rays[i].origin[0], ",", rays[i].origin[1], ",",

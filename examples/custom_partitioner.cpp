@@ -20,22 +20,21 @@ struct greedy_merger {
             return ok;
         };
         std::vector<shell::box> boxes;
-        shell::for_each_voxel(
-            {{0, 0, 0}, {n[0] - 1, n[1] - 1, n[2] - 1}}, [&](const shell::index3& p) {
-                if (claimed[v.grid.linear_index(p[0], p[1], p[2])]) return;
-                shell::box b{p, p};
-                for (int axis = 0; axis < 3; ++axis)
-                    for (shell::box grown = b; grown.hi[axis] + 1 < n[axis]; b = grown) {
-                        shell::box slab = grown;
-                        slab.lo[axis] = slab.hi[axis] = grown.hi[axis] + 1;
-                        if (!free_and_equal(slab, v.at(p))) break;
-                        grown.hi[axis] += 1;
-                    }
-                shell::for_each_voxel(b, [&](const shell::index3& q) {
-                    claimed[v.grid.linear_index(q[0], q[1], q[2])] = true;
-                });
-                boxes.push_back(b);
+        shell::for_each_voxel(shell::grid_box(v.grid), [&](const shell::index3& p) {
+            if (claimed[v.grid.linear_index(p[0], p[1], p[2])]) return;
+            shell::box b{p, p};
+            for (int axis = 0; axis < 3; ++axis)
+                for (shell::box grown = b; grown.hi[axis] + 1 < n[axis]; b = grown) {
+                    shell::box slab = grown;
+                    slab.lo[axis] = slab.hi[axis] = grown.hi[axis] + 1;
+                    if (!free_and_equal(slab, v.at(p))) break;
+                    grown.hi[axis] += 1;
+                }
+            shell::for_each_voxel(b, [&](const shell::index3& q) {
+                claimed[v.grid.linear_index(q[0], q[1], q[2])] = true;
             });
+            boxes.push_back(b);
+        });
         return boxes;
     }
 };

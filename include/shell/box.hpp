@@ -5,6 +5,7 @@
 
 #include <cstddef>
 #include <string>
+#include <utility>
 
 namespace shell {
 
@@ -30,6 +31,19 @@ inline std::string to_string(const box& b) {
     return "[" + std::to_string(b.lo[0]) + "," + std::to_string(b.lo[1]) + "," +
            std::to_string(b.lo[2]) + "]..[" + std::to_string(b.hi[0]) + "," +
            std::to_string(b.hi[1]) + "," + std::to_string(b.hi[2]) + "]";
+}
+
+/// Every voxel of the grid, as one box.
+inline box grid_box(const grid& g) {
+    return {{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}};
+}
+
+/// The two parts of b cut on `axis` at `position`: the first holds coordinates < position.
+inline std::pair<box, box> split_box(const box& b, int axis, int position) {
+    std::pair<box, box> parts{b, b};
+    parts.first.hi[axis] = position - 1;
+    parts.second.lo[axis] = position;
+    return parts;
 }
 
 /// Visits every voxel of b, x fastest.

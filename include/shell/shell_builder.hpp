@@ -70,7 +70,7 @@ shell_structure<A, Layout> build_shell(const partition<A>& p) {
     const index3 n = g.dims;
     for (int face = 0; face < 6; ++face) {
         const int axis = face / 2;
-        box layer{{0, 0, 0}, {n[0] - 1, n[1] - 1, n[2] - 1}};
+        box layer = grid_box(g);
         layer.lo[axis] = layer.hi[axis] = (face % 2) ? n[axis] - 1 : 0;
         for_each_voxel(layer, [&](const index3& v) {
             s.units[shell_entry_offset(face, v[0], v[1], v[2], n[0], n[1], n[2])] = unit_at(v);

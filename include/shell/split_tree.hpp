@@ -71,7 +71,7 @@ inline void validate_split_tree(const grid& g, const split_tree& t, std::span<co
         std::uint32_t node;
         box cell;
     };
-    std::vector<item> todo{{0, {{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}}}};
+    std::vector<item> todo{{0, grid_box(g)}};
     while (!todo.empty()) {
         const item it = todo.back();
         todo.pop_back();
@@ -88,9 +88,7 @@ inline void validate_split_tree(const grid& g, const split_tree& t, std::span<co
         if (n.axis > 2 || n.position <= it.cell.lo[n.axis] || n.position > it.cell.hi[n.axis])
             throw std::invalid_argument("split tree node " + std::to_string(it.node) +
                                         " cuts outside its cell " + to_string(it.cell));
-        box left = it.cell, right = it.cell;
-        left.hi[n.axis] = n.position - 1;
-        right.lo[n.axis] = n.position;
+        const auto [left, right] = split_box(it.cell, n.axis, n.position);
         todo.push_back({n.left, left});
         todo.push_back({n.right, right});
     }
@@ -114,7 +112,7 @@ inline split_tree derive_split_tree(const grid& g, std::span<const box> boxes) {
     std::iota(all.begin(), all.end(), 0u);
     t.nodes.emplace_back();
     std::vector<item> todo;
-    todo.push_back({0, {{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}}, std::move(all)});
+    todo.push_back({0, grid_box(g), std::move(all)});
     while (!todo.empty()) {
         item it = std::move(todo.back());
         todo.pop_back();
@@ -145,10 +143,9 @@ inline split_tree derive_split_tree(const grid& g, std::span<const box> boxes) {
             throw partition_error("no axis-aligned cut separates the " +
                                   std::to_string(it.regions.size()) + " boxes of cell " +
                                   to_string(it.cell) + ": the partition has no split tree");
-        item left{std::uint32_t(t.nodes.size()), it.cell, {}};
-        item right{std::uint32_t(t.nodes.size() + 1), it.cell, {}};
-        left.cell.hi[best_axis] = best_position - 1;
-        right.cell.lo[best_axis] = best_position;
+        const auto [left_cell, right_cell] = split_box(it.cell, best_axis, best_position);
+        item left{std::uint32_t(t.nodes.size()), left_cell, {}};
+        item right{std::uint32_t(t.nodes.size() + 1), right_cell, {}};
         for (std::uint32_t r : it.regions)
             (boxes[r].lo[best_axis] < best_position ? left : right).regions.push_back(r);
         t.nodes[it.node].axis = best_axis;

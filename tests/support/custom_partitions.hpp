@@ -15,7 +15,7 @@ namespace shell::test {
 inline std::vector<box> guillotine_boxes(const grid& g, std::size_t max_voxels,
                                          std::uint32_t seed) {
     std::mt19937 rng(seed);
-    std::vector<box> todo{{{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}}}, done;
+    std::vector<box> todo{grid_box(g)}, done;
     while (!todo.empty()) {
         box b = todo.back();
         todo.pop_back();
@@ -27,9 +27,7 @@ inline std::vector<box> guillotine_boxes(const grid& g, std::size_t max_voxels,
         int axis = int(rng() % 3);
         while (d[axis] < 2) axis = (axis + 1) % 3;
         const int cut = b.lo[axis] + 1 + int(rng() % unsigned(d[axis] - 1));
-        box left = b, right = b;
-        left.hi[axis] = cut - 1;
-        right.lo[axis] = cut;
+        const auto [left, right] = split_box(b, axis, cut);
         todo.push_back(left);
         todo.push_back(right);
     }

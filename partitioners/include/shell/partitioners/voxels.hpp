@@ -21,13 +21,12 @@ struct voxels {
         hierarchical_partition out;
         out.boxes.reserve(v.grid.voxel_count());
         out.tree.nodes.reserve(2 * v.grid.voxel_count());
-        const index3 n = v.grid.dims;
         struct item {
             std::uint32_t node;
             box cell;
         };
         out.tree.nodes.emplace_back();
-        std::vector<item> todo{{0, {{0, 0, 0}, {n[0] - 1, n[1] - 1, n[2] - 1}}}};
+        std::vector<item> todo{{0, grid_box(v.grid)}};
         while (!todo.empty()) {
             const item it = todo.back();
             todo.pop_back();
@@ -39,9 +38,7 @@ struct voxels {
             const index3 d = it.cell.extent();
             const int axis = d[0] >= d[1] && d[0] >= d[2] ? 0 : (d[1] >= d[2] ? 1 : 2);
             const int cut = it.cell.lo[axis] + d[axis] / 2;
-            box left = it.cell, right = it.cell;
-            left.hi[axis] = cut - 1;
-            right.lo[axis] = cut;
+            const auto [left, right] = split_box(it.cell, axis, cut);
             const std::uint32_t first = std::uint32_t(out.tree.nodes.size());
             out.tree.nodes[it.node] = {axis, cut, first, first + 1, no_region};
             out.tree.nodes.emplace_back();

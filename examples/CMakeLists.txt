@@ -25,3 +25,8 @@ find_package(doctest REQUIRED)
 add_executable(custom_partitioner custom_partitioner.cpp)
 target_link_libraries(custom_partitioner PRIVATE shell::testing doctest::doctest)
 target_compile_options(custom_partitioner PRIVATE ${example_warnings})
+
+# Regions, time and peak memory per partitioner (docs/structure.md).
+add_executable(partitioner_report partitioner_report.cpp)
+target_link_libraries(partitioner_report PRIVATE shell::shell shell::partitioners)
+target_compile_options(partitioner_report PRIVATE ${example_warnings})

@@ -1,7 +1,9 @@
 // The conformance suite over the library's own partitioners (include/shell/testing/conformance.hpp).
 #include "support/custom_partitions.hpp"
 
+#include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/custom.hpp"
+#include "shell/partitioners/kdtree.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/partitioners/voxels.hpp"
 #include "shell/testing/conformance.hpp"
@@ -27,6 +29,29 @@ struct octree_paper {
     static constexpr double epsilon = std::numeric_limits<double>::infinity();
     static auto make() { return partitioners::octree(partitioners::std_dev_threshold(30.0)); }
 };
+struct kdtree_midpoint_lossless {
+    static constexpr const char* name = "kd-tree sliding midpoint, max deviation 0";
+    static constexpr double epsilon = 0.0;
+    static auto make() { return partitioners::kdtree(partitioners::max_deviation(0.0)); }
+};
+struct kdtree_median_bounded {
+    static constexpr const char* name = "kd-tree median of max spread, max deviation 40";
+    static constexpr double epsilon = 40.0;
+    static auto make() {
+        return partitioners::kdtree(partitioners::max_deviation(40.0),
+                                    partitioners::kd_splitter::median_of_max_spread);
+    }
+};
+struct bsp_lossless {
+    static constexpr const char* name = "bsp, max deviation 0";
+    static constexpr double epsilon = 0.0;
+    static auto make() { return partitioners::bsp(partitioners::max_deviation(0.0)); }
+};
+struct bsp_paper {
+    static constexpr const char* name = "bsp, std-dev threshold 30";
+    static constexpr double epsilon = std::numeric_limits<double>::infinity();
+    static auto make() { return partitioners::bsp(partitioners::std_dev_threshold(30.0)); }
+};
 struct voxel_regions {
     static constexpr const char* name = "voxels";
     static constexpr double epsilon = 0.0;
@@ -45,5 +70,6 @@ struct guillotine_boxes {
 
 TEST_CASE_TEMPLATE_APPLY(
     shell::testing::shell_conformance,
-    shell::testing::conformance_suite<octree_lossless, octree_bounded, octree_paper, voxel_regions,
-                                      guillotine_boxes>);
+    shell::testing::conformance_suite<octree_lossless, octree_bounded, octree_paper,
+                                      kdtree_midpoint_lossless, kdtree_median_bounded, bsp_lossless,
+                                      bsp_paper, voxel_regions, guillotine_boxes>);

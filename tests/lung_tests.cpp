@@ -3,6 +3,8 @@
 #include "shell/testing/oracle_checks.hpp"
 #include "support/lung.hpp"
 
+#include "shell/partitioners/bsp.hpp"
+#include "shell/partitioners/kdtree.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/partitioners/voxels.hpp"
 
@@ -67,5 +69,17 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
     }
     SUBCASE("voxels") {
         check(partitioners::voxels{}.partition_tree(ct), 0.0);
+    }
+    SUBCASE("kd-tree, sliding midpoint, lossless") {
+        check(partitioners::kdtree(max_deviation(0.0)).partition_tree(ct), 0.0);
+    }
+    SUBCASE("kd-tree, median of max spread, max deviation 20 HU") {
+        check(partitioners::kdtree(max_deviation(20.0),
+                                   partitioners::kd_splitter::median_of_max_spread)
+                  .partition_tree(ct),
+              20.0);
+    }
+    SUBCASE("bsp, max deviation 20 HU") {
+        check(partitioners::bsp(max_deviation(20.0)).partition_tree(ct), 20.0);
     }
 }

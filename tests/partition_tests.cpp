@@ -2,8 +2,10 @@
 #include "support/custom_partitions.hpp"
 
 #include "shell/partition.hpp"
+#include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/criteria.hpp"
 #include "shell/partitioners/custom.hpp"
+#include "shell/partitioners/kdtree.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/partitioners/voxels.hpp"
 #include "shell/phantom.hpp"
@@ -22,6 +24,9 @@ static_assert(partitioner<octree<max_deviation>>);
 static_assert(partitioner<octree<std_dev_threshold>>);
 static_assert(partitioner<partitioners::voxels>);
 static_assert(partitioner<partitioners::custom>);
+static_assert(hierarchical_partitioner<partitioners::kdtree<max_deviation>>);
+static_assert(hierarchical_partitioner<partitioners::bsp<std_dev_threshold>>);
+static_assert(hierarchical_partitioner<octree<max_deviation>>);
 static_assert(!partitioner<int>);
 static_assert(attribute<density> && attribute<label> && !attribute<float>);
 
@@ -156,4 +161,54 @@ TEST_CASE("a label region must be uniform and hold an integer label") {
     labels.values.assign(4, 2.5f);
     CHECK_THROWS_WITH_AS(make_partition<label>(labels, std::vector<box>{{{0, 0, 0}, {3, 0, 0}}}),
                          doctest::Contains("not an integer"), std::invalid_argument);
+}
+
+TEST_CASE("kd-tree and BSP partitions cover the grid with regions that meet the criterion") {
+    const volume<float> ct = thorax_phantom({37, 29, 23});
+    for (double eps : {0.0, 15.0, 120.0}) {
+        CAPTURE(eps);
+        const max_deviation criterion(eps);
+        const std::vector<hierarchical_partition> partitions{
+            partitioners::kdtree(criterion).partition_tree(ct),
+            partitioners::kdtree(criterion, partitioners::kd_splitter::median_of_max_spread)
+                .partition_tree(ct),
+            partitioners::bsp(criterion).partition_tree(ct)};
+        for (const hierarchical_partition& hp : partitions) {
+            validate_split_tree(ct.grid, hp.tree, hp.boxes);
+            const auto p = make_partition<density>(ct, hp.boxes);
+            std::size_t violations = 0;
+            for (std::size_t id = 0; id < p.boxes.size(); ++id)
+                for_each_voxel(p.boxes[id], [&](const index3& v) {
+                    violations += std::fabs(double(ct.at(v)) - double(p.values[id])) > eps;
+                });
+            CHECK(violations == 0);
+        }
+    }
+}
+
+TEST_CASE("the BSP needs markedly fewer regions than the stock splitters for the same criterion") {
+    const volume<float> ct = thorax_phantom({64, 64, 32});
+    for (double t : {10.0, 40.0}) {
+        CAPTURE(t);
+        const std_dev_threshold criterion(t);
+        const std::size_t bsp_regions = partitioners::bsp(criterion).partition(ct).size();
+        const std::size_t midpoint = partitioners::kdtree(criterion).partition(ct).size();
+        const std::size_t median =
+            partitioners::kdtree(criterion, partitioners::kd_splitter::median_of_max_spread)
+                .partition(ct)
+                .size();
+        const std::size_t cells = octree(criterion).partition(ct).size();
+        MESSAGE("std-dev ", t, ": bsp ", bsp_regions, ", kd midpoint ", midpoint, ", kd median ",
+                median, ", octree ", cells);
+        CHECK(double(bsp_regions) < 0.75 * double(std::min(midpoint, median)));
+        CHECK(midpoint < cells);
+    }
+}
+
+TEST_CASE("kd-tree and BSP refuse NaN values") {
+    volume<float> v = thorax_phantom({8, 8, 8});
+    v.at(1, 2, 3) = std::numeric_limits<float>::quiet_NaN();
+    CHECK_THROWS_WITH_AS(partitioners::bsp(max_deviation(0.0)).partition(v),
+                         "volume value at voxel (1,2,3) is not finite", std::invalid_argument);
+    CHECK_THROWS_AS(partitioners::kdtree(max_deviation(0.0)).partition(v), std::invalid_argument);
 }

@@ -3,8 +3,8 @@
 //   partitioner_report VOLUME.mha PARTITIONER [--upsample K] [THRESHOLD ...]
 // PARTITIONER: octree | kdtree-midpoint | kdtree-median | bsp. Thresholds are the paper's
 // standard-deviation criterion in the volume's units. --upsample K repeats every voxel K times in
-// x and y (512x512x128 from the 256x256x128 lung CT). One partitioner per run, so the peak
-// resident memory printed is that partitioner's (plus the volume).
+// x and y (512x512x128 from the 256x256x128 lung CT). One partitioner per run; the peak resident
+// memory printed (volume included) is the largest so far in the run.
 #include "shell/io/metaimage.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/kdtree.hpp"

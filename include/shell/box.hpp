@@ -38,6 +38,12 @@ inline box grid_box(const grid& g) {
     return {{0, 0, 0}, {g.dims[0] - 1, g.dims[1] - 1, g.dims[2] - 1}};
 }
 
+/// The axis on which b is longest (the first of equals).
+inline int longest_axis(const box& b) {
+    const index3 d = b.extent();
+    return d[0] >= d[1] && d[0] >= d[2] ? 0 : (d[1] >= d[2] ? 1 : 2);
+}
+
 /// The two parts of b cut on `axis` at `position`: the first holds coordinates < position.
 inline std::pair<box, box> split_box(const box& b, int axis, int position) {
     std::pair<box, box> parts{b, b};

@@ -62,6 +62,51 @@ concept hierarchical_partitioner = partitioner<P> && requires(const P& p, const 
     { p.partition_tree(v) } -> std::convertible_to<hierarchical_partition>;
 };
 
+/// A cut chosen for a cell, with what the refinement carries into each half (a partitioner's own
+/// per-cell state, e.g. the node of a tree it follows).
+template <class State>
+struct cell_cut {
+    int axis;
+    int position;
+    State lower;
+    State upper;
+};
+
+/// Top-down refinement from the whole grid, shared by the hierarchical partitioners: a cell for
+/// which `is_region(cell)` holds becomes a leaf and a region; any other is cut where
+/// `choose(cell, state)` says (a cell_cut<State>), and both halves are refined in turn. Regions
+/// are numbered depth-first, lower half first.
+template <class State, class IsRegion, class Choose>
+hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_region,
+                                       Choose&& choose) {
+    hierarchical_partition out;
+    struct item {
+        box cell;
+        std::uint32_t index;
+        State state;
+    };
+    out.tree.nodes.emplace_back();
+    std::vector<item> todo{{grid_box(g), 0, root}};
+    while (!todo.empty()) {
+        const item it = todo.back();
+        todo.pop_back();
+        if (is_region(it.cell)) {
+            out.tree.nodes[it.index].region = std::uint32_t(out.boxes.size());
+            out.boxes.push_back(it.cell);
+            continue;
+        }
+        const cell_cut<State> cut = choose(it.cell, it.state);
+        const auto [lower, upper] = split_box(it.cell, cut.axis, cut.position);
+        const std::uint32_t children = std::uint32_t(out.tree.nodes.size());
+        out.tree.nodes[it.index] = {cut.axis, cut.position, children, children + 1, no_region};
+        out.tree.nodes.emplace_back();
+        out.tree.nodes.emplace_back();
+        todo.push_back({upper, children + 1, cut.upper});
+        todo.push_back({lower, children, cut.lower});
+    }
+    return out;
+}
+
 /// Throws std::invalid_argument unless every leaf's cell is exactly its region's box and every
 /// region is the leaf of exactly one node.
 inline void validate_split_tree(const grid& g, const split_tree& t, std::span<const box> boxes) {

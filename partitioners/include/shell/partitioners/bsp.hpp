@@ -78,40 +78,24 @@ class bsp {
     hierarchical_partition partition_tree(const volume<float>& v) const {
         require_finite(v); // a NaN would fail every criterion and every cost comparison
         const summed_volume sums(v);
-        hierarchical_partition out;
-        struct item {
-            box cell;
-            std::uint32_t index;
-        };
-        out.tree.nodes.emplace_back();
-        std::vector<item> todo{{grid_box(v.grid), 0}};
-        while (!todo.empty()) {
-            const item it = todo.back();
-            todo.pop_back();
-            if (it.cell.voxel_count() == 1 || criterion_.homogeneous(statistics(v, it.cell))) {
-                out.tree.nodes[it.index].region = std::uint32_t(out.boxes.size());
-                out.boxes.push_back(it.cell);
-                continue;
-            }
-            int best_axis = -1, best_position = 0;
-            double best_cost = std::numeric_limits<double>::infinity();
-            for (int axis = 0; axis < 3; ++axis)
-                for (int p = it.cell.lo[axis] + 1; p <= it.cell.hi[axis]; ++p) {
-                    const auto [left, right] = split_box(it.cell, axis, p);
-                    const double cost =
-                        sums.squared_deviation(left) + sums.squared_deviation(right);
-                    if (cost < best_cost) best_axis = axis, best_position = p, best_cost = cost;
-                }
-            const auto [left, right] = split_box(it.cell, best_axis, best_position);
-            const std::uint32_t children = std::uint32_t(out.tree.nodes.size());
-            out.tree.nodes[it.index] = {best_axis, best_position, children, children + 1,
-                                        no_region};
-            out.tree.nodes.emplace_back();
-            out.tree.nodes.emplace_back();
-            todo.push_back({right, children + 1});
-            todo.push_back({left, children});
-        }
-        return out;
+        struct none {};
+        return refine_top_down(
+            v.grid, none{},
+            [&](const box& cell) {
+                return cell.voxel_count() == 1 || criterion_.homogeneous(statistics(v, cell));
+            },
+            [&](const box& cell, none) {
+                cell_cut<none> best{-1, 0, {}, {}};
+                double best_cost = std::numeric_limits<double>::infinity();
+                for (int axis = 0; axis < 3; ++axis)
+                    for (int p = cell.lo[axis] + 1; p <= cell.hi[axis]; ++p) {
+                        const auto [left, right] = split_box(cell, axis, p);
+                        const double cost =
+                            sums.squared_deviation(left) + sums.squared_deviation(right);
+                        if (cost < best_cost) best = {axis, p, {}, {}}, best_cost = cost;
+                    }
+                return best;
+            });
     }
 
   private:

@@ -101,48 +101,25 @@ class kdtree {
         tree_type tree(first, last, Splitter(2));
         tree.build();
 
-        hierarchical_partition out;
-        struct item {
-            const node* cgal; ///< nullptr below CGAL's buckets
-            box cell;
-            std::uint32_t index;
-        };
-        out.tree.nodes.emplace_back();
-        std::vector<item> todo{{tree.root(), grid_box(v.grid), 0}};
-        while (!todo.empty()) {
-            const item it = todo.back();
-            todo.pop_back();
-            if (it.cell.voxel_count() == 1 || criterion_.homogeneous(statistics(v, it.cell))) {
-                out.tree.nodes[it.index].region = std::uint32_t(out.boxes.size());
-                out.boxes.push_back(it.cell);
-                continue;
-            }
-            int axis = 0, position = 0;
-            const node* lower = nullptr;
-            const node* upper = nullptr;
-            if (it.cgal && !it.cgal->is_leaf()) {
-                const auto* n = static_cast<const internal*>(it.cgal);
-                axis = n->cutting_dimension();
-                position = int(std::ceil(n->cutting_value()));
-                if (position <= it.cell.lo[axis] || position > it.cell.hi[axis])
+        // Below CGAL's buckets (nullptr) a cell of two voxels at most is halved.
+        return refine_top_down(
+            v.grid, static_cast<const node*>(tree.root()),
+            [&](const box& cell) {
+                return cell.voxel_count() == 1 || criterion_.homogeneous(statistics(v, cell));
+            },
+            [&](const box& cell, const node* at) -> cell_cut<const node*> {
+                if (!at || at->is_leaf()) {
+                    const int axis = longest_axis(cell);
+                    return {axis, cell.lo[axis] + cell.extent()[axis] / 2, nullptr, nullptr};
+                }
+                const auto* n = static_cast<const internal*>(at);
+                const int axis = n->cutting_dimension();
+                const int position = int(std::ceil(n->cutting_value()));
+                if (position <= cell.lo[axis] || position > cell.hi[axis])
                     throw std::logic_error("CGAL cut " + std::to_string(n->cutting_value()) +
-                                           " lies outside cell " + to_string(it.cell));
-                lower = n->lower();
-                upper = n->upper();
-            } else {
-                const index3 d = it.cell.extent();
-                axis = d[0] >= d[1] && d[0] >= d[2] ? 0 : (d[1] >= d[2] ? 1 : 2);
-                position = it.cell.lo[axis] + d[axis] / 2;
-            }
-            const auto [left, right] = split_box(it.cell, axis, position);
-            const std::uint32_t children = std::uint32_t(out.tree.nodes.size());
-            out.tree.nodes[it.index] = {axis, position, children, children + 1, no_region};
-            out.tree.nodes.emplace_back();
-            out.tree.nodes.emplace_back();
-            todo.push_back({upper, right, children + 1});
-            todo.push_back({lower, left, children});
-        }
-        return out;
+                                           " lies outside cell " + to_string(cell));
+                return {axis, position, n->lower(), n->upper()};
+            });
     }
 
     Criterion criterion_;

@@ -10,6 +10,8 @@ include(CMakePackageConfigHelpers)
 
 find_package(Threads REQUIRED)
 find_package(CGAL QUIET)
+find_package(OpenCL QUIET)
+find_path(SHELL_OPENCL_CPP_INCLUDE_DIR CL/opencl.hpp HINTS ${OpenCL_INCLUDE_DIRS})
 
 # The core: grid, partitions, the Shell layout and builder, the walker and its queries.
 # No CGAL, no OpenCL.
@@ -38,6 +40,30 @@ target_include_directories(shell_partitioners INTERFACE
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(shell_partitioners INTERFACE shell CGAL::CGAL)
 
+# The OpenCL backend: the same walks on any OpenCL 1.2 device. Its kernels are backends/opencl/
+# kernels/*.cl, embedded with their includes into a generated header.
+if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
+    include(cmake/EmbedOpenCL.cmake)
+    set(shell_generated ${PROJECT_BINARY_DIR}/generated)
+    shell_embed_opencl(SOURCE ${PROJECT_SOURCE_DIR}/backends/opencl/kernels/walks.cl
+        HEADER ${shell_generated}/shell/backends/opencl/walks_source.hpp
+        NAME walks INCLUDE_DIR ${PROJECT_SOURCE_DIR}/include)
+    add_library(shell_opencl INTERFACE)
+    add_library(shell::opencl ALIAS shell_opencl)
+    set_target_properties(shell_opencl PROPERTIES EXPORT_NAME opencl)
+    target_include_directories(shell_opencl INTERFACE
+        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/backends/opencl/include>
+        $<BUILD_INTERFACE:${shell_generated}>
+        $<BUILD_INTERFACE:${SHELL_OPENCL_CPP_INCLUDE_DIR}>
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+    target_compile_definitions(shell_opencl INTERFACE
+        CL_HPP_TARGET_OPENCL_VERSION=120 CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS)
+    target_link_libraries(shell_opencl INTERFACE shell OpenCL::OpenCL)
+    install(DIRECTORY backends/opencl/include/ ${shell_generated}/
+            DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+    install(TARGETS shell_opencl EXPORT shellTargets)
+endif()
+
 # The conformance suite and its oracle checks, for users testing their own partitioners
 # (doctest-based: the consumer brings doctest).
 add_library(shell_testing INTERFACE)
@@ -60,6 +86,9 @@ install(FILES ${PROJECT_BINARY_DIR}/shellConfig.cmake ${PROJECT_BINARY_DIR}/shel
 if(SHELL_BUILD_TESTS OR SHELL_BUILD_EXAMPLES)
     if(NOT CGAL_FOUND)
         message(FATAL_ERROR "CGAL not found: the tests and examples need it (Debian: libcgal-dev; scripts/install-deps installs it)")
+    endif()
+    if(NOT TARGET shell_opencl)
+        message(FATAL_ERROR "OpenCL or its C++ header CL/opencl.hpp not found: the tests and examples need them (Debian: ocl-icd-opencl-dev opencl-clhpp-headers, and pocl-opencl-icd for a CPU device; scripts/install-deps installs them)")
     endif()
 endif()
 

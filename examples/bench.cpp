@@ -134,7 +134,7 @@ int main(int argc, char** argv) try {
                 if (max_relative_difference(via_shell, via_kd) > 1e-5)
                     throw std::runtime_error("Shell and Kd-rope disagree on the same partition");
                 auto row = [&](const char* structure, double mb, double seconds,
-                               const shell::scalar::walk_totals& w, double speedup) {
+                               const shell::walk_totals& w, double speedup) {
                     std::printf(
                         "| %g | %.2f | %s | %zu | %s | %.1f | %.3g | %.1f | %.1f | %.0f | %s |\n",
                         threshold, parts.mean_voxels_per_region(), shell::name(set), count,

@@ -14,9 +14,11 @@ add_executable(shell_tests
     partition_tests.cpp
     walker_tests.cpp
     lung_tests.cpp
-    conformance_tests.cpp)
+    conformance_tests.cpp
+    opencl_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(shell_tests PRIVATE shell::testing shell::partitioners doctest::doctest)
+target_link_libraries(shell_tests PRIVATE shell::testing shell::partitioners shell::opencl
+                      doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
@@ -25,7 +27,8 @@ doctest_discover_tests(shell_tests)
 file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/include/shell/*.hpp ${PROJECT_SOURCE_DIR}/include/shell/*.h
     ${PROJECT_SOURCE_DIR}/partitioners/include/shell/*.hpp
-    ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp)
+    ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp)
 set(header_sources)
 foreach(header ${shell_public_headers})
     string(REGEX REPLACE "^(.*/)?include/" "" include_name ${header})
@@ -36,7 +39,8 @@ foreach(header ${shell_public_headers})
     list(APPEND header_sources ${source})
 endforeach()
 add_library(shell_header_check OBJECT ${header_sources})
-target_link_libraries(shell_header_check PRIVATE shell::testing shell::partitioners doctest::doctest)
+target_link_libraries(shell_header_check PRIVATE shell::testing shell::partitioners shell::opencl
+                      doctest::doctest)
 target_compile_options(shell_header_check PRIVATE ${shell_warnings})
 add_test(NAME headers.compile_alone
          COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target shell_header_check)

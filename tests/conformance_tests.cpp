@@ -1,4 +1,5 @@
-// The conformance suite over the library's own partitioners (include/shell/testing/conformance.hpp).
+// The conformance suite over the library's own partitioners (include/shell/testing/conformance.hpp)
+// on the scalar and the OpenCL backends.
 #include "support/custom_partitions.hpp"
 
 #include "shell/partitioners/bsp.hpp"
@@ -7,6 +8,7 @@
 #include "shell/partitioners/octree.hpp"
 #include "shell/partitioners/voxels.hpp"
 #include "shell/testing/conformance.hpp"
+#include "shell/testing/opencl_backend.hpp"
 
 #include <limits>
 
@@ -68,8 +70,16 @@ struct guillotine_boxes {
 
 } // namespace
 
+namespace hana = boost::hana;
+using partitioner_policies =
+    hana::tuple<hana::type<octree_lossless>, hana::type<octree_bounded>, hana::type<octree_paper>,
+                hana::type<kdtree_midpoint_lossless>, hana::type<kdtree_median_bounded>,
+                hana::type<bsp_lossless>, hana::type<bsp_paper>, hana::type<voxel_regions>,
+                hana::type<guillotine_boxes>>;
+using backends = hana::tuple<hana::type<shell::testing::scalar_backend>,
+                             hana::type<shell::testing::opencl_backend>>;
+
 TEST_CASE_TEMPLATE_APPLY(
     shell::testing::shell_conformance,
-    shell::testing::conformance_suite<octree_lossless, octree_bounded, octree_paper,
-                                      kdtree_midpoint_lossless, kdtree_median_bounded, bsp_lossless,
-                                      bsp_paper, voxel_regions, guillotine_boxes>);
+    shell::testing::combinations_of<partitioner_policies, shell::testing::all_attributes,
+                                    shell::testing::all_structures, backends>);

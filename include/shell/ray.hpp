@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <span>
 #include <stdexcept>
 #include <string>
 
@@ -44,6 +45,13 @@ inline const char* ray_problem(const ray& r) {
 inline void require_valid(const ray& r) {
     if (const char* problem = ray_problem(r))
         throw invalid_ray(std::string("invalid ray: ") + problem);
+}
+
+/// Throws invalid_ray naming the first ray no walk can serve.
+inline void require_valid(std::span<const ray> rays) {
+    for (std::size_t i = 0; i < rays.size(); ++i)
+        if (const char* problem = ray_problem(rays[i]))
+            throw invalid_ray("ray " + std::to_string(i) + " is invalid: " + problem);
 }
 
 /// Euclidean length of the world direction: the factor from the ray parameter to millimetres.

@@ -44,6 +44,18 @@ struct walk_stats {
     std::uint64_t bytes = 0;
 };
 
+/// Totals of an instrumented run over a ray set: what the paper counts.
+struct walk_totals {
+    std::size_t rays = 0;
+    std::uint64_t regions = 0;
+    std::uint64_t reads = 0; ///< structure reads, point location included
+    std::uint64_t bytes = 0;
+
+    double regions_per_ray() const { return rays ? double(regions) / double(rays) : 0.0; }
+    double reads_per_ray() const { return rays ? double(reads) / double(rays) : 0.0; }
+    double bytes_per_ray() const { return rays ? double(bytes) / double(rays) : 0.0; }
+};
+
 /// Longest possible walk: every step raises sum(sign(d) * voxel) by at least one.
 inline std::uint32_t step_bound(const grid& g) {
     return std::uint32_t(g.dims[0] + g.dims[1] + g.dims[2] + 3);

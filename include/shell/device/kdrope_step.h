@@ -16,12 +16,12 @@
 #define KDROPE_NO_ROPE 0xFFFFFFFFu
 #define KDROPE_POSITION_MASK 0x3FFFFFFFu
 
-typedef struct {
+typedef struct SHELL_ALIGN(8) {
     shell_u32 meta;
     shell_u32 left;
 } kdrope_node;
 
-typedef struct {
+typedef struct SHELL_ALIGN(16) {
     shell_u32 lo;
     shell_u32 hi;
     shell_u32 attribute;

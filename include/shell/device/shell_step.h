@@ -13,6 +13,7 @@
 #ifdef __OPENCL_C_VERSION__
 #define SHELL_FN static inline
 #define SHELL_GLOBAL __global
+#define SHELL_ALIGN(n) __attribute__((aligned(n)))
 typedef uint shell_u32;
 typedef int shell_i32;
 #ifdef SHELL_REAL_DOUBLE
@@ -28,6 +29,7 @@ typedef float shell_real;
 #include <limits>
 #define SHELL_FN inline
 #define SHELL_GLOBAL
+#define SHELL_ALIGN(n) alignas(n)
 typedef std::uint32_t shell_u32;
 typedef std::int32_t shell_i32;
 typedef double shell_real;
@@ -49,8 +51,8 @@ using std::fmin;
 /// Base of an out-of-scene shell unit (OSU): the voxel lies outside the grid.
 #define SHELL_OUTSIDE 0xFFFFFFFFu
 
-/// One shell unit: 16 bytes, one aligned load (a uint4 on a device).
-typedef struct {
+/// One shell unit: 16 bytes, aligned so that a device reads it with one 16-byte load.
+typedef struct SHELL_ALIGN(16) {
     shell_u32 lo;        ///< packed lower corner of the neighbour region's box (inclusive)
     shell_u32 hi;        ///< packed upper corner (inclusive)
     shell_u32 base;      ///< first unit of the neighbour's shell region, or SHELL_OUTSIDE

@@ -110,18 +110,22 @@ constexpr auto combinations() {
 }
 } // namespace detail
 
+/// The policies a suite runs over unless told otherwise.
+using all_attributes = boost::hana::tuple<boost::hana::type<density>, boost::hana::type<label>>;
+using all_structures =
+    boost::hana::tuple<boost::hana::type<shell_policy>, boost::hana::type<kdrope_policy>,
+                       boost::hana::type<dda_policy>>;
+using scalar_only = boost::hana::tuple<boost::hana::type<scalar_backend>>;
+
 /// Every meaningful combination of the given policies, as the std::tuple doctest applies.
-template <class Partitioners,
-          class Attributes =
-              boost::hana::tuple<boost::hana::type<density>, boost::hana::type<label>>,
-          class Structures =
-              boost::hana::tuple<boost::hana::type<shell_policy>, boost::hana::type<kdrope_policy>,
-                                 boost::hana::type<dda_policy>>,
-          class Backends = boost::hana::tuple<boost::hana::type<scalar_backend>>>
+template <class Partitioners, class Attributes = all_attributes, class Structures = all_structures,
+          class Backends = scalar_only>
 using combinations_of =
     typename decltype(detail::combinations<Partitioners, Attributes, Structures, Backends>())::type;
 
-/// The whole suite for some partitioner policies, over every attribute, structure and backend.
+/// The whole suite for some partitioner policies, over every attribute and structure, on the
+/// scalar backend (shell/testing/opencl_backend.hpp adds the OpenCL one: see
+/// tests/conformance_tests.cpp).
 template <partitioner_policy... Partitioners>
 using conformance_suite = combinations_of<boost::hana::tuple<boost::hana::type<Partitioners>...>>;
 
@@ -158,13 +162,24 @@ void check_combination() {
     check_path_integrals<B>(s, *structure, rays, P::epsilon);
     check_region_lists<B>(s, *structure, rays);
     check_walk_counts(s, *structure, rays);
+    if constexpr (requires { B::walk_counts(*structure, std::span<const ray>(rays)); })
+        check_device_counts<B>(s, *structure, rays);
+
+    // The same rays agree with Shell's on the same partition and backend, and with the scalar
+    // reference on the same structure, within the backend's tolerance.
     const std::vector<float> mine = B::path_integrals(*structure, rays);
-    const std::vector<float> theirs = B::path_integrals(s.structure, rays);
-    std::size_t disagreements = 0;
-    for (std::size_t i = 0; i < rays.size(); ++i)
-        disagreements +=
-            std::fabs(double(mine[i]) - theirs[i]) > 1e-5 * (1.0 + std::fabs(theirs[i]));
-    CHECK(disagreements == 0);
+    const std::vector<float> shells = B::path_integrals(s.structure, rays);
+    const std::vector<float> reference = reference_integrals<B>(*structure, rays);
+    const oracle::raw_grid piecewise = raw(s.piecewise);
+    std::size_t from_shell = 0, from_reference = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        const double allowed =
+            B::tolerance * oracle::line_integral(piecewise, to_oracle(rays[i])).magnitude + 1e-6;
+        from_shell += std::fabs(double(mine[i]) - shells[i]) > allowed;
+        from_reference += std::fabs(double(mine[i]) - reference[i]) > allowed;
+    }
+    CHECK(from_shell == 0);
+    CHECK(from_reference == 0);
 }
 
 TEST_CASE_TEMPLATE_DEFINE("conformance: every combination agrees with the oracle and with Shell", C,

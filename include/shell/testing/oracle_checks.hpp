@@ -6,6 +6,7 @@
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
+#include "shell/device/records.h"
 
 #include <doctest/doctest.h>
 
@@ -20,9 +21,23 @@ namespace shell::testing {
 /// Error bound of a float walk against a double oracle: relative to the integral of magnitudes.
 inline constexpr double lossless_tolerance = 1e-5;
 
-/// The scalar backend as a policy of the checks; other backends provide the same two functions.
+/// The ray a backend walks, as the oracle is to judge it, and the factor from the oracle's lengths
+/// to the backend's world lengths.
+struct judged_ray {
+    oracle::ray ray;
+    double scale = 1.0;
+};
+
+/// The scalar backend as a policy of the checks; other backends provide the same members.
+/// `tolerance` bounds a path integral's error relative to the integral of magnitudes,
+/// `t_tolerance` a region list's parameters relative to 1 + |t|. `oracle_grid` and `judged` say
+/// which ray the backend really walks: the scalar backend walks the world ray as given.
 struct scalar_backend {
     static constexpr const char* name = "scalar";
+    static constexpr double tolerance = lossless_tolerance;
+    static constexpr double t_tolerance = 1e-9;
+    static oracle::raw_grid oracle_grid(const volume<float>& v) { return raw(v); }
+    static judged_ray judged(const grid&, const ray& r) { return {to_oracle(r), 1.0}; }
     template <class Structure>
     static std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays) {
         return scalar::path_integrals(s, rays);
@@ -42,22 +57,26 @@ template <class Backend = scalar_backend, attribute A, class Structure>
 void check_path_integrals(const scene<A>& s, const Structure& structure, std::span<const ray> rays,
                           double epsilon) {
     const std::vector<float> shell = Backend::path_integrals(structure, rays);
-    const oracle::raw_grid piecewise = raw(s.piecewise), original = raw(s.original);
+    const oracle::raw_grid piecewise = Backend::oracle_grid(s.piecewise),
+                           original = Backend::oracle_grid(s.original);
+    auto scaled = [](oracle::integral in, double scale) {
+        return oracle::integral{in.value * scale, in.magnitude * scale, in.length * scale};
+    };
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
-        const oracle::ray r = to_oracle(rays[i]);
-        const oracle::integral exact = oracle::line_integral(piecewise, r);
-        const oracle::integral truth = oracle::line_integral(original, r);
-        const double float_error = lossless_tolerance * exact.magnitude + 1e-6;
+        const judged_ray r = Backend::judged(s.original.grid, rays[i]);
+        const oracle::integral exact = scaled(oracle::line_integral(piecewise, r.ray), r.scale);
+        const oracle::integral truth = scaled(oracle::line_integral(original, r.ray), r.scale);
+        const double float_error = Backend::tolerance * exact.magnitude + 1e-6;
         const bool exact_ok = std::fabs(shell[i] - exact.value) <= float_error;
-        const double bound = epsilon * truth.length + lossless_tolerance * truth.magnitude + 1e-6;
+        const double bound = epsilon * truth.length + Backend::tolerance * truth.magnitude + 1e-6;
         const bool bound_ok = std::isinf(epsilon) || std::fabs(shell[i] - truth.value) <= bound;
         if ((!exact_ok || !bound_ok) && ++failures <= 5) {
             INFO("ray ", i, " origin (", rays[i].origin[0], ",", rays[i].origin[1], ",",
                  rays[i].origin[2], ") direction (", rays[i].direction[0], ",",
                  rays[i].direction[1], ",", rays[i].direction[2], ") t [", rays[i].t_min, ",",
                  rays[i].t_max, "]");
-            CHECK(shell[i] == doctest::Approx(exact.value));
+            CHECK(shell[i] == doctest::Approx(exact.value).epsilon(Backend::tolerance));
             CHECK(bound_ok);
         }
     }
@@ -90,7 +109,7 @@ std::vector<region_segment> partition_regions(const scene<A>& s, const dda_struc
 template <class Backend = scalar_backend, attribute A, class Structure>
 void check_region_lists(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
     const auto lists = Backend::region_lists(structure, rays);
-    const oracle::raw_grid original = raw(s.original);
+    const oracle::raw_grid original = Backend::oracle_grid(s.original);
     std::size_t failures = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const shell_index_ray ir = to_index_space(s.original.grid, rays[i]);
@@ -98,7 +117,8 @@ void check_region_lists(const scene<A>& s, const Structure& structure, std::span
             std::sqrt(double(ir.dx) * ir.dx + double(ir.dy) * ir.dy + double(ir.dz) * ir.dz);
         const double sliver = 1e-3 / index_speed;
         std::vector<region_segment> expected;
-        for (const oracle::voxel_segment& v : oracle::voxel_walk(original, to_oracle(rays[i]))) {
+        for (const oracle::voxel_segment& v :
+             oracle::voxel_walk(original, Backend::judged(s.original.grid, rays[i]).ray)) {
             const std::uint32_t id = s.region_of_voxel[s.original.grid.linear_index(
                 int(v.voxel[0]), int(v.voxel[1]), int(v.voxel[2]))];
             if (!expected.empty() && expected.back().region == id)
@@ -122,7 +142,7 @@ void check_region_lists(const scene<A>& s, const Structure& structure, std::span
                                               partition_regions(s, structure, lists[i]));
         bool same = want.size() == got.size();
         for (std::size_t k = 0; same && k < want.size(); ++k) {
-            const double tol = 1e-9 * (1.0 + std::fabs(want[k].t_exit));
+            const double tol = Backend::t_tolerance * (1.0 + std::fabs(want[k].t_exit));
             same = want[k].region == got[k].region &&
                    std::fabs(want[k].t_enter - got[k].t_enter) <= tol &&
                    std::fabs(want[k].t_exit - got[k].t_exit) <= tol &&
@@ -192,6 +212,49 @@ void check_walk_counts(const scene<A>& s, const Structure& structure, std::span<
         }
     }
     CHECK(failures == 0);
+}
+
+/// The scalar backend's path integrals of the rays a backend walks (for a device backend, its own
+/// image of structure and rays: Backend::as_walked), to compare the backend with.
+template <class Backend, class Structure>
+std::vector<float> reference_integrals(const Structure& structure, std::span<const ray> rays) {
+    if constexpr (requires { Backend::as_walked(structure, rays); }) {
+        const auto w = Backend::as_walked(structure, rays);
+        std::vector<float> out = scalar::path_integrals(w.structure, w.rays);
+        for (std::size_t i = 0; i < out.size(); ++i) out[i] = float(out[i] * w.scale[i]);
+        return out;
+    } else {
+        return scalar::path_integrals(structure, rays);
+    }
+}
+
+/// A device backend's instrumented walks count what the scalar walks of the same rays count: the
+/// same regions per ray (float and double may split an exact edge crossing differently on a few
+/// rays), and for Shell one unit read per region, one more at most at the scene's edge.
+template <class Backend, attribute A, class Structure>
+void check_device_counts(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
+    const std::vector<shell_walk_counts> counts = Backend::walk_counts(structure, rays);
+    const auto walked = Backend::as_walked(structure, rays);
+    const std::uint32_t bound = step_bound(s.original.grid);
+    std::size_t different = 0, broken = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        path_integral<A> q;
+        const walk_stats host = walk(walked.structure, walked.rays[i], q);
+        const shell_walk_counts& c = counts[i];
+        different += c.regions != host.regions;
+        bool ok = c.regions <= bound && (c.regions == 0) == (c.reads + c.extra_reads == 0);
+        if constexpr (std::is_same_v<Structure, shell_structure<A>>) {
+            const std::uint32_t reads = c.reads + (c.extra_reads ? 1 : 0);
+            ok = ok && (c.regions == 0 || (reads >= c.regions && reads <= c.regions + 1));
+        }
+        if (!ok && ++broken <= 5) {
+            INFO("ray ", i, ": device regions ", c.regions, " reads ", c.reads, " extra ",
+                 c.extra_reads, "; host regions ", host.regions);
+            CHECK(ok);
+        }
+    }
+    CHECK(broken == 0);
+    CHECK(different <= rays.size() / 100);
 }
 
 /// Every check, for Shell, for the Kd-rope over the scene's split tree where it has one, and for

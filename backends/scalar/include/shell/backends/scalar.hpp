@@ -7,7 +7,6 @@
 #include "shell/walker.hpp"
 
 #include <span>
-#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -16,13 +15,6 @@ namespace shell::scalar {
 template <class Q>
 using result_t =
     std::decay_t<decltype(std::declval<const Q&>().result(std::declval<const ray&>()))>;
-
-/// Throws invalid_ray naming the first ray no walk can serve.
-inline void require_valid(std::span<const ray> rays) {
-    for (std::size_t i = 0; i < rays.size(); ++i)
-        if (const char* problem = ray_problem(rays[i]))
-            throw invalid_ray("ray " + std::to_string(i) + " is invalid: " + problem);
-}
 
 /// Walks every ray with a fresh copy of `prototype` and returns each ray's result, in order.
 template <class Structure, walk_query Q>
@@ -47,18 +39,6 @@ std::vector<std::vector<region_segment>> region_lists(const Structure& s,
                                                       std::span<const ray> rays) {
     return trace(s, rays, region_list<Structure>{s});
 }
-
-/// Totals of an instrumented run: what the paper counts, per ray set.
-struct walk_totals {
-    std::size_t rays = 0;
-    std::uint64_t regions = 0;
-    std::uint64_t reads = 0; ///< structure reads, point location included
-    std::uint64_t bytes = 0;
-
-    double regions_per_ray() const { return rays ? double(regions) / double(rays) : 0.0; }
-    double reads_per_ray() const { return rays ? double(reads) / double(rays) : 0.0; }
-    double bytes_per_ray() const { return rays ? double(bytes) / double(rays) : 0.0; }
-};
 
 /// Walks every ray once, counting regions visited, reads and bytes read.
 template <class Structure>

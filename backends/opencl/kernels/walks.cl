@@ -1,0 +1,252 @@
+// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in three modes (path
+// integrals, per-ray counts, region lists). The per-step arithmetic is the scalar backend's
+// (shell/device/*.h, compiled here in float); what this file adds is the loop around it, which
+// mirrors walker.hpp, kdrope.hpp and dda.hpp line for line. Rays arrive in index space
+// (shell_ray_record); a path integral is scaled to world units at the end. The host prepends `#define SHELL_DECODE(bits) ...`: how the attribute policy's 32 bits
+// become the value a path integral sums. CMake embeds this file, its includes inlined, into
+// shell/backends/opencl/walks_source.hpp.
+#include "shell/device/dda_step.h"
+#include "shell/device/kdrope_step.h"
+#include "shell/device/records.h"
+#include "shell/device/shell_step.h"
+
+#define SHELL_MODE_INTEGRALS 0
+#define SHELL_MODE_COUNTS 1
+#define SHELL_MODE_VISITS 2
+
+/// What a walk feeds while it runs; its mode is a constant at every call, so the unused parts
+/// fold away.
+typedef struct {
+    int mode;
+    shell_real sum;
+    shell_u32 regions, reads, extra_reads;
+    shell_u32 visit_at, visit_end;
+    __global shell_visit_record* visits;
+} shell_sink;
+
+SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* offsets,
+                                    __global shell_visit_record* visits) {
+    shell_sink s;
+    s.mode = mode;
+    s.sum = 0;
+    s.regions = s.reads = s.extra_reads = 0;
+    s.visit_at = mode == SHELL_MODE_VISITS ? offsets[ray] : 0;
+    s.visit_end = mode == SHELL_MODE_VISITS ? offsets[ray + 1] : 0;
+    s.visits = visits;
+    return s;
+}
+
+SHELL_FN void shell_sink_visit(shell_sink* s, shell_u32 handle, shell_real t_enter,
+                               shell_real t_exit, shell_u32 attribute) {
+    if (s->mode == SHELL_MODE_INTEGRALS) {
+        shell_u32 bits = attribute;
+        s->sum += (shell_real)(SHELL_DECODE(bits)) * (t_exit - t_enter);
+    }
+    if (s->mode == SHELL_MODE_VISITS && s->visit_at < s->visit_end) {
+        shell_visit_record v;
+        v.handle = handle;
+        v.t_enter = (float)t_enter;
+        v.t_exit = (float)t_exit;
+        v.attribute = attribute;
+        s->visits[s->visit_at++] = v;
+    }
+}
+
+/// How the ray meets the grid. A direction component whose inverse overflows counts as 0, as on
+/// the host; a ray with nothing left raises SHELL_FLAG_DEGENERATE_RAY and is treated as a miss.
+typedef struct {
+    shell_index_ray ray;
+    shell_entry entry;
+} shell_device_start;
+
+SHELL_FN shell_real shell_device_axis(shell_real d, shell_real* inv) {
+    *inv = shell_inverse(d);
+    if (!isfinite(*inv)) *inv = 0;
+    return *inv == 0 ? 0 : d;
+}
+
+SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dims,
+                                                    __global uint* flags) {
+    shell_device_start st;
+    st.ray.ox = r.origin[0];
+    st.ray.oy = r.origin[1];
+    st.ray.oz = r.origin[2];
+    st.ray.dx = shell_device_axis(r.direction[0], &st.ray.ix);
+    st.ray.dy = shell_device_axis(r.direction[1], &st.ray.iy);
+    st.ray.dz = shell_device_axis(r.direction[2], &st.ray.iz);
+    if (st.ray.dx == 0 && st.ray.dy == 0 && st.ray.dz == 0) {
+        atomic_or(flags, SHELL_FLAG_DEGENERATE_RAY);
+        st.entry.status = SHELL_ENTRY_MISS;
+        return st;
+    }
+    st.entry = shell_enter_grid(st.ray, dims.x, dims.y, dims.z, r.t_min, r.t_max);
+    return st;
+}
+
+SHELL_FN shell_u32 shell_device_step_bound(int4 dims) {
+    return (shell_u32)(dims.x + dims.y + dims.z + 3);
+}
+
+/// Shell: walker.hpp's walk.
+SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, int4 dims,
+                         shell_sink* s, __global uint* flags) {
+    shell_device_start st = shell_device_start_walk(r, dims, flags);
+    shell_entry e = st.entry;
+    if (e.status == SHELL_ENTRY_MISS) return;
+    shell_unit u;
+    if (e.status == SHELL_ENTRY_FACE) {
+        u = units[shell_entry_offset(e.face, e.x, e.y, e.z, dims.x, dims.y, dims.z)];
+        s->reads = 1;
+    } else {
+        u = shell_locate(units, e.x, e.y, e.z, dims.x, dims.y, dims.z, &s->extra_reads);
+    }
+    shell_u32 bound = shell_device_step_bound(dims);
+    shell_real t = e.t;
+    shell_i32 vx = e.x, vy = e.y, vz = e.z;
+    for (;;) {
+        shell_box b = shell_unpack_box(u.lo, u.hi);
+        shell_exit x = shell_exit_box(st.ray, b, vx, vy, vz);
+        shell_real t_out = fmin(fmax(x.t, t), e.t_end);
+        if (++s->regions > bound) {
+            atomic_or(flags, SHELL_FLAG_STEP_BOUND);
+            return;
+        }
+        shell_sink_visit(s, u.base, t, t_out, u.attribute);
+        if (x.t >= e.t_end) return;
+        shell_unit next = units[u.base + shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
+                                                           (shell_u32)(b.hi_x - b.lo_x + 1),
+                                                           (shell_u32)(b.hi_y - b.lo_y + 1),
+                                                           (shell_u32)(b.hi_z - b.lo_z + 1))];
+        ++s->reads;
+        if (next.base == SHELL_OUTSIDE) return;
+        u = next;
+        t = t_out;
+        vx = x.x;
+        vy = x.y;
+        vz = x.z;
+    }
+}
+
+/// Kd-rope: kdrope.hpp's walk. A leaf read loads its first 16 bytes (box and attribute) and then
+/// only the one rope it leaves by.
+SHELL_FN void kdrope_walk(__global const kdrope_node* nodes, __global const kdrope_leaf* leaves,
+                          shell_ray_record r, int4 dims, shell_sink* s, __global uint* flags) {
+    shell_device_start st = shell_device_start_walk(r, dims, flags);
+    shell_entry e = st.entry;
+    if (e.status == SHELL_ENTRY_MISS) return;
+    __global const uint4* heads = (__global const uint4*)leaves;
+    shell_u32 bound = shell_device_step_bound(dims);
+    shell_i32 vx = e.x, vy = e.y, vz = e.z;
+    shell_u32 leaf = kdrope_descend(nodes, 0, vx, vy, vz, &s->extra_reads);
+    shell_real t = e.t;
+    for (;;) {
+        uint4 head = heads[3 * leaf];
+        if (++s->reads > 4 * bound) {
+            atomic_or(flags, SHELL_FLAG_STEP_BOUND);
+            return;
+        }
+        shell_box b = shell_unpack_box(head.x, head.y);
+        if (!shell_box_contains(b, vx, vy, vz)) {
+            shell_u32 rope = leaves[leaf].rope[kdrope_face_towards(b, vx, vy, vz)];
+            leaf = kdrope_descend(nodes, rope, vx, vy, vz, &s->extra_reads);
+            continue;
+        }
+        shell_exit x = shell_exit_box(st.ray, b, vx, vy, vz);
+        shell_real t_out = fmin(fmax(x.t, t), e.t_end);
+        if (++s->regions > bound) {
+            atomic_or(flags, SHELL_FLAG_STEP_BOUND);
+            return;
+        }
+        shell_sink_visit(s, leaf, t, t_out, head.z);
+        if (x.t >= e.t_end) return;
+        if (x.x < 0 || x.y < 0 || x.z < 0 || x.x >= dims.x || x.y >= dims.y || x.z >= dims.z)
+            return;
+        shell_u32 rope = leaves[leaf].rope[kdrope_face_towards(b, x.x, x.y, x.z)];
+        vx = x.x;
+        vy = x.y;
+        vz = x.z;
+        t = t_out;
+        leaf = kdrope_descend(nodes, rope, vx, vy, vz, &s->extra_reads);
+    }
+}
+
+/// 3D-DDA: dda.hpp's walk over the grid of encoded voxels.
+SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dims, shell_sink* s,
+                       __global uint* flags) {
+    shell_device_start st = shell_device_start_walk(r, dims, flags);
+    shell_entry e = st.entry;
+    if (e.status == SHELL_ENTRY_MISS) return;
+    dda_state state = dda_start(st.ray, e.x, e.y, e.z);
+    shell_real t = e.t;
+    for (;;) {
+        shell_u32 index =
+            (shell_u32)state.x +
+            (shell_u32)dims.x * ((shell_u32)state.y + (shell_u32)dims.y * (shell_u32)state.z);
+        shell_u32 value = values[index];
+        ++s->reads;
+        ++s->regions;
+        shell_real t_exit = dda_exit_t(state);
+        shell_real t_out = fmin(fmax(t_exit, t), e.t_end);
+        shell_sink_visit(s, index, t, t_out, value);
+        if (t_exit >= e.t_end) return;
+        dda_advance(st.ray, &state);
+        if (state.x < 0 || state.y < 0 || state.z < 0 || state.x >= dims.x || state.y >= dims.y ||
+            state.z >= dims.z)
+            return;
+        t = t_out;
+    }
+}
+
+#define SHELL_UNWRAP(...) __VA_ARGS__
+
+/// The three entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits.
+/// PARAMS are the structure's buffers, ARGS their names.
+#define SHELL_WALK_KERNELS(NAME, PARAMS, ARGS)                                                     \
+    __kernel void NAME##_integrals(SHELL_UNWRAP PARAMS, __global const shell_ray_record* rays,     \
+                                   uint n, int4 dims, float4 spacing, __global float* integrals,   \
+                                   __global uint* flags) {                                         \
+        uint i = get_global_id(0);                                                                 \
+        if (i >= n) return;                                                                        \
+        shell_sink s = shell_sink_open(SHELL_MODE_INTEGRALS, i, 0, 0);                             \
+        shell_ray_record r = rays[i];                                                              \
+        NAME##_walk(SHELL_UNWRAP ARGS, r, dims, &s, flags);                                        \
+        float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;     \
+        integrals[i] = (float)s.sum * length(world);                                               \
+    }                                                                                              \
+    __kernel void NAME##_counts(SHELL_UNWRAP PARAMS, __global const shell_ray_record* rays,        \
+                                uint n, int4 dims, float4 spacing,                                 \
+                                __global shell_walk_counts* counts, __global uint* flags) {        \
+        uint i = get_global_id(0);                                                                 \
+        if (i >= n) return;                                                                        \
+        shell_sink s = shell_sink_open(SHELL_MODE_COUNTS, i, 0, 0);                                \
+        NAME##_walk(SHELL_UNWRAP ARGS, rays[i], dims, &s, flags);                                  \
+        shell_walk_counts c;                                                                       \
+        c.regions = s.regions;                                                                     \
+        c.reads = s.reads;                                                                         \
+        c.extra_reads = s.extra_reads;                                                             \
+        c.reserved = 0;                                                                            \
+        counts[i] = c;                                                                             \
+    }                                                                                              \
+    __kernel void NAME##_visits(SHELL_UNWRAP PARAMS, __global const shell_ray_record* rays,        \
+                                uint n, int4 dims, float4 spacing, __global const uint* offsets,   \
+                                __global shell_visit_record* visits, __global uint* flags) {       \
+        uint i = get_global_id(0);                                                                 \
+        if (i >= n) return;                                                                        \
+        shell_sink s = shell_sink_open(SHELL_MODE_VISITS, i, offsets, visits);                     \
+        NAME##_walk(SHELL_UNWRAP ARGS, rays[i], dims, &s, flags);                                  \
+    }
+
+SHELL_WALK_KERNELS(shell, (__global const shell_unit* units), (units))
+SHELL_WALK_KERNELS(kdrope, (__global const kdrope_node* nodes, __global const kdrope_leaf* leaves),
+                   (nodes, leaves))
+SHELL_WALK_KERNELS(dda, (__global const uint* values), (values))
+
+/// Writes the device's sizes and offsets of every shared record, in SHELL_DEVICE_LAYOUT's order.
+#define SHELL_PROBE_SIZE(type) out[k++] = (uint)sizeof(type);
+#define SHELL_PROBE_FIELD(type, member)                                                            \
+    out[k++] = (uint)((__global const char*)&((__global const type*)out)->member -                 \
+                      (__global const char*)out);
+__kernel void shell_layout_probe(__global uint* out) {
+    uint k = 0;
+    SHELL_DEVICE_LAYOUT(SHELL_PROBE_SIZE, SHELL_PROBE_FIELD)
+}

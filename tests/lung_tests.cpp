@@ -1,5 +1,6 @@
 // The real lung CT (../shared/data/lung-t0.mha, 256x256x128 int16 HU): every partitioner against
 // the oracle. Skipped, with a message, where the file is absent.
+#include "shell/testing/opencl_backend.hpp"
 #include "shell/testing/oracle_checks.hpp"
 #include "support/lung.hpp"
 
@@ -82,4 +83,21 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
     SUBCASE("bsp, max deviation 20 HU") {
         check(partitioners::bsp(max_deviation(20.0)).partition_tree(ct), 20.0);
     }
+}
+
+TEST_CASE("lung CT: the OpenCL backend traces like the oracle") {
+    if (!lung()) {
+        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        return;
+    }
+    const volume<float>& ct = *lung();
+    const std::vector<ray> rays = lung_rays(ct.grid);
+    const testing::scene s =
+        testing::make_tree_scene(ct, octree(max_deviation(20.0)).partition_tree(ct));
+    using device = testing::opencl_backend;
+    testing::check_path_integrals<device>(s, s.structure, rays, 20.0);
+    testing::check_region_lists<device>(s, s.structure, rays);
+    testing::check_device_counts<device>(s, s.structure, rays);
+    testing::check_path_integrals<device>(s, build_kdrope(s.parts, *s.tree), rays, 20.0);
+    testing::check_path_integrals<device>(s, build_dda<density>(s.piecewise), rays, 20.0);
 }

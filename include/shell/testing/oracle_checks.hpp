@@ -30,12 +30,14 @@ struct judged_ray {
 
 /// The scalar backend as a policy of the checks; other backends provide the same members.
 /// `tolerance` bounds a path integral's error relative to the integral of magnitudes,
-/// `t_tolerance` a region list's parameters relative to 1 + |t|. `oracle_grid` and `judged` say
+/// `t_tolerance` a region list's parameters relative to 1 + |t|, `sliver` the shortest segment (in
+/// voxels) a region list must agree on. `oracle_grid` and `judged` say
 /// which ray the backend really walks: the scalar backend walks the world ray as given.
 struct scalar_backend {
     static constexpr const char* name = "scalar";
     static constexpr double tolerance = lossless_tolerance;
     static constexpr double t_tolerance = 1e-9;
+    static constexpr double sliver = 1e-3;
     static oracle::raw_grid oracle_grid(const volume<float>& v) { return raw(v); }
     static judged_ray judged(const grid&, const ray& r) { return {to_oracle(r), 1.0}; }
     template <class Structure>
@@ -103,9 +105,10 @@ std::vector<region_segment> partition_regions(const scene<A>& s, const dda_struc
     return out;
 }
 
-/// A walk's region lists mapped to regions: the same regions in the
-/// same order, with matching intervals. Segments shorter than 1e-3 voxel are dropped on both
-/// sides: a walk may cross an exact edge as two faces with a rounding-sized sliver between them.
+/// A walk's region lists mapped to regions: the same regions in the same order, with matching
+/// intervals. Segments shorter than Backend::sliver voxels are dropped on both sides (a walk may
+/// cross an exact edge as two faces with a rounding-sized sliver between them), and one shorter
+/// than twice that may be missing on one side.
 template <class Backend = scalar_backend, attribute A, class Structure>
 void check_region_lists(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
     const auto lists = Backend::region_lists(structure, rays);
@@ -115,7 +118,7 @@ void check_region_lists(const scene<A>& s, const Structure& structure, std::span
         const shell_index_ray ir = to_index_space(s.original.grid, rays[i]);
         const double index_speed =
             std::sqrt(double(ir.dx) * ir.dx + double(ir.dy) * ir.dy + double(ir.dz) * ir.dz);
-        const double sliver = 1e-3 / index_speed;
+        const double sliver = Backend::sliver / index_speed;
         std::vector<region_segment> expected;
         for (const oracle::voxel_segment& v :
              oracle::voxel_walk(original, Backend::judged(s.original.grid, rays[i]).ray)) {
@@ -140,24 +143,46 @@ void check_region_lists(const scene<A>& s, const Structure& structure, std::span
         const std::vector<region_segment> want = significant(expected),
                                           got = significant(
                                               partition_regions(s, structure, lists[i]));
-        bool same = want.size() == got.size();
-        for (std::size_t k = 0; same && k < want.size(); ++k) {
+        // Walk both lists together. A segment under twice the sliver length may be missing on
+        // either side (rounding puts it just above the cut on one and below on the other); the
+        // next segment's entry may then differ by the skipped length.
+        std::size_t k = 0, m = 0;
+        double slack = 0.0;
+        const double short_segment = 2.0 * sliver;
+        while (k < want.size() && m < got.size()) {
             const double tol = Backend::t_tolerance * (1.0 + std::fabs(want[k].t_exit));
-            same = want[k].region == got[k].region &&
-                   std::fabs(want[k].t_enter - got[k].t_enter) <= tol &&
-                   std::fabs(want[k].t_exit - got[k].t_exit) <= tol &&
-                   got[k].attribute == A::encode(s.parts.values[got[k].region]);
+            const bool match = want[k].region == got[m].region &&
+                               std::fabs(want[k].t_enter - got[m].t_enter) <= tol + slack &&
+                               std::fabs(want[k].t_exit - got[m].t_exit) <= tol &&
+                               got[m].attribute == A::encode(s.parts.values[got[m].region]);
+            if (match) {
+                ++k, ++m, slack = 0.0;
+            } else if (want[k].t_exit - want[k].t_enter < short_segment) {
+                slack += want[k].t_exit - want[k].t_enter, ++k;
+            } else if (got[m].t_exit - got[m].t_enter < short_segment) {
+                slack += got[m].t_exit - got[m].t_enter, ++m;
+            } else {
+                break;
+            }
         }
+        auto only_short_left = [&](const std::vector<region_segment>& list, std::size_t from) {
+            for (std::size_t j = from; j < list.size(); ++j)
+                if (list[j].t_exit - list[j].t_enter >= short_segment) return false;
+            return true;
+        };
+        const bool same = only_short_left(want, k) && only_short_left(got, m);
         if (!same && ++failures <= 5) {
-            std::string text;
-            for (const region_segment& seg : want)
-                text += " " + std::to_string(seg.region) + "[" + std::to_string(seg.t_enter) + "," +
-                        std::to_string(seg.t_exit) + "]";
-            text += "  vs shell";
-            for (const region_segment& seg : got)
-                text += " " + std::to_string(seg.region) + "[" + std::to_string(seg.t_enter) + "," +
-                        std::to_string(seg.t_exit) + "]";
-            INFO("ray ", i, ": oracle", text);
+            auto around = [&](const std::vector<region_segment>& list, std::size_t at) {
+                std::string text;
+                for (std::size_t j = at > 2 ? at - 2 : 0; j < std::min(list.size(), at + 3); ++j)
+                    text += " " + std::to_string(list[j].region) + "[" +
+                            std::to_string(list[j].t_enter) + "," + std::to_string(list[j].t_exit) +
+                            "]";
+                return text;
+            };
+            INFO("ray ", i, ": segment ", k, " of ", want.size(), " (oracle) and ", m, " of ",
+                 got.size(), " (walk) differ; oracle", around(want, k), "  vs walk",
+                 around(got, m));
             CHECK(same);
         }
     }

@@ -18,6 +18,7 @@ struct opencl_backend {
     /// Float walks: each boundary parameter carries a float rounding of the index-space ray.
     static constexpr double tolerance = 1e-4;
     static constexpr double t_tolerance = 1e-5;
+    static constexpr double sliver = 1e-2;
 
     /// The oracle judges the ray as the device walks it, in float index space (see
     /// opencl::device_record): on a grid whose world coordinates are index coordinates, so that

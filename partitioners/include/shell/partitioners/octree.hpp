@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <optional>
 #include <string>
+#include <stdexcept>
 #include <vector>
 
 namespace shell::partitioners {
@@ -88,6 +89,8 @@ class octree {
             std::uint32_t binary_level(const std::vector<node>& members, int axis, const index3& lo,
                                        int half) {
                 if (members.size() == 1) return octree_node(members[0]);
+                // Octants differ on some axis, so three cuts always separate them.
+                if (axis > 2) throw std::logic_error("octree: children share an octant");
                 const int cut = lo[axis] + half;
                 std::vector<node> low, high;
                 for (const node& m : members) (clip(m)->lo[axis] < cut ? low : high).push_back(m);

@@ -4,6 +4,7 @@ project(shell VERSION 0.1.0 LANGUAGES CXX
 
 option(SHELL_BUILD_TESTS "Build the test suite" ${PROJECT_IS_TOP_LEVEL})
 option(SHELL_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
+option(SHELL_WARNINGS_AS_ERRORS "Treat warnings in the tests and examples as errors" ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)

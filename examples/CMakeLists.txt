@@ -1,7 +1,7 @@
 find_package(PNG REQUIRED)
 find_package(doctest REQUIRED)
 
-set(example_warnings -Wall -Wextra -Wpedantic -Werror)
+set(example_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ERRORS}>:-Werror>)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
     list(APPEND example_warnings -Wno-restrict) # GCC bug 105651, see tests/CMakeLists.txt
 endif()

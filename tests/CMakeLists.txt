@@ -3,7 +3,7 @@ include(doctest)
 
 # Warnings are errors in tests. GCC 12 reports a false -Wrestrict inside std::string's operator+
 # at -O3 (GCC bug 105651), so that warning is off there.
-set(shell_warnings -Wall -Wextra -Wpedantic -Werror)
+set(shell_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ERRORS}>:-Werror>)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
     list(APPEND shell_warnings -Wno-restrict)
 endif()

@@ -197,29 +197,34 @@ SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dim
     }
 }
 
-#define SHELL_UNWRAP(...) __VA_ARGS__
+/// Each structure's buffers as kernel parameters, and their names as a walk's arguments.
+#define SHELL_PARAMS_shell __global const shell_unit* units
+#define SHELL_ARGS_shell units
+#define SHELL_PARAMS_kdrope __global const kdrope_node *nodes, __global const kdrope_leaf *leaves
+#define SHELL_ARGS_kdrope nodes, leaves
+#define SHELL_PARAMS_dda __global const shell_u32* values
+#define SHELL_ARGS_dda values
 
 /// The three entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits.
-/// PARAMS are the structure's buffers, ARGS their names.
-#define SHELL_WALK_KERNELS(NAME, PARAMS, ARGS)                                                     \
-    __kernel void NAME##_integrals(SHELL_UNWRAP PARAMS, __global const shell_ray_record* rays,     \
+#define SHELL_WALK_KERNELS(NAME)                                                                   \
+    __kernel void NAME##_integrals(SHELL_PARAMS_##NAME, __global const shell_ray_record* rays,     \
                                    uint n, int4 dims, float4 spacing, __global float* integrals,   \
                                    __global uint* flags) {                                         \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_INTEGRALS, i, 0, 0);                             \
         shell_ray_record r = rays[i];                                                              \
-        NAME##_walk(SHELL_UNWRAP ARGS, r, dims, &s, flags);                                        \
+        NAME##_walk(SHELL_ARGS_##NAME, r, dims, &s, flags);                                        \
         float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;     \
         integrals[i] = (float)s.sum * length(world);                                               \
     }                                                                                              \
-    __kernel void NAME##_counts(SHELL_UNWRAP PARAMS, __global const shell_ray_record* rays,        \
+    __kernel void NAME##_counts(SHELL_PARAMS_##NAME, __global const shell_ray_record* rays,        \
                                 uint n, int4 dims, float4 spacing,                                 \
                                 __global shell_walk_counts* counts, __global uint* flags) {        \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_COUNTS, i, 0, 0);                                \
-        NAME##_walk(SHELL_UNWRAP ARGS, rays[i], dims, &s, flags);                                  \
+        NAME##_walk(SHELL_ARGS_##NAME, rays[i], dims, &s, flags);                                  \
         shell_walk_counts c;                                                                       \
         c.regions = s.regions;                                                                     \
         c.reads = s.reads;                                                                         \
@@ -227,19 +232,18 @@ SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dim
         c.reserved = 0;                                                                            \
         counts[i] = c;                                                                             \
     }                                                                                              \
-    __kernel void NAME##_visits(SHELL_UNWRAP PARAMS, __global const shell_ray_record* rays,        \
+    __kernel void NAME##_visits(SHELL_PARAMS_##NAME, __global const shell_ray_record* rays,        \
                                 uint n, int4 dims, float4 spacing, __global const uint* offsets,   \
                                 __global shell_visit_record* visits, __global uint* flags) {       \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_VISITS, i, offsets, visits);                     \
-        NAME##_walk(SHELL_UNWRAP ARGS, rays[i], dims, &s, flags);                                  \
+        NAME##_walk(SHELL_ARGS_##NAME, rays[i], dims, &s, flags);                                  \
     }
 
-SHELL_WALK_KERNELS(shell, (__global const shell_unit* units), (units))
-SHELL_WALK_KERNELS(kdrope, (__global const kdrope_node* nodes, __global const kdrope_leaf* leaves),
-                   (nodes, leaves))
-SHELL_WALK_KERNELS(dda, (__global const uint* values), (values))
+SHELL_WALK_KERNELS(shell)
+SHELL_WALK_KERNELS(kdrope)
+SHELL_WALK_KERNELS(dda)
 
 /// Writes the device's sizes and offsets of every shared record, in SHELL_DEVICE_LAYOUT's order.
 #define SHELL_PROBE_SIZE(type) out[k++] = (uint)sizeof(type);

@@ -7,11 +7,14 @@
 //   shell_gpu_bench --volume CT.mha [[--partitioner octree|bsp] [--threshold HU | --max-deviation HU]]...
 //                   [--rays N ...]
 //                   [--drr-size N] [--views N] [--repeat R] [--sample N] [--device D]
-//                   [--csv FILE] [--work-group N]
+//                   [--csv FILE] [--work-group N] [--upsample K]
+// --upsample K repeats every voxel K times in x and y (512x512x128 from the lung CT).
 //
 // The CT's HU become linear attenuation mu = 0.0195 (1 + HU/1000) per mm (>= 0). Each criterion
 // (in HU, for the partitioner named last before it, octree by default) (--threshold: the paper's standard deviation; --max-deviation: a bound on
 // every voxel's difference from its region's value) is applied to mu.
+#include "upsample.hpp"
+
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/drr.hpp"
@@ -64,6 +67,7 @@ struct options {
     std::string device;
     std::string csv;
     std::size_t work_group = 0;
+    int upsample = 1;
 };
 
 options parse(int argc, char** argv) {
@@ -99,6 +103,8 @@ options parse(int argc, char** argv) {
             o.device = value();
         else if (a == "--csv")
             o.csv = value();
+        else if (a == "--upsample")
+            o.upsample = std::max(1, std::atoi(value()));
         else if (a == "--work-group")
             o.work_group = std::size_t(std::strtoull(value(), nullptr, 10));
         else
@@ -216,7 +222,8 @@ shell::drr_geometry view(const shell::grid& g, int size, double degrees) {
 int main(int argc, char** argv) try {
     const options opt = parse(argc, argv);
     if (opt.volume.empty()) throw std::invalid_argument("--volume CT.mha is required");
-    shell::volume<float> mu = shell::io::read_metaimage(opt.volume);
+    shell::volume<float> mu =
+        shell::examples::upsampled_xy(shell::io::read_metaimage(opt.volume), opt.upsample);
     for (float& v : mu.values) v = float(std::max(0.0, mu_water * (1.0 + v / 1000.0)));
     const shell::grid& g = mu.grid;
 

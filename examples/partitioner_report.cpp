@@ -5,6 +5,8 @@
 // standard-deviation criterion in the volume's units. --upsample K repeats every voxel K times in
 // x and y (512x512x128 from the 256x256x128 lung CT). One partitioner per run; the peak resident
 // memory printed (volume included) is the largest so far in the run.
+#include "upsample.hpp"
+
 #include "shell/io/metaimage.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/kdtree.hpp"
@@ -20,19 +22,6 @@
 #include <vector>
 
 namespace {
-
-shell::volume<float> upsampled(const shell::volume<float>& v, int k) {
-    shell::grid g = v.grid;
-    g.dims[0] *= k;
-    g.dims[1] *= k;
-    g.spacing[0] /= k;
-    g.spacing[1] /= k;
-    shell::volume<float> out(g);
-    for (int z = 0; z < g.dims[2]; ++z)
-        for (int y = 0; y < g.dims[1]; ++y)
-            for (int x = 0; x < g.dims[0]; ++x) out.at(x, y, z) = v.at(x / k, y / k, z);
-    return out;
-}
 
 double peak_resident_gb() {
     rusage usage{};
@@ -65,7 +54,7 @@ int main(int argc, char** argv) try {
     std::vector<double> thresholds;
     for (int i = 3; i < argc; ++i) {
         if (std::string(argv[i]) == "--upsample" && i + 1 < argc)
-            ct = upsampled(ct, std::atoi(argv[++i]));
+            ct = shell::examples::upsampled_xy(ct, std::atoi(argv[++i]));
         else
             thresholds.push_back(std::strtod(argv[i], nullptr));
     }

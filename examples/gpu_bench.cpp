@@ -79,6 +79,16 @@ options parse(int argc, char** argv) {
             if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
             return argv[++i];
         };
+        // A number in [lo, hi], or a one-line error naming the option.
+        auto number = [&](double lo, double hi) {
+            const char* text = value();
+            char* end = nullptr;
+            const double v = std::strtod(text, &end);
+            if (end == text || *end || !(v >= lo && v <= hi))
+                throw std::invalid_argument(a + " needs a number in [" + std::to_string(lo) + ", " +
+                                            std::to_string(hi) + "], not \"" + text + "\"");
+            return v;
+        };
         if (a == "--volume")
             o.volume = value();
         else if (a == "--partitioner") {
@@ -86,34 +96,33 @@ options parse(int argc, char** argv) {
             if (partitioner != "octree" && partitioner != "bsp")
                 throw std::invalid_argument("--partitioner must be octree or bsp");
         } else if (a == "--threshold")
-            o.criteria.push_back({partitioner, false, std::strtod(value(), nullptr)});
+            o.criteria.push_back({partitioner, false, number(0.0, 1e4)});
         else if (a == "--max-deviation")
-            o.criteria.push_back({partitioner, true, std::strtod(value(), nullptr)});
+            o.criteria.push_back({partitioner, true, number(0.0, 1e4)});
         else if (a == "--rays")
-            o.rays.push_back(std::size_t(std::strtoull(value(), nullptr, 10)));
+            o.rays.push_back(std::size_t(number(1, 1 << 28)));
         else if (a == "--drr-size")
-            o.drr_size = std::atoi(value());
+            o.drr_size = int(number(1, 8192));
         else if (a == "--views")
-            o.views = std::atoi(value());
+            o.views = int(number(0, 360));
         else if (a == "--repeat")
-            o.repeat = std::max(1, std::atoi(value()));
+            o.repeat = int(number(1, 1000));
         else if (a == "--sample")
-            o.sample = std::size_t(std::strtoull(value(), nullptr, 10));
+            o.sample = std::size_t(number(1, 1 << 24));
         else if (a == "--device")
             o.device = value();
         else if (a == "--csv")
             o.csv = value();
         else if (a == "--upsample")
-            o.upsample = std::max(1, std::atoi(value()));
+            o.upsample = int(number(1, 4));
         else if (a == "--work-group")
-            o.work_group = std::size_t(std::strtoull(value(), nullptr, 10));
+            o.work_group = std::size_t(number(0, 1024));
         else
             throw std::invalid_argument("unknown argument " + a);
     }
     if (o.criteria.empty())
         o.criteria = {{"octree", false, 20.0}, {"octree", false, 60.0}, {"octree", false, 130.0}};
     if (o.rays.empty()) o.rays = {25600, 1000000, 16000000};
-    if (o.drr_size < 1 || o.views < 0) throw std::invalid_argument("bad --drr-size or --views");
     return o;
 }
 

@@ -1,17 +1,19 @@
 cmake_minimum_required(VERSION 3.25)
-project(shell VERSION 0.1.0 LANGUAGES CXX
+project(shell VERSION 0.1.0 LANGUAGES C CXX
         DESCRIPTION "Shell: one 16-byte read per region for rays through region-decomposed voxel scenes")
 
 option(SHELL_BUILD_TESTS "Build the test suite" ${PROJECT_IS_TOP_LEVEL})
 option(SHELL_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 option(SHELL_WARNINGS_AS_ERRORS "Treat warnings in the tests and examples as errors" ON)
+option(SHELL_REQUIRE_IO "Fail unless shell::io (ITK, CGAL ImageIO) and shellrt can be built" ON)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 
 find_package(Threads REQUIRED)
-find_package(CGAL QUIET)
+find_package(CGAL QUIET COMPONENTS ImageIO)
 find_package(OpenCL QUIET)
+find_package(ITK QUIET COMPONENTS ITKCommon ITKIOImageBase ITKIOMeta ITKIONRRD ITKIONIFTI ITKIOGDCM)
 find_path(SHELL_OPENCL_CPP_INCLUDE_DIR CL/opencl.hpp HINTS ${OpenCL_INCLUDE_DIRS})
 
 # The core: grid, partitions, the Shell layout and builder, the walker and its queries.
@@ -65,6 +67,16 @@ if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
     install(TARGETS shell_opencl EXPORT shellTargets)
 endif()
 
+# Volume input in the formats medical users have: ITK (MetaImage, NRRD, NIfTI, DICOM series) and
+# CGAL's ImageIO (INR). Optional, so that the core stays header-only and light.
+if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO)
+    add_library(shell_io INTERFACE)
+    add_library(shell::io ALIAS shell_io)
+    # Not installed yet: its exported form would have to find ITK for the consumer.
+    target_include_directories(shell_io INTERFACE ${PROJECT_SOURCE_DIR}/io/include ${ITK_INCLUDE_DIRS})
+    target_link_libraries(shell_io INTERFACE shell ${ITK_LIBRARIES} CGAL::CGAL_ImageIO)
+endif()
+
 # The conformance suite and its oracle checks, for users testing their own partitioners
 # (doctest-based: the consumer brings doctest).
 add_library(shell_testing INTERFACE)
@@ -87,6 +99,9 @@ install(FILES ${PROJECT_BINARY_DIR}/shellConfig.cmake ${PROJECT_BINARY_DIR}/shel
 if(SHELL_BUILD_TESTS OR SHELL_BUILD_EXAMPLES)
     if(NOT CGAL_FOUND)
         message(FATAL_ERROR "CGAL not found: the tests and examples need it (Debian: libcgal-dev; scripts/install-deps installs it)")
+    endif()
+    if(SHELL_REQUIRE_IO AND NOT TARGET shell_io)
+        message(FATAL_ERROR "ITK or CGAL's ImageIO not found: the tests and tools read volumes through them (Debian: libinsighttoolkit5-dev libcgal-dev; scripts/install-deps installs them)")
     endif()
     if(NOT TARGET shell_opencl)
         message(FATAL_ERROR "OpenCL or its C++ header CL/opencl.hpp not found: the tests and examples need them (Debian: ocl-icd-opencl-dev opencl-clhpp-headers, and pocl-opencl-icd for a CPU device; scripts/install-deps installs them)")

@@ -23,6 +23,14 @@ target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURC
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
 
+# Volume input through ITK and CGAL (shell::io), in its own program: ITK's headers are heavy.
+if(TARGET shell_io)
+    add_executable(shell_io_tests main.cpp io_tests.cpp)
+    target_link_libraries(shell_io_tests PRIVATE shell::io doctest::doctest)
+    target_compile_options(shell_io_tests PRIVATE ${shell_warnings})
+    doctest_discover_tests(shell_io_tests)
+endif()
+
 # Every public header compiles on its own.
 file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/include/shell/*.hpp ${PROJECT_SOURCE_DIR}/include/shell/*.h

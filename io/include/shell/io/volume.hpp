@@ -1,0 +1,304 @@
+/// Reading CT volumes in the formats medical users have (target shell::io): MetaImage (.mha/.mhd),
+/// NRRD, NIfTI (.nii, .nii.gz) and DICOM series (a folder) through ITK; INR (.inr, .inr.gz)
+/// through CGAL's ImageIO. Voxels become float; DICOM slices are ordered by position and their
+/// rescale slope and intercept applied by ITK's GDCM reader. An orientation made only of axis
+/// flips is undone (the data is mirrored and the origin moved, so world positions are kept);
+/// any other orientation is refused.
+#pragma once
+
+#include "shell/grid.hpp"
+
+#include <CGAL/Image_3.h>
+#include <itkGDCMImageIO.h>
+#include <itkGDCMImageIOFactory.h>
+#include <itkGDCMSeriesFileNames.h>
+#include <itkImage.h>
+#include <itkImageFileReader.h>
+#include <itkImageIOFactory.h>
+#include <itkImageSeriesReader.h>
+#include <itkMetaImageIOFactory.h>
+#include <itkNiftiImageIOFactory.h>
+#include <itkNrrdImageIOFactory.h>
+#include <itkOutputWindow.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shell::io {
+
+/// A volume that cannot be read, with the reason; the message names the file.
+struct io_error : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+/// What `shellrt info` prints: the file as stored.
+struct volume_info {
+    std::string format;     ///< "MetaImage", "NRRD", "NIfTI", "DICOM series", "INR"
+    std::string voxel_type; ///< "int16", "uint8", "uint16", "float"
+    index3 dims{};
+    vec3 spacing{};
+    vec3 origin{};                ///< after undoing flips: the centre of voxel (0,0,0)
+    std::array<int, 3> flipped{}; ///< 1 where the stored axis ran backwards and was mirrored
+    float min = 0.0f, max = 0.0f;
+    std::size_t slices = 0; ///< DICOM: files in the series
+};
+
+struct loaded_volume {
+    volume<float> voxels;
+    volume_info info;
+};
+
+/// Registers ITK's readers and writers of the formats above (read_volume does it; call it before
+/// writing with ITK yourself).
+inline void register_itk_formats() {
+    static const bool once = [] {
+        itk::MetaImageIOFactory::RegisterOneFactory();
+        itk::NrrdImageIOFactory::RegisterOneFactory();
+        itk::NiftiImageIOFactory::RegisterOneFactory();
+        itk::GDCMImageIOFactory::RegisterOneFactory();
+        return true;
+    }();
+    (void)once;
+}
+
+namespace detail {
+
+/// Collects what ITK prints while it reads: some readers (MetaImage's on a truncated file) only
+/// warn, and a warning must not become a silently wrong volume.
+class itk_messages : public itk::OutputWindow {
+  public:
+    ITK_DISALLOW_COPY_AND_MOVE(itk_messages);
+    using Self = itk_messages;
+    using Pointer = itk::SmartPointer<Self>;
+    itkNewMacro(Self) void DisplayText(const char* text) override { log += text; }
+    std::string log;
+
+  protected:
+    itk_messages() = default;
+};
+
+/// For one scope, collects what ITK and the libraries under it say: ITK through its output
+/// window, MetaIO straight to std::cerr.
+struct capture_itk_messages {
+    itk_messages::Pointer window = itk_messages::New();
+    itk::OutputWindow::Pointer previous = itk::OutputWindow::GetInstance();
+    std::ostringstream cerr_text;
+    std::streambuf* previous_cerr = std::cerr.rdbuf(cerr_text.rdbuf());
+    capture_itk_messages() { itk::OutputWindow::SetInstance(window); }
+    ~capture_itk_messages() {
+        itk::OutputWindow::SetInstance(previous);
+        std::cerr.rdbuf(previous_cerr);
+    }
+    capture_itk_messages(const capture_itk_messages&) = delete;
+    capture_itk_messages& operator=(const capture_itk_messages&) = delete;
+    std::string text() const { return window->log + cerr_text.str(); }
+};
+
+inline std::string lower(std::string s) {
+    for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+}
+
+inline bool ends_with(const std::string& s, const std::string& tail) {
+    return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
+/// The first line of an ITK exception's description.
+inline std::string itk_reason(const itk::ExceptionObject& e) {
+    std::string text = e.GetDescription();
+    return text.substr(0, text.find('\n'));
+}
+
+inline std::string itk_type_name(itk::IOComponentEnum t) {
+    switch (t) {
+    case itk::IOComponentEnum::SHORT:
+        return "int16";
+    case itk::IOComponentEnum::UCHAR:
+        return "uint8";
+    case itk::IOComponentEnum::USHORT:
+        return "uint16";
+    case itk::IOComponentEnum::FLOAT:
+        return "float";
+    default:
+        return itk::ImageIOBase::GetComponentTypeAsString(t);
+    }
+}
+
+inline void require_supported_type(const std::string& path, const std::string& type,
+                                   bool rescaled) {
+    if (type == "int16" || type == "uint8" || type == "uint16" || type == "float" || rescaled)
+        return;
+    throw io_error(path + ": voxel type " + type +
+                   " is not supported (int16, uint8, uint16 or float)");
+}
+
+using itk_image = itk::Image<float, 3>;
+
+/// The ITK image as a shell volume, axis flips undone; anything but a signed identity refused.
+inline loaded_volume from_itk(const std::string& path, const itk_image* image, volume_info info) {
+    const auto size = image->GetLargestPossibleRegion().GetSize();
+    const auto direction = image->GetDirection();
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+            const double d = direction[r][c];
+            const bool ok = r == c ? std::fabs(std::fabs(d) - 1.0) < 1e-6 : std::fabs(d) < 1e-6;
+            if (!ok)
+                throw io_error(path +
+                               ": the volume is oriented obliquely or with permuted axes "
+                               "(direction matrix not diagonal); resample it to the identity "
+                               "orientation first");
+        }
+    grid g;
+    for (int a = 0; a < 3; ++a) {
+        if (size[a] < 1 || size[a] > 1u << 16)
+            throw io_error(path + ": dimension " + std::to_string(size[a]) + " is out of range");
+        g.dims[a] = int(size[a]);
+        g.spacing[a] = image->GetSpacing()[a];
+        if (!(g.spacing[a] > 0.0) || !std::isfinite(g.spacing[a]))
+            throw io_error(path + ": spacing must be positive and finite");
+        info.flipped[a] = direction[a][a] < 0.0 ? 1 : 0;
+        // A backward axis: voxel i lies at origin - spacing * i, so mirrored voxel 0 sits at
+        // origin - spacing * (n - 1).
+        g.origin[a] =
+            image->GetOrigin()[a] - (info.flipped[a] ? g.spacing[a] * double(g.dims[a] - 1) : 0.0);
+    }
+    loaded_volume out{volume<float>(g), info};
+    const float* data = image->GetBufferPointer();
+    for (int z = 0; z < g.dims[2]; ++z)
+        for (int y = 0; y < g.dims[1]; ++y)
+            for (int x = 0; x < g.dims[0]; ++x) {
+                const int sx = info.flipped[0] ? g.dims[0] - 1 - x : x;
+                const int sy = info.flipped[1] ? g.dims[1] - 1 - y : y;
+                const int sz = info.flipped[2] ? g.dims[2] - 1 - z : z;
+                out.voxels.at(x, y, z) = data[g.linear_index(sx, sy, sz)];
+            }
+    return out;
+}
+
+inline loaded_volume read_dicom(const std::string& path) {
+    auto names = itk::GDCMSeriesFileNames::New();
+    names->SetUseSeriesDetails(true);
+    names->SetDirectory(path);
+    const std::vector<std::string>& series = names->GetSeriesUIDs();
+    if (series.empty()) throw io_error(path + ": no DICOM series in this folder");
+    if (series.size() > 1)
+        throw io_error(path + ": the folder holds " + std::to_string(series.size()) +
+                       " DICOM series; give a folder with one");
+    const std::vector<std::string> files = names->GetFileNames(series.front());
+    auto dicom = itk::GDCMImageIO::New();
+    auto reader = itk::ImageSeriesReader<itk_image>::New();
+    reader->SetImageIO(dicom);
+    reader->SetFileNames(files);
+    reader->Update();
+    volume_info info;
+    info.format = "DICOM series";
+    info.voxel_type = itk_type_name(dicom->GetComponentType());
+    info.slices = files.size();
+    require_supported_type(path, info.voxel_type, true);
+    return from_itk(path, reader->GetOutput(), info);
+}
+
+inline loaded_volume read_itk_file(const std::string& path) {
+    auto reader = itk::ImageFileReader<itk_image>::New();
+    reader->SetFileName(path);
+    reader->UpdateOutputInformation();
+    itk::ImageIOBase* image_io = reader->GetImageIO();
+    volume_info info;
+    const std::string name = image_io->GetNameOfClass();
+    info.format = name == "MetaImageIO"    ? "MetaImage"
+                  : name == "NrrdImageIO"  ? "NRRD"
+                  : name == "NiftiImageIO" ? "NIfTI"
+                  : name == "GDCMImageIO"  ? "DICOM file"
+                                           : name;
+    info.voxel_type = itk_type_name(image_io->GetComponentType());
+    if (image_io->GetNumberOfComponents() != 1)
+        throw io_error(path + ": " + std::to_string(image_io->GetNumberOfComponents()) +
+                       " components per voxel; a CT has one");
+    if (image_io->GetNumberOfDimensions() != 3)
+        throw io_error(path + ": " + std::to_string(image_io->GetNumberOfDimensions()) +
+                       "-dimensional image; a volume has 3");
+    require_supported_type(path, info.voxel_type, false);
+    reader->Update();
+    return from_itk(path, reader->GetOutput(), info);
+}
+
+inline loaded_volume read_inr(const std::string& path) {
+    CGAL::Image_3 image;
+    if (!image.read(path)) throw io_error(path + ": not a readable INR image");
+    const _image* im = image.image();
+    volume_info info;
+    info.format = "INR";
+    if (im->vdim != 1) throw io_error(path + ": vector-valued INR image; a CT has one value");
+    if (im->wordKind == WK_FLOAT && im->wdim == 4)
+        info.voxel_type = "float";
+    else if (im->wordKind == WK_FIXED && im->wdim == 1 && im->sign == SGN_UNSIGNED)
+        info.voxel_type = "uint8";
+    else if (im->wordKind == WK_FIXED && im->wdim == 2 && im->sign == SGN_SIGNED)
+        info.voxel_type = "int16";
+    else if (im->wordKind == WK_FIXED && im->wdim == 2 && im->sign == SGN_UNSIGNED)
+        info.voxel_type = "uint16";
+    else
+        throw io_error(path + ": INR voxel type is not supported (int16, uint8, uint16 or float)");
+    grid g;
+    g.dims = {int(im->xdim), int(im->ydim), int(im->zdim)};
+    g.spacing = {im->vx, im->vy, im->vz};
+    g.origin = {im->tx, im->ty, im->tz};
+    for (int a = 0; a < 3; ++a)
+        if (g.dims[a] < 1 || !(g.spacing[a] > 0.0))
+            throw io_error(path + ": INR header has a zero size or spacing");
+    loaded_volume out{volume<float>(g), info};
+    const std::size_t n = g.voxel_count();
+    for (std::size_t i = 0; i < n; ++i) {
+        const void* p = im->data;
+        out.voxels.values[i] =
+            info.voxel_type == "float"   ? static_cast<const float*>(p)[i]
+            : info.voxel_type == "uint8" ? float(static_cast<const unsigned char*>(p)[i])
+            : info.voxel_type == "int16" ? float(static_cast<const short*>(p)[i])
+                                         : float(static_cast<const unsigned short*>(p)[i]);
+    }
+    return out;
+}
+
+} // namespace detail
+
+/// Reads a volume: a folder is a DICOM series, .inr/.inr.gz goes to CGAL, anything else to ITK,
+/// which recognises the format by its content. Throws io_error naming the file and the reason.
+inline loaded_volume read_volume(const std::string& path) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (!fs::exists(path, ec)) throw io_error(path + ": no such file or folder");
+    const std::string name = detail::lower(path);
+    loaded_volume out;
+    const detail::capture_itk_messages messages;
+    try {
+        register_itk_formats();
+        if (fs::is_directory(path, ec))
+            out = detail::read_dicom(path);
+        else if (detail::ends_with(name, ".inr") || detail::ends_with(name, ".inr.gz"))
+            out = detail::read_inr(path);
+        else
+            out = detail::read_itk_file(path);
+    } catch (const itk::ExceptionObject& e) {
+        throw io_error(path + ": " + detail::itk_reason(e));
+    }
+    if (messages.text().find("not read completely") != std::string::npos)
+        throw io_error(path + ": the file ends before its voxel data does (truncated?)");
+    const auto [lo, hi] = std::minmax_element(out.voxels.values.begin(), out.voxels.values.end());
+    out.info.dims = out.voxels.grid.dims;
+    out.info.spacing = out.voxels.grid.spacing;
+    out.info.origin = out.voxels.grid.origin;
+    out.info.min = *lo;
+    out.info.max = *hi;
+    require_finite(out.voxels);
+    return out;
+}
+
+} // namespace shell::io

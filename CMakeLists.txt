@@ -67,6 +67,15 @@ if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
     install(TARGETS shell_opencl EXPORT shellTargets)
 endif()
 
+# 2-D image output (raw float32, MetaImage, 8-bit PNG), atomic.
+find_package(PNG QUIET)
+if(PNG_FOUND)
+    add_library(shell_images INTERFACE)
+    add_library(shell::images ALIAS shell_images)
+    target_include_directories(shell_images INTERFACE ${PROJECT_SOURCE_DIR}/io/include)
+    target_link_libraries(shell_images INTERFACE PNG::PNG)
+endif()
+
 # Volume input in the formats medical users have: ITK (MetaImage, NRRD, NIfTI, DICOM series) and
 # CGAL's ImageIO (INR). Optional, so that the core stays header-only and light.
 if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO)
@@ -106,6 +115,14 @@ if(SHELL_BUILD_TESTS OR SHELL_BUILD_EXAMPLES)
     if(NOT TARGET shell_opencl)
         message(FATAL_ERROR "OpenCL or its C++ header CL/opencl.hpp not found: the tests and examples need them (Debian: ocl-icd-opencl-dev opencl-clhpp-headers, and pocl-opencl-icd for a CPU device; scripts/install-deps installs them)")
     endif()
+endif()
+
+set(shell_tool_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ERRORS}>:-Werror>)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    list(APPEND shell_tool_warnings -Wno-restrict) # GCC bug 105651, see tests/CMakeLists.txt
+endif()
+if(TARGET shell_io AND TARGET shell_images AND TARGET shell_opencl AND CGAL_FOUND)
+    add_subdirectory(tools)
 endif()
 
 if(SHELL_BUILD_EXAMPLES)

@@ -14,7 +14,7 @@ function(shell_example name source)
 endfunction()
 
 # The main job on the embedded default: a cone-beam DRR of the thorax phantom (scripts/demo).
-shell_example(drr_phantom drr_phantom.cpp shell::scalar shell::partitioners PNG::PNG)
+shell_example(drr_phantom drr_phantom.cpp shell::scalar shell::partitioners shell::images)
 # The structure table of docs/structure.md: regions, units and bytes of a CT at several thresholds.
 shell_example(structure_report structure_report.cpp shell::shell shell::partitioners)
 # Regions, time and peak memory per partitioner (docs/structure.md).

@@ -2,10 +2,9 @@
 // Shell on the scalar backend, checked against the exact oracle on a sample of pixels.
 //
 //   drr_phantom [-o FILE.png] [--force] [--size NX NY NZ] [--pixels N] [--max-deviation HU]
-#include "png_output.hpp"
-
 #include "shell/backends/scalar.hpp"
 #include "shell/drr.hpp"
+#include "shell/io/image_output.hpp"
 #include "shell/oracle.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
@@ -84,8 +83,7 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 
 int main(int argc, char** argv) try {
     const options opt = parse(argc, argv);
-    if (!opt.force && std::filesystem::exists(opt.output))
-        throw std::runtime_error(opt.output + " exists; pass --force to overwrite it");
+    shell::io::check_writable(opt.output, opt.force);
 
     // The phantom in HU, converted to linear attenuation (mu >= 0, per mm).
     shell::volume<float> mu = shell::thorax_phantom(opt.size);
@@ -126,10 +124,8 @@ int main(int argc, char** argv) try {
         if (exact > 0.1) worst = std::max(worst, error / exact);
     }
     const float peak = *std::max_element(image.begin(), image.end());
-    std::vector<std::uint8_t> pixels(image.size());
-    for (std::size_t i = 0; i < image.size(); ++i)
-        pixels[i] = std::uint8_t(std::lround(255.0 * std::clamp(image[i] / peak, 0.0f, 1.0f)));
-    examples::write_png(opt.output, opt.pixels, opt.pixels, pixels);
+    shell::io::write_png(opt.output, opt.pixels, opt.pixels,
+                         shell::io::windowed(image, 0.0f, peak));
 
     std::printf("phantom %dx%dx%d, octree max deviation %.3g HU: %zu regions, %.2f voxels/region, "
                 "structure %.1f MB (volume as int16 %.1f MB), built in %.2f s\n",

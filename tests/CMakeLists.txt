@@ -23,10 +23,15 @@ target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURC
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
 
-# Volume input through ITK and CGAL (shell::io), in its own program: ITK's headers are heavy.
-if(TARGET shell_io)
-    add_executable(shell_io_tests main.cpp io_tests.cpp)
-    target_link_libraries(shell_io_tests PRIVATE shell::io doctest::doctest)
+# Volume input through ITK and CGAL (shell::io) and the shellrt commands, in their own program:
+# ITK's headers are heavy.
+if(TARGET shellrt)
+    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp)
+    target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
+                               ${PROJECT_SOURCE_DIR}/tools/shellrt)
+    target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    target_link_libraries(shell_io_tests PRIVATE shell::io shell::images shell::opencl
+                          shell::scalar shell::partitioners doctest::doctest)
     target_compile_options(shell_io_tests PRIVATE ${shell_warnings})
     doctest_discover_tests(shell_io_tests)
 endif()
@@ -36,7 +41,8 @@ file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/include/shell/*.hpp ${PROJECT_SOURCE_DIR}/include/shell/*.h
     ${PROJECT_SOURCE_DIR}/partitioners/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp
-    ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp)
+    ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/io/include/shell/*.hpp)
 set(header_sources)
 foreach(header ${shell_public_headers})
     string(REGEX REPLACE "^(.*/)?include/" "" include_name ${header})
@@ -46,9 +52,15 @@ foreach(header ${shell_public_headers})
     configure_file(${source}.in ${source} COPYONLY)
     list(APPEND header_sources ${source})
 endforeach()
+if(NOT TARGET shell_io)
+    list(FILTER header_sources EXCLUDE REGEX "/shell_io_")
+endif()
 add_library(shell_header_check OBJECT ${header_sources})
 target_link_libraries(shell_header_check PRIVATE shell::testing shell::partitioners shell::opencl
                       doctest::doctest)
+if(TARGET shell_io)
+    target_link_libraries(shell_header_check PRIVATE shell::io shell::images)
+endif()
 target_compile_options(shell_header_check PRIVATE ${shell_warnings})
 add_test(NAME headers.compile_alone
          COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target shell_header_check)
@@ -105,3 +117,40 @@ set_tests_properties(package.consumer_build PROPERTIES
     FIXTURES_REQUIRED consumer_configured FIXTURES_SETUP consumer_built)
 set_tests_properties(package.consumer_run PROPERTIES
     FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "consumer: ok")
+
+# shellrt refuses bad input with one line and a non-zero exit (run as the user runs it).
+if(TARGET shellrt)
+    set(shellrt_scratch ${CMAKE_CURRENT_BINARY_DIR}/shellrt-scratch)
+    file(MAKE_DIRECTORY ${shellrt_scratch})
+    file(WRITE ${shellrt_scratch}/garbage.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4\n")
+    file(WRITE ${shellrt_scratch}/existing0000.mha "keep me")
+    set(lung ${PROJECT_SOURCE_DIR}/../shared/data/lung-t0.mha)
+    # shellrt_refuses(NAME MESSAGE ARGS...): exit status non-zero and MESSAGE on stderr.
+    function(shellrt_refuses name message)
+        add_test(NAME shellrt.refuses.${name} COMMAND shellrt ${ARGN})
+        set_tests_properties(shellrt.refuses.${name} PROPERTIES
+            PASS_REGULAR_EXPRESSION "${message}" FAIL_REGULAR_EXPRESSION "Segmentation|terminate")
+        add_test(NAME shellrt.exit_status.${name} COMMAND shellrt ${ARGN})
+        set_tests_properties(shellrt.exit_status.${name} PROPERTIES WILL_FAIL TRUE)
+    endfunction()
+    shellrt_refuses(missing_volume "no such file" info ${shellrt_scratch}/absent.mha)
+    shellrt_refuses(corrupt_volume "garbage.mha: " info ${shellrt_scratch}/garbage.mha)
+    shellrt_refuses(unknown_format "Could not create IO object|not a readable"
+                    info ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+    shellrt_refuses(missing_output_folder "does not exist"
+                    drr ${shellrt_scratch}/garbage.mha -O ${shellrt_scratch}/nowhere/x)
+    shellrt_refuses(unknown_option "The following argument was not expected|not expected"
+                    drr x -O y --no-such-option)
+    shellrt_refuses(bad_resolution "-r needs 2 numbers" drr x -O y -r "512")
+    if(EXISTS ${lung})
+        shellrt_refuses(existing_output "exists \\(use --force"
+                        drr ${lung} -O ${shellrt_scratch}/existing -r "8 8")
+        shellrt_refuses(source_inside "source lies inside" drr ${lung} -O ${shellrt_scratch}/s --sad 10)
+        shellrt_refuses(zero_detector "detector size must be positive"
+                        drr ${lung} -O ${shellrt_scratch}/z -z "0 0")
+        shellrt_refuses(unknown_structure "unknown structure"
+                        drr ${lung} -O ${shellrt_scratch}/u --structure octopus)
+        add_test(NAME shellrt.info_json COMMAND shellrt info ${lung} --json)
+        set_tests_properties(shellrt.info_json PROPERTIES PASS_REGULAR_EXPRESSION "\"voxel_type\": \"int16\"")
+    endif()
+endif()

@@ -37,36 +37,64 @@ inline vec3 unit(const vec3& a, const char* what) {
 }
 } // namespace detail
 
-/// One ray per pixel, row 0 first, x (column) fastest.
-inline std::vector<ray> drr_rays(const drr_geometry& g) {
-    const int w = g.resolution[0], h = g.resolution[1];
-    if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
+/// A view in explicit form (TIGRE/ASTRA users convert to it without ambiguity): the source, the
+/// detector's centre, and the world step from one pixel to the next along a row (u) and down a
+/// column (v). Pixel (c, r) lies at centre + (c - c0) u + (r - r0) v.
+struct drr_view {
+    vec3 source{};
+    vec3 center{};
+    vec3 u{};
+    vec3 v{};
+    std::array<int, 2> resolution{512, 512};
+    std::array<double, 2> center_px{-1.0, -1.0}; ///< negative means (W-1)/2, (H-1)/2
+};
+
+/// The explicit form of a plastimatch geometry.
+inline drr_view view_of(const drr_geometry& g) {
     const vec3 n = detail::unit(g.normal, "DRR normal must be a non-zero vector");
     const vec3 plt =
         detail::unit(detail::cross(n, g.vup), "DRR vup must not be parallel to the normal");
     const vec3 pup =
         detail::unit(detail::cross(plt, n), "DRR vup must not be parallel to the normal");
-    const double c0 = g.center_px[0] < 0.0 ? 0.5 * (w - 1) : g.center_px[0];
-    const double r0 = g.center_px[1] < 0.0 ? 0.5 * (h - 1) : g.center_px[1];
-    const double du = g.size_mm[0] / w, dv = g.size_mm[1] / h;
-    vec3 src, det;
+    if (g.resolution[0] < 1 || g.resolution[1] < 1)
+        throw std::invalid_argument("DRR resolution must be at least 1x1");
+    const double du = g.size_mm[0] / g.resolution[0], dv = g.size_mm[1] / g.resolution[1];
+    drr_view view;
     for (int a = 0; a < 3; ++a) {
-        src[a] = g.isocenter[a] + g.sad * n[a];
-        det[a] = src[a] - g.sid * n[a];
+        view.source[a] = g.isocenter[a] + g.sad * n[a];
+        view.center[a] = view.source[a] - g.sid * n[a];
+        view.u[a] = -du * plt[a];
+        view.v[a] = -dv * pup[a];
     }
+    view.resolution = g.resolution;
+    view.center_px = g.center_px;
+    return view;
+}
+
+/// One ray per pixel, row 0 first, x (column) fastest, from the source (t = 0) to the pixel
+/// (t = 1).
+inline std::vector<ray> drr_rays(const drr_view& view) {
+    const int w = view.resolution[0], h = view.resolution[1];
+    if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
+    const double c0 = view.center_px[0] < 0.0 ? 0.5 * (w - 1) : view.center_px[0];
+    const double r0 = view.center_px[1] < 0.0 ? 0.5 * (h - 1) : view.center_px[1];
     std::vector<ray> rays(std::size_t(w) * std::size_t(h));
     for (int r = 0; r < h; ++r)
         for (int c = 0; c < w; ++c) {
             ray& out = rays[std::size_t(r) * w + c];
             for (int a = 0; a < 3; ++a) {
-                const double pixel = det[a] - (c - c0) * du * plt[a] - (r - r0) * dv * pup[a];
-                out.origin[a] = float(src[a]);
-                out.direction[a] = float(pixel - src[a]);
+                const double pixel = view.center[a] + (c - c0) * view.u[a] + (r - r0) * view.v[a];
+                out.origin[a] = float(view.source[a]);
+                out.direction[a] = float(pixel - view.source[a]);
             }
             out.t_min = 0.0f;
             out.t_max = 1.0f;
         }
     return rays;
+}
+
+inline std::vector<ray> drr_rays(const drr_geometry& g) {
+    return drr_rays(view_of(g));
 }
 
 } // namespace shell

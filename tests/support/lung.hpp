@@ -10,10 +10,15 @@
 
 namespace shell::test {
 
-/// The shared lung CT, if this checkout sits beside ../shared (SHELL_LUNG_CT overrides the path).
-inline std::optional<volume<float>> lung_ct() {
+/// Where the shared lung CT is looked for: SHELL_LUNG_CT, else ../shared beside this checkout.
+inline std::string lung_ct_path() {
     const char* env = std::getenv("SHELL_LUNG_CT");
-    const std::string path = env ? env : SHELL_SOURCE_DIR "/../shared/data/lung-t0.mha";
+    return env ? env : SHELL_SOURCE_DIR "/../shared/data/lung-t0.mha";
+}
+
+/// The shared lung CT, if it is there.
+inline std::optional<volume<float>> lung_ct() {
+    const std::string path = lung_ct_path();
     if (!std::ifstream(path)) return std::nullopt;
     return io::read_metaimage(path);
 }

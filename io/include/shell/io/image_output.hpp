@@ -1,0 +1,116 @@
+/// Writing 2-D float images (target shell::images; needs libpng): raw float32, MetaImage 2-D and
+/// 8-bit windowed PNG. Every write is atomic — to a temporary file beside the target, renamed over
+/// it only once complete — so an interrupted run never leaves a truncated image that looks whole;
+/// and nothing existing is overwritten unless asked.
+#pragma once
+
+#include <png.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shell::io {
+
+/// An output that cannot be written, with the path and the reason.
+struct output_error : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+/// Throws unless `path` can be written: its folder exists, and it does not exist itself unless
+/// `overwrite` is set.
+inline void check_writable(const std::string& path, bool overwrite) {
+    namespace fs = std::filesystem;
+    const fs::path p(path);
+    const fs::path folder = p.has_parent_path() ? p.parent_path() : fs::path(".");
+    std::error_code ec;
+    if (!fs::is_directory(folder, ec))
+        throw output_error(path + ": folder " + folder.string() + " does not exist");
+    if (fs::is_directory(p, ec)) throw output_error(path + ": is a folder");
+    if (fs::exists(p, ec) && !overwrite)
+        throw output_error(path + ": exists (use --force to overwrite it)");
+}
+
+/// Runs `write` on a temporary file beside `path` and renames it to `path` once `write` returned
+/// and the file closed cleanly; on any failure the temporary file is removed.
+inline void write_atomically(const std::string& path,
+                             const std::function<void(std::FILE*)>& write) {
+    const std::string temporary = path + ".partial";
+    std::FILE* file = std::fopen(temporary.c_str(), "wb");
+    if (!file) throw output_error(path + ": cannot create " + temporary);
+    try {
+        write(file);
+    } catch (...) {
+        std::fclose(file);
+        std::filesystem::remove(temporary);
+        throw;
+    }
+    const bool flushed = std::ferror(file) == 0;
+    if (std::fclose(file) != 0 || !flushed) {
+        std::filesystem::remove(temporary);
+        throw output_error(path + ": writing failed (disk full?)");
+    }
+    std::filesystem::rename(temporary, path);
+}
+
+/// Float32, little-endian, width x height, row 0 first.
+inline void write_raw(const std::string& path, int width, int height, const float* pixels) {
+    write_atomically(path, [&](std::FILE* f) {
+        std::fwrite(pixels, sizeof(float), std::size_t(width) * std::size_t(height), f);
+    });
+}
+
+/// A 2-D MetaImage (.mha), float, with the pixel spacing in mm.
+inline void write_mha_2d(const std::string& path, int width, int height,
+                         std::array<double, 2> spacing, const float* pixels) {
+    write_atomically(path, [&](std::FILE* f) {
+        std::fprintf(f,
+                     "ObjectType = Image\nNDims = 2\nBinaryData = True\n"
+                     "BinaryDataByteOrderMSB = False\nCompressedData = False\n"
+                     "ElementSpacing = %.17g %.17g\nDimSize = %d %d\nElementType = MET_FLOAT\n"
+                     "ElementDataFile = LOCAL\n",
+                     spacing[0], spacing[1], width, height);
+        std::fwrite(pixels, sizeof(float), std::size_t(width) * std::size_t(height), f);
+    });
+}
+
+/// An 8-bit greyscale PNG.
+inline void write_png(const std::string& path, int width, int height,
+                      const std::vector<std::uint8_t>& pixels) {
+    write_atomically(path, [&](std::FILE* file) {
+        png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+        png_infop info = png ? png_create_info_struct(png) : nullptr;
+        if (!png || !info || setjmp(png_jmpbuf(png))) {
+            png_destroy_write_struct(&png, &info);
+            throw output_error(path + ": libpng failed");
+        }
+        png_init_io(png, file);
+        png_set_IHDR(png, info, png_uint_32(width), png_uint_32(height), 8, PNG_COLOR_TYPE_GRAY,
+                     PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+        png_write_info(png, info);
+        for (int r = 0; r < height; ++r)
+            png_write_row(png, pixels.data() + std::size_t(r) * std::size_t(width));
+        png_write_end(png, nullptr);
+        png_destroy_write_struct(&png, &info);
+    });
+}
+
+/// Float pixels windowed linearly from [lo, hi] to [0, 255] (NaN to 0).
+inline std::vector<std::uint8_t> windowed(const std::vector<float>& pixels, float lo, float hi) {
+    std::vector<std::uint8_t> out(pixels.size());
+    const float scale = hi > lo ? 255.0f / (hi - lo) : 0.0f;
+    for (std::size_t i = 0; i < pixels.size(); ++i) {
+        const float v = std::isnan(pixels[i]) ? 0.0f : (pixels[i] - lo) * scale;
+        out[i] = std::uint8_t(std::clamp(v, 0.0f, 255.0f) + 0.5f);
+    }
+    return out;
+}
+
+} // namespace shell::io

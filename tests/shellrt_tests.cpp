@@ -1,0 +1,194 @@
+// shellrt drr: the geometry equals an independent spelling of plastimatch's formulas, and the
+// images of the phantom and the lung CT through a lossless partition equal the exact oracle per
+// pixel, on every structure and backend.
+#include "drr_command.hpp"
+#include "support/lung.hpp"
+
+#include "shell/oracle.hpp"
+#include "shell/phantom.hpp"
+
+#include <doctest/doctest.h>
+#include <itkImageFileWriter.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+using namespace shell;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path scratch(const std::string& name) {
+    const fs::path dir = fs::temp_directory_path() / "shell-shellrt-tests";
+    fs::create_directories(dir);
+    return dir / name;
+}
+
+/// Writes a float volume as MetaImage through ITK (an independent writer).
+void write_volume(const volume<float>& v, const fs::path& path) {
+    io::register_itk_formats();
+    using image = itk::Image<float, 3>;
+    auto out = image::New();
+    image::SizeType size;
+    image::SpacingType spacing;
+    image::PointType origin;
+    for (int a = 0; a < 3; ++a) {
+        size[a] = std::size_t(v.grid.dims[a]);
+        spacing[a] = v.grid.spacing[a];
+        origin[a] = v.grid.origin[a];
+    }
+    out->SetRegions(image::RegionType(size));
+    out->SetSpacing(spacing);
+    out->SetOrigin(origin);
+    out->Allocate();
+    std::copy(v.values.begin(), v.values.end(), out->GetBufferPointer());
+    auto writer = itk::ImageFileWriter<image>::New();
+    writer->SetInput(out);
+    writer->SetFileName(path.string());
+    writer->Update();
+}
+
+std::vector<float> read_raw(const std::string& path, std::size_t count) {
+    std::vector<float> out(count);
+    std::ifstream in(path, std::ios::binary);
+    in.read(reinterpret_cast<char*>(out.data()), std::streamsize(count * sizeof(float)));
+    REQUIRE(in.gcount() == std::streamsize(count * sizeof(float)));
+    return out;
+}
+
+/// Every pixel of every view against the oracle, relative 1e-5 of the integral of magnitudes
+/// (float rays, float images).
+void check_against_oracle(const rt::drr_request& q, const volume<float>& v, double tolerance) {
+    const rt::drr_summary s = rt::run_drr(q);
+    const std::vector<drr_view> views = rt::views(q, v.grid);
+    REQUIRE(s.files.size() == views.size());
+    const oracle::raw_grid raw{
+        {v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]}, v.grid.spacing, v.grid.origin, v.values};
+    std::size_t failures = 0;
+    for (std::size_t k = 0; k < views.size(); ++k) {
+        const std::vector<ray> rays = drr_rays(views[k]);
+        const std::vector<float> image = read_raw(s.files[k], rays.size());
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            const ray& r = rays[i];
+            const oracle::integral exact =
+                oracle::line_integral(raw, {{r.origin[0], r.origin[1], r.origin[2]},
+                                            {r.direction[0], r.direction[1], r.direction[2]},
+                                            r.t_min,
+                                            r.t_max});
+            if (std::fabs(image[i] - exact.value) > tolerance * exact.magnitude + 1e-6 &&
+                ++failures <= 3) {
+                INFO("view ", k, " pixel ", i, ": ", image[i], " vs oracle ", exact.value);
+                CHECK(false);
+            }
+        }
+    }
+    CHECK(failures == 0);
+}
+
+} // namespace
+
+TEST_CASE("shellrt: pixel rays follow plastimatch's geometry, spelled out independently") {
+    drr_geometry g;
+    g.sad = 700.0;
+    g.sid = 1100.0;
+    g.normal = {0.3, -1.0, 0.2};
+    g.vup = {0.0, 0.1, 1.0};
+    g.resolution = {7, 5};
+    g.size_mm = {140.0, 90.0};
+    g.center_px = {2.5, 1.0};
+    g.isocenter = {10.0, -4.0, 3.0};
+    const std::vector<ray> rays = drr_rays(g);
+    // n = unit(normal); plt = unit(n x vup); pup = unit(plt x n); src = iso + sad n;
+    // pixel = src - sid n + (c - c0)(Wmm/W)(-plt) + (r - r0)(Hmm/H)(-pup).
+    const double len = std::sqrt(0.09 + 1.0 + 0.04);
+    const double n[3] = {0.3 / len, -1.0 / len, 0.2 / len};
+    double plt[3] = {n[1] * 1.0 - n[2] * 0.1, n[2] * 0.0 - n[0] * 1.0, n[0] * 0.1 - n[1] * 0.0};
+    const double pl = std::sqrt(plt[0] * plt[0] + plt[1] * plt[1] + plt[2] * plt[2]);
+    for (double& x : plt) x /= pl;
+    double pup[3] = {plt[1] * n[2] - plt[2] * n[1], plt[2] * n[0] - plt[0] * n[2],
+                     plt[0] * n[1] - plt[1] * n[0]};
+    const double pu = std::sqrt(pup[0] * pup[0] + pup[1] * pup[1] + pup[2] * pup[2]);
+    for (double& x : pup) x /= pu;
+    for (int r = 0; r < 5; ++r)
+        for (int c = 0; c < 7; ++c) {
+            const ray& got = rays[std::size_t(r) * 7 + c];
+            for (int a = 0; a < 3; ++a) {
+                const double src = g.isocenter[a] + 700.0 * n[a];
+                const double pixel =
+                    src - 1100.0 * n[a] + (c - 2.5) * 20.0 * -plt[a] + (r - 1.0) * 18.0 * -pup[a];
+                CHECK(got.origin[a] == doctest::Approx(src).epsilon(1e-6));
+                CHECK(got.origin[a] + got.direction[a] == doctest::Approx(pixel).epsilon(1e-5));
+            }
+            CHECK(got.t_min == 0.0f);
+            CHECK(got.t_max == 1.0f);
+        }
+    // Row 0 lies on the vup side.
+    CHECK(rays.front().direction[2] > rays.back().direction[2]);
+}
+
+TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the oracle per pixel") {
+    const volume<float> v = thorax_phantom({40, 32, 24});
+    const fs::path path = scratch("phantom.mha");
+    write_volume(v, path);
+    rt::drr_request q;
+    q.volume = path.string();
+    q.format = "raw";
+    q.force = true;
+    q.geometry.resolution = {48, 40};
+    q.geometry.size_mm = {160.0, 120.0};
+    q.angles = 3;
+    q.start_angle = 20.0;
+    for (const char* structure : {"shell", "kdrope", "dda"})
+        for (const char* backend : {"scalar", "opencl"}) {
+            const std::string label = std::string(structure) + " on " + backend;
+            INFO(label);
+            q.structure = structure;
+            q.backend = backend;
+            q.prefix =
+                (scratch("phantom-") += std::string(structure) + "-" + backend + "-").string();
+            // Float walks of rays from a source a metre away carry about 1e-4 mm per boundary in
+            // t: 5e-4 of the magnitude covers the pixels that only clip a corner of the volume.
+            check_against_oracle(q, v, std::string(backend) == "scalar" ? 1e-5 : 5e-4);
+        }
+}
+
+TEST_CASE("shellrt: a DRR of the lung CT at threshold 0 equals the oracle per pixel") {
+    const std::optional<volume<float>> ct = test::lung_ct();
+    if (!ct) {
+        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        return;
+    }
+    rt::drr_request q;
+    q.volume = test::lung_ct_path();
+    q.format = "raw";
+    q.force = true;
+    q.prefix = scratch("lung-").string();
+    q.bounded = false; // the paper's std-dev threshold, at 0: lossless
+    q.geometry.resolution = {64, 48};
+    q.geometry.size_mm = {800.0, 600.0};
+    check_against_oracle(q, *ct, 1e-5);
+}
+
+TEST_CASE("shellrt: outputs are refused before any work when they cannot be written") {
+    const volume<float> v = thorax_phantom({8, 8, 8});
+    const fs::path path = scratch("small.mha");
+    write_volume(v, path);
+    rt::drr_request q;
+    q.volume = path.string();
+    q.prefix = scratch("exists-").string();
+    q.format = "raw";
+    q.force = true;
+    rt::run_drr(q);
+    q.force = false;
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("exists (use --force"));
+    q.prefix = (scratch("missing-folder") / "x").string();
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("does not exist"));
+    q.prefix = scratch("inside-").string();
+    q.geometry.sad = 1.0;
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("source lies inside"));
+    q.geometry.sad = 1000.0;
+    q.geometry.size_mm = {0.0, 10.0};
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("detector size must be positive"));
+    CHECK(!fs::exists(scratch("inside-0000.raw")));
+}

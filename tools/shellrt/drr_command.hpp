@@ -1,0 +1,251 @@
+/// `shellrt drr`: DRRs of a CT with plastimatch's geometry (DESIGN.md §9), through a chosen
+/// partition, structure and backend. Kept apart from main.cpp so that the tests run the command
+/// itself on their volumes.
+#pragma once
+
+#include "shell/backends/opencl.hpp"
+#include "shell/backends/scalar.hpp"
+#include "shell/baselines/dda.hpp"
+#include "shell/baselines/kdrope.hpp"
+#include "shell/drr.hpp"
+#include "shell/io/image_output.hpp"
+#include "shell/io/volume.hpp"
+#include "shell/partitioners/bsp.hpp"
+#include "shell/partitioners/kdtree.hpp"
+#include "shell/partitioners/octree.hpp"
+#include "shell/partitioners/voxels.hpp"
+#include "shell/shell.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <ostream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shell::rt {
+
+constexpr double pi = 3.14159265358979323846;
+
+struct drr_request {
+    std::string volume;
+    std::string prefix = "out";
+    std::string format = "mha"; ///< raw | mha | png
+    bool force = false;
+
+    // Geometry, plastimatch's names and meanings; angles rotate the normal about vup.
+    drr_geometry geometry;
+    bool isocenter_given = false; ///< else the volume's centre
+    int angles = 1;
+    double start_angle = 0.0; ///< degrees
+    double angle_step = -1.0; ///< degrees; negative means 360 / angles
+    std::optional<drr_view> explicit_view;
+
+    std::string hu_conversion = "none"; ///< none | linear
+    double mu_water = 0.0195;           ///< per mm, for linear
+    bool exponential = false;           ///< write exp(-integral)
+
+    std::string partitioner = "octree"; ///< octree | kdtree | bsp | voxels
+    bool bounded = true;                ///< max-deviation (true) or std-dev threshold
+    double criterion = 0.0;             ///< in the input's units (HU for a CT)
+    std::string structure = "shell";    ///< shell | kdrope | dda
+    std::string backend = "scalar";     ///< scalar | opencl
+    std::string device;                 ///< OpenCL device request
+};
+
+struct drr_summary {
+    std::vector<std::string> files;
+    std::size_t regions = 0;
+    double voxels_per_region = 1.0;
+    std::size_t structure_bytes = 0;
+    double build_s = 0.0;
+    double trace_s = 0.0;
+    std::size_t rays = 0;
+    std::string device;
+};
+
+namespace detail {
+
+inline vec3 rotated(const vec3& p, const vec3& axis, double radians) {
+    // Rodrigues' rotation about a unit axis.
+    const double c = std::cos(radians), s = std::sin(radians);
+    const double dot = p[0] * axis[0] + p[1] * axis[1] + p[2] * axis[2];
+    const vec3 cross = shell::detail::cross(axis, p);
+    vec3 out;
+    for (int a = 0; a < 3; ++a) out[a] = p[a] * c + cross[a] * s + axis[a] * dot * (1 - c);
+    return out;
+}
+
+inline bool inside(const grid& g, const vec3& p) {
+    for (int a = 0; a < 3; ++a) {
+        const double lo = g.origin[a] - 0.5 * g.spacing[a];
+        const double hi = lo + g.dims[a] * g.spacing[a];
+        if (!(p[a] > lo && p[a] < hi)) return false;
+    }
+    return true;
+}
+
+/// Refuses a view whose source or detector lies inside the volume: its rays would start inside
+/// the patient and the image would mean nothing.
+inline void require_outside(const grid& g, const drr_view& v) {
+    if (inside(g, v.source)) throw std::invalid_argument("the DRR source lies inside the volume");
+    const int w = v.resolution[0], h = v.resolution[1];
+    const double c0 = v.center_px[0] < 0 ? 0.5 * (w - 1) : v.center_px[0];
+    const double r0 = v.center_px[1] < 0 ? 0.5 * (h - 1) : v.center_px[1];
+    for (const auto& [c, r] :
+         {std::pair{0.0, 0.0}, {w - 1.0, 0.0}, {0.0, h - 1.0}, {w - 1.0, h - 1.0}, {c0, r0}}) {
+        vec3 p;
+        for (int a = 0; a < 3; ++a) p[a] = v.center[a] + (c - c0) * v.u[a] + (r - r0) * v.v[a];
+        if (inside(g, p)) throw std::invalid_argument("the DRR detector lies inside the volume");
+    }
+}
+
+inline hierarchical_partition partition(const drr_request& q, const volume<float>& v) {
+    namespace p = partitioners;
+    auto with = [&](auto make) {
+        return q.bounded ? make(p::max_deviation(q.criterion))
+                         : make(p::std_dev_threshold(q.criterion));
+    };
+    if (q.partitioner == "octree")
+        return with([&](auto c) { return p::octree(c).partition_tree(v); });
+    if (q.partitioner == "kdtree")
+        return with([&](auto c) { return p::kdtree(c).partition_tree(v); });
+    if (q.partitioner == "bsp") return with([&](auto c) { return p::bsp(c).partition_tree(v); });
+    if (q.partitioner == "voxels") return p::voxels{}.partition_tree(v);
+    throw std::invalid_argument("unknown partitioner " + q.partitioner);
+}
+
+} // namespace detail
+
+/// The views a request asks for, in explicit form.
+inline std::vector<drr_view> views(const drr_request& q, const grid& g) {
+    if (q.explicit_view) return {*q.explicit_view};
+    if (q.angles < 1) throw std::invalid_argument("-a needs at least one angle");
+    drr_geometry base = q.geometry;
+    if (!q.isocenter_given)
+        for (int a = 0; a < 3; ++a)
+            base.isocenter[a] = g.origin[a] + 0.5 * (g.dims[a] - 1) * g.spacing[a];
+    if (!(base.sad > 0.0) || !(base.sid > 0.0))
+        throw std::invalid_argument("--sad and --sid must be positive");
+    if (!(base.size_mm[0] > 0.0) || !(base.size_mm[1] > 0.0))
+        throw std::invalid_argument("-z: the detector size must be positive");
+    const double step = q.angle_step < 0.0 ? 360.0 / q.angles : q.angle_step;
+    const vec3 axis = shell::detail::unit(base.vup, "--vup must be a non-zero vector");
+    std::vector<drr_view> out;
+    for (int k = 0; k < q.angles; ++k) {
+        drr_geometry view = base;
+        view.normal = detail::rotated(base.normal, axis, (q.start_angle + k * step) * pi / 180.0);
+        out.push_back(view_of(view));
+    }
+    return out;
+}
+
+inline std::string output_name(const drr_request& q, std::size_t view) {
+    char index[24];
+    std::snprintf(index, sizeof index, "%04zu", view);
+    return q.prefix + index + "." + q.format;
+}
+
+/// Runs the whole command; `progress` (may be empty) hears each finished view.
+inline drr_summary run_drr(const drr_request& q,
+                           const std::function<void(std::size_t, std::size_t)>& progress = {}) {
+    if (q.format != "raw" && q.format != "mha" && q.format != "png")
+        throw std::invalid_argument("unknown output format " + q.format + " (raw, mha or png)");
+    if (q.hu_conversion != "none" && q.hu_conversion != "linear")
+        throw std::invalid_argument("--hu-conversion must be none or linear");
+    if (q.structure != "shell" && q.structure != "kdrope" && q.structure != "dda")
+        throw std::invalid_argument("unknown structure " + q.structure + " (shell, kdrope or dda)");
+    if (q.backend != "scalar" && q.backend != "opencl")
+        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+
+    // The outputs first: nothing is read or computed for a run that could not write its images.
+    drr_summary summary;
+    const std::size_t count = q.explicit_view ? 1 : std::size_t(std::max(q.angles, 1));
+    for (std::size_t k = 0; k < count; ++k) {
+        summary.files.push_back(output_name(q, k));
+        io::check_writable(summary.files.back(), q.force);
+    }
+    io::loaded_volume input = io::read_volume(q.volume);
+    volume<float>& v = input.voxels;
+    const std::vector<drr_view> all = views(q, v.grid);
+    for (const drr_view& view : all) detail::require_outside(v.grid, view);
+
+    double criterion = q.criterion;
+    if (q.hu_conversion == "linear") {
+        for (float& x : v.values) x = float(std::max(0.0, q.mu_water * (1.0 + x / 1000.0)));
+        criterion *= q.mu_water / 1000.0;
+    }
+    drr_request scaled = q;
+    scaled.criterion = criterion;
+
+    const auto start = std::chrono::steady_clock::now();
+    std::function<std::vector<float>(const std::vector<ray>&)> trace;
+    std::optional<opencl::context> gpu;
+    if (q.backend == "opencl") {
+        gpu.emplace(q.device);
+        summary.device = gpu->device().description();
+    }
+    // `trace` owns the structure (and, on a device, its resident copy).
+    auto serve = [&](auto structure) {
+        using S = decltype(structure);
+        auto held = std::make_shared<S>(std::move(structure));
+        summary.structure_bytes = held->bytes();
+        if (gpu) {
+            auto resident = std::make_shared<opencl::resident<S>>(gpu->upload(*held));
+            trace = [resident, held](const std::vector<ray>& r) {
+                return resident->path_integrals(r);
+            };
+        } else {
+            trace = [held](const std::vector<ray>& r) { return scalar::path_integrals(*held, r); };
+        }
+    };
+    if (q.structure == "dda") {
+        summary.regions = v.grid.voxel_count();
+        serve(build_dda(v));
+    } else {
+        hierarchical_partition hp = detail::partition(scaled, v);
+        const partition<density> parts = make_partition<density>(v, hp.boxes);
+        summary.regions = parts.regions();
+        summary.voxels_per_region = parts.mean_voxels_per_region();
+        if (q.structure == "shell")
+            serve(build_shell(parts));
+        else
+            serve(build_kdrope(parts, hp.tree));
+    }
+    summary.build_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+    for (std::size_t k = 0; k < all.size(); ++k) {
+        const drr_view& view = all[k];
+        const std::vector<ray> rays = drr_rays(view);
+        const auto traced = std::chrono::steady_clock::now();
+        std::vector<float> image = trace(rays);
+        summary.trace_s +=
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - traced).count();
+        summary.rays += rays.size();
+        if (q.exponential)
+            for (float& p : image) p = std::exp(-p);
+        const int w = view.resolution[0], h = view.resolution[1];
+        const std::string& file = summary.files[k];
+        if (q.format == "raw") {
+            io::write_raw(file, w, h, image.data());
+        } else if (q.format == "mha") {
+            const double du =
+                std::sqrt(view.u[0] * view.u[0] + view.u[1] * view.u[1] + view.u[2] * view.u[2]);
+            const double dv =
+                std::sqrt(view.v[0] * view.v[0] + view.v[1] * view.v[1] + view.v[2] * view.v[2]);
+            io::write_mha_2d(file, w, h, {du, dv}, image.data());
+        } else {
+            const auto [lo, hi] = std::minmax_element(image.begin(), image.end());
+            io::write_png(file, w, h, io::windowed(image, *lo, *hi));
+        }
+        if (progress) progress(k + 1, all.size());
+    }
+    return summary;
+}
+
+} // namespace shell::rt

@@ -1,0 +1,213 @@
+// shellrt: the command line of the Shell library for CT volumes.
+//
+//   shellrt info VOLUME [--json]
+//   shellrt drr VOLUME -O PREFIX [geometry] [--structure ...] [--backend ...] [--json]
+//
+// Every failure is one line on stderr and exit status 1 (2 for a malformed command line).
+#include "drr_command.hpp"
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <iostream>
+#include <sstream>
+#include <string>
+
+namespace {
+
+/// N numbers from one argument ("512 512", "0 0 1"; commas also separate), as plastimatch takes
+/// them.
+template <std::size_t N>
+std::array<double, N> numbers(const std::string& option, const std::string& text) {
+    std::string spaced = text;
+    for (char& c : spaced)
+        if (c == ',') c = ' ';
+    std::istringstream in(spaced);
+    std::array<double, N> out{};
+    for (std::size_t i = 0; i < N; ++i)
+        if (!(in >> out[i]))
+            throw std::invalid_argument(option + " needs " + std::to_string(N) +
+                                        " numbers, not \"" + text + "\"");
+    std::string rest;
+    if (in >> rest)
+        throw std::invalid_argument(option + " needs " + std::to_string(N) + " numbers, not \"" +
+                                    text + "\"");
+    return out;
+}
+
+nlohmann::json info_json(const shell::io::volume_info& i) {
+    return {{"format", i.format},    {"voxel_type", i.voxel_type},
+            {"dims", i.dims},        {"spacing_mm", i.spacing},
+            {"origin_mm", i.origin}, {"flipped_axes", i.flipped},
+            {"min", i.min},          {"max", i.max},
+            {"slices", i.slices}};
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    CLI::App app{
+        "shellrt: radiological paths and DRRs through CT volumes with the Shell structure"};
+    app.require_subcommand(1);
+    bool json = false;
+
+    std::string info_path;
+    CLI::App* info = app.add_subcommand("info", "dims, spacing, origin, orientation, value range");
+    info->add_option("VOLUME", info_path,
+                     "a .mha/.mhd, .nrrd, .nii[.gz], .inr[.gz] or DICOM folder")
+        ->required();
+    info->add_flag("--json", json, "print JSON");
+
+    shell::rt::drr_request q;
+    std::string resolution = "512 512", size = "400 400", center, isocenter, normal = "0 -1 0",
+                vup = "0 0 1", source, detector, u_step, v_step;
+    std::optional<double> threshold, max_deviation;
+    CLI::App* drr = app.add_subcommand("drr", "cone-beam DRRs, one image per view");
+    drr->add_option("VOLUME", q.volume, "the CT")->required();
+    drr->add_option("-O,--output-prefix", q.prefix,
+                    "outputs are PREFIX0000.EXT, PREFIX0001.EXT, ...")
+        ->required();
+    drr->add_option("-t,--format", q.format, "raw (float32, row 0 first), mha, or png (windowed)")
+        ->capture_default_str();
+    drr->add_flag("--force", q.force, "overwrite existing outputs");
+    drr->add_option("--sad", q.geometry.sad, "source to isocenter, mm")->capture_default_str();
+    drr->add_option("--sid", q.geometry.sid, "source to detector, mm")->capture_default_str();
+    drr->add_option("-n,--normal", normal, "isocenter -> source direction \"x y z\"")
+        ->capture_default_str();
+    drr->add_option("--vup", vup, "detector up \"x y z\"")->capture_default_str();
+    drr->add_option("-r,--resolution", resolution, "detector pixels \"W H\"")
+        ->capture_default_str();
+    drr->add_option("-z,--size", size, "detector size \"Wmm Hmm\"")->capture_default_str();
+    drr->add_option("-c,--center", center, "image centre in pixels \"c r\" (default: the middle)");
+    drr->add_option("-o,--isocenter", isocenter,
+                    "isocenter \"x y z\" mm (default: the volume's centre)");
+    drr->add_option("-a,--angles", q.angles, "number of views, rotating the normal about vup")
+        ->capture_default_str();
+    drr->add_option("--start-angle", q.start_angle, "first view's angle, degrees")
+        ->capture_default_str();
+    drr->add_option("-N,--angle-step", q.angle_step,
+                    "degrees between views (default 360 / angles)");
+    drr->add_option("--source", source, "explicit view: source \"x y z\" mm");
+    drr->add_option("--detector-center", detector, "explicit view: detector centre \"x y z\" mm");
+    drr->add_option("--u-step", u_step, "explicit view: world step to the next pixel in a row");
+    drr->add_option("--v-step", v_step, "explicit view: world step to the next row");
+    drr->add_option("--hu-conversion", q.hu_conversion,
+                    "none: pixels are the line integral in value x mm; linear: HU to "
+                    "mu = mu_water (1 + HU/1000) >= 0")
+        ->capture_default_str();
+    drr->add_option("--mu-water", q.mu_water, "per mm, for --hu-conversion linear")
+        ->capture_default_str();
+    drr->add_flag("-e,--exponential", q.exponential, "write exp(-integral) instead");
+    drr->add_option("--partitioner", q.partitioner, "octree, kdtree, bsp or voxels")
+        ->capture_default_str();
+    auto* t = drr->add_option("--threshold", threshold, "std-dev split criterion, input units");
+    drr->add_option("--max-deviation", max_deviation,
+                    "bound on |voxel - region value|, input units (default 0: lossless)")
+        ->excludes(t);
+    drr->add_option("--structure", q.structure, "shell, kdrope or dda")->capture_default_str();
+    drr->add_option("--backend", q.backend, "scalar or opencl")->capture_default_str();
+    drr->add_option("--device", q.device,
+                    "OpenCL device: index or name (default $SHELL_OPENCL_DEVICE, "
+                    "else the first GPU)");
+    drr->add_flag("--json", json, "print a JSON summary");
+
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        return app.exit(e);
+    }
+    try {
+        if (*info) {
+            const shell::io::volume_info i = shell::io::read_volume(info_path).info;
+            if (json) {
+                std::cout << info_json(i).dump(2) << "\n";
+            } else {
+                std::printf("%s: %s, %s, %d x %d x %d voxels, spacing %g x %g x %g mm, origin "
+                            "(%g, %g, %g) mm, values [%g, %g]%s\n",
+                            info_path.c_str(), i.format.c_str(), i.voxel_type.c_str(), i.dims[0],
+                            i.dims[1], i.dims[2], i.spacing[0], i.spacing[1], i.spacing[2],
+                            i.origin[0], i.origin[1], i.origin[2], double(i.min), double(i.max),
+                            i.flipped[0] || i.flipped[1] || i.flipped[2]
+                                ? ", stored with flipped axes (undone)"
+                                : "");
+            }
+            return 0;
+        }
+        auto r2 = numbers<2>("-r", resolution);
+        if (r2[0] < 1 || r2[1] < 1 || r2[0] != std::floor(r2[0]) || r2[1] != std::floor(r2[1]))
+            throw std::invalid_argument("-r needs two whole pixel counts of at least 1");
+        q.geometry.resolution = {int(r2[0]), int(r2[1])};
+        const auto z2 = numbers<2>("-z", size);
+        q.geometry.size_mm = {z2[0], z2[1]};
+        if (!center.empty()) {
+            const auto c = numbers<2>("-c", center);
+            q.geometry.center_px = {c[0], c[1]};
+        }
+        if (!isocenter.empty()) {
+            const auto o = numbers<3>("-o", isocenter);
+            q.geometry.isocenter = {o[0], o[1], o[2]};
+            q.isocenter_given = true;
+        }
+        const auto n = numbers<3>("-n", normal), up = numbers<3>("--vup", vup);
+        q.geometry.normal = {n[0], n[1], n[2]};
+        q.geometry.vup = {up[0], up[1], up[2]};
+        if (!source.empty() || !detector.empty() || !u_step.empty() || !v_step.empty()) {
+            if (source.empty() || detector.empty() || u_step.empty() || v_step.empty())
+                throw std::invalid_argument(
+                    "an explicit view needs --source, --detector-center, --u-step and --v-step");
+            shell::drr_view view;
+            const auto s = numbers<3>("--source", source),
+                       d = numbers<3>("--detector-center", detector),
+                       u = numbers<3>("--u-step", u_step), v = numbers<3>("--v-step", v_step);
+            for (int a = 0; a < 3; ++a) {
+                view.source[a] = s[a];
+                view.center[a] = d[a];
+                view.u[a] = u[a];
+                view.v[a] = v[a];
+            }
+            view.resolution = q.geometry.resolution;
+            view.center_px = q.geometry.center_px;
+            q.explicit_view = view;
+        }
+        q.bounded = !threshold.has_value();
+        q.criterion = threshold ? *threshold : max_deviation.value_or(0.0);
+
+        const bool terminal = isatty(STDERR_FILENO);
+        const shell::rt::drr_summary s =
+            shell::rt::run_drr(q, [&](std::size_t done, std::size_t all) {
+                if (terminal) std::fprintf(stderr, "\rview %zu/%zu", done, all);
+                if (terminal && done == all) std::fprintf(stderr, "\n");
+            });
+        if (json) {
+            std::cout << nlohmann::json{{"files", s.files},
+                                        {"regions", s.regions},
+                                        {"voxels_per_region", s.voxels_per_region},
+                                        {"structure_bytes", s.structure_bytes},
+                                        {"build_s", s.build_s},
+                                        {"trace_s", s.trace_s},
+                                        {"rays", s.rays},
+                                        {"rays_per_s", double(s.rays) / s.trace_s},
+                                        {"structure", q.structure},
+                                        {"backend", q.backend},
+                                        {"device", s.device}}
+                             .dump(2)
+                      << "\n";
+        } else {
+            std::printf(
+                "%zu view(s) -> %s ... ; %s over %zu regions (%.2f voxels/region, %.1f MB), "
+                "built in %.2f s; %zu rays in %.3f s (%.3g rays/s) on %s%s\n",
+                s.files.size(), s.files.front().c_str(), q.structure.c_str(), s.regions,
+                s.voxels_per_region, s.structure_bytes / 1e6, s.build_s, s.rays, s.trace_s,
+                double(s.rays) / s.trace_s, q.backend.c_str(),
+                s.device.empty() ? "" : (" (" + s.device + ")").c_str());
+        }
+        return 0;
+    } catch (const std::exception& e) {
+        std::fprintf(stderr, "shellrt: %s\n", e.what());
+        return 1;
+    }
+}

@@ -78,12 +78,14 @@ endif()
 
 # Volume input in the formats medical users have: ITK (MetaImage, NRRD, NIfTI, DICOM series) and
 # CGAL's ImageIO (INR). Optional, so that the core stays header-only and light.
-if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO)
+find_package(ZLIB QUIET)
+if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO AND ZLIB_FOUND AND TARGET shell_images)
     add_library(shell_io INTERFACE)
     add_library(shell::io ALIAS shell_io)
     # Not installed yet: its exported form would have to find ITK for the consumer.
     target_include_directories(shell_io INTERFACE ${PROJECT_SOURCE_DIR}/io/include ${ITK_INCLUDE_DIRS})
-    target_link_libraries(shell_io INTERFACE shell ${ITK_LIBRARIES} CGAL::CGAL_ImageIO)
+    target_link_libraries(shell_io INTERFACE shell shell_images ${ITK_LIBRARIES} CGAL::CGAL_ImageIO
+                          ZLIB::ZLIB)
 endif()
 
 # The conformance suite and its oracle checks, for users testing their own partitioners

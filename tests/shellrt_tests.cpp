@@ -13,6 +13,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 
 using namespace shell;
 namespace fs = std::filesystem;
@@ -191,4 +192,49 @@ TEST_CASE("shellrt: outputs are refused before any work when they cannot be writ
     q.geometry.size_mm = {0.0, 10.0};
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("detector size must be positive"));
     CHECK(!fs::exists(scratch("inside-0000.raw")));
+}
+
+TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged one is refused") {
+    const volume<float> v = thorax_phantom({30, 26, 20});
+    const fs::path path = scratch("scene-volume.mha"), scene = scratch("phantom.shell");
+    write_volume(v, path);
+    rt::scene_request b;
+    b.volume = path.string();
+    b.criterion = 20.0; // max deviation, HU: a lossy partition
+    const rt::build_summary built = rt::run_build(b, scene.string(), true);
+    CHECK(built.regions > 0);
+    CHECK(built.regions < v.grid.voxel_count());
+    CHECK_THROWS_WITH(rt::run_build(b, scene.string(), false), doctest::Contains("exists"));
+
+    rt::drr_request q;
+    static_cast<rt::scene_request&>(q) = b;
+    q.format = "raw";
+    q.force = true;
+    q.geometry.resolution = {40, 32};
+    q.geometry.size_mm = {150.0, 120.0};
+    q.prefix = scratch("from-volume-").string();
+    const rt::drr_summary direct = rt::run_drr(q);
+    q.volume = scene.string();
+    q.prefix = scratch("from-scene-").string();
+    const rt::drr_summary saved = rt::run_drr(q);
+    CHECK(saved.regions == direct.regions);
+    CHECK(read_raw(saved.files[0], 40 * 32) == read_raw(direct.files[0], 40 * 32));
+    q.structure = "kdrope";
+    q.prefix = scratch("from-scene-kd-").string();
+    const rt::drr_summary kd = rt::run_drr(q);
+    const std::vector<float> a = read_raw(kd.files[0], 40 * 32),
+                             c = read_raw(direct.files[0], 40 * 32);
+    for (std::size_t i = 0; i < a.size(); ++i) CHECK(a[i] == doctest::Approx(c[i]).epsilon(1e-5));
+
+    std::ifstream in(scene, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::string flipped = bytes;
+    flipped[bytes.size() / 2] ^= 0x10;
+    std::ofstream(scratch("flipped.shell"), std::ios::binary) << flipped;
+    CHECK_THROWS_WITH_AS(io::load_scene<density>(scratch("flipped.shell").string()),
+                         doctest::Contains("checksum"), io::io_error);
+    std::ofstream(scratch("short.shell"), std::ios::binary) << bytes.substr(0, bytes.size() / 3);
+    CHECK_THROWS_AS(io::load_scene<density>(scratch("short.shell").string()), io::io_error);
+    q.volume = scratch("short.shell").string();
+    CHECK_THROWS_AS(rt::run_drr(q), io::io_error);
 }

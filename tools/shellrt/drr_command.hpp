@@ -1,6 +1,6 @@
-/// `shellrt drr`: DRRs of a CT with plastimatch's geometry (DESIGN.md §9), through a chosen
-/// partition, structure and backend. Kept apart from main.cpp so that the tests run the command
-/// itself on their volumes.
+/// `shellrt build` and `shellrt drr`: a saved scene of a CT, and DRRs of a CT or a scene with
+/// plastimatch's geometry (DESIGN.md §9) through a chosen partition, structure and backend. Kept
+/// apart from main.cpp so that the tests run the commands themselves.
 #pragma once
 
 #include "shell/backends/opencl.hpp"
@@ -9,6 +9,7 @@
 #include "shell/baselines/kdrope.hpp"
 #include "shell/drr.hpp"
 #include "shell/io/image_output.hpp"
+#include "shell/io/scene_file.hpp"
 #include "shell/io/volume.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/kdtree.hpp"
@@ -19,6 +20,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <fstream>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -31,8 +34,17 @@ namespace shell::rt {
 
 constexpr double pi = 3.14159265358979323846;
 
-struct drr_request {
-    std::string volume;
+/// What makes a scene: the volume, its value conversion and its partition.
+struct scene_request {
+    std::string volume;                 ///< a volume, or (drr only) a saved scene
+    std::string hu_conversion = "none"; ///< none | linear
+    double mu_water = 0.0195;           ///< per mm, for linear
+    std::string partitioner = "octree"; ///< octree | kdtree | bsp | voxels
+    bool bounded = true;                ///< max-deviation (true) or std-dev threshold
+    double criterion = 0.0;             ///< in the input's units (HU for a CT)
+};
+
+struct drr_request : scene_request {
     std::string prefix = "out";
     std::string format = "mha"; ///< raw | mha | png
     bool force = false;
@@ -45,16 +57,10 @@ struct drr_request {
     double angle_step = -1.0; ///< degrees; negative means 360 / angles
     std::optional<drr_view> explicit_view;
 
-    std::string hu_conversion = "none"; ///< none | linear
-    double mu_water = 0.0195;           ///< per mm, for linear
-    bool exponential = false;           ///< write exp(-integral)
-
-    std::string partitioner = "octree"; ///< octree | kdtree | bsp | voxels
-    bool bounded = true;                ///< max-deviation (true) or std-dev threshold
-    double criterion = 0.0;             ///< in the input's units (HU for a CT)
-    std::string structure = "shell";    ///< shell | kdrope | dda
-    std::string backend = "scalar";     ///< scalar | opencl
-    std::string device;                 ///< OpenCL device request
+    bool exponential = false;        ///< write exp(-integral)
+    std::string structure = "shell"; ///< shell | kdrope | dda
+    std::string backend = "scalar";  ///< scalar | opencl
+    std::string device;              ///< OpenCL device request
 };
 
 struct drr_summary {
@@ -104,7 +110,7 @@ inline void require_outside(const grid& g, const drr_view& v) {
     }
 }
 
-inline hierarchical_partition partition(const drr_request& q, const volume<float>& v) {
+inline hierarchical_partition partition(const scene_request& q, const volume<float>& v) {
     namespace p = partitioners;
     auto with = [&](auto make) {
         return q.bounded ? make(p::max_deviation(q.criterion))
@@ -119,7 +125,58 @@ inline hierarchical_partition partition(const drr_request& q, const volume<float
     throw std::invalid_argument("unknown partitioner " + q.partitioner);
 }
 
+/// Whether `path` is a saved scene (by its first bytes).
+inline bool is_scene(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    char magic[8] = {};
+    return in.read(magic, 8) && std::memcmp(magic, io::scene_magic, 8) == 0;
+}
+
+/// The volume of a request, its values converted, and the partition's criterion in its units.
+inline volume<float> converted_volume(const scene_request& q, double& criterion) {
+    if (q.hu_conversion != "none" && q.hu_conversion != "linear")
+        throw std::invalid_argument("--hu-conversion must be none or linear");
+    volume<float> v = io::read_volume(q.volume).voxels;
+    criterion = q.criterion;
+    if (q.hu_conversion == "linear") {
+        for (float& x : v.values) x = float(std::max(0.0, q.mu_water * (1.0 + x / 1000.0)));
+        criterion *= q.mu_water / 1000.0;
+    }
+    return v;
+}
+
 } // namespace detail
+
+struct build_summary {
+    std::size_t regions = 0;
+    double voxels_per_region = 0.0;
+    std::size_t structure_bytes = 0;
+    std::size_t volume_bytes = 0; ///< the input's voxels at their stored width
+    double build_s = 0.0;
+};
+
+/// `shellrt build`: partitions the volume, builds its Shell and saves the scene to `output`.
+inline build_summary run_build(const scene_request& q, const std::string& output, bool force) {
+    io::check_writable(output, force);
+    const auto start = std::chrono::steady_clock::now();
+    const io::volume_info info = io::read_volume(q.volume).info;
+    double criterion = 0.0;
+    const volume<float> v = detail::converted_volume(q, criterion);
+    scene_request scaled = q;
+    scaled.criterion = criterion;
+    hierarchical_partition hp = detail::partition(scaled, v);
+    const partition<density> parts = make_partition<density>(v, hp.boxes);
+    const shell_structure<density> shell = build_shell(parts);
+    io::save_scene(output, parts, hp.tree, shell, force);
+    build_summary out;
+    out.regions = parts.regions();
+    out.voxels_per_region = parts.mean_voxels_per_region();
+    out.structure_bytes = shell.bytes();
+    const std::size_t width = info.voxel_type == "uint8" ? 1 : (info.voxel_type == "float" ? 4 : 2);
+    out.volume_bytes = v.grid.voxel_count() * width;
+    out.build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return out;
+}
 
 /// The views a request asks for, in explicit form.
 inline std::vector<drr_view> views(const drr_request& q, const grid& g) {
@@ -155,8 +212,6 @@ inline drr_summary run_drr(const drr_request& q,
                            const std::function<void(std::size_t, std::size_t)>& progress = {}) {
     if (q.format != "raw" && q.format != "mha" && q.format != "png")
         throw std::invalid_argument("unknown output format " + q.format + " (raw, mha or png)");
-    if (q.hu_conversion != "none" && q.hu_conversion != "linear")
-        throw std::invalid_argument("--hu-conversion must be none or linear");
     if (q.structure != "shell" && q.structure != "kdrope" && q.structure != "dda")
         throw std::invalid_argument("unknown structure " + q.structure + " (shell, kdrope or dda)");
     if (q.backend != "scalar" && q.backend != "opencl")
@@ -169,17 +224,26 @@ inline drr_summary run_drr(const drr_request& q,
         summary.files.push_back(output_name(q, k));
         io::check_writable(summary.files.back(), q.force);
     }
-    io::loaded_volume input = io::read_volume(q.volume);
-    volume<float>& v = input.voxels;
+    // A saved scene carries its partition (values converted when it was built); a volume is
+    // partitioned here.
+    std::optional<io::saved_scene<density>> scene;
+    volume<float> v;
+    double criterion = 0.0;
+    if (detail::is_scene(q.volume)) {
+        if (q.hu_conversion != "none")
+            throw std::invalid_argument("a scene's values were converted when it was built: use "
+                                        "--hu-conversion none with a scene");
+        scene = io::load_scene<density>(q.volume);
+        v = volume<float>(scene->parts.grid);
+        for (std::size_t id = 0; id < scene->parts.boxes.size(); ++id)
+            for_each_voxel(scene->parts.boxes[id],
+                           [&](const index3& p) { v.at(p) = scene->parts.values[id]; });
+    } else {
+        v = detail::converted_volume(q, criterion);
+    }
     const std::vector<drr_view> all = views(q, v.grid);
     for (const drr_view& view : all) detail::require_outside(v.grid, view);
-
-    double criterion = q.criterion;
-    if (q.hu_conversion == "linear") {
-        for (float& x : v.values) x = float(std::max(0.0, q.mu_water * (1.0 + x / 1000.0)));
-        criterion *= q.mu_water / 1000.0;
-    }
-    drr_request scaled = q;
+    scene_request scaled = q;
     scaled.criterion = criterion;
 
     const auto start = std::chrono::steady_clock::now();
@@ -206,6 +270,13 @@ inline drr_summary run_drr(const drr_request& q,
     if (q.structure == "dda") {
         summary.regions = v.grid.voxel_count();
         serve(build_dda(v));
+    } else if (scene) {
+        summary.regions = scene->parts.regions();
+        summary.voxels_per_region = scene->parts.mean_voxels_per_region();
+        if (q.structure == "shell")
+            serve(std::move(scene->shell));
+        else
+            serve(build_kdrope(scene->parts, scene->tree));
     } else {
         hierarchical_partition hp = detail::partition(scaled, v);
         const partition<density> parts = make_partition<density>(v, hp.boxes);

@@ -1,7 +1,8 @@
 // shellrt: the command line of the Shell library for CT volumes.
 //
 //   shellrt info VOLUME [--json]
-//   shellrt drr VOLUME -O PREFIX [geometry] [--structure ...] [--backend ...] [--json]
+//   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
+//   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //
 // Every failure is one line on stderr and exit status 1 (2 for a malformed command line).
 #include "drr_command.hpp"
@@ -62,12 +63,35 @@ int main(int argc, char** argv) {
         ->required();
     info->add_flag("--json", json, "print JSON");
 
+    shell::rt::scene_request b;
+    std::string scene_path;
+    bool build_force = false;
+    std::optional<double> build_threshold, build_max_deviation;
+    CLI::App* build =
+        app.add_subcommand("build", "partition a volume, build its Shell, save the scene");
+    build->add_option("VOLUME", b.volume, "the CT")->required();
+    build->add_option("-o,--output", scene_path, "the scene file to write")->required();
+    build->add_flag("--force", build_force, "overwrite an existing scene file");
+    build->add_option("--partitioner", b.partitioner, "octree, kdtree, bsp or voxels")
+        ->capture_default_str();
+    auto* bt =
+        build->add_option("--threshold", build_threshold, "std-dev split criterion, input units");
+    build
+        ->add_option("--max-deviation", build_max_deviation,
+                     "bound on |voxel - region value|, input units (default 0: lossless)")
+        ->excludes(bt);
+    build->add_option("--hu-conversion", b.hu_conversion, "none or linear (HU to mu first)")
+        ->capture_default_str();
+    build->add_option("--mu-water", b.mu_water, "per mm, for --hu-conversion linear")
+        ->capture_default_str();
+    build->add_flag("--json", json, "print a JSON summary");
+
     shell::rt::drr_request q;
     std::string resolution = "512 512", size = "400 400", center, isocenter, normal = "0 -1 0",
                 vup = "0 0 1", source, detector, u_step, v_step;
     std::optional<double> threshold, max_deviation;
     CLI::App* drr = app.add_subcommand("drr", "cone-beam DRRs, one image per view");
-    drr->add_option("VOLUME", q.volume, "the CT")->required();
+    drr->add_option("INPUT", q.volume, "the CT, or a scene saved by shellrt build")->required();
     drr->add_option("-O,--output-prefix", q.prefix,
                     "outputs are PREFIX0000.EXT, PREFIX0001.EXT, ...")
         ->required();
@@ -135,6 +159,27 @@ int main(int argc, char** argv) {
                                 ? ", stored with flipped axes (undone)"
                                 : "");
             }
+            return 0;
+        }
+        if (*build) {
+            b.bounded = !build_threshold.has_value();
+            b.criterion = build_threshold ? *build_threshold : build_max_deviation.value_or(0.0);
+            const shell::rt::build_summary s = shell::rt::run_build(b, scene_path, build_force);
+            if (json)
+                std::cout << nlohmann::json{{"scene", scene_path},
+                                            {"regions", s.regions},
+                                            {"voxels_per_region", s.voxels_per_region},
+                                            {"structure_bytes", s.structure_bytes},
+                                            {"volume_bytes", s.volume_bytes},
+                                            {"build_s", s.build_s}}
+                                 .dump(2)
+                          << "\n";
+            else
+                std::printf("%s: %zu regions, %.2f voxels/region, structure %.1f MB = %.1fx the "
+                            "volume's %.1f MB, built in %.2f s\n",
+                            scene_path.c_str(), s.regions, s.voxels_per_region,
+                            s.structure_bytes / 1e6, double(s.structure_bytes) / s.volume_bytes,
+                            s.volume_bytes / 1e6, s.build_s);
             return 0;
         }
         auto r2 = numbers<2>("-r", resolution);

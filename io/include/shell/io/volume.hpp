@@ -7,6 +7,7 @@
 #pragma once
 
 #include "shell/grid.hpp"
+#include "shell/io/io_error.hpp"
 
 #include <CGAL/Image_3.h>
 #include <itkGDCMImageIO.h>
@@ -33,11 +34,6 @@
 #include <vector>
 
 namespace shell::io {
-
-/// A volume that cannot be read, with the reason; the message names the file.
-struct io_error : std::runtime_error {
-    using std::runtime_error::runtime_error;
-};
 
 /// What `shellrt info` prints: the file as stored.
 struct volume_info {

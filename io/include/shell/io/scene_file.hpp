@@ -1,0 +1,211 @@
+/// Saved scenes (`shellrt build` writes them, `shellrt drr` reads them): a partition, its split
+/// tree and its built Shell, so that a scene is built once and traced many times.
+///
+/// Format, little-endian, version 1:
+///
+///     "SHELLSCN"  u32 version  u32 attribute (0 density, 1 label)
+///     i32 dims[3]  f64 spacing[3]  f64 origin[3]
+///     u64 regions  u64 tree_nodes  u64 units
+///     regions x {i32 lo[3], i32 hi[3]}        the boxes
+///     regions x u32                           encoded region values
+///     tree_nodes x {i32 axis, i32 position, u32 left, u32 right, u32 region}
+///     regions x u32                           each region's first shell unit
+///     units x {u32 lo, hi, base, attribute}   the Shell units
+///     u32 CRC-32 (zlib) of every byte before it
+///
+/// A file whose sizes do not add up, whose checksum differs, or whose version is unknown is
+/// refused with the reason; nothing is allocated from a size before it is checked against the
+/// file's length.
+#pragma once
+
+#include "shell/io/image_output.hpp"
+#include "shell/io/io_error.hpp"
+#include "shell/shell.hpp"
+#include "shell/split_tree.hpp"
+
+#include <zlib.h>
+
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace shell::io {
+
+inline constexpr char scene_magic[8] = {'S', 'H', 'E', 'L', 'L', 'S', 'C', 'N'};
+inline constexpr std::uint32_t scene_version = 1;
+
+template <attribute A>
+struct saved_scene {
+    partition<A> parts;
+    split_tree tree;
+    shell_structure<A> shell;
+};
+
+namespace detail {
+
+template <attribute A>
+constexpr std::uint32_t attribute_id() {
+    static_assert(std::is_same_v<A, density> || std::is_same_v<A, label>,
+                  "scene files hold density or label attributes");
+    return std::is_same_v<A, density> ? 0u : 1u;
+}
+
+struct writer {
+    std::vector<unsigned char> bytes;
+    void put_bytes(const void* data, std::size_t size) {
+        if (size == 0) return;
+        const std::size_t at = bytes.size();
+        bytes.resize(at + size);
+        std::memcpy(bytes.data() + at, data, size);
+    }
+    template <class T>
+    void put(const T& value) {
+        static_assert(std::is_trivially_copyable_v<T>);
+        put_bytes(&value, sizeof(T));
+    }
+    template <class T>
+    void put_all(const std::vector<T>& values) {
+        put_bytes(values.data(), values.size() * sizeof(T));
+    }
+};
+
+struct reader {
+    const std::vector<unsigned char>& bytes;
+    std::size_t at = 0;
+    const std::string& path;
+    template <class T>
+    T get() {
+        T value;
+        if (at + sizeof(T) > bytes.size()) throw io_error(path + ": scene file is truncated");
+        std::memcpy(&value, bytes.data() + at, sizeof(T));
+        at += sizeof(T);
+        return value;
+    }
+    template <class T>
+    std::vector<T> get_all(std::uint64_t count) {
+        if (count > (bytes.size() - at) / sizeof(T))
+            throw io_error(path + ": scene file is truncated or its sizes are corrupt");
+        std::vector<T> out(count);
+        std::memcpy(out.data(), bytes.data() + at, count * sizeof(T));
+        at += count * sizeof(T);
+        return out;
+    }
+};
+
+inline std::uint32_t crc(const unsigned char* data, std::size_t size) {
+    uLong value = crc32(0L, Z_NULL, 0);
+    while (size > 0) {
+        const uInt chunk = uInt(std::min<std::size_t>(size, 1u << 30));
+        value = crc32(value, data, chunk);
+        data += chunk;
+        size -= chunk;
+    }
+    return std::uint32_t(value);
+}
+
+} // namespace detail
+
+/// Writes a scene atomically; refuses an existing file unless `overwrite`.
+template <attribute A>
+void save_scene(const std::string& path, const partition<A>& parts, const split_tree& tree,
+                const shell_structure<A>& shell, bool overwrite) {
+    check_writable(path, overwrite);
+    detail::writer w;
+    w.put_bytes(scene_magic, sizeof scene_magic);
+    w.put(scene_version);
+    w.put(detail::attribute_id<A>());
+    for (int a = 0; a < 3; ++a) w.put(std::int32_t(parts.grid.dims[a]));
+    for (int a = 0; a < 3; ++a) w.put(parts.grid.spacing[a]);
+    for (int a = 0; a < 3; ++a) w.put(parts.grid.origin[a]);
+    w.put(std::uint64_t(parts.boxes.size()));
+    w.put(std::uint64_t(tree.nodes.size()));
+    w.put(std::uint64_t(shell.units.size()));
+    for (const box& b : parts.boxes)
+        for (const index3* corner : {&b.lo, &b.hi})
+            for (int a = 0; a < 3; ++a) w.put(std::int32_t((*corner)[a]));
+    for (const auto& value : parts.values) w.put(A::encode(value));
+    for (const split_node& n : tree.nodes) {
+        w.put(n.axis);
+        w.put(n.position);
+        w.put(n.left);
+        w.put(n.right);
+        w.put(n.region);
+    }
+    w.put_all(shell.bases);
+    w.put_all(shell.units);
+    w.put(detail::crc(w.bytes.data(), w.bytes.size()));
+    write_atomically(path,
+                     [&](std::FILE* f) { std::fwrite(w.bytes.data(), 1, w.bytes.size(), f); });
+}
+
+/// Reads a scene saved by save_scene with the same attribute policy.
+template <attribute A>
+saved_scene<A> load_scene(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw io_error(path + ": cannot open the scene file");
+    const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
+                                           std::istreambuf_iterator<char>());
+    if (bytes.size() < 8 + 4 || std::memcmp(bytes.data(), scene_magic, 8) != 0)
+        throw io_error(path + ": not a shell scene file");
+    std::uint32_t stored_crc;
+    std::memcpy(&stored_crc, bytes.data() + bytes.size() - 4, 4);
+    if (detail::crc(bytes.data(), bytes.size() - 4) != stored_crc)
+        throw io_error(path + ": scene file is corrupt (checksum mismatch) or truncated");
+    detail::reader r{bytes, 8, path};
+    if (const auto version = r.get<std::uint32_t>(); version != scene_version)
+        throw io_error(path + ": scene file version " + std::to_string(version) +
+                       " is not supported (this build reads version 1)");
+    if (r.get<std::uint32_t>() != detail::attribute_id<A>())
+        throw io_error(path + ": scene holds another attribute type");
+    saved_scene<A> s;
+    grid g;
+    for (int a = 0; a < 3; ++a) g.dims[a] = r.get<std::int32_t>();
+    for (int a = 0; a < 3; ++a) g.spacing[a] = r.get<double>();
+    for (int a = 0; a < 3; ++a) g.origin[a] = r.get<double>();
+    validate(g);
+    const auto regions = r.get<std::uint64_t>();
+    const auto nodes = r.get<std::uint64_t>();
+    const auto units = r.get<std::uint64_t>();
+    if (regions > bytes.size() || nodes > bytes.size() || units > bytes.size())
+        throw io_error(path + ": scene file sizes are corrupt");
+    const auto raw_boxes = r.get_all<std::int32_t>(regions * 6);
+    const auto encoded = r.get_all<std::uint32_t>(regions);
+    s.parts.grid = g;
+    s.parts.boxes.resize(regions);
+    for (std::size_t i = 0; i < regions; ++i) {
+        box& b = s.parts.boxes[i];
+        for (int a = 0; a < 3; ++a) {
+            b.lo[a] = raw_boxes[6 * i + a];
+            b.hi[a] = raw_boxes[6 * i + 3 + a];
+            if (b.lo[a] < 0 || b.hi[a] >= g.dims[a] || b.lo[a] > b.hi[a])
+                throw io_error(path + ": scene box " + std::to_string(i) +
+                               " lies outside its grid");
+        }
+        s.parts.values.push_back(A::decode(encoded[i]));
+    }
+    s.tree.nodes.resize(nodes);
+    for (split_node& n : s.tree.nodes) {
+        n.axis = r.get<std::int32_t>();
+        n.position = r.get<std::int32_t>();
+        n.left = r.get<std::uint32_t>();
+        n.right = r.get<std::uint32_t>();
+        n.region = r.get<std::uint32_t>();
+    }
+    s.shell.grid = g;
+    s.shell.boxes = s.parts.boxes;
+    s.shell.bases = r.get_all<std::uint32_t>(regions);
+    s.shell.units = r.get_all<shell_unit>(units);
+    if (r.at + 4 != bytes.size()) throw io_error(path + ": scene file has trailing bytes");
+    // Every address a walk will follow stays inside the units.
+    for (std::uint32_t base : s.shell.bases)
+        if (base >= units) throw io_error(path + ": scene region base out of range");
+    for (const shell_unit& u : s.shell.units)
+        if (u.base != SHELL_OUTSIDE && u.base >= units)
+            throw io_error(path + ": scene unit names a region outside the file");
+    return s;
+}
+
+} // namespace shell::io

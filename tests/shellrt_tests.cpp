@@ -3,6 +3,7 @@
 // pixel, on every structure and backend.
 #include "drr_command.hpp"
 #include "support/lung.hpp"
+#include "trace_command.hpp"
 
 #include "shell/oracle.hpp"
 #include "shell/phantom.hpp"
@@ -85,6 +86,27 @@ void check_against_oracle(const rt::drr_request& q, const volume<float>& v, doub
         }
     }
     CHECK(failures == 0);
+}
+
+/// Rays from outside and from inside the volume, in every direction.
+std::vector<ray> testing_rays(const grid& g) {
+    std::vector<ray> rays;
+    for (int i = 0; i < 200; ++i) {
+        const double a = 0.37 * i, b = 0.11 * i;
+        ray r;
+        const bool inside = i % 3 == 0;
+        for (int k = 0; k < 3; ++k) {
+            const double centre = g.origin[k] + 0.5 * (g.dims[k] - 1) * g.spacing[k];
+            r.origin[k] = float(centre + (inside ? 0.2 : 3.0) * g.dims[k] * g.spacing[k] *
+                                             std::sin(a + 2.1 * k));
+        }
+        r.direction = {float(std::cos(a) * std::cos(b)), float(std::sin(a) * std::cos(b)),
+                       float(std::sin(b) + 0.01)};
+        if (!inside)
+            for (int k = 0; k < 3; ++k) r.direction[k] = -r.origin[k] + 0.3f * r.direction[k];
+        rays.push_back(r);
+    }
+    return rays;
 }
 
 } // namespace
@@ -237,4 +259,61 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
     CHECK_THROWS_AS(io::load_scene<density>(scratch("short.shell").string()), io::io_error);
     q.volume = scratch("short.shell").string();
     CHECK_THROWS_AS(rt::run_drr(q), io::io_error);
+}
+
+TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and refuses bad files") {
+    const volume<float> v = thorax_phantom({24, 20, 16});
+    const fs::path path = scratch("trace-volume.mha");
+    write_volume(v, path);
+    std::vector<ray> rays = testing_rays(v.grid);
+    {
+        std::ofstream csv(scratch("rays.csv"));
+        csv << "ox,oy,oz,dx,dy,dz,t_min,t_max\n# a comment\n";
+        csv.precision(9);
+        for (const ray& r : rays)
+            csv << r.origin[0] << "," << r.origin[1] << "," << r.origin[2] << "," << r.direction[0]
+                << "," << r.direction[1] << "," << r.direction[2] << "," << r.t_min << ","
+                << (std::isinf(r.t_max) ? 1e30f : r.t_max) << "\n";
+        std::ofstream bin(scratch("rays.bin"), std::ios::binary);
+        for (const ray& r : rays) {
+            const float record[8] = {r.origin[0],    r.origin[1],    r.origin[2], r.direction[0],
+                                     r.direction[1], r.direction[2], r.t_min,     r.t_max};
+            bin.write(reinterpret_cast<const char*>(record), sizeof record);
+        }
+    }
+    const std::vector<ray> from_csv = rt::read_rays(scratch("rays.csv").string());
+    const std::vector<ray> from_bin = rt::read_rays(scratch("rays.bin").string());
+    REQUIRE(from_csv.size() == rays.size());
+    REQUIRE(from_bin.size() == rays.size());
+
+    rt::trace_request q;
+    q.volume = path.string();
+    q.rays = scratch("rays.bin").string();
+    q.output = scratch("integrals.raw").string();
+    q.force = true;
+    rt::run_trace(q);
+    const auto parts =
+        make_partition<density>(v, partitioners::octree(partitioners::max_deviation(0.0)));
+    const std::vector<float> expected = scalar::path_integrals(build_shell(parts), rays);
+    CHECK(read_raw(q.output, rays.size()) == expected);
+
+    q.query = "regions";
+    q.rays = scratch("rays.csv").string();
+    q.output = scratch("regions.csv").string();
+    rt::run_trace(q);
+    std::ifstream lines(q.output);
+    std::string header, line;
+    std::getline(lines, header);
+    CHECK(header == "ray,region,t_enter,t_exit,value");
+    std::size_t count = 0;
+    while (std::getline(lines, line)) ++count;
+    std::size_t want = 0;
+    for (const auto& list : scalar::region_lists(build_shell(parts), from_csv)) want += list.size();
+    CHECK(count == want);
+
+    std::ofstream(scratch("bad.csv")) << "1,2,3,0,0,1\n1,2,x\n";
+    CHECK_THROWS_WITH(rt::read_rays(scratch("bad.csv").string()), doctest::Contains("line 2"));
+    std::ofstream(scratch("bad.bin"), std::ios::binary) << "0123456789";
+    CHECK_THROWS_WITH(rt::read_rays(scratch("bad.bin").string()),
+                      doctest::Contains("not a whole number"));
 }

@@ -3,9 +3,11 @@
 //   shellrt info VOLUME [--json]
 //   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
+//   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
 //
 // Every failure is one line on stderr and exit status 1 (2 for a malformed command line).
 #include "drr_command.hpp"
+#include "trace_command.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -85,6 +87,28 @@ int main(int argc, char** argv) {
     build->add_option("--mu-water", b.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
     build->add_flag("--json", json, "print a JSON summary");
+
+    shell::rt::trace_request tr;
+    std::optional<double> trace_threshold, trace_max_deviation;
+    CLI::App* trace = app.add_subcommand("trace", "your rays to path integrals or region lists");
+    trace->add_option("INPUT", tr.volume, "a scene saved by shellrt build, or a CT")->required();
+    trace
+        ->add_option("--rays", tr.rays,
+                     "ray file: .csv (ox,oy,oz,dx,dy,dz[,t_min,t_max]) or "
+                     "float32 records of those 8 values")
+        ->required();
+    trace->add_option("-o,--output", tr.output, "integrals: .csv or float32; regions: CSV")
+        ->required();
+    trace->add_option("--query", tr.query, "integrals or regions")->capture_default_str();
+    trace->add_option("--backend", tr.backend, "scalar or opencl")->capture_default_str();
+    trace->add_option("--device", tr.device, "OpenCL device: index or name");
+    trace->add_flag("--force", tr.force, "overwrite an existing output");
+    auto* tt = trace->add_option("--threshold", trace_threshold, "for a CT: std-dev criterion");
+    trace->add_option("--max-deviation", trace_max_deviation, "for a CT: max-deviation bound")
+        ->excludes(tt);
+    trace->add_option("--hu-conversion", tr.hu_conversion, "for a CT: none or linear")
+        ->capture_default_str();
+    trace->add_flag("--json", json, "print a JSON summary");
 
     shell::rt::drr_request q;
     std::string resolution = "512 512", size = "400 400", center, isocenter, normal = "0 -1 0",
@@ -180,6 +204,23 @@ int main(int argc, char** argv) {
                             scene_path.c_str(), s.regions, s.voxels_per_region,
                             s.structure_bytes / 1e6, double(s.structure_bytes) / s.volume_bytes,
                             s.volume_bytes / 1e6, s.build_s);
+            return 0;
+        }
+        if (*trace) {
+            tr.bounded = !trace_threshold.has_value();
+            tr.criterion = trace_threshold ? *trace_threshold : trace_max_deviation.value_or(0.0);
+            const shell::rt::trace_summary s = shell::rt::run_trace(tr);
+            if (json)
+                std::cout << nlohmann::json{{"output", tr.output},
+                                            {"rays", s.rays},
+                                            {"regions", s.regions},
+                                            {"trace_s", s.trace_s}}
+                                 .dump(2)
+                          << "\n";
+            else
+                std::printf("%zu rays -> %s (%s) through %zu regions in %.3f s on %s\n", s.rays,
+                            tr.output.c_str(), tr.query.c_str(), s.regions, s.trace_s,
+                            tr.backend.c_str());
             return 0;
         }
         auto r2 = numbers<2>("-r", resolution);

@@ -3,6 +3,7 @@
 // are undone; what cannot be read is refused with the file and the reason.
 #include "shell/io/volume.hpp"
 #include "shell/phantom.hpp"
+#include "support/scratch.hpp"
 
 #include <doctest/doctest.h>
 #include <itkImageFileWriter.h>
@@ -20,9 +21,7 @@ namespace fs = std::filesystem;
 namespace {
 
 fs::path scratch(const std::string& name) {
-    const fs::path dir = fs::temp_directory_path() / "shell-io-tests";
-    fs::create_directories(dir);
-    return dir / name;
+    return test::scratch_file("shell-io-tests", name);
 }
 
 /// A small int16 CT with odd sizes and an off-centre origin.

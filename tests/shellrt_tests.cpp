@@ -3,6 +3,7 @@
 // pixel, on every structure and backend.
 #include "drr_command.hpp"
 #include "support/lung.hpp"
+#include "support/scratch.hpp"
 #include "trace_command.hpp"
 
 #include "shell/oracle.hpp"
@@ -22,9 +23,7 @@ namespace fs = std::filesystem;
 namespace {
 
 fs::path scratch(const std::string& name) {
-    const fs::path dir = fs::temp_directory_path() / "shell-shellrt-tests";
-    fs::create_directories(dir);
-    return dir / name;
+    return test::scratch_file("shell-shellrt-tests", name);
 }
 
 /// Writes a float volume as MetaImage through ITK (an independent writer).

@@ -34,6 +34,13 @@ namespace shell::rt {
 
 constexpr double pi = 3.14159265358979323846;
 
+/// What a long command says it is doing (a phase's name), for a terminal; may be empty.
+using progress_report = std::function<void(const std::string&)>;
+
+inline void report(const progress_report& progress, const std::string& phase) {
+    if (progress) progress(phase);
+}
+
 /// What makes a scene: the volume, its value conversion and its partition.
 struct scene_request {
     std::string volume;                 ///< a volume, or (drr only) a saved scene
@@ -156,17 +163,22 @@ struct build_summary {
 };
 
 /// `shellrt build`: partitions the volume, builds its Shell and saves the scene to `output`.
-inline build_summary run_build(const scene_request& q, const std::string& output, bool force) {
+inline build_summary run_build(const scene_request& q, const std::string& output, bool force,
+                               const progress_report& progress = {}) {
     io::check_writable(output, force);
     const auto start = std::chrono::steady_clock::now();
+    report(progress, "reading " + q.volume);
     const io::volume_info info = io::read_volume(q.volume).info;
     double criterion = 0.0;
     const volume<float> v = detail::converted_volume(q, criterion);
     scene_request scaled = q;
     scaled.criterion = criterion;
+    report(progress, "partitioning (" + q.partitioner + ")");
     hierarchical_partition hp = detail::partition(scaled, v);
     const partition<density> parts = make_partition<density>(v, hp.boxes);
+    report(progress, "building the Shell of " + std::to_string(parts.regions()) + " regions");
     const shell_structure<density> shell = build_shell(parts);
+    report(progress, "writing " + output);
     io::save_scene(output, parts, hp.tree, shell, force);
     build_summary out;
     out.regions = parts.regions();
@@ -207,9 +219,8 @@ inline std::string output_name(const drr_request& q, std::size_t view) {
     return q.prefix + index + "." + q.format;
 }
 
-/// Runs the whole command; `progress` (may be empty) hears each finished view.
-inline drr_summary run_drr(const drr_request& q,
-                           const std::function<void(std::size_t, std::size_t)>& progress = {}) {
+/// Runs the whole command.
+inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
     if (q.format != "raw" && q.format != "mha" && q.format != "png")
         throw std::invalid_argument("unknown output format " + q.format + " (raw, mha or png)");
     if (q.structure != "shell" && q.structure != "kdrope" && q.structure != "dda")
@@ -229,6 +240,7 @@ inline drr_summary run_drr(const drr_request& q,
     std::optional<io::saved_scene<density>> scene;
     volume<float> v;
     double criterion = 0.0;
+    report(progress, "reading " + q.volume);
     if (detail::is_scene(q.volume)) {
         if (q.hu_conversion != "none")
             throw std::invalid_argument("a scene's values were converted when it was built: use "
@@ -267,6 +279,7 @@ inline drr_summary run_drr(const drr_request& q,
             trace = [held](const std::vector<ray>& r) { return scalar::path_integrals(*held, r); };
         }
     };
+    report(progress, "building the " + q.structure + " structure");
     if (q.structure == "dda") {
         summary.regions = v.grid.voxel_count();
         serve(build_dda(v));
@@ -314,7 +327,7 @@ inline drr_summary run_drr(const drr_request& q,
             const auto [lo, hi] = std::minmax_element(image.begin(), image.end());
             io::write_png(file, w, h, io::windowed(image, *lo, *hi));
         }
-        if (progress) progress(k + 1, all.size());
+        report(progress, "view " + std::to_string(k + 1) + "/" + std::to_string(all.size()));
     }
     return summary;
 }

@@ -168,6 +168,11 @@ int main(int argc, char** argv) {
     } catch (const CLI::ParseError& e) {
         return app.exit(e);
     }
+    // Long work says what it is doing on a terminal, and nothing when stderr is not one.
+    const bool terminal = isatty(STDERR_FILENO);
+    const shell::rt::progress_report progress = [terminal](const std::string& phase) {
+        if (terminal) std::fprintf(stderr, "shellrt: %s\n", phase.c_str());
+    };
     try {
         if (*info) {
             const shell::io::volume_info i = shell::io::read_volume(info_path).info;
@@ -188,7 +193,8 @@ int main(int argc, char** argv) {
         if (*build) {
             b.bounded = !build_threshold.has_value();
             b.criterion = build_threshold ? *build_threshold : build_max_deviation.value_or(0.0);
-            const shell::rt::build_summary s = shell::rt::run_build(b, scene_path, build_force);
+            const shell::rt::build_summary s =
+                shell::rt::run_build(b, scene_path, build_force, progress);
             if (json)
                 std::cout << nlohmann::json{{"scene", scene_path},
                                             {"regions", s.regions},
@@ -262,12 +268,7 @@ int main(int argc, char** argv) {
         q.bounded = !threshold.has_value();
         q.criterion = threshold ? *threshold : max_deviation.value_or(0.0);
 
-        const bool terminal = isatty(STDERR_FILENO);
-        const shell::rt::drr_summary s =
-            shell::rt::run_drr(q, [&](std::size_t done, std::size_t all) {
-                if (terminal) std::fprintf(stderr, "\rview %zu/%zu", done, all);
-                if (terminal && done == all) std::fprintf(stderr, "\n");
-            });
+        const shell::rt::drr_summary s = shell::rt::run_drr(q, progress);
         if (json) {
             std::cout << nlohmann::json{{"files", s.files},
                                         {"regions", s.regions},

@@ -10,6 +10,8 @@
 #include <itkImageSeriesWriter.h>
 #include <itkNumericSeriesFileNames.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -33,13 +35,16 @@ volume<float> sample() {
 
 using short_image = itk::Image<std::int16_t, 3>;
 
-/// The volume as an ITK int16 image, with the given direction diagonal (axis flips).
-short_image::Pointer to_itk(const volume<float>& v, std::array<int, 3> flip = {0, 0, 0}) {
+/// The volume as an ITK image of pixel type T, with the given direction diagonal (axis flips).
+template <class T = std::int16_t>
+typename itk::Image<T, 3>::Pointer to_itk(const volume<float>& v,
+                                          std::array<int, 3> flip = {0, 0, 0}) {
+    using short_image = itk::Image<T, 3>;
     auto image = short_image::New();
-    short_image::SizeType size;
-    short_image::SpacingType spacing;
-    short_image::PointType origin;
-    short_image::DirectionType direction;
+    typename short_image::SizeType size;
+    typename short_image::SpacingType spacing;
+    typename short_image::PointType origin;
+    typename short_image::DirectionType direction;
     direction.SetIdentity();
     for (int a = 0; a < 3; ++a) {
         size[a] = std::size_t(v.grid.dims[a]);
@@ -48,7 +53,7 @@ short_image::Pointer to_itk(const volume<float>& v, std::array<int, 3> flip = {0
         origin[a] = v.grid.origin[a] + (flip[a] ? v.grid.spacing[a] * (v.grid.dims[a] - 1) : 0.0);
         direction[a][a] = flip[a] ? -1.0 : 1.0;
     }
-    image->SetRegions(short_image::RegionType(size));
+    image->SetRegions(typename short_image::RegionType(size));
     image->SetSpacing(spacing);
     image->SetOrigin(origin);
     image->SetDirection(direction);
@@ -59,14 +64,15 @@ short_image::Pointer to_itk(const volume<float>& v, std::array<int, 3> flip = {0
                 const int sx = flip[0] ? v.grid.dims[0] - 1 - x : x;
                 const int sy = flip[1] ? v.grid.dims[1] - 1 - y : y;
                 const int sz = flip[2] ? v.grid.dims[2] - 1 - z : z;
-                image->SetPixel({sx, sy, sz}, std::int16_t(v.at(x, y, z)));
+                image->SetPixel({sx, sy, sz}, T(v.at(x, y, z)));
             }
     return image;
 }
 
-void write_itk(const short_image* image, const fs::path& path) {
+template <class Image>
+void write_itk(const Image* image, const fs::path& path) {
     io::register_itk_formats();
-    auto writer = itk::ImageFileWriter<short_image>::New();
+    auto writer = itk::ImageFileWriter<Image>::New();
     writer->SetInput(image);
     writer->SetFileName(path.string());
     writer->Update();
@@ -91,7 +97,7 @@ TEST_CASE("io: MetaImage, NRRD and NIfTI read back voxel for voxel") {
     for (const char* name : {"ct.mha", "ct.nrrd", "ct.nii", "ct.nii.gz"}) {
         INFO(name);
         const fs::path path = scratch(name);
-        write_itk(to_itk(v), path);
+        write_itk(to_itk(v).GetPointer(), path);
         const io::loaded_volume got = io::read_volume(path.string());
         check_same(v, got);
         CHECK(got.info.voxel_type == "int16");
@@ -102,12 +108,33 @@ TEST_CASE("io: MetaImage, NRRD and NIfTI read back voxel for voxel") {
     CHECK(io::read_volume(scratch("ct.nii.gz").string()).info.format == "NIfTI");
 }
 
+TEST_CASE("io: uint8, uint16 and float voxels read back; other types are refused") {
+    volume<float> v = sample();
+    auto check_type = [&](auto image, const char* name, const char* type) {
+        const fs::path path = scratch(name);
+        write_itk(image.GetPointer(), path);
+        const io::loaded_volume got = io::read_volume(path.string());
+        CHECK(got.info.voxel_type == std::string(type));
+        return got;
+    };
+    volume<float> bytes = v, words = v, reals = v;
+    for (float& x : bytes.values) x = std::clamp(std::round((x + 1000.0f) / 16.0f), 0.0f, 255.0f);
+    for (float& x : words.values) x = x + 1024.0f;
+    for (float& x : reals.values) x = 0.5f * x + 0.25f;
+    check_same(bytes, check_type(to_itk<std::uint8_t>(bytes), "u8.nrrd", "uint8"));
+    check_same(words, check_type(to_itk<std::uint16_t>(words), "u16.mha", "uint16"));
+    check_same(reals, check_type(to_itk<float>(reals), "f32.nii", "float"));
+    write_itk(to_itk<std::int32_t>(v).GetPointer(), scratch("i32.mha"));
+    CHECK_THROWS_WITH_AS(io::read_volume(scratch("i32.mha").string()),
+                         doctest::Contains("is not supported"), io::io_error);
+}
+
 TEST_CASE("io: an orientation of axis flips is undone, keeping world positions") {
     const volume<float> v = sample();
     for (std::array<int, 3> flip : {std::array<int, 3>{1, 0, 0}, {0, 1, 1}, {1, 1, 1}}) {
         INFO("flips ", flip[0], flip[1], flip[2]);
         const fs::path path = scratch("flipped.nrrd");
-        write_itk(to_itk(v, flip), path);
+        write_itk(to_itk(v, flip).GetPointer(), path);
         const io::loaded_volume got = io::read_volume(path.string());
         check_same(v, got);
         CHECK(got.info.flipped == flip);
@@ -123,7 +150,7 @@ TEST_CASE("io: an oblique orientation is refused") {
     d[1][0] = std::sqrt(0.5);
     image->SetDirection(d);
     const fs::path path = scratch("oblique.mha");
-    write_itk(image, path);
+    write_itk(image.GetPointer(), path);
     CHECK_THROWS_WITH_AS(io::read_volume(path.string()), doctest::Contains("obliquely"),
                          io::io_error);
 }
@@ -188,7 +215,7 @@ TEST_CASE("io: what cannot be read is refused with the file and the reason") {
     CHECK_THROWS_WITH_AS(io::read_volume(empty.string()), doctest::Contains("no DICOM series"),
                          io::io_error);
     // A MetaImage whose data stops short of what its header promises.
-    write_itk(to_itk(sample()), scratch("whole.mha"));
+    write_itk(to_itk(sample()).GetPointer(), scratch("whole.mha"));
     std::ifstream in(scratch("whole.mha"), std::ios::binary);
     std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     std::ofstream(scratch("truncated.mha"), std::ios::binary) << bytes.substr(0, bytes.size() - 40);

@@ -67,6 +67,14 @@ if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
     install(TARGETS shell_opencl EXPORT shellTargets)
 endif()
 
+# The paper's evaluation on an OpenCL device, shared by shell_gpu_bench and `shellrt bench`.
+if(TARGET shell_opencl AND CGAL_FOUND)
+    add_library(shell_evaluation INTERFACE)
+    add_library(shell::evaluation ALIAS shell_evaluation)
+    target_include_directories(shell_evaluation INTERFACE ${PROJECT_SOURCE_DIR}/bench/include)
+    target_link_libraries(shell_evaluation INTERFACE shell_opencl shell_scalar shell_partitioners)
+endif()
+
 # 2-D image output (raw float32, MetaImage, 8-bit PNG), atomic.
 find_package(PNG QUIET)
 if(PNG_FOUND)

@@ -24,4 +24,4 @@ shell_example(shell_bench bench.cpp shell::scalar shell::partitioners)
 # A user's own decomposition run through the conformance suite (also run by ctest).
 shell_example(custom_partitioner custom_partitioner.cpp shell::testing doctest::doctest)
 # The paper's evaluation on an OpenCL device: Shell vs Kd-rope vs 3D-DDA (scripts/gpu-bench).
-shell_example(shell_gpu_bench gpu_bench.cpp shell::opencl shell::scalar shell::partitioners)
+shell_example(shell_gpu_bench gpu_bench.cpp shell::evaluation)

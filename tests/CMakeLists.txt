@@ -30,8 +30,8 @@ if(TARGET shellrt)
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
                                ${PROJECT_SOURCE_DIR}/tools/shellrt)
     target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-    target_link_libraries(shell_io_tests PRIVATE shell::io shell::images shell::opencl
-                          shell::scalar shell::partitioners doctest::doctest)
+    target_link_libraries(shell_io_tests PRIVATE shell::io shell::images shell::evaluation
+                          doctest::doctest)
     target_compile_options(shell_io_tests PRIVATE ${shell_warnings})
     doctest_discover_tests(shell_io_tests)
 endif()
@@ -42,7 +42,8 @@ file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/partitioners/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp
-    ${PROJECT_SOURCE_DIR}/io/include/shell/*.hpp)
+    ${PROJECT_SOURCE_DIR}/io/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/bench/include/shell/*.hpp)
 set(header_sources)
 foreach(header ${shell_public_headers})
     string(REGEX REPLACE "^(.*/)?include/" "" include_name ${header})
@@ -57,7 +58,7 @@ if(NOT TARGET shell_io)
 endif()
 add_library(shell_header_check OBJECT ${header_sources})
 target_link_libraries(shell_header_check PRIVATE shell::testing shell::partitioners shell::opencl
-                      doctest::doctest)
+                      shell::evaluation doctest::doctest)
 if(TARGET shell_io)
     target_link_libraries(shell_header_check PRIVATE shell::io shell::images)
 endif()

@@ -6,6 +6,8 @@
 #include "support/scratch.hpp"
 #include "trace_command.hpp"
 
+#include "shell/bench/evaluation.hpp"
+
 #include "shell/oracle.hpp"
 #include "shell/phantom.hpp"
 
@@ -212,6 +214,15 @@ TEST_CASE("shellrt: outputs are refused before any work when they cannot be writ
     q.geometry.sad = 1000.0;
     q.geometry.size_mm = {0.0, 10.0};
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("detector size must be positive"));
+    q.geometry.size_mm = {100.0, 100.0};
+    drr_view inside;
+    inside.source = {0.0, -900.0, 0.0};
+    inside.center = {0.0, 0.0, 0.0}; // the phantom's centre
+    inside.u = {1.0, 0.0, 0.0};
+    inside.v = {0.0, 0.0, -1.0};
+    inside.resolution = {8, 8};
+    q.explicit_view = inside;
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("detector lies inside"));
     CHECK(!fs::exists(scratch("inside-0000.raw")));
 }
 
@@ -315,4 +326,30 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
     std::ofstream(scratch("bad.bin"), std::ios::binary) << "0123456789";
     CHECK_THROWS_WITH(rt::read_rays(scratch("bad.bin").string()),
                       doctest::Contains("not a whole number"));
+}
+
+TEST_CASE("shellrt bench: every structure on the same rays, checked against the scalar backend") {
+    bench::options o;
+    o.criteria = {{"octree", false, 30.0}, {"bsp", true, 40.0}};
+    o.rays = {300};
+    o.drr_size = 12;
+    o.views = 1;
+    o.repeat = 1;
+    o.sample = 64;
+    const bench::evaluation e =
+        bench::evaluate(thorax_phantom({24, 20, 16}), "phantom", o, nullptr);
+    // (4 paper sets + 1 DRR) x (Shell and Kd-rope per criterion, and the 3D-DDA).
+    REQUIRE(e.rows.size() == 5 * 5);
+    CHECK(e.worst_check() < 1e-4);
+    for (const bench::row& r : e.rows) {
+        CHECK(r.kernel_s > 0.0);
+        CHECK(r.totals.regions > 0);
+        if (r.structure->name == "Shell") {
+            // One 16-byte unit per region, one more at most at the scene's edge.
+            CHECK(r.totals.bytes_per_ray() >= 16.0 * r.totals.regions_per_ray());
+            CHECK(r.totals.bytes_per_ray() <= 16.0 * (r.totals.regions_per_ray() + 1.0));
+            CHECK(r.vs_kdrope > 0.0);
+        }
+        if (r.rays_label.rfind("DRR", 0) == 0) CHECK(r.drr_max >= 0.0);
+    }
 }

@@ -4,10 +4,13 @@
 //   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
+//   shellrt bench VOLUME [--threshold HU ...] [--max-deviation HU ...] [--rays N ...] [--json]
 //
 // Every failure is one line on stderr and exit status 1 (2 for a malformed command line).
 #include "drr_command.hpp"
 #include "trace_command.hpp"
+
+#include "shell/bench/evaluation.hpp"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -110,6 +113,26 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     trace->add_flag("--json", json, "print a JSON summary");
 
+    shell::bench::options bo;
+    std::string bench_partitioner = "octree", bench_csv;
+    std::vector<double> bench_thresholds, bench_bounds;
+    CLI::App* bench = app.add_subcommand(
+        "bench", "Shell vs Kd-rope vs 3D-DDA on an OpenCL device (docs/benchmarks.md)");
+    bench->add_option("VOLUME", bo.volume, "the CT, in HU")->required();
+    bench->add_option("--partitioner", bench_partitioner, "octree or bsp")->capture_default_str();
+    bench->add_option("--threshold", bench_thresholds, "std-dev criteria, HU (repeatable)");
+    bench->add_option("--max-deviation", bench_bounds, "max-deviation criteria, HU (repeatable)");
+    bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)");
+    bench->add_option("--drr-size", bo.drr_size, "DRR pixels per side")->capture_default_str();
+    bench->add_option("--views", bo.views, "DRR views")->capture_default_str();
+    bench->add_option("--repeat", bo.repeat, "timed runs per case (median)")->capture_default_str();
+    bench->add_option("--sample", bo.sample, "rays per case checked against the scalar backend")
+        ->capture_default_str();
+    bench->add_option("--device", bo.device, "OpenCL device: index or name");
+    bench->add_option("--work-group", bo.work_group, "work-group size (0: the driver's choice)");
+    bench->add_option("--csv", bench_csv, "also write every row as CSV");
+    bench->add_flag("--json", json, "print every row as JSON instead of tables");
+
     shell::rt::drr_request q;
     std::string resolution = "512 512", size = "400 400", center, isocenter, normal = "0 -1 0",
                 vup = "0 0 1", source, detector, u_step, v_step;
@@ -210,6 +233,46 @@ int main(int argc, char** argv) {
                             scene_path.c_str(), s.regions, s.voxels_per_region,
                             s.structure_bytes / 1e6, double(s.structure_bytes) / s.volume_bytes,
                             s.volume_bytes / 1e6, s.build_s);
+            return 0;
+        }
+        if (*bench) {
+            if (bench_partitioner != "octree" && bench_partitioner != "bsp")
+                throw std::invalid_argument("--partitioner must be octree or bsp");
+            for (double t : bench_thresholds) bo.criteria.push_back({bench_partitioner, false, t});
+            for (double e : bench_bounds) bo.criteria.push_back({bench_partitioner, true, e});
+            if (bo.criteria.empty()) bo.criteria = {{bench_partitioner, false, 60.0}};
+            if (bo.rays.empty()) bo.rays = {25600, 1000000};
+            shell::volume<float> ct = shell::io::read_volume(bo.volume).voxels;
+            const shell::bench::evaluation e =
+                shell::bench::evaluate(std::move(ct), bo.volume, bo, json ? nullptr : stdout);
+            shell::bench::report(e, json ? nullptr : stdout, bench_csv);
+            if (json) {
+                nlohmann::json rows = nlohmann::json::array();
+                for (const shell::bench::row& r : e.rows)
+                    rows.push_back({{"rays_label", r.rays_label},
+                                    {"rays", r.rays},
+                                    {"structure", r.structure->name},
+                                    {"criterion", r.structure->criterion},
+                                    {"voxels_per_region", r.structure->voxels_per_region},
+                                    {"bytes", r.structure->bytes},
+                                    {"regions_per_ray", r.totals.regions_per_ray()},
+                                    {"bytes_per_ray", r.totals.bytes_per_ray()},
+                                    {"kernel_s", r.kernel_s},
+                                    {"rays_per_s", double(r.rays) / r.kernel_s},
+                                    {"vs_kdrope", r.vs_kdrope},
+                                    {"vs_dda", r.vs_dda},
+                                    {"drr_err_max", r.drr_max},
+                                    {"drr_err_mean", r.drr_mean},
+                                    {"check", r.check}});
+                std::cout << nlohmann::json{{"device", e.device_description}, {"rows", rows}}.dump(
+                                 2)
+                          << "\n";
+            } else {
+                std::printf("\nlargest difference from the scalar backend on the samples: %.2e\n",
+                            e.worst_check());
+            }
+            if (e.worst_check() > 1e-3)
+                throw std::runtime_error("device and scalar results disagree");
             return 0;
         }
         if (*trace) {

@@ -4,6 +4,7 @@
 //   drr_phantom [-o FILE.png] [--force] [--size NX NY NZ] [--pixels N] [--max-deviation HU]
 #include "shell/backends/scalar.hpp"
 #include "shell/drr.hpp"
+#include "shell/hounsfield.hpp"
 #include "shell/io/image_output.hpp"
 #include "shell/oracle.hpp"
 #include "shell/partitioners/octree.hpp"
@@ -29,8 +30,6 @@ struct options {
     int pixels = 512;
     double max_deviation_hu = 20.0;
 };
-
-constexpr double mu_water = 0.0195; ///< linear attenuation of water per mm, about 70 keV
 
 const char* usage = "usage: drr_phantom [-o FILE.png] [--force] [--size NX NY NZ] [--pixels N] "
                     "[--max-deviation HU]\n";
@@ -87,10 +86,10 @@ int main(int argc, char** argv) try {
 
     // The phantom in HU, converted to linear attenuation (mu >= 0, per mm).
     shell::volume<float> mu = shell::thorax_phantom(opt.size);
-    for (float& v : mu.values) v = float(mu_water * std::max(0.0, 1.0 + v / 1000.0));
+    shell::to_attenuation(mu);
 
     auto start = std::chrono::steady_clock::now();
-    const double epsilon = mu_water * opt.max_deviation_hu / 1000.0;
+    const double epsilon = shell::attenuation_difference(opt.max_deviation_hu);
     const auto parts = shell::make_partition<shell::density>(
         mu, shell::partitioners::octree(shell::partitioners::max_deviation(epsilon)));
     const auto structure = shell::build_shell(parts);

@@ -36,7 +36,7 @@ std::vector<ray> lung_rays(const grid& g) {
 
 TEST_CASE("lung CT: the grid is read as documented") {
     if (!lung()) {
-        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        MESSAGE(test::lung_ct_absent);
         return;
     }
     const grid& g = lung()->grid;
@@ -47,7 +47,7 @@ TEST_CASE("lung CT: the grid is read as documented") {
 
 TEST_CASE("lung CT: every partitioner traces like the oracle") {
     if (!lung()) {
-        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        MESSAGE(test::lung_ct_absent);
         return;
     }
     const volume<float>& ct = *lung();
@@ -87,7 +87,7 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
 
 TEST_CASE("lung CT: the OpenCL backend traces like the oracle") {
     if (!lung()) {
-        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        MESSAGE(test::lung_ct_absent);
         return;
     }
     const volume<float>& ct = *lung();

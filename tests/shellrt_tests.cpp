@@ -180,7 +180,7 @@ TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the or
 TEST_CASE("shellrt: a DRR of the lung CT at threshold 0 equals the oracle per pixel") {
     const std::optional<volume<float>> ct = test::lung_ct();
     if (!ct) {
-        MESSAGE("skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)");
+        MESSAGE(test::lung_ct_absent);
         return;
     }
     rt::drr_request q;

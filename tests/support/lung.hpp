@@ -10,6 +10,10 @@
 
 namespace shell::test {
 
+/// What a test that needs the lung CT says when it is not there.
+inline constexpr const char* lung_ct_absent =
+    "skipped: ../shared/data/lung-t0.mha is absent (set SHELL_LUNG_CT to its path)";
+
 /// Where the shared lung CT is looked for: SHELL_LUNG_CT, else ../shared beside this checkout.
 inline std::string lung_ct_path() {
     const char* env = std::getenv("SHELL_LUNG_CT");

@@ -8,6 +8,7 @@
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/drr.hpp"
+#include "shell/hounsfield.hpp"
 #include "shell/io/image_output.hpp"
 #include "shell/io/scene_file.hpp"
 #include "shell/io/volume.hpp"
@@ -45,7 +46,7 @@ inline void report(const progress_report& progress, const std::string& phase) {
 struct scene_request {
     std::string volume;                 ///< a volume, or (drr only) a saved scene
     std::string hu_conversion = "none"; ///< none | linear
-    double mu_water = 0.0195;           ///< per mm, for linear
+    double mu_water = shell::mu_water;  ///< per mm, for linear
     std::string partitioner = "octree"; ///< octree | kdtree | bsp | voxels
     bool bounded = true;                ///< max-deviation (true) or std-dev threshold
     double criterion = 0.0;             ///< in the input's units (HU for a CT)
@@ -139,17 +140,32 @@ inline bool is_scene(const std::string& path) {
     return in.read(magic, 8) && std::memcmp(magic, io::scene_magic, 8) == 0;
 }
 
-/// The volume of a request, its values converted, and the partition's criterion in its units.
-inline volume<float> converted_volume(const scene_request& q, double& criterion) {
+/// The volume of a request, its values converted, and the partition's criterion in their units.
+inline io::loaded_volume converted_volume(const scene_request& q, double& criterion) {
     if (q.hu_conversion != "none" && q.hu_conversion != "linear")
         throw std::invalid_argument("--hu-conversion must be none or linear");
-    volume<float> v = io::read_volume(q.volume).voxels;
+    io::loaded_volume in = io::read_volume(q.volume);
     criterion = q.criterion;
     if (q.hu_conversion == "linear") {
-        for (float& x : v.values) x = float(std::max(0.0, q.mu_water * (1.0 + x / 1000.0)));
-        criterion *= q.mu_water / 1000.0;
+        to_attenuation(in.voxels, q.mu_water);
+        criterion = attenuation_difference(q.criterion, q.mu_water);
     }
-    return v;
+    return in;
+}
+
+/// A volume's partition with its split tree and its Shell: what a scene file holds.
+inline io::saved_scene<density> build_scene(const scene_request& q, const volume<float>& v,
+                                            double criterion, const progress_report& progress) {
+    scene_request scaled = q;
+    scaled.criterion = criterion;
+    report(progress, "partitioning (" + q.partitioner + ")");
+    hierarchical_partition hp = partition(scaled, v);
+    io::saved_scene<density> s;
+    s.parts = make_partition<density>(v, hp.boxes);
+    s.tree = std::move(hp.tree);
+    report(progress, "building the Shell of " + std::to_string(s.parts.regions()) + " regions");
+    s.shell = build_shell(s.parts);
+    return s;
 }
 
 } // namespace detail
@@ -168,24 +184,18 @@ inline build_summary run_build(const scene_request& q, const std::string& output
     io::check_writable(output, force);
     const auto start = std::chrono::steady_clock::now();
     report(progress, "reading " + q.volume);
-    const io::volume_info info = io::read_volume(q.volume).info;
     double criterion = 0.0;
-    const volume<float> v = detail::converted_volume(q, criterion);
-    scene_request scaled = q;
-    scaled.criterion = criterion;
-    report(progress, "partitioning (" + q.partitioner + ")");
-    hierarchical_partition hp = detail::partition(scaled, v);
-    const partition<density> parts = make_partition<density>(v, hp.boxes);
-    report(progress, "building the Shell of " + std::to_string(parts.regions()) + " regions");
-    const shell_structure<density> shell = build_shell(parts);
+    const io::loaded_volume in = detail::converted_volume(q, criterion);
+    const io::saved_scene<density> s = detail::build_scene(q, in.voxels, criterion, progress);
     report(progress, "writing " + output);
-    io::save_scene(output, parts, hp.tree, shell, force);
+    io::save_scene(output, s.parts, s.tree, s.shell, force);
     build_summary out;
-    out.regions = parts.regions();
-    out.voxels_per_region = parts.mean_voxels_per_region();
-    out.structure_bytes = shell.bytes();
-    const std::size_t width = info.voxel_type == "uint8" ? 1 : (info.voxel_type == "float" ? 4 : 2);
-    out.volume_bytes = v.grid.voxel_count() * width;
+    out.regions = s.parts.regions();
+    out.voxels_per_region = s.parts.mean_voxels_per_region();
+    out.structure_bytes = s.shell.bytes();
+    const std::string& type = in.info.voxel_type;
+    const std::size_t width = type == "uint8" ? 1 : (type == "float" ? 4 : 2);
+    out.volume_bytes = in.voxels.grid.voxel_count() * width;
     out.build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return out;
 }
@@ -251,7 +261,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
             for_each_voxel(scene->parts.boxes[id],
                            [&](const index3& p) { v.at(p) = scene->parts.values[id]; });
     } else {
-        v = detail::converted_volume(q, criterion);
+        v = detail::converted_volume(q, criterion).voxels;
     }
     const std::vector<drr_view> all = views(q, v.grid);
     for (const drr_view& view : all) detail::require_outside(v.grid, view);

@@ -25,7 +25,7 @@ namespace shell::rt {
 
 namespace detail {
 inline bool ends_with_csv(const std::string& path) {
-    return path.size() >= 4 && path.compare(path.size() - 4, 4, ".csv") == 0;
+    return io::detail::ends_with(path, ".csv");
 }
 } // namespace detail
 
@@ -115,13 +115,8 @@ inline trace_summary run_trace(const trace_request& q) {
         scene = io::load_scene<density>(q.volume);
     } else {
         double criterion = 0.0;
-        const volume<float> v = detail::converted_volume(q, criterion);
-        scene_request scaled = q;
-        scaled.criterion = criterion;
-        hierarchical_partition hp = detail::partition(scaled, v);
-        scene.parts = make_partition<density>(v, hp.boxes);
-        scene.tree = std::move(hp.tree);
-        scene.shell = build_shell(scene.parts);
+        const io::loaded_volume in = detail::converted_volume(q, criterion);
+        scene = detail::build_scene(q, in.voxels, criterion, {});
     }
     trace_summary summary;
     summary.rays = rays.size();

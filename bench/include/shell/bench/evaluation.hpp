@@ -12,6 +12,7 @@
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/drr.hpp"
+#include "shell/hounsfield.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/ray_sets.hpp"
@@ -32,7 +33,6 @@
 
 namespace shell::bench {
 
-constexpr double mu_water = 0.0195; ///< per mm, about 70 keV
 constexpr double pi = 3.14159265358979323846;
 
 struct options {
@@ -156,7 +156,7 @@ inline double sample_check(const candidate& c, std::span<const shell::ray> rays,
 inline shell::hierarchical_partition partition(const options::criterion& k,
                                                const shell::volume<float>& mu) {
     namespace p = shell::partitioners;
-    const double bound = k.hu * mu_water / 1000.0;
+    const double bound = shell::attenuation_difference(k.hu);
     if (k.partitioner == "bsp")
         return k.bounded ? p::bsp(p::max_deviation(bound)).partition_tree(mu)
                          : p::bsp(p::std_dev_threshold(bound)).partition_tree(mu);
@@ -200,7 +200,7 @@ struct evaluation {
 /// build table and progress to `out` (null: silent).
 inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, const options& opt,
                            std::FILE* out) {
-    for (float& v : mu.values) v = float(std::max(0.0, mu_water * (1.0 + v / 1000.0)));
+    shell::to_attenuation(mu);
     const shell::grid& g = mu.grid;
 
     shell::opencl::context gpu(opt.device);

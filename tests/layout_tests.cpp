@@ -1,12 +1,15 @@
 // The paper layout: closed-form addressing, the content of every unit, the entry table, limits.
+#include "shell/testing/oracle_checks.hpp"
 #include "shell/testing/scenes.hpp"
 #include "support/custom_partitions.hpp"
 
 #include "shell/partitioners/octree.hpp"
+#include "shell/partitioners/voxels.hpp"
 #include "shell/phantom.hpp"
 
 #include <doctest/doctest.h>
 
+#include <span>
 #include <vector>
 
 using namespace shell;
@@ -192,4 +195,209 @@ TEST_CASE("a structure beyond 32-bit offsets is refused before anything is alloc
     for (int z = 0; z < 2048; ++z) p.boxes.push_back({{0, 0, z}, {1023, 2047, z}});
     p.values.assign(p.boxes.size(), 0.0f);
     CHECK_THROWS_WITH_AS(build_shell(p), doctest::Contains("32-bit offsets"), layout_error);
+    CHECK_THROWS_WITH_AS((build_shell<density, faces_layout>(p)),
+                         doctest::Contains("faces layout would need"), layout_error);
+}
+
+// ---- The faces and compressed layouts ----------------------------------------------------------
+
+namespace {
+
+/// The unit that names region id in a layout, spelled out here: packed corners (9/10/10 bits and
+/// the face flags in the top three bits for the compressed layout), SR base, attribute.
+shell_unit expected_unit(const testing::scene<>& s, std::span<const std::uint32_t> bases,
+                         std::span<const std::uint32_t> flags, bool compressed, std::uint32_t id) {
+    const box& b = s.parts.boxes[id];
+    auto pack = [&](const index3& v, std::uint32_t high) {
+        if (!compressed) return std::uint32_t(v[0] | v[1] << 10 | v[2] << 21);
+        return std::uint32_t(v[0] | v[1] << 9 | v[2] << 19) | high << 29;
+    };
+    const std::uint32_t f = compressed ? flags[id] : 0;
+    return {pack(b.lo, f & 7u), pack(b.hi, f >> 3), bases[id], density::encode(s.parts.values[id])};
+}
+
+bool same(const shell_unit& a, const shell_unit& b) {
+    return a.lo == b.lo && a.hi == b.hi && a.base == b.base && a.attribute == b.attribute;
+}
+
+/// Builds the faces or compressed structure of a scene and compares every unit with the SRs the
+/// test lays out itself from the documented order: per face x-, x+, y-, y+, z-, z+ the layer's
+/// voxels with the lower axis fastest; for the compressed layout nothing on the grid's boundary
+/// and one unit where the whole layer is one region.
+template <class Layout>
+void check_face_layout(const testing::scene<>& s) {
+    constexpr bool compressed = std::is_same_v<Layout, compressed_layout>;
+    const grid& g = s.parts.grid;
+    const auto st = build_shell<density, Layout>(s.parts);
+    const std::size_t regions = s.parts.boxes.size();
+    auto region_at = [&](const index3& v) {
+        return s.region_of_voxel[g.linear_index(v[0], v[1], v[2])];
+    };
+
+    // Flags and SR sizes first: a unit names its region's flags and base.
+    std::vector<std::uint32_t> flags(regions, 0), bases(regions, 0);
+    std::vector<std::vector<box>> layers(regions);
+    std::uint64_t next =
+        2 * (std::uint64_t(g.dims[1]) * g.dims[2] + std::uint64_t(g.dims[0]) * g.dims[2] +
+             std::uint64_t(g.dims[0]) * g.dims[1]);
+    std::vector<std::uint64_t> sizes(regions, 0);
+    for (std::uint32_t id = 0; id < regions; ++id) {
+        const box& b = s.parts.boxes[id];
+        for (int face = 0; face < 6; ++face) {
+            const int axis = face / 2;
+            box layer = b;
+            layer.lo[axis] = layer.hi[axis] = face % 2 ? b.hi[axis] + 1 : b.lo[axis] - 1;
+            layers[id].push_back(layer);
+            const std::uint64_t area =
+                std::uint64_t(layer.extent()[0]) * layer.extent()[1] * layer.extent()[2];
+            if (!compressed) {
+                sizes[id] += area;
+                continue;
+            }
+            if (!g.contains(layer.lo)) continue; // the grid's boundary
+            bool one = true;
+            for_each_voxel(
+                layer, [&](const index3& v) { one = one && region_at(v) == region_at(layer.lo); });
+            if (one) flags[id] |= 1u << face;
+            sizes[id] += one ? 1 : area;
+        }
+        bases[id] = std::uint32_t(next);
+        next += sizes[id];
+    }
+    REQUIRE(st.units.size() == next);
+    CHECK(std::equal(bases.begin(), bases.end(), st.bases.begin(), st.bases.end()));
+
+    std::size_t wrong = 0;
+    for (std::uint32_t id = 0; id < regions; ++id) {
+        std::vector<shell_unit> sr;
+        for (int face = 0; face < 6; ++face) {
+            const box& layer = layers[id][std::size_t(face)];
+            if (compressed && !g.contains(layer.lo)) continue;
+            if (compressed && (flags[id] >> face & 1u)) {
+                sr.push_back(expected_unit(s, bases, flags, compressed, region_at(layer.lo)));
+                continue;
+            }
+            for_each_voxel(layer, [&](const index3& v) {
+                sr.push_back(g.contains(v)
+                                 ? expected_unit(s, bases, flags, compressed, region_at(v))
+                                 : shell_unit{0, 0, SHELL_OUTSIDE, 0});
+            });
+        }
+        REQUIRE(sr.size() == sizes[id]);
+        for (std::size_t k = 0; k < sr.size(); ++k) wrong += !same(sr[k], st.units[bases[id] + k]);
+    }
+    // The entry table, in the same packing.
+    for (int face = 0; face < 6; ++face) {
+        const int axis = face / 2;
+        box layer = grid_box(g);
+        layer.lo[axis] = layer.hi[axis] = face % 2 ? g.dims[axis] - 1 : 0;
+        for_each_voxel(layer, [&](const index3& v) {
+            wrong += !same(st.units[shell_entry_offset(face, v[0], v[1], v[2], g.dims[0], g.dims[1],
+                                                       g.dims[2])],
+                           expected_unit(s, bases, flags, compressed, region_at(v)));
+        });
+    }
+    CHECK(wrong == 0);
+}
+
+/// Unit voxels, so that the adversarial rays' edge and corner crossings are exact ties.
+std::vector<testing::scene<>> layout_scenes() {
+    const volume<float> ct = thorax_phantom({23, 17, 11}, {1.0, 1.0, 1.0});
+    std::vector<testing::scene<>> out;
+    out.push_back(testing::make_scene(
+        ct, partitioners::octree(partitioners::max_deviation(40.0)).partition(ct)));
+    out.push_back(testing::make_scene(ct, test::guillotine_boxes(ct.grid, 30, 7)));
+    out.push_back(testing::make_scene(ct, test::pinwheel_boxes(ct.grid)));
+    out.push_back(testing::make_scene(ct, {{{0, 0, 0}, {22, 16, 10}}}));
+    out.push_back(testing::make_scene(ct, partitioners::voxels{}.partition(ct)));
+    const volume<float> one(grid{{1, 1, 1}, {1, 1, 1}, {0, 0, 0}}, 3.0f);
+    out.push_back(testing::make_scene(one, {{{0, 0, 0}, {0, 0, 0}}}));
+    return out;
+}
+
+/// Region ids and intervals of a walk.
+struct walked_regions {
+    std::vector<std::uint32_t> ids;
+    std::vector<double> t;
+    walk_stats stats;
+};
+
+template <class Structure>
+walked_regions walk_regions(const Structure& st, const ray& r) {
+    testing::visit_recorder q;
+    walked_regions out;
+    out.stats = walk(st, r, q);
+    for (const region_visit& v : q.visits) {
+        out.ids.push_back(st.region_of_base(v.base));
+        out.t.push_back(v.t_enter);
+        out.t.push_back(v.t_exit);
+    }
+    return out;
+}
+
+} // namespace
+
+TEST_CASE("faces and compressed layouts: every unit is where the documented order puts it") {
+    for (const testing::scene<>& s : layout_scenes()) {
+        CAPTURE(s.parts.boxes.size());
+        check_face_layout<faces_layout>(s);
+        check_face_layout<compressed_layout>(s);
+    }
+}
+
+TEST_CASE("every layout visits the same regions over the same intervals as the paper layout") {
+    for (const testing::scene<>& s : layout_scenes()) {
+        const grid& g = s.parts.grid;
+        CAPTURE(s.parts.boxes.size());
+        const auto faces = build_shell<density, faces_layout>(s.parts);
+        const auto compressed = build_shell<density, compressed_layout>(s.parts);
+        std::vector<ray> rays = testing::adversarial_rays(g);
+        for (const ray& r : testing::random_rays(g, 300, 3)) rays.push_back(r);
+        for (const ray& r : testing::inside_rays(g, 200, 4)) rays.push_back(r);
+        std::size_t differ = 0, passes = 0;
+        for (const ray& r : rays) {
+            const walked_regions paper = walk_regions(s.structure, r);
+            for (const walked_regions& other :
+                 {walk_regions(faces, r), walk_regions(compressed, r)}) {
+                differ += other.ids != paper.ids || other.t != paper.t;
+                passes += other.stats.passes;
+                CHECK(other.stats.passes <= 2 * paper.stats.regions);
+            }
+            CHECK(paper.stats.passes == 0);
+        }
+        CHECK(differ == 0);
+        if (s.parts.boxes.size() > 1) CHECK(passes > 0); // the diagonals cross edges and corners
+    }
+}
+
+TEST_CASE("the compressed layout saves what it claims on a real partition") {
+    const volume<float> ct = thorax_phantom({64, 48, 40});
+    const partition<density> parts = make_partition<density>(
+        ct, partitioners::octree(partitioners::std_dev_threshold(30.0)).partition(ct));
+    const auto paper = plan_shell<paper_layout>(parts);
+    const auto faces = plan_shell<faces_layout>(parts);
+    const auto compressed = plan_shell<compressed_layout>(parts);
+    CHECK(faces.units < paper.units);
+    CHECK(compressed.units < faces.units);
+    CHECK(build_shell<density, compressed_layout>(parts).units.size() == compressed.units);
+    MESSAGE("units per region: paper ", double(paper.units) / double(parts.boxes.size()),
+            ", faces ", double(faces.units) / double(parts.boxes.size()), ", compressed ",
+            double(compressed.units) / double(parts.boxes.size()));
+}
+
+TEST_CASE("the compressed layout refuses grids beyond its 9/10/10-bit packing") {
+    for (const index3 dims : {index3{513, 1, 1}, index3{1, 1025, 1}, index3{1, 1, 1025}}) {
+        const grid g{dims, {1, 1, 1}, {0, 0, 0}};
+        partition<density> p{g, {{{0, 0, 0}, {dims[0] - 1, dims[1] - 1, dims[2] - 1}}}, {1.0f}};
+        CHECK_THROWS_WITH_AS((build_shell<density, compressed_layout>(p)),
+                             doctest::Contains("compressed layout's packing limit 512x1024x1024"),
+                             layout_error);
+        CHECK(build_shell<density, faces_layout>(p).regions() == 1);
+    }
+    const grid largest{{512, 1024, 1}, {1, 1, 1}, {0, 0, 0}};
+    partition<density> p{largest, {{{0, 0, 0}, {511, 1023, 0}}}, {1.0f}};
+    const auto s = build_shell<density, compressed_layout>(p);
+    CHECK(s.units.size() == paper_layout::entry_units(largest.dims)); // every face on the boundary
+    const shell_box b = shell_unit_box(SHELL_LAYOUT_COMPRESSED, s.units[0]);
+    CHECK((b.hi_x == 511 && b.hi_y == 1023 && b.hi_z == 0));
 }

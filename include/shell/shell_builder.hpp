@@ -1,4 +1,6 @@
-/// The Shell builder: from a validated partition to the unit array of shell/shell_layout.hpp.
+/// The Shell builder: from a validated partition to the unit array of shell/shell_layout.hpp, in
+/// two steps so that a caller can see the structure's size before anything is allocated for it:
+/// plan_shell (validates the partition and sizes every SR) and build_shell (fills the units).
 #pragma once
 
 #include "shell/parallel.hpp"
@@ -12,43 +14,64 @@
 
 namespace shell {
 
-/// Units the structure for this partition will hold, computed before anything is allocated.
-template <class Layout = paper_layout>
-std::uint64_t planned_units(const grid& g, std::span<const box> boxes) {
-    std::uint64_t total = Layout::entry_units(g.dims);
-    for (const box& b : boxes) total += Layout::region_units(b.extent());
-    return total;
-}
+/// A structure's plan: the partition's region map and every SR's size and flags.
+template <shell_layout Layout>
+struct shell_plan {
+    region_map map;                   ///< region id of every voxel
+    std::vector<region_plan> regions; ///< by region id
+    std::uint64_t units = 0;          ///< entry table and every SR
+
+    std::uint64_t bytes() const { return units * sizeof(shell_unit); }
+};
 
 namespace detail {
 
-inline shell_unit unit_for_region(const box& b, std::uint32_t base, std::uint32_t attribute) {
-    return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
-            shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2]), base, attribute};
+template <shell_layout Layout>
+void refuse_beyond_offsets(std::uint64_t units, const char* what) {
+    if (units > Layout::max_units)
+        throw layout_error("the " + std::string(Layout::name) + " layout would need " + what +
+                           std::to_string(units) + " shell units; 32-bit offsets address at most " +
+                           std::to_string(Layout::max_units));
 }
 
 inline constexpr shell_unit outside_unit{0, 0, SHELL_OUTSIDE, 0};
 
 } // namespace detail
 
-/// Builds the Shell structure of a partition. Throws partition_error for an invalid partition
-/// and layout_error, before allocating the units, for a grid or structure the layout cannot
-/// address.
-template <attribute A, class Layout = paper_layout>
-shell_structure<A, Layout> build_shell(const partition<A>& p) {
+/// Validates the partition and plans its structure. Throws partition_error for an invalid
+/// partition and layout_error for a grid or structure the layout cannot address; a structure
+/// beyond 32-bit offsets even at its fewest units is refused before the region map is built.
+template <shell_layout Layout, attribute A>
+shell_plan<Layout> plan_shell(const partition<A>& p) {
     const grid& g = p.grid;
     validate(g);
     Layout::check_grid(g);
     if (p.values.size() != p.boxes.size())
         throw partition_error("partition has " + std::to_string(p.boxes.size()) + " boxes but " +
                               std::to_string(p.values.size()) + " values");
-    const std::uint64_t total = planned_units<Layout>(g, p.boxes);
-    if (total > Layout::max_units)
-        throw layout_error("the structure would need " + std::to_string(total) +
-                           " shell units; 32-bit offsets address at most " +
-                           std::to_string(Layout::max_units));
-    const region_map map = validate_partition(g, p.boxes);
+    std::uint64_t least = Layout::entry_units(g.dims);
+    for (const box& b : p.boxes) least += Layout::least_units(g, b);
+    detail::refuse_beyond_offsets<Layout>(least, "at least ");
 
+    shell_plan<Layout> plan;
+    plan.map = validate_partition(g, p.boxes);
+    plan.regions.resize(p.boxes.size());
+    const auto region_at = [&](const index3& v) {
+        return plan.map[g.linear_index(v[0], v[1], v[2])];
+    };
+    parallel_for(p.boxes.size(), [&](std::size_t id) {
+        plan.regions[id] = Layout::plan(g, p.boxes[id], region_at);
+    });
+    plan.units = Layout::entry_units(g.dims);
+    for (const region_plan& r : plan.regions) plan.units += r.units;
+    detail::refuse_beyond_offsets<Layout>(plan.units, "");
+    return plan;
+}
+
+/// Builds the Shell structure of a partition from its plan (plan_shell of the same partition).
+template <attribute A, shell_layout Layout>
+shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<Layout>& plan) {
+    const grid& g = p.grid;
     shell_structure<A, Layout> s;
     s.grid = g;
     s.boxes = p.boxes;
@@ -56,14 +79,15 @@ shell_structure<A, Layout> build_shell(const partition<A>& p) {
     std::uint64_t next = Layout::entry_units(g.dims);
     for (std::size_t id = 0; id < p.boxes.size(); ++id) {
         s.bases[id] = std::uint32_t(next);
-        next += Layout::region_units(p.boxes[id].extent());
+        next += plan.regions[id].units;
     }
-    s.units.resize(total);
+    s.units.resize(plan.units);
 
     auto unit_at = [&](const index3& v) {
         if (!g.contains(v)) return detail::outside_unit;
-        const std::uint32_t id = map[g.linear_index(v[0], v[1], v[2])];
-        return detail::unit_for_region(p.boxes[id], s.bases[id], A::encode(p.values[id]));
+        const std::uint32_t id = plan.map[g.linear_index(v[0], v[1], v[2])];
+        const auto [lo, hi] = Layout::pack(p.boxes[id], plan.regions[id].flags);
+        return shell_unit{lo, hi, s.bases[id], A::encode(p.values[id])};
     };
 
     // Entry table: every boundary voxel of the grid, once per face it lies on.
@@ -77,23 +101,41 @@ shell_structure<A, Layout> build_shell(const partition<A>& p) {
         });
     }
 
-    // One SR per region: walk the layer around the box, skipping its interior rows.
     parallel_for(p.boxes.size(), [&](std::size_t id) {
         const box& b = p.boxes[id];
         const index3 d = b.extent();
         shell_unit* sr = s.units.data() + s.bases[id];
-        for (int z = b.lo[2] - 1; z <= b.hi[2] + 1; ++z)
-            for (int y = b.lo[1] - 1; y <= b.hi[1] + 1; ++y) {
-                const bool interior_row =
-                    z >= b.lo[2] && z <= b.hi[2] && y >= b.lo[1] && y <= b.hi[1];
-                for (int x = b.lo[0] - 1; x <= b.hi[0] + 1;
-                     x = (interior_row && x == b.lo[0] - 1) ? b.hi[0] + 1 : x + 1)
-                    sr[shell_unit_offset(x - b.lo[0], y - b.lo[1], z - b.lo[2], std::uint32_t(d[0]),
-                                         std::uint32_t(d[1]), std::uint32_t(d[2]))] =
-                        unit_at({x, y, z});
-            }
+        if constexpr (Layout::id == SHELL_LAYOUT_PAPER) {
+            // The layer around the box, skipping its interior rows.
+            for (int z = b.lo[2] - 1; z <= b.hi[2] + 1; ++z)
+                for (int y = b.lo[1] - 1; y <= b.hi[1] + 1; ++y) {
+                    const bool interior_row =
+                        z >= b.lo[2] && z <= b.hi[2] && y >= b.lo[1] && y <= b.hi[1];
+                    for (int x = b.lo[0] - 1; x <= b.hi[0] + 1;
+                         x = (interior_row && x == b.lo[0] - 1) ? b.hi[0] + 1 : x + 1)
+                        sr[shell_unit_offset(x - b.lo[0], y - b.lo[1], z - b.lo[2],
+                                             std::uint32_t(d[0]), std::uint32_t(d[1]),
+                                             std::uint32_t(d[2]))] = unit_at({x, y, z});
+                }
+        } else {
+            const shell_box sb = detail::to_shell_box(b);
+            const std::uint32_t flags = plan.regions[id].flags;
+            for (int face = 0; face < 6; ++face)
+                for_each_voxel(detail::face_layer(b, face), [&](const index3& v) {
+                    const std::uint32_t at =
+                        shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
+                                        v[2] - b.lo[2], n[0], n[1], n[2]);
+                    if (at != SHELL_OUTSIDE) sr[at] = unit_at(v);
+                });
+        }
     });
     return s;
+}
+
+/// Plans and builds the Shell structure of a partition in one go.
+template <attribute A, shell_layout Layout = paper_layout>
+shell_structure<A, Layout> build_shell(const partition<A>& p) {
+    return build_shell<A, Layout>(p, plan_shell<Layout>(p));
 }
 
 } // namespace shell

@@ -37,12 +37,30 @@
 /// one read. The SRs of the regions follow in region order. A unit whose voxel lies outside the
 /// grid (an OSU) carries base = SHELL_OUTSIDE: the ray has left the scene. The closed-form offsets
 /// are shell_unit_offset and shell_entry_offset in shell/device/shell_step.h.
+///
+/// Two more layouts trade the edges and corners for memory, chosen at compile time beside the
+/// paper's (a shell_structure's second parameter):
+///
+///   faces_layout       the six faces only, 2(DxDy + DyDz + DzDx) units. A ray that leaves
+///                      through an edge or a corner crosses the first tied axis (x, y, z) only;
+///                      if the face neighbour it reaches holds only the edge, the ray leaves that
+///                      region again at the same t (a zero-length *pass*, one more read, not
+///                      reported as a visit) through the next tied axis.
+///   compressed_layout  faces only, and a face whose whole outside neighbourhood is one region
+///                      stores a single unit; a face on the grid's boundary stores none (the walk
+///                      knows from the box and the grid that the ray has left). Six face flags
+///                      ride in the top 3 bits of lo and hi, so coordinates pack into 9/10/10
+///                      bits (512x1024x1024 at most) and every crossing is still one read.
+///
+///   compressed SR:  | x- | x+ | y- | y+ | z- | z+ |   each 0 (boundary), 1 (flag set) or the
+///                                                     face's DaDb units, lower axis fastest
 #pragma once
 
 #include "shell/box.hpp"
 #include "shell/device/shell_step.h"
 #include "shell/grid.hpp"
 
+#include <array>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -56,32 +74,136 @@ struct layout_error : std::length_error {
     using std::length_error::length_error;
 };
 
+/// One region's SR as a layout plans it: how many units, and the flags its own units carry.
+struct region_plan {
+    std::uint64_t units = 0;
+    std::uint32_t flags = 0;
+};
+
+namespace detail {
+
+inline shell_box to_shell_box(const box& b) {
+    return {b.lo[0], b.lo[1], b.lo[2], b.hi[0], b.hi[1], b.hi[2]};
+}
+
+/// The voxels just beyond face f (x-, x+, y-, y+, z-, z+) of a box.
+inline box face_layer(const box& b, int face) {
+    const int axis = face / 2;
+    box layer = b;
+    layer.lo[axis] = layer.hi[axis] = (face % 2) ? b.hi[axis] + 1 : b.lo[axis] - 1;
+    return layer;
+}
+
+inline std::uint64_t face_units(const index3& d) {
+    const std::uint64_t x = std::uint64_t(d[0]), y = std::uint64_t(d[1]), z = std::uint64_t(d[2]);
+    return 2 * (y * z + x * z + x * y);
+}
+
+template <class Layout>
+void check_packing(const grid& g) {
+    for (int a = 0; a < 3; ++a)
+        if (g.dims[a] > Layout::max_dims[a])
+            throw layout_error("grid " + to_string(g.dims) + " exceeds the " +
+                               std::string(Layout::name) + " layout's packing limit " +
+                               to_string(Layout::max_dims));
+}
+
+} // namespace detail
+
+/// What every layout shares: the entry table (the grid's boundary layer as six faces) and 32-bit
+/// offsets, one value of which is the OSU.
+struct layout_base {
+    static std::uint64_t entry_units(const index3& n) { return detail::face_units(n); }
+    /// Largest number of units one structure may hold.
+    static constexpr std::uint64_t max_units = SHELL_OUTSIDE;
+};
+
 /// The paper layout: faces, edges and corners for every region.
-struct paper_layout {
+struct paper_layout : layout_base {
+    static constexpr int id = SHELL_LAYOUT_PAPER;
     static constexpr const char* name = "paper";
     static constexpr index3 max_dims{SHELL_MAX_NX, SHELL_MAX_NY, SHELL_MAX_NZ};
 
     static std::uint64_t region_units(const index3& d) {
-        const std::uint64_t x = std::uint64_t(d[0]), y = std::uint64_t(d[1]),
-                            z = std::uint64_t(d[2]);
-        return 2 * (y * z + x * z + x * y) + 4 * (x + y + z) + 8;
+        return detail::face_units(d) + 4 * (std::uint64_t(d[0]) + d[1] + d[2]) + 8;
     }
-    static std::uint64_t entry_units(const index3& n) {
-        const std::uint64_t x = std::uint64_t(n[0]), y = std::uint64_t(n[1]),
-                            z = std::uint64_t(n[2]);
-        return 2 * (y * z + x * z + x * y);
-    }
-    /// Largest number of units one structure may hold: offsets are 32-bit, one value is the OSU.
-    static constexpr std::uint64_t max_units = SHELL_OUTSIDE;
-
     /// Throws layout_error unless the grid's coordinates fit the packed box fields.
-    static void check_grid(const grid& g) {
-        for (int a = 0; a < 3; ++a)
-            if (g.dims[a] > max_dims[a])
-                throw layout_error("grid " + to_string(g.dims) +
-                                   " exceeds the paper layout's packing limit " +
-                                   to_string(max_dims));
+    static void check_grid(const grid& g) { detail::check_packing<paper_layout>(g); }
+    /// Fewest units the region can need, from its box alone (exact here).
+    static std::uint64_t least_units(const grid&, const box& b) { return region_units(b.extent()); }
+    template <class RegionAt>
+    static region_plan plan(const grid&, const box& b, RegionAt&&) {
+        return {region_units(b.extent()), 0};
     }
+    static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t) {
+        return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
+                shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2])};
+    }
+};
+
+/// Faces only: edge and corner exits resolved through zero-length passes.
+struct faces_layout : paper_layout {
+    static constexpr int id = SHELL_LAYOUT_FACES;
+    static constexpr const char* name = "faces";
+
+    static std::uint64_t region_units(const index3& d) { return detail::face_units(d); }
+    static void check_grid(const grid& g) { detail::check_packing<faces_layout>(g); }
+    static std::uint64_t least_units(const grid&, const box& b) { return region_units(b.extent()); }
+    template <class RegionAt>
+    static region_plan plan(const grid&, const box& b, RegionAt&&) {
+        return {region_units(b.extent()), 0};
+    }
+};
+
+/// Faces only, a face with one region beyond it stored as one unit, boundary faces not at all.
+struct compressed_layout : layout_base {
+    static constexpr int id = SHELL_LAYOUT_COMPRESSED;
+    static constexpr const char* name = "compressed";
+    static constexpr index3 max_dims{SHELL_CMAX_NX, SHELL_CMAX_NY, SHELL_CMAX_NZ};
+
+    static void check_grid(const grid& g) { detail::check_packing<compressed_layout>(g); }
+    /// One unit per face inside the grid: what the region needs if every face compresses.
+    static std::uint64_t least_units(const grid& g, const box& b) {
+        std::uint64_t units = 0;
+        for (int face = 0; face < 6; ++face)
+            units += !shell_face_on_boundary(detail::to_shell_box(b), face, g.dims[0], g.dims[1],
+                                             g.dims[2]);
+        return units;
+    }
+    /// region_at(voxel) names the region containing a voxel inside the grid.
+    template <class RegionAt>
+    static region_plan plan(const grid& g, const box& b, RegionAt&& region_at) {
+        region_plan out;
+        for (int face = 0; face < 6; ++face) {
+            if (shell_face_on_boundary(detail::to_shell_box(b), face, g.dims[0], g.dims[1],
+                                       g.dims[2]))
+                continue;
+            const box layer = detail::face_layer(b, face);
+            const std::uint32_t first = region_at(layer.lo);
+            bool one = true;
+            for_each_voxel(layer, [&](const index3& v) { one = one && region_at(v) == first; });
+            if (one) out.flags |= 1u << face;
+        }
+        for (int face = 0; face < 6; ++face)
+            out.units += shell_compressed_face_units(detail::to_shell_box(b), face, out.flags,
+                                                     g.dims[0], g.dims[1], g.dims[2]);
+        return out;
+    }
+    static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t flags) {
+        return {shell_pack_compressed(b.lo[0], b.lo[1], b.lo[2], flags & 7u),
+                shell_pack_compressed(b.hi[0], b.hi[1], b.hi[2], flags >> 3)};
+    }
+};
+
+/// What the builder and the walker need of a layout policy.
+template <class L>
+concept shell_layout = requires(const grid& g, const box& b) {
+    { L::id } -> std::convertible_to<int>;
+    { L::name } -> std::convertible_to<const char*>;
+    { L::entry_units(b.extent()) } -> std::convertible_to<std::uint64_t>;
+    { L::least_units(g, b) } -> std::convertible_to<std::uint64_t>;
+    { L::pack(b, 0u) } -> std::convertible_to<std::array<std::uint32_t, 2>>;
+    L::check_grid(g);
 };
 
 } // namespace shell

@@ -13,7 +13,7 @@
 
 namespace shell {
 
-template <attribute A = density, class Layout = paper_layout>
+template <attribute A = density, shell_layout Layout = paper_layout>
 struct shell_structure {
     using attribute_type = A;
     using layout_type = Layout;
@@ -31,5 +31,10 @@ struct shell_structure {
         return std::uint32_t(std::lower_bound(bases.begin(), bases.end(), base) - bases.begin());
     }
 };
+
+template <class S>
+inline constexpr bool is_shell_structure = false;
+template <attribute A, class L>
+inline constexpr bool is_shell_structure<shell_structure<A, L>> = true;
 
 } // namespace shell

@@ -36,10 +36,12 @@ concept walk_query = std::copy_constructible<Q> &&
 
 /// What a walk did: regions visited, structure reads (for Shell the paper's count: one unit per
 /// region, and one more where the last region's exit is the scene's edge only after rounding),
-/// the reads spent locating the start of a ray that begins inside the grid, and all bytes read.
+/// of those the zero-length passes through an edge or a corner (faces layouts), the reads spent
+/// locating the start of a ray that begins inside the grid, and all bytes read.
 struct walk_stats {
     std::uint32_t regions = 0;
     std::uint32_t reads = 0;
+    std::uint32_t passes = 0;
     std::uint32_t locate_reads = 0;
     std::uint64_t bytes = 0;
 };
@@ -48,7 +50,8 @@ struct walk_stats {
 struct walk_totals {
     std::size_t rays = 0;
     std::uint64_t regions = 0;
-    std::uint64_t reads = 0; ///< structure reads, point location included
+    std::uint64_t reads = 0;  ///< structure reads, point location included
+    std::uint64_t passes = 0; ///< reads spent on zero-length passes (Shell's faces layouts)
     std::uint64_t bytes = 0;
 
     double regions_per_ray() const { return rays ? double(regions) / double(rays) : 0.0; }
@@ -87,28 +90,35 @@ walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
         u = units[shell_entry_offset(e.face, e.x, e.y, e.z, n[0], n[1], n[2])];
         stats.reads = 1;
     } else {
-        u = shell_locate(units, e.x, e.y, e.z, n[0], n[1], n[2], &stats.locate_reads);
+        u = shell_locate(L::id, units, e.x, e.y, e.z, n[0], n[1], n[2], &stats.locate_reads);
     }
 
     const std::uint32_t bound = step_bound(s.grid);
+    constexpr bool one_face = L::id != SHELL_LAYOUT_PAPER;
     shell_real t = e.t;
     shell_i32 vx = e.x, vy = e.y, vz = e.z;
-    for (;;) {
-        const shell_box b = shell_unpack_box(u.lo, u.hi);
-        const shell_exit x = shell_exit_box(ir, b, vx, vy, vz);
+    bool tied = false; // the last exit crossed one of several tied axes
+    for (std::uint32_t steps = 1;; ++steps) {
+        const shell_box b = shell_unit_box(L::id, u);
+        const shell_exit x = shell_exit_through(ir, b, vx, vy, vz, one_face);
         const shell_real t_out = fmin(fmax(x.t, t), e.t_end);
-        if (++stats.regions > bound) throw std::logic_error("Shell walk exceeded its step bound");
-        if (!q.visit(region_visit{u.base, t, t_out, u.attribute}) || x.t >= e.t_end) break;
-        const shell_unit next =
-            units[u.base + shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
-                                             shell_u32(b.hi_x - b.lo_x + 1),
-                                             shell_u32(b.hi_y - b.lo_y + 1),
-                                             shell_u32(b.hi_z - b.lo_z + 1))];
+        if (steps > bound) throw std::logic_error("Shell walk exceeded its step bound");
+        if (tied && t_out == t) {
+            ++stats.passes;
+        } else {
+            ++stats.regions;
+            if (!q.visit(region_visit{u.base, t, t_out, u.attribute})) break;
+        }
+        if (x.t >= e.t_end) break;
+        const shell_u32 offset = shell_next_offset(L::id, u, b, x, n[0], n[1], n[2]);
+        if (offset == SHELL_OUTSIDE) break;
+        const shell_unit next = units[u.base + offset];
         ++stats.reads;
         if (next.base == SHELL_OUTSIDE) break;
         u = next;
         t = t_out;
         vx = x.x, vy = x.y, vz = x.z;
+        tied = one_face && x.ties > 1;
     }
     stats.bytes = std::uint64_t(stats.reads + stats.locate_reads) * sizeof(shell_unit);
     return stats;

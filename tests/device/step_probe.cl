@@ -22,7 +22,7 @@ __kernel void step_probe(__global const shell_unit* units, __global const float*
     shell_u32 reads = 0;
     shell_unit u = e.status == SHELL_ENTRY_FACE
                        ? units[shell_entry_offset(e.face, e.x, e.y, e.z, 4, 4, 4)]
-                       : shell_locate(units, e.x, e.y, e.z, 4, 4, 4, &reads);
+                       : shell_locate(SHELL_LAYOUT_PAPER, units, e.x, e.y, e.z, 4, 4, 4, &reads);
     shell_box b = shell_unpack_box(u.lo, u.hi);
     shell_exit x = shell_exit_box(r, b, e.x, e.y, e.z);
     out[i] = (float)x.t + (float)shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,

@@ -2,9 +2,10 @@
 // integrals, per-ray counts, region lists). The per-step arithmetic is the scalar backend's
 // (shell/device/*.h, compiled here in float); what this file adds is the loop around it, which
 // mirrors walker.hpp, kdrope.hpp and dda.hpp line for line. Rays arrive in index space
-// (shell_ray_record); a path integral is scaled to world units at the end. The host prepends `#define SHELL_DECODE(bits) ...`: how the attribute policy's 32 bits
-// become the value a path integral sums. CMake embeds this file, its includes inlined, into
-// shell/backends/opencl/walks_source.hpp.
+// (shell_ray_record); a path integral is scaled to world units at the end. The host prepends
+// `#define SHELL_DECODE(bits) ...`, how the attribute policy's 32 bits become the value a path
+// integral sums, and `#define SHELL_LAYOUT n`, the Shell unit layout (SHELL_LAYOUT_*). CMake
+// embeds this file, its includes inlined, into shell/backends/opencl/walks_source.hpp.
 #include "shell/device/dda_step.h"
 #include "shell/device/kdrope_step.h"
 #include "shell/device/records.h"
@@ -19,7 +20,7 @@
 typedef struct {
     int mode;
     shell_real sum;
-    shell_u32 regions, reads, extra_reads;
+    shell_u32 regions, reads, extra_reads, passes;
     shell_u32 visit_at, visit_end;
     __global shell_visit_record* visits;
 } shell_sink;
@@ -29,7 +30,7 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
     shell_sink s;
     s.mode = mode;
     s.sum = 0;
-    s.regions = s.reads = s.extra_reads = 0;
+    s.regions = s.reads = s.extra_reads = s.passes = 0;
     s.visit_at = mode == SHELL_MODE_VISITS ? offsets[ray] : 0;
     s.visit_end = mode == SHELL_MODE_VISITS ? offsets[ray + 1] : 0;
     s.visits = visits;
@@ -87,7 +88,7 @@ SHELL_FN shell_u32 shell_device_step_bound(int4 dims) {
     return (shell_u32)(dims.x + dims.y + dims.z + 3);
 }
 
-/// Shell: walker.hpp's walk.
+/// Shell: walker.hpp's walk, in the layout SHELL_LAYOUT.
 SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, int4 dims,
                          shell_sink* s, __global uint* flags) {
     shell_device_start st = shell_device_start_walk(r, dims, flags);
@@ -98,25 +99,32 @@ SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, i
         u = units[shell_entry_offset(e.face, e.x, e.y, e.z, dims.x, dims.y, dims.z)];
         s->reads = 1;
     } else {
-        u = shell_locate(units, e.x, e.y, e.z, dims.x, dims.y, dims.z, &s->extra_reads);
+        u = shell_locate(SHELL_LAYOUT, units, e.x, e.y, e.z, dims.x, dims.y, dims.z,
+                         &s->extra_reads);
     }
     shell_u32 bound = shell_device_step_bound(dims);
+    int one_face = SHELL_LAYOUT != SHELL_LAYOUT_PAPER;
     shell_real t = e.t;
     shell_i32 vx = e.x, vy = e.y, vz = e.z;
-    for (;;) {
-        shell_box b = shell_unpack_box(u.lo, u.hi);
-        shell_exit x = shell_exit_box(st.ray, b, vx, vy, vz);
+    int tied = 0;
+    for (shell_u32 steps = 1;; ++steps) {
+        shell_box b = shell_unit_box(SHELL_LAYOUT, u);
+        shell_exit x = shell_exit_through(st.ray, b, vx, vy, vz, one_face);
         shell_real t_out = fmin(fmax(x.t, t), e.t_end);
-        if (++s->regions > bound) {
+        if (steps > bound) {
             atomic_or(flags, SHELL_FLAG_STEP_BOUND);
             return;
         }
-        shell_sink_visit(s, u.base, t, t_out, u.attribute);
+        if (tied && t_out == t) {
+            ++s->passes;
+        } else {
+            ++s->regions;
+            shell_sink_visit(s, u.base, t, t_out, u.attribute);
+        }
         if (x.t >= e.t_end) return;
-        shell_unit next = units[u.base + shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
-                                                           (shell_u32)(b.hi_x - b.lo_x + 1),
-                                                           (shell_u32)(b.hi_y - b.lo_y + 1),
-                                                           (shell_u32)(b.hi_z - b.lo_z + 1))];
+        shell_u32 offset = shell_next_offset(SHELL_LAYOUT, u, b, x, dims.x, dims.y, dims.z);
+        if (offset == SHELL_OUTSIDE) return;
+        shell_unit next = units[u.base + offset];
         ++s->reads;
         if (next.base == SHELL_OUTSIDE) return;
         u = next;
@@ -124,6 +132,7 @@ SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, i
         vx = x.x;
         vy = x.y;
         vz = x.z;
+        tied = one_face && x.ties > 1;
     }
 }
 
@@ -229,7 +238,7 @@ SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dim
         c.regions = s.regions;                                                                     \
         c.reads = s.reads;                                                                         \
         c.extra_reads = s.extra_reads;                                                             \
-        c.reserved = 0;                                                                            \
+        c.passes = s.passes;                                                                       \
         counts[i] = c;                                                                             \
     }                                                                                              \
     __kernel void NAME##_visits(SHELL_PARAMS_##NAME, __global const shell_ray_record* rays,        \

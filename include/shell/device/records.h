@@ -20,13 +20,13 @@ typedef struct SHELL_ALIGN(16) {
 } shell_ray_record;
 
 /// What a counting walk writes per ray. `reads` are the structure's per-region records (Shell
-/// units, Kd-rope leaves, DDA voxels); `extra_reads` the rest (Shell point location, Kd-rope
-/// nodes).
+/// units, Kd-rope leaves, DDA voxels), of which `passes` led to a zero-length pass through an
+/// edge (Shell's faces layouts); `extra_reads` the rest (Shell point location, Kd-rope nodes).
 typedef struct SHELL_ALIGN(16) {
     shell_u32 regions;
     shell_u32 reads;
     shell_u32 extra_reads;
-    shell_u32 reserved;
+    shell_u32 passes;
 } shell_walk_counts;
 
 /// One region a listing walk visited: the walk's handle for it and its interval.
@@ -67,6 +67,7 @@ typedef struct SHELL_ALIGN(16) {
     FIELD(shell_walk_counts, regions)                                                              \
     FIELD(shell_walk_counts, reads)                                                                \
     FIELD(shell_walk_counts, extra_reads)                                                          \
+    FIELD(shell_walk_counts, passes)                                                               \
     SIZE(shell_visit_record)                                                                       \
     FIELD(shell_visit_record, handle)                                                              \
     FIELD(shell_visit_record, t_enter)                                                             \

@@ -71,10 +71,14 @@ typedef struct {
     shell_real ix, iy, iz;
 } shell_index_ray;
 
-/// Where a ray leaves a box: the parameter and the outside voxel it enters next.
+/// Where a ray leaves a box: the parameter, the outside voxel it enters next, the face it leaves
+/// by (0..5 as x-,x+,y-,y+,z-,z+; the first of tied axes in the order x, y, z) and how many axes
+/// tie there (2: an edge, 3: a corner).
 typedef struct {
     shell_real t;
     shell_i32 x, y, z;
+    shell_i32 face;
+    shell_i32 ties;
 } shell_exit;
 
 #define SHELL_ENTRY_MISS 0
@@ -92,6 +96,21 @@ typedef struct {
     shell_i32 x, y, z;
 } shell_entry;
 
+/// The unit layouts of shell/shell_layout.hpp, as a walk names them.
+#define SHELL_LAYOUT_PAPER 0
+#define SHELL_LAYOUT_FACES 1
+#define SHELL_LAYOUT_COMPRESSED 2
+
+/// The compressed layout packs coordinates into 9/10/10 bits and keeps the top 3 bits of lo and hi
+/// for its face flags: bit f set means face f of the region stores one unit.
+#define SHELL_CBITS_X 9
+#define SHELL_CBITS_Y 10
+#define SHELL_CBITS_Z 10
+#define SHELL_CMAX_NX (1 << SHELL_CBITS_X)
+#define SHELL_CMAX_NY (1 << SHELL_CBITS_Y)
+#define SHELL_CMAX_NZ (1 << SHELL_CBITS_Z)
+#define SHELL_CFLAG_SHIFT (SHELL_CBITS_X + SHELL_CBITS_Y + SHELL_CBITS_Z)
+
 SHELL_FN shell_u32 shell_pack_voxel(shell_i32 x, shell_i32 y, shell_i32 z) {
     return (shell_u32)x | ((shell_u32)y << SHELL_BITS_X) |
            ((shell_u32)z << (SHELL_BITS_X + SHELL_BITS_Y));
@@ -108,6 +127,31 @@ SHELL_FN shell_box shell_unpack_box(shell_u32 lo, shell_u32 hi) {
     return b;
 }
 
+/// A compressed layout's packed corner with three face flags in its top bits.
+SHELL_FN shell_u32 shell_pack_compressed(shell_i32 x, shell_i32 y, shell_i32 z, shell_u32 flags) {
+    return (shell_u32)x | ((shell_u32)y << SHELL_CBITS_X) |
+           ((shell_u32)z << (SHELL_CBITS_X + SHELL_CBITS_Y)) | (flags << SHELL_CFLAG_SHIFT);
+}
+
+/// The box a unit of the given layout names.
+SHELL_FN shell_box shell_unit_box(shell_i32 layout, shell_unit u) {
+    if (layout != SHELL_LAYOUT_COMPRESSED) return shell_unpack_box(u.lo, u.hi);
+    shell_box b;
+    b.lo_x = (shell_i32)(u.lo & (SHELL_CMAX_NX - 1));
+    b.lo_y = (shell_i32)((u.lo >> SHELL_CBITS_X) & (SHELL_CMAX_NY - 1));
+    b.lo_z = (shell_i32)((u.lo >> (SHELL_CBITS_X + SHELL_CBITS_Y)) & (SHELL_CMAX_NZ - 1));
+    b.hi_x = (shell_i32)(u.hi & (SHELL_CMAX_NX - 1));
+    b.hi_y = (shell_i32)((u.hi >> SHELL_CBITS_X) & (SHELL_CMAX_NY - 1));
+    b.hi_z = (shell_i32)((u.hi >> (SHELL_CBITS_X + SHELL_CBITS_Y)) & (SHELL_CMAX_NZ - 1));
+    return b;
+}
+
+/// The six face flags of a compressed unit (bit f: face f stores one unit); 0 for other layouts.
+SHELL_FN shell_u32 shell_unit_flags(shell_i32 layout, shell_unit u) {
+    if (layout != SHELL_LAYOUT_COMPRESSED) return 0;
+    return (u.lo >> SHELL_CFLAG_SHIFT) | ((u.hi >> SHELL_CFLAG_SHIFT) << 3);
+}
+
 SHELL_FN int shell_box_contains(shell_box b, shell_i32 x, shell_i32 y, shell_i32 z) {
     return x >= b.lo_x && x <= b.hi_x && y >= b.lo_y && y <= b.hi_y && z >= b.lo_z && z <= b.hi_z;
 }
@@ -117,6 +161,16 @@ SHELL_FN shell_u32 shell_region_units(shell_u32 dx, shell_u32 dy, shell_u32 dz) 
     return 2u * (dy * dz + dx * dz + dx * dy) + 4u * (dx + dy + dz) + 8u;
 }
 
+/// Position of an outside voxel within a face: the two coordinates off the face's axis, the
+/// lower axis fastest. (rx,ry,rz) is relative to the box's lower corner.
+SHELL_FN shell_u32 shell_face_position(shell_i32 face, shell_i32 rx, shell_i32 ry, shell_i32 rz,
+                                       shell_u32 dx, shell_u32 dy) {
+    shell_i32 axis = face >> 1;
+    if (axis == 0) return (shell_u32)ry + dy * (shell_u32)rz;
+    if (axis == 1) return (shell_u32)rx + dx * (shell_u32)rz;
+    return (shell_u32)rx + dx * (shell_u32)ry;
+}
+
 /// Offset of a face unit. Faces come in the order x-, x+, y-, y+, z-, z+ (face = 2*axis+side);
 /// within a face the two remaining coordinates increase, the lower axis fastest.
 /// (rx,ry,rz) is relative to the box's lower corner; the coordinate on the face's axis is unused.
@@ -124,9 +178,51 @@ SHELL_FN shell_u32 shell_face_offset(shell_i32 face, shell_i32 rx, shell_i32 ry,
                                      shell_u32 dx, shell_u32 dy, shell_u32 dz) {
     shell_i32 axis = face >> 1;
     shell_u32 side = (shell_u32)(face & 1);
-    if (axis == 0) return side * dy * dz + (shell_u32)ry + dy * (shell_u32)rz;
-    if (axis == 1) return 2u * dy * dz + side * dx * dz + (shell_u32)rx + dx * (shell_u32)rz;
-    return 2u * (dy * dz + dx * dz) + side * dx * dy + (shell_u32)rx + dx * (shell_u32)ry;
+    shell_u32 start = axis == 0 ? side * dy * dz
+                                : (axis == 1 ? 2u * dy * dz + side * dx * dz
+                                             : 2u * (dy * dz + dx * dz) + side * dx * dy);
+    return start + shell_face_position(face, rx, ry, rz, dx, dy);
+}
+
+/// Whether face `face` of box b lies on the grid's boundary (nothing but the outside beyond it).
+SHELL_FN int shell_face_on_boundary(shell_box b, shell_i32 face, shell_i32 nx, shell_i32 ny,
+                                    shell_i32 nz) {
+    if (face == 0) return b.lo_x == 0;
+    if (face == 1) return b.hi_x == nx - 1;
+    if (face == 2) return b.lo_y == 0;
+    if (face == 3) return b.hi_y == ny - 1;
+    if (face == 4) return b.lo_z == 0;
+    return b.hi_z == nz - 1;
+}
+
+/// Units one face of box b holds in the compressed layout: none on the grid's boundary, one where
+/// its whole outside neighbourhood is one region (bit `face` of flags), else one per voxel.
+SHELL_FN shell_u32 shell_compressed_face_units(shell_box b, shell_i32 face, shell_u32 flags,
+                                               shell_i32 nx, shell_i32 ny, shell_i32 nz) {
+    if (shell_face_on_boundary(b, face, nx, ny, nz)) return 0;
+    if ((flags >> face) & 1u) return 1;
+    shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
+    shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
+    shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
+    shell_i32 axis = face >> 1;
+    return axis == 0 ? dy * dz : (axis == 1 ? dx * dz : dx * dy);
+}
+
+/// Offset from the SR base of the unit beyond face `face` at relative (rx,ry,rz), in any layout
+/// (every layout opens its SR with the faces, in the same order); SHELL_OUTSIDE where the
+/// compressed layout stores nothing because the face is the grid's boundary.
+SHELL_FN shell_u32 shell_face_unit(shell_i32 layout, shell_box b, shell_u32 flags, shell_i32 face,
+                                   shell_i32 rx, shell_i32 ry, shell_i32 rz, shell_i32 nx,
+                                   shell_i32 ny, shell_i32 nz) {
+    shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
+    shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
+    shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
+    if (layout != SHELL_LAYOUT_COMPRESSED) return shell_face_offset(face, rx, ry, rz, dx, dy, dz);
+    if (shell_face_on_boundary(b, face, nx, ny, nz)) return SHELL_OUTSIDE;
+    shell_u32 at = 0;
+    for (shell_i32 f = 0; f < face; ++f) at += shell_compressed_face_units(b, f, flags, nx, ny, nz);
+    if ((flags >> face) & 1u) return at;
+    return at + shell_face_position(face, rx, ry, rz, dx, dy);
 }
 
 /// Side of one relative coordinate r in [-1, d]: 0 below the box, 1 above it, 2 within it.
@@ -198,19 +294,48 @@ SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real t, she
     return e;
 }
 
-/// Algorithm 1's step: where the ray leaves box b, having entered it in voxel (ex,ey,ez). Ties
-/// between axes (exact equality of the computed parameters) leave through an edge or a corner.
-SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex, shell_i32 ey,
-                                   shell_i32 ez) {
+/// Where the ray leaves box b, having entered it in voxel (ex,ey,ez). Ties between axes (exact
+/// equality of the computed parameters) leave through an edge or a corner, unless `one_face`: then
+/// only the first tied axis (x, y, z) is crossed and the ray stays in the box's range on the
+/// others, so the next voxel is a face neighbour. A ray that touches that neighbour only at the
+/// edge leaves it again at the same t through the next tied axis: a zero-length *pass*.
+SHELL_FN shell_exit shell_exit_through(shell_index_ray r, shell_box b, shell_i32 ex, shell_i32 ey,
+                                       shell_i32 ez, int one_face) {
     shell_real tx = shell_axis_exit(r.ox, r.dx, r.ix, b.lo_x, b.hi_x);
     shell_real ty = shell_axis_exit(r.oy, r.dy, r.iy, b.lo_y, b.hi_y);
     shell_real tz = shell_axis_exit(r.oz, r.dz, r.iz, b.lo_z, b.hi_z);
     shell_exit out;
     out.t = fmin(tx, fmin(ty, tz));
-    out.x = shell_axis_next(r.ox, r.dx, out.t, b.lo_x, b.hi_x, ex, tx == out.t);
-    out.y = shell_axis_next(r.oy, r.dy, out.t, b.lo_y, b.hi_y, ey, ty == out.t);
-    out.z = shell_axis_next(r.oz, r.dz, out.t, b.lo_z, b.hi_z, ez, tz == out.t);
+    int on_x = tx == out.t, on_y = ty == out.t, on_z = tz == out.t;
+    out.ties = on_x + on_y + on_z;
+    out.face = on_x ? (r.dx > 0) : (on_y ? 2 + (r.dy > 0) : 4 + (r.dz > 0));
+    if (one_face) {
+        on_z = on_z && !on_x && !on_y;
+        on_y = on_y && !on_x;
+    }
+    out.x = shell_axis_next(r.ox, r.dx, out.t, b.lo_x, b.hi_x, ex, on_x);
+    out.y = shell_axis_next(r.oy, r.dy, out.t, b.lo_y, b.hi_y, ey, on_y);
+    out.z = shell_axis_next(r.oz, r.dz, out.t, b.lo_z, b.hi_z, ez, on_z);
     return out;
+}
+
+/// Algorithm 1's step: where the ray leaves box b, through a face, an edge or a corner.
+SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex, shell_i32 ey,
+                                   shell_i32 ez) {
+    return shell_exit_through(r, b, ex, ey, ez, 0);
+}
+
+/// Offset from the SR base of the unit a walk reads after exit x from the region of unit u (box
+/// b), in the given layout; SHELL_OUTSIDE where the layout stores nothing there because the ray
+/// has left the grid.
+SHELL_FN shell_u32 shell_next_offset(shell_i32 layout, shell_unit u, shell_box b, shell_exit x,
+                                     shell_i32 nx, shell_i32 ny, shell_i32 nz) {
+    shell_i32 rx = x.x - b.lo_x, ry = x.y - b.lo_y, rz = x.z - b.lo_z;
+    if (layout == SHELL_LAYOUT_PAPER)
+        return shell_unit_offset(rx, ry, rz, (shell_u32)(b.hi_x - b.lo_x + 1),
+                                 (shell_u32)(b.hi_y - b.lo_y + 1),
+                                 (shell_u32)(b.hi_z - b.lo_z + 1));
+    return shell_face_unit(layout, b, shell_unit_flags(layout, u), x.face, rx, ry, rz, nx, ny, nz);
 }
 
 /// Parameter where the ray enters the slab [0, n] on one axis; -inf if parallel.
@@ -276,9 +401,9 @@ SHELL_FN shell_u32 shell_entry_offset(shell_i32 face, shell_i32 x, shell_i32 y, 
 /// nearest grid face to voxel (x,y,z), one unit per region on the way. Only integer arithmetic,
 /// so it is exact; at most n reads along the chosen axis, added to *reads. Returns the unit naming
 /// the region.
-SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32 x, shell_i32 y,
-                                 shell_i32 z, shell_i32 nx, shell_i32 ny, shell_i32 nz,
-                                 shell_u32* reads) {
+SHELL_FN shell_unit shell_locate(shell_i32 layout, SHELL_GLOBAL const shell_unit* units,
+                                 shell_i32 x, shell_i32 y, shell_i32 z, shell_i32 nx, shell_i32 ny,
+                                 shell_i32 nz, shell_u32* reads) {
     shell_i32 dist[6];
     dist[0] = x;
     dist[1] = nx - 1 - x;
@@ -300,7 +425,7 @@ SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32
     shell_unit u = units[shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz)];
     *reads += 1;
     for (;;) {
-        shell_box b = shell_unpack_box(u.lo, u.hi);
+        shell_box b = shell_unit_box(layout, u);
         shell_i32 lo[3];
         shell_i32 hi[3];
         lo[0] = b.lo_x;
@@ -312,10 +437,9 @@ SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32
         if (target >= lo[axis] && target <= hi[axis]) return u;
         v[axis] = high ? lo[axis] - 1 : hi[axis] + 1;
         *reads += 1;
-        u = units[u.base + shell_unit_offset(v[0] - b.lo_x, v[1] - b.lo_y, v[2] - b.lo_z,
-                                             (shell_u32)(hi[0] - lo[0] + 1),
-                                             (shell_u32)(hi[1] - lo[1] + 1),
-                                             (shell_u32)(hi[2] - lo[2] + 1))];
+        u = units[u.base + shell_face_unit(layout, b, shell_unit_flags(layout, u),
+                                           2 * axis + (high ? 0 : 1), v[0] - b.lo_x, v[1] - b.lo_y,
+                                           v[2] - b.lo_z, nx, ny, nz)];
     }
 }
 

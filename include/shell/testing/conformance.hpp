@@ -40,13 +40,21 @@ concept partitioner_policy = requires {
 
 /// Structure policies: each builds its structure over a scene's partition (nullopt where it
 /// cannot serve it: the Kd-rope needs a split tree).
-struct shell_policy {
-    static constexpr const char* name = "shell";
+template <shell_layout L>
+struct shell_layout_policy {
+    static constexpr const char* name =
+        L::id == SHELL_LAYOUT_PAPER
+            ? "shell"
+            : (L::id == SHELL_LAYOUT_FACES ? "shell (faces)" : "shell (compressed)");
     template <attribute A>
-    static std::optional<shell_structure<A>> build(const scene<A>& s) {
-        return s.structure;
+    static std::optional<shell_structure<A, L>> build(const scene<A>& s) {
+        if constexpr (std::is_same_v<L, paper_layout>)
+            return s.structure;
+        else
+            return build_shell<A, L>(s.parts);
     }
 };
+using shell_policy = shell_layout_policy<paper_layout>;
 struct kdrope_policy {
     static constexpr const char* name = "kd-rope";
     template <attribute A>
@@ -113,8 +121,10 @@ constexpr auto combinations() {
 /// The policies a suite runs over unless told otherwise.
 using all_attributes = boost::hana::tuple<boost::hana::type<density>, boost::hana::type<label>>;
 using all_structures =
-    boost::hana::tuple<boost::hana::type<shell_policy>, boost::hana::type<kdrope_policy>,
-                       boost::hana::type<dda_policy>>;
+    boost::hana::tuple<boost::hana::type<shell_policy>,
+                       boost::hana::type<shell_layout_policy<faces_layout>>,
+                       boost::hana::type<shell_layout_policy<compressed_layout>>,
+                       boost::hana::type<kdrope_policy>, boost::hana::type<dda_policy>>;
 using scalar_only = boost::hana::tuple<boost::hana::type<scalar_backend>>;
 
 /// Every meaningful combination of the given policies, as the std::tuple doctest applies.

@@ -199,9 +199,19 @@ struct visit_recorder {
     std::size_t result(const ray&) const { return visits.size(); }
 };
 
-/// No walk loops or revisits a region, every walk stays within the step bound, and a Shell walk
-/// reads one unit per region it visits (one more at most, for the scene's edge), beside its point
-/// location's reads; the baselines read at least once per region.
+/// The paper's claim for a Shell walk: one unit per region (one more at most, for the scene's
+/// edge), beside its point location's reads, plus one per zero-length pass, which only the faces
+/// layouts make.
+template <class L>
+bool one_read_per_region(std::uint32_t regions, std::uint32_t reads, std::uint32_t located,
+                         std::uint32_t passes) {
+    if (L::id == SHELL_LAYOUT_PAPER && passes) return false;
+    reads += located ? 1 : 0;
+    return regions == 0 || (reads >= regions + passes && reads <= regions + passes + 1);
+}
+
+/// No walk loops or revisits a region, every walk stays within the step bound, a Shell walk
+/// keeps one_read_per_region, and the baselines read at least once per region.
 template <attribute A, class Structure>
 void check_walk_counts(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
     const std::uint32_t bound = step_bound(s.original.grid);
@@ -216,11 +226,9 @@ void check_walk_counts(const scene<A>& s, const Structure& structure, std::span<
         const bool distinct = std::adjacent_find(bases.begin(), bases.end()) == bases.end();
         bool counted = stats.regions == q.visits.size() && stats.regions <= bound &&
                        (stats.regions == 0) == (stats.reads + stats.locate_reads == 0);
-        if constexpr (std::is_same_v<Structure, shell_structure<A>>) {
-            // The paper's claim: one unit per region.
-            const std::uint32_t reads = stats.reads + (stats.locate_reads ? 1 : 0);
-            counted = counted && (stats.regions == 0 ||
-                                  (reads >= stats.regions && reads <= stats.regions + 1));
+        if constexpr (is_shell_structure<Structure>) {
+            counted = counted && one_read_per_region<typename Structure::layout_type>(
+                                     stats.regions, stats.reads, stats.locate_reads, stats.passes);
         } else {
             counted = counted && stats.reads >= stats.regions;
         }
@@ -230,7 +238,8 @@ void check_walk_counts(const scene<A>& s, const Structure& structure, std::span<
             if (k) monotone = monotone && q.visits[k].t_enter == q.visits[k - 1].t_exit;
         }
         if (!(distinct && counted && monotone) && ++failures <= 5) {
-            INFO("regions ", stats.regions, " reads ", stats.reads, " locate ", stats.locate_reads);
+            INFO("regions ", stats.regions, " reads ", stats.reads, " passes ", stats.passes,
+                 " locate ", stats.locate_reads);
             CHECK(distinct);
             CHECK(counted);
             CHECK(monotone);
@@ -255,7 +264,7 @@ std::vector<float> reference_integrals(const Structure& structure, std::span<con
 
 /// A device backend's instrumented walks count what the scalar walks of the same rays count: the
 /// same regions per ray (float and double may split an exact edge crossing differently on a few
-/// rays), and for Shell one unit read per region, one more at most at the scene's edge.
+/// rays), and for Shell one_read_per_region.
 template <class Backend, attribute A, class Structure>
 void check_device_counts(const scene<A>& s, const Structure& structure, std::span<const ray> rays) {
     const std::vector<shell_walk_counts> counts = Backend::walk_counts(structure, rays);
@@ -268,10 +277,9 @@ void check_device_counts(const scene<A>& s, const Structure& structure, std::spa
         const shell_walk_counts& c = counts[i];
         different += c.regions != host.regions;
         bool ok = c.regions <= bound && (c.regions == 0) == (c.reads + c.extra_reads == 0);
-        if constexpr (std::is_same_v<Structure, shell_structure<A>>) {
-            const std::uint32_t reads = c.reads + (c.extra_reads ? 1 : 0);
-            ok = ok && (c.regions == 0 || (reads >= c.regions && reads <= c.regions + 1));
-        }
+        if constexpr (is_shell_structure<Structure>)
+            ok = ok && one_read_per_region<typename Structure::layout_type>(
+                           c.regions, c.reads, c.extra_reads, c.passes);
         if (!ok && ++broken <= 5) {
             INFO("ray ", i, ": device regions ", c.regions, " reads ", c.reads, " extra ",
                  c.extra_reads, "; host regions ", host.regions);

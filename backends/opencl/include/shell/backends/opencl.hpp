@@ -197,15 +197,15 @@ struct device_attribute<label> {
     static constexpr const char* decode = "(float)(bits)";
 };
 
-/// What a structure puts on the device: its kernels' name prefix, its buffers, and the bytes a
-/// walk's counted reads load.
+/// What a structure puts on the device: its kernels' name prefix, the Shell unit layout its
+/// program is built for, its buffers, and the bytes a walk's counted reads load.
 template <class Structure>
 struct device_traits;
 
 template <attribute A, class Layout>
 struct device_traits<shell_structure<A, Layout>> {
-    static_assert(std::is_same_v<Layout, paper_layout>, "the device walks the paper layout");
     static constexpr const char* kernels = "shell";
+    static constexpr int layout = Layout::id;
     static std::vector<std::span<const std::byte>> buffers(const shell_structure<A, Layout>& s) {
         return {std::as_bytes(std::span(s.units))};
     }
@@ -217,6 +217,7 @@ struct device_traits<shell_structure<A, Layout>> {
 template <attribute A>
 struct device_traits<kdrope_structure<A>> {
     static constexpr const char* kernels = "kdrope";
+    static constexpr int layout = SHELL_LAYOUT_PAPER;
     static std::vector<std::span<const std::byte>> buffers(const kdrope_structure<A>& s) {
         return {std::as_bytes(std::span(s.nodes)), std::as_bytes(std::span(s.leaves))};
     }
@@ -229,6 +230,7 @@ struct device_traits<kdrope_structure<A>> {
 template <attribute A>
 struct device_traits<dda_structure<A>> {
     static constexpr const char* kernels = "dda";
+    static constexpr int layout = SHELL_LAYOUT_PAPER;
     static std::vector<std::span<const std::byte>> buffers(const dda_structure<A>& s) {
         return {std::as_bytes(std::span(s.values))};
     }
@@ -378,12 +380,15 @@ class context {
         return out;
     }
 
-    /// The walks' program for an attribute decoding, compiled on first use; its record layouts
-    /// are checked against the host's before it is returned.
-    const cl::Program& program(const std::string& decode) {
-        auto found = programs_.find(decode);
+    /// The walks' program for an attribute decoding and a Shell unit layout (SHELL_LAYOUT_*),
+    /// compiled on first use; its record layouts are checked against the host's before it is
+    /// returned.
+    const cl::Program& program(const std::string& decode, int layout = SHELL_LAYOUT_PAPER) {
+        const std::string defines = "#define SHELL_DECODE(bits) (" + decode + ")\n" +
+                                    "#define SHELL_LAYOUT " + std::to_string(layout) + "\n";
+        auto found = programs_.find(defines);
         if (found != programs_.end()) return found->second;
-        const std::string source = "#define SHELL_DECODE(bits) (" + decode + ")\n" + kernels::walks;
+        const std::string source = defines + kernels::walks;
         const auto start = std::chrono::steady_clock::now();
         cl::Program program =
             checked("creating the program", [&] { return cl::Program(context_, source); });
@@ -402,7 +407,7 @@ class context {
         compile_s_ +=
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         check_layout(program);
-        return programs_.emplace(decode, std::move(program)).first->second;
+        return programs_.emplace(defines, std::move(program)).first->second;
     }
 
     /// A buffer of `bytes`, refused with the numbers when the device cannot hold it.
@@ -460,7 +465,7 @@ class resident {
 
   public:
     resident(context& c, const Structure& s) : context_(&c), structure_(&s) {
-        program_ = c.program(device_attribute<A>::decode);
+        program_ = c.program(device_attribute<A>::decode, traits::layout);
         for (std::span<const std::byte> bytes : traits::buffers(s)) {
             cl::Buffer b = c.allocate(bytes.size(), std::string(traits::kernels) + " structure");
             cl::Event done;

@@ -54,6 +54,7 @@ walk_totals count_walks(const Structure& s, std::span<const ray> rays) {
     for (const walk_stats& w : stats) {
         totals.regions += w.regions;
         totals.reads += w.reads + w.locate_reads;
+        totals.passes += w.passes;
         totals.bytes += w.bytes;
     }
     return totals;

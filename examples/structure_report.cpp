@@ -1,10 +1,13 @@
-// Regions, shell units and bytes of a CT's octree Shell at several thresholds, as a Markdown
-// table (docs/structure.md).
+// Regions and structure bytes of a CT's Shell at several thresholds, for every unit layout, as a
+// Markdown table (docs/structure.md).
 //
-//   structure_report VOLUME.mha [THRESHOLD ...]     thresholds are standard deviations, in HU
+//   structure_report VOLUME.mha [--bsp] [--upsample K] [THRESHOLD ...]   std-devs in HU; octree
+//                                                                        unless --bsp
 #include "shell/io/metaimage.hpp"
+#include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/shell.hpp"
+#include "upsample.hpp"
 
 #include <chrono>
 #include <cstdio>
@@ -12,34 +15,69 @@
 #include <string>
 #include <vector>
 
+namespace {
+
+using clock_type = std::chrono::steady_clock;
+
+double seconds_since(clock_type::time_point start) {
+    return std::chrono::duration<double>(clock_type::now() - start).count();
+}
+
+/// Bytes of the layout's structure and the seconds its plan and build take.
+template <class Layout>
+std::pair<double, double> measure(const shell::partition<shell::density>& parts) {
+    const auto start = clock_type::now();
+    const auto structure = shell::build_shell<shell::density, Layout>(parts);
+    return {double(structure.bytes()), seconds_since(start)};
+}
+
+} // namespace
+
 int main(int argc, char** argv) try {
     if (argc < 2) {
-        std::fputs("usage: structure_report VOLUME.mha [STD_DEV_THRESHOLD ...]\n", stderr);
+        std::fputs("usage: structure_report VOLUME.mha [--bsp] [--upsample K] [STD_DEV_THRESHOLD "
+                   "...]\n",
+                   stderr);
         return 2;
     }
-    const shell::volume<float> ct = shell::io::read_metaimage(argv[1]);
+    shell::volume<float> ct = shell::io::read_metaimage(argv[1]);
     std::vector<double> thresholds;
-    for (int i = 2; i < argc; ++i) thresholds.push_back(std::strtod(argv[i], nullptr));
+    bool bsp = false;
+    for (int i = 2; i < argc; ++i) {
+        const std::string arg = argv[i];
+        if (arg == "--bsp")
+            bsp = true;
+        else if (arg == "--upsample" && i + 1 < argc)
+            ct = shell::examples::upsampled_xy(ct, std::stoi(argv[++i]));
+        else
+            thresholds.push_back(std::stod(arg));
+    }
     if (thresholds.empty()) thresholds = {0.0, 20.0, 60.0};
     const double raw_bytes = 2.0 * double(ct.grid.voxel_count()); // int16 on disk
 
-    std::printf("%s: %dx%dx%d voxels, raw int16 volume %.1f MB\n\n", argv[1], ct.grid.dims[0],
-                ct.grid.dims[1], ct.grid.dims[2], raw_bytes / 1e6);
-    std::printf("| std-dev threshold (HU) | regions | mean voxels / region | shell units | "
-                "structure MB | structure / raw volume | partition s | build s |\n");
-    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    std::printf("%s: %dx%dx%d voxels, raw int16 volume %.1f MB, %s\n\n", argv[1], ct.grid.dims[0],
+                ct.grid.dims[1], ct.grid.dims[2], raw_bytes / 1e6, bsp ? "BSP" : "octree");
+    std::printf("| std-dev (HU) | regions | voxels / region | paper MB | × raw | faces MB | × raw "
+                "| compressed MB | × raw | compressed units / region | partition s | build s "
+                "(paper / faces / compressed) |\n");
+    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (double t : thresholds) {
-        const auto t0 = std::chrono::steady_clock::now();
-        const auto parts = shell::make_partition<shell::density>(
-            ct, shell::partitioners::octree(shell::partitioners::std_dev_threshold(t)));
-        const auto t1 = std::chrono::steady_clock::now();
-        const auto structure = shell::build_shell(parts);
-        const auto t2 = std::chrono::steady_clock::now();
-        std::printf("| %g | %zu | %.2f | %zu | %.1f | %.1f | %.2f | %.2f |\n", t, parts.regions(),
-                    parts.mean_voxels_per_region(), structure.units.size(), structure.bytes() / 1e6,
-                    double(structure.bytes()) / raw_bytes,
-                    std::chrono::duration<double>(t1 - t0).count(),
-                    std::chrono::duration<double>(t2 - t1).count());
+        const auto start = clock_type::now();
+        const auto criterion = shell::partitioners::std_dev_threshold(t);
+        const auto parts =
+            bsp ? shell::make_partition<shell::density>(ct, shell::partitioners::bsp(criterion))
+                : shell::make_partition<shell::density>(ct, shell::partitioners::octree(criterion));
+        const double partition_s = seconds_since(start);
+        const auto paper = measure<shell::paper_layout>(parts);
+        const auto faces = measure<shell::faces_layout>(parts);
+        const auto compressed = measure<shell::compressed_layout>(parts);
+        std::printf("| %g | %zu | %.2f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.2f | %.2f | "
+                    "%.2f / %.2f / %.2f |\n",
+                    t, parts.regions(), parts.mean_voxels_per_region(), paper.first / 1e6,
+                    paper.first / raw_bytes, faces.first / 1e6, faces.first / raw_bytes,
+                    compressed.first / 1e6, compressed.first / raw_bytes,
+                    compressed.first / 16.0 / double(parts.regions()), partition_s, paper.second,
+                    faces.second, compressed.second);
     }
     return 0;
 } catch (const std::exception& e) {

@@ -4,7 +4,9 @@
 //   shell_gpu_bench --volume CT.mha [[--partitioner octree|bsp] [--threshold HU | --max-deviation HU]]...
 //                   [--rays N ...] [--drr-size N] [--views N] [--repeat R] [--sample N]
 //                   [--device D] [--csv FILE] [--work-group N] [--upsample K]
-// --upsample K repeats every voxel K times in x and y (512x512x128 from the lung CT).
+//                   [--layout paper|faces|compressed ...]
+// --upsample K repeats every voxel K times in x and y (512x512x128 from the lung CT); --layout
+// (repeatable, default paper) picks Shell's unit layouts.
 #include "upsample.hpp"
 
 #include "shell/bench/evaluation.hpp"
@@ -22,6 +24,7 @@ using shell::bench::options;
 options parse(int argc, char** argv) {
     options o;
     std::string partitioner = "octree";
+    bool layouts_given = false;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];
         auto value = [&]() -> const char* {
@@ -48,7 +51,11 @@ options parse(int argc, char** argv) {
             o.criteria.push_back({partitioner, false, number(0.0, 1e4)});
         else if (a == "--max-deviation")
             o.criteria.push_back({partitioner, true, number(0.0, 1e4)});
-        else if (a == "--rays")
+        else if (a == "--layout") {
+            if (!layouts_given) o.layouts.clear();
+            layouts_given = true;
+            o.layouts.push_back(value());
+        } else if (a == "--rays")
             o.rays.push_back(std::size_t(number(1, 1 << 28)));
         else if (a == "--drr-size")
             o.drr_size = int(number(1, 8192));

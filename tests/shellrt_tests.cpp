@@ -15,6 +15,7 @@
 #include <itkImageFileWriter.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -271,6 +272,107 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
     CHECK_THROWS_AS(rt::run_drr(q), io::io_error);
 }
 
+TEST_CASE("shellrt: every layout builds, saves and traces the same DRR; limits refuse first") {
+    const volume<float> v = thorax_phantom({30, 26, 20});
+    const fs::path path = scratch("layout-volume.mha");
+    write_volume(v, path);
+    rt::drr_request q;
+    q.volume = path.string();
+    q.criterion = 20.0;
+    q.format = "raw";
+    q.force = true;
+    q.geometry.resolution = {40, 32};
+    q.geometry.size_mm = {150.0, 120.0};
+    q.prefix = scratch("layout-paper-").string();
+    const std::vector<float> paper = read_raw(rt::run_drr(q).files[0], 40 * 32);
+    std::size_t paper_bytes = 0;
+    for (const char* layout : {"paper", "faces", "compressed"}) {
+        CAPTURE(layout);
+        rt::scene_request b = q;
+        b.layout = layout;
+        const fs::path scene = scratch(std::string(layout) + ".shell");
+        const rt::build_summary built = rt::run_build(b, scene.string(), true);
+        CHECK(built.layout == layout);
+        if (built.layout == "paper") paper_bytes = built.structure_bytes;
+        if (built.layout != "paper") CHECK(built.structure_bytes < paper_bytes);
+        CHECK(io::layout_name(io::scene_layout(scene.string())) == layout);
+        for (const std::string& input : {path.string(), scene.string()}) {
+            rt::drr_request d = q;
+            d.volume = input;
+            d.layout = layout;
+            d.prefix = scratch(std::string("layout-") + layout + "-").string();
+            const rt::drr_summary s = rt::run_drr(d);
+            CHECK(s.layout == layout);
+            CHECK(s.structure_bytes == built.structure_bytes);
+            const std::vector<float> image = read_raw(s.files[0], 40 * 32);
+            for (std::size_t i = 0; i < image.size(); ++i)
+                CHECK(image[i] == doctest::Approx(paper[i]).epsilon(1e-6));
+        }
+        // A scene keeps its layout: asking for another is refused, none is taken as its own.
+        rt::drr_request other = q;
+        other.volume = scene.string();
+        other.layout = built.layout == "faces" ? "compressed" : "faces";
+        CHECK_THROWS_WITH(rt::run_drr(other), doctest::Contains("rebuild it with --layout"));
+        other.layout.clear();
+        CHECK(rt::run_drr(other).layout == layout);
+    }
+    CHECK_THROWS_WITH_AS(io::load_scene<density>(scratch("compressed.shell").string()),
+                         doctest::Contains("holds the compressed layout, not the paper layout"),
+                         io::io_error);
+
+    // --max-memory: refused with the planned size before anything is built or written.
+    rt::scene_request limited = q;
+    limited.layout = "compressed";
+    limited.max_memory = 1000;
+    const fs::path refused = scratch("refused.shell");
+    fs::remove(refused);
+    CHECK_THROWS_WITH(rt::run_build(limited, refused.string(), true),
+                      doctest::Contains("more than --max-memory"));
+    CHECK(!fs::exists(refused));
+    rt::drr_request limited_drr = q;
+    static_cast<rt::scene_request&>(limited_drr) = limited;
+    limited_drr.prefix = scratch("refused-").string();
+    fs::remove(scratch("refused-0000.raw"));
+    CHECK_THROWS_WITH(rt::run_drr(limited_drr), doctest::Contains("compressed-layout Shell"));
+    CHECK(!fs::exists(scratch("refused-0000.raw")));
+    limited.max_memory = std::uint64_t(paper_bytes); // the compressed layout fits where paper would
+    CHECK(rt::run_build(limited, refused.string(), true).structure_bytes <= paper_bytes);
+    limited.layout = "paper";
+    limited.max_memory = std::uint64_t(paper_bytes) - 1;
+    CHECK_THROWS_WITH(rt::run_build(limited, refused.string(), true),
+                      doctest::Contains((std::to_string(paper_bytes) + " bytes").c_str()));
+}
+
+TEST_CASE("shellrt: a version-1 scene (before the layouts) still loads, as the paper layout") {
+    const volume<float> v = thorax_phantom({12, 10, 8});
+    const fs::path path = scratch("v1-volume.mha"), scene = scratch("v2.shell");
+    write_volume(v, path);
+    rt::scene_request b;
+    b.volume = path.string();
+    b.criterion = 30.0;
+    rt::run_build(b, scene.string(), true);
+    std::ifstream in(scene, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    // Version 1 is version 2 without the layout word after the attribute, re-checksummed.
+    std::string old = bytes.substr(0, 8) + std::string("\x01\0\0\0", 4) + bytes.substr(12, 4) +
+                      bytes.substr(20, bytes.size() - 24);
+    const auto crc = std::uint32_t(
+        crc32(0L, reinterpret_cast<const Bytef*>(old.data()), static_cast<uInt>(old.size())));
+    old.append(reinterpret_cast<const char*>(&crc), 4);
+    std::ofstream(scratch("v1.shell"), std::ios::binary) << old;
+    CHECK(io::scene_layout(scratch("v1.shell").string()) == SHELL_LAYOUT_PAPER);
+    const auto a = io::load_scene<density>(scene.string());
+    const auto c = io::load_scene<density>(scratch("v1.shell").string());
+    CHECK(a.shell.units.size() == c.shell.units.size());
+    CHECK(std::memcmp(a.shell.units.data(), c.shell.units.data(),
+                      a.shell.units.size() * sizeof(shell_unit)) == 0);
+    std::string future = bytes;
+    future[8] = 9;
+    std::ofstream(scratch("v9.shell"), std::ios::binary) << future;
+    CHECK_THROWS_WITH(io::scene_layout(scratch("v9.shell").string()),
+                      doctest::Contains("version 9 is not supported"));
+}
+
 TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and refuses bad files") {
     const volume<float> v = thorax_phantom({24, 20, 16});
     const fs::path path = scratch("trace-volume.mha");
@@ -331,6 +433,7 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
 TEST_CASE("shellrt bench: every structure on the same rays, checked against the scalar backend") {
     bench::options o;
     o.criteria = {{"octree", false, 30.0}, {"bsp", true, 40.0}};
+    o.layouts = {"paper", "compressed"};
     o.rays = {300};
     o.drr_size = 12;
     o.views = 1;
@@ -338,8 +441,8 @@ TEST_CASE("shellrt bench: every structure on the same rays, checked against the 
     o.sample = 64;
     const bench::evaluation e =
         bench::evaluate(thorax_phantom({24, 20, 16}), "phantom", o, nullptr);
-    // (4 paper sets + 1 DRR) x (Shell and Kd-rope per criterion, and the 3D-DDA).
-    REQUIRE(e.rows.size() == 5 * 5);
+    // (4 paper sets + 1 DRR) x (Shell in two layouts and Kd-rope per criterion, and the 3D-DDA).
+    REQUIRE(e.rows.size() == 5 * 7);
     CHECK(e.worst_check() < 1e-4);
     for (const bench::row& r : e.rows) {
         CHECK(r.kernel_s > 0.0);
@@ -348,6 +451,14 @@ TEST_CASE("shellrt bench: every structure on the same rays, checked against the 
             // One 16-byte unit per region, one more at most at the scene's edge.
             CHECK(r.totals.bytes_per_ray() >= 16.0 * r.totals.regions_per_ray());
             CHECK(r.totals.bytes_per_ray() <= 16.0 * (r.totals.regions_per_ray() + 1.0));
+            CHECK(r.vs_kdrope > 0.0);
+        }
+        if (r.structure->name == "Shell compressed") {
+            // Faces only: one unit per region and one per zero-length pass, none at the edge.
+            CHECK(r.totals.bytes_per_ray() >= 16.0 * r.totals.regions_per_ray());
+            CHECK(r.totals.bytes_per_ray() <= 16.0 * (r.totals.regions_per_ray() + 1.0) +
+                                                  16.0 * double(r.totals.passes) / r.rays);
+            CHECK(r.vs_paper > 0.0);
             CHECK(r.vs_kdrope > 0.0);
         }
         if (r.rays_label.rfind("DRR", 0) == 0) CHECK(r.drr_max >= 0.0);

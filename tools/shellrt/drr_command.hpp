@@ -29,6 +29,7 @@
 #include <ostream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace shell::rt {
@@ -50,6 +51,10 @@ struct scene_request {
     std::string partitioner = "octree"; ///< octree | kdtree | bsp | voxels
     bool bounded = true;                ///< max-deviation (true) or std-dev threshold
     double criterion = 0.0;             ///< in the input's units (HU for a CT)
+    /// Shell unit layout: paper | faces | compressed; empty: paper for a volume, a scene's own.
+    std::string layout;
+    std::uint64_t max_memory = 0; ///< bytes the structure may take; 0: no limit
+    std::string device;           ///< OpenCL device request (build: the device to fit)
 };
 
 struct drr_request : scene_request {
@@ -68,11 +73,11 @@ struct drr_request : scene_request {
     bool exponential = false;        ///< write exp(-integral)
     std::string structure = "shell"; ///< shell | kdrope | dda
     std::string backend = "scalar";  ///< scalar | opencl
-    std::string device;              ///< OpenCL device request
 };
 
 struct drr_summary {
     std::vector<std::string> files;
+    std::string layout; ///< Shell's, when the structure is Shell
     std::size_t regions = 0;
     double voxels_per_region = 1.0;
     std::size_t structure_bytes = 0;
@@ -153,24 +158,81 @@ inline io::loaded_volume converted_volume(const scene_request& q, double& criter
     return in;
 }
 
+/// Calls f with the layout policy a name picks, as a std::type_identity.
+template <class F>
+decltype(auto) with_layout(const std::string& name, F&& f) {
+    if (name == "paper") return f(std::type_identity<paper_layout>{});
+    if (name == "faces") return f(std::type_identity<faces_layout>{});
+    if (name == "compressed") return f(std::type_identity<compressed_layout>{});
+    throw std::invalid_argument("unknown layout " + name + " (paper, faces or compressed)");
+}
+
+/// The layout a command uses: a scene's own, which an explicit --layout must match; else the
+/// request's, paper by default.
+inline std::string layout_for(const scene_request& q, bool scene) {
+    if (!scene) return q.layout.empty() ? "paper" : q.layout;
+    const std::string held = io::layout_name(io::scene_layout(q.volume));
+    if (!q.layout.empty() && q.layout != held)
+        throw std::invalid_argument("the scene holds the " + held +
+                                    " layout; rebuild it with --layout " + q.layout);
+    return held;
+}
+
+inline std::string megabytes(std::uint64_t bytes) {
+    char text[48];
+    std::snprintf(text, sizeof text, "%.1f MB", double(bytes) / 1e6);
+    return text;
+}
+
+/// Refuses, before it is built, a structure of `bytes` beyond --max-memory or beyond what the
+/// OpenCL device (if any) can hold in one buffer.
+inline void check_fits(const std::string& what, std::uint64_t bytes, const scene_request& q,
+                       const opencl::device_info* device) {
+    if (q.max_memory && bytes > q.max_memory)
+        throw std::invalid_argument(what + " would take " + megabytes(bytes) + " (" +
+                                    std::to_string(bytes) + " bytes), more than --max-memory " +
+                                    std::to_string(q.max_memory) + " bytes");
+    if (device && (bytes > device->max_allocation || bytes > device->global_memory))
+        throw std::invalid_argument(
+            what + " would take " + megabytes(bytes) + "; " + device->name + " holds at most " +
+            megabytes(std::min<std::uint64_t>(device->max_allocation, device->global_memory)) +
+            " in one buffer");
+}
+
+/// A partition's Shell in layout L, planned and checked against the limits before it is built.
+template <shell_layout L>
+shell_structure<density, L> planned_shell(const shell::partition<density>& parts,
+                                          const scene_request& q,
+                                          const opencl::device_info* device) {
+    const shell_plan<L> plan = plan_shell<L>(parts);
+    check_fits("the " + std::string(L::name) + "-layout Shell of " +
+                   std::to_string(parts.regions()) + " regions",
+               plan.bytes(), q, device);
+    return build_shell<density, L>(parts, plan);
+}
+
 /// A volume's partition with its split tree and its Shell: what a scene file holds.
-inline io::saved_scene<density> build_scene(const scene_request& q, const volume<float>& v,
-                                            double criterion, const progress_report& progress) {
+template <shell_layout L>
+io::saved_scene<density, L> build_scene(const scene_request& q, const volume<float>& v,
+                                        double criterion, const progress_report& progress,
+                                        const opencl::device_info* device) {
     scene_request scaled = q;
     scaled.criterion = criterion;
     report(progress, "partitioning (" + q.partitioner + ")");
     hierarchical_partition hp = partition(scaled, v);
-    io::saved_scene<density> s;
+    io::saved_scene<density, L> s;
     s.parts = make_partition<density>(v, hp.boxes);
     s.tree = std::move(hp.tree);
-    report(progress, "building the Shell of " + std::to_string(s.parts.regions()) + " regions");
-    s.shell = build_shell(s.parts);
+    report(progress, "building the " + std::string(L::name) + "-layout Shell of " +
+                         std::to_string(s.parts.regions()) + " regions");
+    s.shell = planned_shell<L>(s.parts, q, device);
     return s;
 }
 
 } // namespace detail
 
 struct build_summary {
+    std::string layout;
     std::size_t regions = 0;
     double voxels_per_region = 0.0;
     std::size_t structure_bytes = 0;
@@ -178,21 +240,30 @@ struct build_summary {
     double build_s = 0.0;
 };
 
-/// `shellrt build`: partitions the volume, builds its Shell and saves the scene to `output`.
+/// `shellrt build`: partitions the volume, plans its Shell (refused beyond --max-memory or the
+/// chosen device), builds it and saves the scene to `output`.
 inline build_summary run_build(const scene_request& q, const std::string& output, bool force,
                                const progress_report& progress = {}) {
     io::check_writable(output, force);
+    const std::string layout = detail::layout_for(q, false);
+    std::optional<opencl::device_info> device;
+    if (!q.device.empty()) device = opencl::select_device(q.device);
     const auto start = std::chrono::steady_clock::now();
     report(progress, "reading " + q.volume);
     double criterion = 0.0;
     const io::loaded_volume in = detail::converted_volume(q, criterion);
-    const io::saved_scene<density> s = detail::build_scene(q, in.voxels, criterion, progress);
-    report(progress, "writing " + output);
-    io::save_scene(output, s.parts, s.tree, s.shell, force);
     build_summary out;
-    out.regions = s.parts.regions();
-    out.voxels_per_region = s.parts.mean_voxels_per_region();
-    out.structure_bytes = s.shell.bytes();
+    out.layout = layout;
+    detail::with_layout(layout, [&](auto tag) {
+        using L = typename decltype(tag)::type;
+        const io::saved_scene<density, L> s =
+            detail::build_scene<L>(q, in.voxels, criterion, progress, device ? &*device : nullptr);
+        report(progress, "writing " + output);
+        io::save_scene(output, s.parts, s.tree, s.shell, force);
+        out.regions = s.parts.regions();
+        out.voxels_per_region = s.parts.mean_voxels_per_region();
+        out.structure_bytes = s.shell.bytes();
+    });
     const std::string& type = in.info.voxel_type;
     const std::size_t width = type == "uint8" ? 1 : (type == "float" ? 4 : 2);
     out.volume_bytes = in.voxels.grid.voxel_count() * width;
@@ -229,42 +300,33 @@ inline std::string output_name(const drr_request& q, std::size_t view) {
     return q.prefix + index + "." + q.format;
 }
 
-/// Runs the whole command.
-inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
-    if (q.format != "raw" && q.format != "mha" && q.format != "png")
-        throw std::invalid_argument("unknown output format " + q.format + " (raw, mha or png)");
-    if (q.structure != "shell" && q.structure != "kdrope" && q.structure != "dda")
-        throw std::invalid_argument("unknown structure " + q.structure + " (shell, kdrope or dda)");
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+namespace detail {
 
-    // The outputs first: nothing is read or computed for a run that could not write its images.
-    drr_summary summary;
-    const std::size_t count = q.explicit_view ? 1 : std::size_t(std::max(q.angles, 1));
-    for (std::size_t k = 0; k < count; ++k) {
-        summary.files.push_back(output_name(q, k));
-        io::check_writable(summary.files.back(), q.force);
-    }
+/// run_drr's work once the Shell layout is fixed: read, build (planned and checked against the
+/// limits first), trace every view.
+template <shell_layout L>
+void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
+                 const progress_report& progress) {
     // A saved scene carries its partition (values converted when it was built); a volume is
     // partitioned here.
-    std::optional<io::saved_scene<density>> scene;
+    std::optional<io::saved_scene<density, L>> scene;
     volume<float> v;
     double criterion = 0.0;
     report(progress, "reading " + q.volume);
-    if (detail::is_scene(q.volume)) {
+    if (scene_input) {
         if (q.hu_conversion != "none")
             throw std::invalid_argument("a scene's values were converted when it was built: use "
                                         "--hu-conversion none with a scene");
-        scene = io::load_scene<density>(q.volume);
+        scene = io::load_scene<density, L>(q.volume);
         v = volume<float>(scene->parts.grid);
         for (std::size_t id = 0; id < scene->parts.boxes.size(); ++id)
             for_each_voxel(scene->parts.boxes[id],
                            [&](const index3& p) { v.at(p) = scene->parts.values[id]; });
     } else {
-        v = detail::converted_volume(q, criterion).voxels;
+        v = converted_volume(q, criterion).voxels;
     }
     const std::vector<drr_view> all = views(q, v.grid);
-    for (const drr_view& view : all) detail::require_outside(v.grid, view);
+    for (const drr_view& view : all) require_outside(v.grid, view);
     scene_request scaled = q;
     scaled.criterion = criterion;
 
@@ -275,6 +337,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         gpu.emplace(q.device);
         summary.device = gpu->device().description();
     }
+    const opencl::device_info* device = gpu ? &gpu->device() : nullptr;
     // `trace` owns the structure (and, on a device, its resident copy).
     auto serve = [&](auto structure) {
         using S = decltype(structure);
@@ -290,23 +353,27 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         }
     };
     report(progress, "building the " + q.structure + " structure");
+    if (q.structure == "shell") summary.layout = L::name;
     if (q.structure == "dda") {
         summary.regions = v.grid.voxel_count();
+        check_fits("the 3D-DDA grid", v.grid.voxel_count() * sizeof(std::uint32_t), q, device);
         serve(build_dda(v));
     } else if (scene) {
         summary.regions = scene->parts.regions();
         summary.voxels_per_region = scene->parts.mean_voxels_per_region();
-        if (q.structure == "shell")
+        if (q.structure == "shell") {
+            check_fits("the scene's Shell", scene->shell.bytes(), q, device);
             serve(std::move(scene->shell));
-        else
+        } else {
             serve(build_kdrope(scene->parts, scene->tree));
+        }
     } else {
-        hierarchical_partition hp = detail::partition(scaled, v);
-        const partition<density> parts = make_partition<density>(v, hp.boxes);
+        hierarchical_partition hp = partition(scaled, v);
+        const shell::partition<density> parts = make_partition<density>(v, hp.boxes);
         summary.regions = parts.regions();
         summary.voxels_per_region = parts.mean_voxels_per_region();
         if (q.structure == "shell")
-            serve(build_shell(parts));
+            serve(planned_shell<L>(parts, q, device));
         else
             serve(build_kdrope(parts, hp.tree));
     }
@@ -339,6 +406,30 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         }
         report(progress, "view " + std::to_string(k + 1) + "/" + std::to_string(all.size()));
     }
+}
+
+} // namespace detail
+
+/// Runs the whole command.
+inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
+    if (q.format != "raw" && q.format != "mha" && q.format != "png")
+        throw std::invalid_argument("unknown output format " + q.format + " (raw, mha or png)");
+    if (q.structure != "shell" && q.structure != "kdrope" && q.structure != "dda")
+        throw std::invalid_argument("unknown structure " + q.structure + " (shell, kdrope or dda)");
+    if (q.backend != "scalar" && q.backend != "opencl")
+        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+
+    // The outputs first: nothing is read or computed for a run that could not write its images.
+    drr_summary summary;
+    const std::size_t count = q.explicit_view ? 1 : std::size_t(std::max(q.angles, 1));
+    for (std::size_t k = 0; k < count; ++k) {
+        summary.files.push_back(output_name(q, k));
+        io::check_writable(summary.files.back(), q.force);
+    }
+    const bool scene_input = detail::is_scene(q.volume);
+    detail::with_layout(detail::layout_for(q, scene_input), [&](auto tag) {
+        detail::trace_views<typename decltype(tag)::type>(q, scene_input, summary, progress);
+    });
     return summary;
 }
 

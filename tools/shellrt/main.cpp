@@ -2,6 +2,7 @@
 //
 //   shellrt info VOLUME [--json]
 //   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
+//                 [--layout paper|faces|compressed] [--max-memory SIZE] [--device D]
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
 //   shellrt bench VOLUME [--threshold HU ...] [--max-deviation HU ...] [--rays N ...] [--json]
@@ -24,6 +25,21 @@
 #include <string>
 
 namespace {
+
+/// --layout and --max-memory, the same on build, drr and trace.
+void add_memory_options(CLI::App* command, shell::rt::scene_request& q) {
+    command
+        ->add_option("--layout", q.layout,
+                     "Shell unit layout: paper (faces, edges, corners), faces (faces only) or "
+                     "compressed (a face with one region beyond it in one unit); a scene keeps "
+                     "its own (default paper)")
+        ->check(CLI::IsMember({"paper", "faces", "compressed"}));
+    command
+        ->add_option("--max-memory", q.max_memory,
+                     "refuse, before building, a structure larger than this (bytes, or with a "
+                     "unit: 512M, 4G; K/M/G are powers of 1024)")
+        ->transform(CLI::AsSizeValue(false));
+}
 
 /// N numbers from one argument ("512 512", "0 0 1"; commas also separate), as plastimatch takes
 /// them.
@@ -89,6 +105,9 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     build->add_option("--mu-water", b.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
+    add_memory_options(build, b);
+    build->add_option("--device", b.device,
+                      "refuse a structure this OpenCL device (index or name) cannot hold");
     build->add_flag("--json", json, "print a JSON summary");
 
     shell::rt::trace_request tr;
@@ -111,6 +130,7 @@ int main(int argc, char** argv) {
         ->excludes(tt);
     trace->add_option("--hu-conversion", tr.hu_conversion, "for a CT: none or linear")
         ->capture_default_str();
+    add_memory_options(trace, tr);
     trace->add_flag("--json", json, "print a JSON summary");
 
     shell::bench::options bo;
@@ -122,6 +142,9 @@ int main(int argc, char** argv) {
     bench->add_option("--partitioner", bench_partitioner, "octree or bsp")->capture_default_str();
     bench->add_option("--threshold", bench_thresholds, "std-dev criteria, HU (repeatable)");
     bench->add_option("--max-deviation", bench_bounds, "max-deviation criteria, HU (repeatable)");
+    bench->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed")
+        ->check(CLI::IsMember({"paper", "faces", "compressed"}))
+        ->capture_default_str();
     bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)");
     bench->add_option("--drr-size", bo.drr_size, "DRR pixels per side")->capture_default_str();
     bench->add_option("--views", bo.views, "DRR views")->capture_default_str();
@@ -184,12 +207,13 @@ int main(int argc, char** argv) {
     drr->add_option("--device", q.device,
                     "OpenCL device: index or name (default $SHELL_OPENCL_DEVICE, "
                     "else the first GPU)");
+    add_memory_options(drr, q);
     drr->add_flag("--json", json, "print a JSON summary");
 
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-        return app.exit(e);
+        return app.exit(e) == 0 ? 0 : 2; // --help is not an error
     }
     // Long work says what it is doing on a terminal, and nothing when stderr is not one.
     const bool terminal = isatty(STDERR_FILENO);
@@ -220,6 +244,7 @@ int main(int argc, char** argv) {
                 shell::rt::run_build(b, scene_path, build_force, progress);
             if (json)
                 std::cout << nlohmann::json{{"scene", scene_path},
+                                            {"layout", s.layout},
                                             {"regions", s.regions},
                                             {"voxels_per_region", s.voxels_per_region},
                                             {"structure_bytes", s.structure_bytes},
@@ -228,9 +253,9 @@ int main(int argc, char** argv) {
                                  .dump(2)
                           << "\n";
             else
-                std::printf("%s: %zu regions, %.2f voxels/region, structure %.1f MB = %.1fx the "
-                            "volume's %.1f MB, built in %.2f s\n",
-                            scene_path.c_str(), s.regions, s.voxels_per_region,
+                std::printf("%s: %zu regions, %.2f voxels/region, %s-layout Shell %.1f MB = %.1fx "
+                            "the volume's %.1f MB, built in %.2f s\n",
+                            scene_path.c_str(), s.regions, s.voxels_per_region, s.layout.c_str(),
                             s.structure_bytes / 1e6, double(s.structure_bytes) / s.volume_bytes,
                             s.volume_bytes / 1e6, s.build_s);
             return 0;
@@ -253,6 +278,7 @@ int main(int argc, char** argv) {
                                     {"rays", r.rays},
                                     {"structure", r.structure->name},
                                     {"criterion", r.structure->criterion},
+                                    {"layout", r.structure->layout},
                                     {"voxels_per_region", r.structure->voxels_per_region},
                                     {"bytes", r.structure->bytes},
                                     {"regions_per_ray", r.totals.regions_per_ray()},
@@ -260,6 +286,7 @@ int main(int argc, char** argv) {
                                     {"kernel_s", r.kernel_s},
                                     {"rays_per_s", double(r.rays) / r.kernel_s},
                                     {"vs_kdrope", r.vs_kdrope},
+                                    {"vs_paper", r.vs_paper},
                                     {"vs_dda", r.vs_dda},
                                     {"drr_err_max", r.drr_max},
                                     {"drr_err_mean", r.drr_mean},
@@ -342,18 +369,19 @@ int main(int argc, char** argv) {
                                         {"rays", s.rays},
                                         {"rays_per_s", double(s.rays) / s.trace_s},
                                         {"structure", q.structure},
+                                        {"layout", s.layout},
                                         {"backend", q.backend},
                                         {"device", s.device}}
                              .dump(2)
                       << "\n";
         } else {
             std::printf(
-                "%zu view(s) -> %s ... ; %s over %zu regions (%.2f voxels/region, %.1f MB), "
+                "%zu view(s) -> %s ... ; %s%s%s over %zu regions (%.2f voxels/region, %.1f MB), "
                 "built in %.2f s; %zu rays in %.3f s (%.3g rays/s) on %s%s\n",
-                s.files.size(), s.files.front().c_str(), q.structure.c_str(), s.regions,
-                s.voxels_per_region, s.structure_bytes / 1e6, s.build_s, s.rays, s.trace_s,
-                double(s.rays) / s.trace_s, q.backend.c_str(),
-                s.device.empty() ? "" : (" (" + s.device + ")").c_str());
+                s.files.size(), s.files.front().c_str(), q.structure.c_str(),
+                s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions, s.voxels_per_region,
+                s.structure_bytes / 1e6, s.build_s, s.rays, s.trace_s, double(s.rays) / s.trace_s,
+                q.backend.c_str(), s.device.empty() ? "" : (" (" + s.device + ")").c_str());
         }
         return 0;
     } catch (const std::exception& e) {

@@ -34,7 +34,6 @@ struct trace_request : scene_request {
     std::string output;
     std::string query = "integrals"; ///< integrals | regions
     std::string backend = "scalar";  ///< scalar | opencl
-    std::string device;
     bool force = false;
 };
 
@@ -101,33 +100,28 @@ inline std::vector<ray> read_rays(const std::string& path) {
     return rays;
 }
 
-inline trace_summary run_trace(const trace_request& q) {
-    if (q.query != "integrals" && q.query != "regions")
-        throw std::invalid_argument("--query must be integrals or regions");
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
-    io::check_writable(q.output, q.force);
-    const std::vector<ray> rays = read_rays(q.rays);
-    require_valid(rays);
+namespace detail {
 
-    io::saved_scene<density> scene;
-    if (detail::is_scene(q.volume)) {
-        scene = io::load_scene<density>(q.volume);
+/// run_trace's work once the Shell layout is fixed.
+template <shell_layout L>
+trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, bool scene_input) {
+    std::optional<opencl::context> gpu;
+    if (q.backend == "opencl") gpu.emplace(q.device);
+    io::saved_scene<density, L> scene;
+    if (scene_input) {
+        scene = io::load_scene<density, L>(q.volume);
+        check_fits("the scene's Shell", scene.shell.bytes(), q, gpu ? &gpu->device() : nullptr);
     } else {
         double criterion = 0.0;
-        const io::loaded_volume in = detail::converted_volume(q, criterion);
-        scene = detail::build_scene(q, in.voxels, criterion, {});
+        const io::loaded_volume in = converted_volume(q, criterion);
+        scene = build_scene<L>(q, in.voxels, criterion, {}, gpu ? &gpu->device() : nullptr);
     }
     trace_summary summary;
     summary.rays = rays.size();
     summary.regions = scene.parts.regions();
     const auto start = std::chrono::steady_clock::now();
-    std::optional<opencl::context> gpu;
-    std::optional<opencl::resident<shell_structure<density>>> resident;
-    if (q.backend == "opencl") {
-        gpu.emplace(q.device);
-        resident.emplace(gpu->upload(scene.shell));
-    }
+    std::optional<opencl::resident<shell_structure<density, L>>> resident;
+    if (gpu) resident.emplace(gpu->upload(scene.shell));
     if (q.query == "integrals") {
         const std::vector<float> out =
             resident ? resident->path_integrals(rays) : scalar::path_integrals(scene.shell, rays);
@@ -156,6 +150,22 @@ inline trace_summary run_trace(const trace_request& q) {
                              double(density::decode(s.attribute)));
     });
     return summary;
+}
+
+} // namespace detail
+
+inline trace_summary run_trace(const trace_request& q) {
+    if (q.query != "integrals" && q.query != "regions")
+        throw std::invalid_argument("--query must be integrals or regions");
+    if (q.backend != "scalar" && q.backend != "opencl")
+        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    io::check_writable(q.output, q.force);
+    const std::vector<ray> rays = read_rays(q.rays);
+    require_valid(rays);
+    const bool scene_input = detail::is_scene(q.volume);
+    return detail::with_layout(detail::layout_for(q, scene_input), [&](auto tag) {
+        return detail::trace_in<typename decltype(tag)::type>(q, rays, scene_input);
+    });
 }
 
 } // namespace shell::rt

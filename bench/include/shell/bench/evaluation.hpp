@@ -1,6 +1,6 @@
 /// The paper's evaluation on an OpenCL device (docs/benchmarks.md), shared by shell_gpu_bench and
-/// `shellrt bench`: Shell, Kd-rope and 3D-DDA over the same partitions, on the same rays, in one
-/// run. Ray sets RC-1..RC-4 at several counts and cone-beam DRRs; kernel time from profiling
+/// `shellrt bench`: Shell in each asked-for unit layout, Kd-rope and 3D-DDA over the same
+/// partitions, on the same rays, in one run. Ray sets RC-1..RC-4 at several counts and cone-beam DRRs; kernel time from profiling
 /// events (median of `repeat`), build, upload and compile reported apart; every case checked
 /// against the scalar backend on a sample of rays, and every DRR's error against the exact 3D-DDA.
 ///
@@ -50,6 +50,8 @@ struct options {
         }
     };
     std::vector<criterion> criteria;
+    /// Shell unit layouts: paper, faces, compressed (shell/shell_layout.hpp).
+    std::vector<std::string> layouts{"paper"};
     std::vector<std::size_t> rays;
     int drr_size = 1024;
     int views = 4;
@@ -82,6 +84,7 @@ inline double seconds_since(std::chrono::steady_clock::time_point start) {
 struct candidate {
     std::string name;
     std::string criterion;
+    std::string layout; ///< Shell's unit layout; empty for the baselines
     double voxels_per_region = 1.0;
     std::size_t bytes = 0;
     double upload_s = 0.0;
@@ -91,10 +94,11 @@ struct candidate {
     std::function<std::vector<float>(std::span<const shell::ray>)> reference;
 };
 
+/// A structure uploaded to the device; the candidate keeps it alive for its scalar reference.
 template <class Structure>
 candidate make_candidate(shell::opencl::context& gpu, std::string name, std::string criterion,
-                         double voxels_per_region, const Structure& s) {
-    auto resident = std::make_shared<shell::opencl::resident<Structure>>(gpu.upload(s));
+                         double voxels_per_region, std::shared_ptr<const Structure> s) {
+    auto resident = std::make_shared<shell::opencl::resident<Structure>>(gpu.upload(*s));
     candidate c;
     c.name = std::move(name);
     c.criterion = std::move(criterion);
@@ -106,8 +110,8 @@ candidate make_candidate(shell::opencl::context& gpu, std::string name, std::str
     };
     c.count = [resident](const shell::opencl::device_rays& r) { return resident->count_walks(r); };
     c.kernel_seconds = [resident] { return resident->last_timing().kernel_s; };
-    c.reference = [&s](std::span<const shell::ray> r) {
-        return shell::scalar::path_integrals(s, r);
+    c.reference = [s](std::span<const shell::ray> r) {
+        return shell::scalar::path_integrals(*s, r);
     };
     return c;
 }
@@ -123,6 +127,7 @@ struct row {
     double drr_mean = -1.0;
     double vs_kdrope = 0.0;
     double vs_dda = 0.0;
+    double vs_paper = 0.0; ///< Shell in another layout: the paper layout's kernel time / this one's
 };
 
 /// Median kernel seconds of `repeat` runs (after one warm-up run, whose results are returned).
@@ -178,15 +183,12 @@ inline shell::drr_geometry view(const shell::grid& g, int size, double degrees) 
     return d;
 }
 
-/// Everything one evaluation measured; it owns the structures its candidates point to.
+/// Everything one evaluation measured.
 struct evaluation {
     std::string device_name;
     std::string device_description;
     std::vector<std::unique_ptr<candidate>> candidates;
     std::vector<row> rows;
-    std::vector<shell::shell_structure<>> shells;
-    std::vector<shell::kdrope_structure<>> kdropes;
-    std::unique_ptr<shell::dda_structure<>> dda;
 
     /// The largest difference from the scalar backend on the samples.
     double worst_check() const {
@@ -200,6 +202,10 @@ struct evaluation {
 /// build table and progress to `out` (null: silent).
 inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, const options& opt,
                            std::FILE* out) {
+    for (const std::string& layout : opt.layouts)
+        if (layout != "paper" && layout != "faces" && layout != "compressed")
+            throw std::invalid_argument("unknown layout \"" + layout +
+                                        "\" (paper, faces or compressed)");
     shell::to_attenuation(mu);
     const shell::grid& g = mu.grid;
 
@@ -212,42 +218,44 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
         mu_water, opt.work_group ? std::to_string(opt.work_group).c_str() : "driver's choice");
 
     // Every structure first, each built and uploaded once.
-    say(out, "| structure | octree criterion (HU) | regions | voxels/region | MB | partition s "
-             "| build s | upload s |\n|---|---|---:|---:|---:|---:|---:|---:|\n");
+    say(out, "| structure | criterion (HU) | regions | voxels/region | MB | partition s | build s "
+             "| upload s |\n|---|---|---:|---:|---:|---:|---:|---:|\n");
     std::vector<std::unique_ptr<candidate>> candidates;
-    auto dda = std::make_unique<shell::dda_structure<>>(shell::build_dda(mu));
-    const shell::dda_structure<>& dda_ref = *dda;
-    std::vector<shell::shell_structure<>> shells;
-    std::vector<shell::kdrope_structure<>> kdropes;
-    shells.reserve(opt.criteria.size());
-    kdropes.reserve(opt.criteria.size());
     for (const options::criterion& k : opt.criteria) {
         auto start = std::chrono::steady_clock::now();
         const auto hp = partition(k, mu);
         const auto parts = shell::make_partition<shell::density>(mu, hp.boxes);
         const double partition_s = seconds_since(start);
-        start = std::chrono::steady_clock::now();
-        shells.push_back(shell::build_shell(parts));
-        const double shell_s = seconds_since(start);
-        start = std::chrono::steady_clock::now();
-        kdropes.push_back(shell::build_kdrope(parts, hp.tree));
-        const double kd_s = seconds_since(start);
         const double vpr = parts.mean_voxels_per_region();
-        candidates.push_back(std::make_unique<candidate>(
-            make_candidate(gpu, "Shell", k.label(), vpr, shells.back())));
-        say(out, "| Shell | %s | %zu | %.2f | %.1f | %.2f | %.2f | %.3f |\n", k.label().c_str(),
-            parts.regions(), vpr, shells.back().bytes() / 1e6, partition_s, shell_s,
-            candidates.back()->upload_s);
-        candidates.push_back(std::make_unique<candidate>(
-            make_candidate(gpu, "Kd-rope", k.label(), vpr, kdropes.back())));
-        say(out, "| Kd-rope | %s | %zu | %.2f | %.1f | %.2f | %.2f | %.3f |\n", k.label().c_str(),
-            parts.regions(), vpr, kdropes.back().bytes() / 1e6, partition_s, kd_s,
-            candidates.back()->upload_s);
+        auto add = [&](std::string name, std::string layout, auto build) {
+            const auto built_at = std::chrono::steady_clock::now();
+            auto s = std::make_shared<const decltype(build())>(build());
+            const double build_s = seconds_since(built_at);
+            candidates.push_back(
+                std::make_unique<candidate>(make_candidate(gpu, name, k.label(), vpr, s)));
+            candidates.back()->layout = std::move(layout);
+            say(out, "| %s | %s | %zu | %.2f | %.1f | %.2f | %.2f | %.3f |\n", name.c_str(),
+                k.label().c_str(), parts.regions(), vpr, s->bytes() / 1e6, partition_s, build_s,
+                candidates.back()->upload_s);
+        };
+        for (const std::string& layout : opt.layouts) {
+            if (layout == "paper")
+                add("Shell", layout, [&] { return shell::build_shell(parts); });
+            else if (layout == "faces")
+                add("Shell faces", layout,
+                    [&] { return shell::build_shell<shell::density, shell::faces_layout>(parts); });
+            else
+                add("Shell compressed", layout, [&] {
+                    return shell::build_shell<shell::density, shell::compressed_layout>(parts);
+                });
+        }
+        add("Kd-rope", "", [&] { return shell::build_kdrope(parts, hp.tree); });
     }
+    const auto dda = std::make_shared<const shell::dda_structure<>>(shell::build_dda(mu));
     candidates.push_back(
-        std::make_unique<candidate>(make_candidate(gpu, "3D-DDA", "voxels", 1.0, dda_ref)));
+        std::make_unique<candidate>(make_candidate(gpu, "3D-DDA", "voxels", 1.0, dda)));
     say(out, "| 3D-DDA | voxels | %zu | 1 | %.1f | | | %.3f |\n", g.voxel_count(),
-        dda_ref.bytes() / 1e6, candidates.back()->upload_s);
+        dda->bytes() / 1e6, candidates.back()->upload_s);
     say(out, "\nkernel compile: %.2f s\n\n", gpu.compile_seconds());
 
     // Every ray case, uploaded once, through every structure.
@@ -285,10 +293,25 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
             if (rc.drr) images.push_back(std::move(results));
         }
         const row& dda_row = block.back(); // the 3D-DDA comes last
+        // The Kd-rope and the paper layout of a row's criterion, if measured.
+        auto kernel_of = [&](const row& r, auto is_peer) {
+            for (const row& other : block)
+                if (other.structure->criterion == r.structure->criterion &&
+                    is_peer(*other.structure))
+                    return other.kernel_s;
+            return 0.0;
+        };
         for (std::size_t k = 0; k < block.size(); ++k) {
             row& r = block[k];
             r.vs_dda = dda_row.kernel_s / r.kernel_s;
-            if (r.structure->name == "Shell") r.vs_kdrope = block[k + 1].kernel_s / r.kernel_s;
+            if (!r.structure->layout.empty()) {
+                r.vs_kdrope = kernel_of(r, [](const candidate& c) { return c.name == "Kd-rope"; }) /
+                              r.kernel_s;
+                if (r.structure->layout != "paper")
+                    r.vs_paper =
+                        kernel_of(r, [](const candidate& c) { return c.layout == "paper"; }) /
+                        r.kernel_s;
+            }
             if (!rc.drr) continue;
             // Error against the exact 3D-DDA over the pixels whose ray crosses the body (line
             // integral at least a tenth of the image's largest).
@@ -315,25 +338,23 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
     out_result.device_description = gpu.device().description();
     out_result.candidates = std::move(candidates);
     out_result.rows = std::move(rows);
-    out_result.shells = std::move(shells);
-    out_result.kdropes = std::move(kdropes);
-    out_result.dda = std::move(dda);
     return out_result;
 }
 
 /// The table of every row to `out`, and every row as CSV to `csv_path` if it is not empty.
 inline void report(const evaluation& e, std::FILE* out, const std::string& csv_path) {
-    say(out, "| rays | count | structure | octree | vox/region | MB | regions/ray | rays/s | "
-             "crossings/s | bytes/ray | kernel ms | vs Kd-rope | vs 3D-DDA | DRR err max | "
-             "DRR err mean | check |\n");
-    say(out, "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    say(out, "| rays | count | structure | criterion | vox/region | MB | regions/ray | rays/s | "
+             "crossings/s | bytes/ray | kernel ms | vs Kd-rope | vs paper | vs 3D-DDA | "
+             "DRR err max | DRR err mean | check |\n");
+    say(out, "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+             "\n");
     std::ofstream csv;
     if (!csv_path.empty()) {
         csv.open(csv_path);
         if (!csv) throw std::runtime_error("cannot write " + csv_path);
         csv << "device,rays_label,rays,structure,criterion,voxels_per_region,bytes,"
                "regions_per_ray,rays_per_s,crossings_per_s,bytes_per_ray,kernel_s,vs_kdrope,"
-               "vs_dda,drr_err_max,drr_err_mean,check\n";
+               "vs_paper,vs_dda,drr_err_max,drr_err_mean,check\n";
     }
     for (const row& r : e.rows) {
         const candidate& c = *r.structure;
@@ -346,19 +367,20 @@ inline void report(const evaluation& e, std::FILE* out, const std::string& csv_p
             return std::string(text);
         };
         say(out,
-            "| %s | %zu | %s | %s | %.2f | %.0f | %.1f | %.3g | %.3g | %.0f | %.3f | %s | %s "
+            "| %s | %zu | %s | %s | %.2f | %.0f | %.1f | %.3g | %.3g | %.0f | %.3f | %s | %s | %s "
             "| %s | %s | %.1e |\n",
             r.rays_label.c_str(), r.rays, c.name.c_str(), c.criterion.c_str(), c.voxels_per_region,
             c.bytes / 1e6, r.totals.regions_per_ray(), rays_per_s, crossings,
             r.totals.bytes_per_ray(), r.kernel_s * 1e3, ratio(r.vs_kdrope).c_str(),
-            c.name == "3D-DDA" ? "" : ratio(r.vs_dda).c_str(), error(r.drr_max).c_str(),
-            error(r.drr_mean).c_str(), r.check);
+            ratio(r.vs_paper).c_str(), c.name == "3D-DDA" ? "" : ratio(r.vs_dda).c_str(),
+            error(r.drr_max).c_str(), error(r.drr_mean).c_str(), r.check);
         if (csv)
             csv << '"' << e.device_name << "\"," << r.rays_label << ',' << r.rays << ',' << c.name
                 << ',' << c.criterion << ',' << c.voxels_per_region << ',' << c.bytes << ','
                 << r.totals.regions_per_ray() << ',' << rays_per_s << ',' << crossings << ','
                 << r.totals.bytes_per_ray() << ',' << r.kernel_s << ',' << r.vs_kdrope << ','
-                << r.vs_dda << ',' << r.drr_max << ',' << r.drr_mean << ',' << r.check << '\n';
+                << r.vs_paper << ',' << r.vs_dda << ',' << r.drr_max << ',' << r.drr_mean << ','
+                << r.check << '\n';
     }
 }
 

@@ -1,9 +1,11 @@
 /// Saved scenes (`shellrt build` writes them, `shellrt drr` reads them): a partition, its split
 /// tree and its built Shell, so that a scene is built once and traced many times.
 ///
-/// Format, little-endian, version 1:
+/// Format, little-endian, version 2 (version 1, written before the unit layouts, is version 2
+/// without the layout word, and holds the paper layout):
 ///
 ///     "SHELLSCN"  u32 version  u32 attribute (0 density, 1 label)
+///     u32 layout (SHELL_LAYOUT_*: 0 paper, 1 faces, 2 compressed)
 ///     i32 dims[3]  f64 spacing[3]  f64 origin[3]
 ///     u64 regions  u64 tree_nodes  u64 units
 ///     regions x {i32 lo[3], i32 hi[3]}        the boxes
@@ -35,14 +37,28 @@
 namespace shell::io {
 
 inline constexpr char scene_magic[8] = {'S', 'H', 'E', 'L', 'L', 'S', 'C', 'N'};
-inline constexpr std::uint32_t scene_version = 1;
+inline constexpr std::uint32_t scene_version = 2;
 
-template <attribute A>
+template <attribute A, shell_layout L = paper_layout>
 struct saved_scene {
     partition<A> parts;
     split_tree tree;
-    shell_structure<A> shell;
+    shell_structure<A, L> shell;
 };
+
+/// The layouts a scene file may hold, by their SHELL_LAYOUT_* id.
+inline std::string layout_name(std::uint32_t id) {
+    switch (id) {
+    case SHELL_LAYOUT_PAPER:
+        return paper_layout::name;
+    case SHELL_LAYOUT_FACES:
+        return faces_layout::name;
+    case SHELL_LAYOUT_COMPRESSED:
+        return compressed_layout::name;
+    default:
+        return "unknown layout " + std::to_string(id);
+    }
+}
 
 namespace detail {
 
@@ -109,14 +125,15 @@ inline std::uint32_t crc(const unsigned char* data, std::size_t size) {
 } // namespace detail
 
 /// Writes a scene atomically; refuses an existing file unless `overwrite`.
-template <attribute A>
+template <attribute A, shell_layout L>
 void save_scene(const std::string& path, const partition<A>& parts, const split_tree& tree,
-                const shell_structure<A>& shell, bool overwrite) {
+                const shell_structure<A, L>& shell, bool overwrite) {
     check_writable(path, overwrite);
     detail::writer w;
     w.put_bytes(scene_magic, sizeof scene_magic);
     w.put(scene_version);
     w.put(detail::attribute_id<A>());
+    w.put(std::uint32_t(L::id));
     for (int a = 0; a < 3; ++a) w.put(std::int32_t(parts.grid.dims[a]));
     for (int a = 0; a < 3; ++a) w.put(parts.grid.spacing[a]);
     for (int a = 0; a < 3; ++a) w.put(parts.grid.origin[a]);
@@ -141,9 +158,43 @@ void save_scene(const std::string& path, const partition<A>& parts, const split_
                      [&](std::FILE* f) { std::fwrite(w.bytes.data(), 1, w.bytes.size(), f); });
 }
 
-/// Reads a scene saved by save_scene with the same attribute policy.
-template <attribute A>
-saved_scene<A> load_scene(const std::string& path) {
+namespace detail {
+
+struct scene_header {
+    std::uint32_t attribute = 0;
+    std::uint32_t layout = SHELL_LAYOUT_PAPER;
+};
+
+/// The header after the magic; version 1 has no layout word and holds the paper layout.
+inline scene_header read_header(reader& r, const std::string& path) {
+    const auto version = r.get<std::uint32_t>();
+    if (version != 1 && version != scene_version)
+        throw io_error(path + ": scene file version " + std::to_string(version) +
+                       " is not supported (this build reads versions 1 and 2)");
+    scene_header h;
+    h.attribute = r.get<std::uint32_t>();
+    if (version == scene_version) h.layout = r.get<std::uint32_t>();
+    return h;
+}
+
+} // namespace detail
+
+/// The Shell layout a scene file holds (a SHELL_LAYOUT_* id), read from its header.
+inline std::uint32_t scene_layout(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw io_error(path + ": cannot open the scene file");
+    std::vector<unsigned char> head(8 + 3 * 4, 0);
+    in.read(reinterpret_cast<char*>(head.data()), std::streamsize(head.size()));
+    head.resize(std::size_t(in.gcount()));
+    if (head.size() < 8 || std::memcmp(head.data(), scene_magic, 8) != 0)
+        throw io_error(path + ": not a shell scene file");
+    detail::reader r{head, 8, path};
+    return detail::read_header(r, path).layout;
+}
+
+/// Reads a scene saved by save_scene with the same attribute policy and layout.
+template <attribute A, shell_layout L = paper_layout>
+saved_scene<A, L> load_scene(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw io_error(path + ": cannot open the scene file");
     const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
@@ -155,12 +206,13 @@ saved_scene<A> load_scene(const std::string& path) {
     if (detail::crc(bytes.data(), bytes.size() - 4) != stored_crc)
         throw io_error(path + ": scene file is corrupt (checksum mismatch) or truncated");
     detail::reader r{bytes, 8, path};
-    if (const auto version = r.get<std::uint32_t>(); version != scene_version)
-        throw io_error(path + ": scene file version " + std::to_string(version) +
-                       " is not supported (this build reads version 1)");
-    if (r.get<std::uint32_t>() != detail::attribute_id<A>())
+    const detail::scene_header header = detail::read_header(r, path);
+    if (header.attribute != detail::attribute_id<A>())
         throw io_error(path + ": scene holds another attribute type");
-    saved_scene<A> s;
+    if (header.layout != std::uint32_t(L::id))
+        throw io_error(path + ": scene holds the " + layout_name(header.layout) +
+                       " layout, not the " + L::name + " layout");
+    saved_scene<A, L> s;
     grid g;
     for (int a = 0; a < 3; ++a) g.dims[a] = r.get<std::int32_t>();
     for (int a = 0; a < 3; ++a) g.spacing[a] = r.get<double>();

@@ -512,6 +512,7 @@ class resident {
         for (const shell_walk_counts& c : walk_counts(rays)) {
             totals.regions += c.regions;
             totals.reads += c.reads + c.extra_reads;
+            totals.passes += c.passes;
             totals.bytes += traits::bytes(c);
         }
         return totals;

@@ -222,8 +222,8 @@ bool same(const shell_unit& a, const shell_unit& b) {
 
 /// Builds the faces or compressed structure of a scene and compares every unit with the SRs the
 /// test lays out itself from the documented order: per face x-, x+, y-, y+, z-, z+ the layer's
-/// voxels with the lower axis fastest; for the compressed layout nothing on the grid's boundary
-/// and one unit where the whole layer is one region.
+/// voxels with the lower axis fastest; for the compressed layout one unit where the whole layer is
+/// one region or lies outside the grid.
 template <class Layout>
 void check_face_layout(const testing::scene<>& s) {
     constexpr bool compressed = std::is_same_v<Layout, compressed_layout>;
@@ -254,10 +254,11 @@ void check_face_layout(const testing::scene<>& s) {
                 sizes[id] += area;
                 continue;
             }
-            if (!g.contains(layer.lo)) continue; // the grid's boundary
+            // A layer outside the grid is one "region" too: the outside.
+            auto beyond = [&](const index3& v) { return g.contains(v) ? region_at(v) : no_region; };
             bool one = true;
-            for_each_voxel(
-                layer, [&](const index3& v) { one = one && region_at(v) == region_at(layer.lo); });
+            for_each_voxel(layer,
+                           [&](const index3& v) { one = one && beyond(v) == beyond(layer.lo); });
             if (one) flags[id] |= 1u << face;
             sizes[id] += one ? 1 : area;
         }
@@ -272,9 +273,10 @@ void check_face_layout(const testing::scene<>& s) {
         std::vector<shell_unit> sr;
         for (int face = 0; face < 6; ++face) {
             const box& layer = layers[id][std::size_t(face)];
-            if (compressed && !g.contains(layer.lo)) continue;
             if (compressed && (flags[id] >> face & 1u)) {
-                sr.push_back(expected_unit(s, bases, flags, compressed, region_at(layer.lo)));
+                sr.push_back(g.contains(layer.lo)
+                                 ? expected_unit(s, bases, flags, compressed, region_at(layer.lo))
+                                 : shell_unit{0, 0, SHELL_OUTSIDE, 0});
                 continue;
             }
             for_each_voxel(layer, [&](const index3& v) {
@@ -397,7 +399,8 @@ TEST_CASE("the compressed layout refuses grids beyond its 9/10/10-bit packing") 
     const grid largest{{512, 1024, 1}, {1, 1, 1}, {0, 0, 0}};
     partition<density> p{largest, {{{0, 0, 0}, {511, 1023, 0}}}, {1.0f}};
     const auto s = build_shell<density, compressed_layout>(p);
-    CHECK(s.units.size() == paper_layout::entry_units(largest.dims)); // every face on the boundary
+    // Every face on the boundary: one out-of-scene unit each.
+    CHECK(s.units.size() == paper_layout::entry_units(largest.dims) + 6);
     const shell_box b = shell_unit_box(SHELL_LAYOUT_COMPRESSED, s.units[0]);
     CHECK((b.hi_x == 511 && b.hi_y == 1023 && b.hi_z == 0));
 }

@@ -122,10 +122,8 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
             const std::uint32_t flags = plan.regions[id].flags;
             for (int face = 0; face < 6; ++face)
                 for_each_voxel(detail::face_layer(b, face), [&](const index3& v) {
-                    const std::uint32_t at =
-                        shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
-                                        v[2] - b.lo[2], n[0], n[1], n[2]);
-                    if (at != SHELL_OUTSIDE) sr[at] = unit_at(v);
+                    sr[shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
+                                       v[2] - b.lo[2])] = unit_at(v);
                 });
         }
     });

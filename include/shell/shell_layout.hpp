@@ -47,13 +47,13 @@
 ///                      region again at the same t (a zero-length *pass*, one more read, not
 ///                      reported as a visit) through the next tied axis.
 ///   compressed_layout  faces only, and a face whose whole outside neighbourhood is one region
-///                      stores a single unit; a face on the grid's boundary stores none (the walk
-///                      knows from the box and the grid that the ray has left). Six face flags
-///                      ride in the top 3 bits of lo and hi, so coordinates pack into 9/10/10
-///                      bits (512x1024x1024 at most) and every crossing is still one read.
+///                      (a face on the grid's boundary: the out-of-scene sentinel) stores a
+///                      single unit. Six face flags ride in the top 3 bits of lo and hi, so
+///                      coordinates pack into 9/10/10 bits (512x1024x1024 at most) and every
+///                      crossing is still one read.
 ///
-///   compressed SR:  | x- | x+ | y- | y+ | z- | z+ |   each 0 (boundary), 1 (flag set) or the
-///                                                     face's DaDb units, lower axis fastest
+///   compressed SR:  | x- | x+ | y- | y+ | z- | z+ |   each 1 unit (flag set) or the face's DaDb
+///                                                     units, lower axis fastest
 #pragma once
 
 #include "shell/box.hpp"
@@ -155,38 +155,36 @@ struct faces_layout : paper_layout {
     }
 };
 
-/// Faces only, a face with one region beyond it stored as one unit, boundary faces not at all.
+/// Faces only, a face with one region (or the outside) beyond it stored as one unit.
 struct compressed_layout : layout_base {
     static constexpr int id = SHELL_LAYOUT_COMPRESSED;
     static constexpr const char* name = "compressed";
     static constexpr index3 max_dims{SHELL_CMAX_NX, SHELL_CMAX_NY, SHELL_CMAX_NZ};
 
     static void check_grid(const grid& g) { detail::check_packing<compressed_layout>(g); }
-    /// One unit per face inside the grid: what the region needs if every face compresses.
-    static std::uint64_t least_units(const grid& g, const box& b) {
-        std::uint64_t units = 0;
-        for (int face = 0; face < 6; ++face)
-            units += !shell_face_on_boundary(detail::to_shell_box(b), face, g.dims[0], g.dims[1],
-                                             g.dims[2]);
-        return units;
-    }
+    /// One unit per face: what the region needs if every face compresses.
+    static std::uint64_t least_units(const grid&, const box&) { return 6; }
     /// region_at(voxel) names the region containing a voxel inside the grid.
     template <class RegionAt>
     static region_plan plan(const grid& g, const box& b, RegionAt&& region_at) {
         region_plan out;
+        const index3 d = b.extent();
         for (int face = 0; face < 6; ++face) {
             if (shell_face_on_boundary(detail::to_shell_box(b), face, g.dims[0], g.dims[1],
-                                       g.dims[2]))
+                                       g.dims[2])) {
+                out.flags |= 1u << face;
                 continue;
+            }
             const box layer = detail::face_layer(b, face);
             const std::uint32_t first = region_at(layer.lo);
             bool one = true;
             for_each_voxel(layer, [&](const index3& v) { one = one && region_at(v) == first; });
             if (one) out.flags |= 1u << face;
         }
+        const std::uint64_t area[3] = {std::uint64_t(d[1]) * d[2], std::uint64_t(d[0]) * d[2],
+                                       std::uint64_t(d[0]) * d[1]};
         for (int face = 0; face < 6; ++face)
-            out.units += shell_compressed_face_units(detail::to_shell_box(b), face, out.flags,
-                                                     g.dims[0], g.dims[1], g.dims[2]);
+            out.units += ((out.flags >> face) & 1u) ? 1 : area[face / 2];
         return out;
     }
     static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t flags) {

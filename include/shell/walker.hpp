@@ -110,9 +110,7 @@ walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
             if (!q.visit(region_visit{u.base, t, t_out, u.attribute})) break;
         }
         if (x.t >= e.t_end) break;
-        const shell_u32 offset = shell_next_offset(L::id, u, b, x, n[0], n[1], n[2]);
-        if (offset == SHELL_OUTSIDE) break;
-        const shell_unit next = units[u.base + offset];
+        const shell_unit next = units[u.base + shell_next_offset(L::id, u, b, x)];
         ++stats.reads;
         if (next.base == SHELL_OUTSIDE) break;
         u = next;

@@ -122,9 +122,7 @@ SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, i
             shell_sink_visit(s, u.base, t, t_out, u.attribute);
         }
         if (x.t >= e.t_end) return;
-        shell_u32 offset = shell_next_offset(SHELL_LAYOUT, u, b, x, dims.x, dims.y, dims.z);
-        if (offset == SHELL_OUTSIDE) return;
-        shell_unit next = units[u.base + offset];
+        shell_unit next = units[u.base + shell_next_offset(SHELL_LAYOUT, u, b, x)];
         ++s->reads;
         if (next.base == SHELL_OUTSIDE) return;
         u = next;

@@ -195,34 +195,30 @@ SHELL_FN int shell_face_on_boundary(shell_box b, shell_i32 face, shell_i32 nx, s
     return b.hi_z == nz - 1;
 }
 
-/// Units one face of box b holds in the compressed layout: none on the grid's boundary, one where
-/// its whole outside neighbourhood is one region (bit `face` of flags), else one per voxel.
-SHELL_FN shell_u32 shell_compressed_face_units(shell_box b, shell_i32 face, shell_u32 flags,
-                                               shell_i32 nx, shell_i32 ny, shell_i32 nz) {
-    if (shell_face_on_boundary(b, face, nx, ny, nz)) return 0;
-    if ((flags >> face) & 1u) return 1;
-    shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
-    shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
-    shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
-    shell_i32 axis = face >> 1;
-    return axis == 0 ? dy * dz : (axis == 1 ? dx * dz : dx * dy);
+/// Where face `face` starts in a compressed SR: the faces before it hold one unit each where
+/// their flag is set, else their area (ax = DyDz for x faces, ay = DxDz, az = DxDy). Branch-free:
+/// a walk computes it at every step.
+SHELL_FN shell_u32 shell_compressed_face_start(shell_u32 ax, shell_u32 ay, shell_u32 az,
+                                               shell_u32 flags, shell_i32 face) {
+    shell_u32 s0 = (flags & 1u) ? 1u : ax;
+    shell_u32 s1 = (flags & 2u) ? 1u : ax;
+    shell_u32 s2 = (flags & 4u) ? 1u : ay;
+    shell_u32 s3 = (flags & 8u) ? 1u : ay;
+    shell_u32 s4 = (flags & 16u) ? 1u : az;
+    return (face > 0 ? s0 : 0u) + (face > 1 ? s1 : 0u) + (face > 2 ? s2 : 0u) +
+           (face > 3 ? s3 : 0u) + (face > 4 ? s4 : 0u);
 }
 
 /// Offset from the SR base of the unit beyond face `face` at relative (rx,ry,rz), in any layout
-/// (every layout opens its SR with the faces, in the same order); SHELL_OUTSIDE where the
-/// compressed layout stores nothing because the face is the grid's boundary.
+/// (every layout opens its SR with the faces, in the same order).
 SHELL_FN shell_u32 shell_face_unit(shell_i32 layout, shell_box b, shell_u32 flags, shell_i32 face,
-                                   shell_i32 rx, shell_i32 ry, shell_i32 rz, shell_i32 nx,
-                                   shell_i32 ny, shell_i32 nz) {
+                                   shell_i32 rx, shell_i32 ry, shell_i32 rz) {
     shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
     shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
     shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
     if (layout != SHELL_LAYOUT_COMPRESSED) return shell_face_offset(face, rx, ry, rz, dx, dy, dz);
-    if (shell_face_on_boundary(b, face, nx, ny, nz)) return SHELL_OUTSIDE;
-    shell_u32 at = 0;
-    for (shell_i32 f = 0; f < face; ++f) at += shell_compressed_face_units(b, f, flags, nx, ny, nz);
-    if ((flags >> face) & 1u) return at;
-    return at + shell_face_position(face, rx, ry, rz, dx, dy);
+    shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
+    return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
 }
 
 /// Side of one relative coordinate r in [-1, d]: 0 below the box, 1 above it, 2 within it.
@@ -326,16 +322,14 @@ SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex,
 }
 
 /// Offset from the SR base of the unit a walk reads after exit x from the region of unit u (box
-/// b), in the given layout; SHELL_OUTSIDE where the layout stores nothing there because the ray
-/// has left the grid.
-SHELL_FN shell_u32 shell_next_offset(shell_i32 layout, shell_unit u, shell_box b, shell_exit x,
-                                     shell_i32 nx, shell_i32 ny, shell_i32 nz) {
+/// b), in the given layout.
+SHELL_FN shell_u32 shell_next_offset(shell_i32 layout, shell_unit u, shell_box b, shell_exit x) {
     shell_i32 rx = x.x - b.lo_x, ry = x.y - b.lo_y, rz = x.z - b.lo_z;
     if (layout == SHELL_LAYOUT_PAPER)
         return shell_unit_offset(rx, ry, rz, (shell_u32)(b.hi_x - b.lo_x + 1),
                                  (shell_u32)(b.hi_y - b.lo_y + 1),
                                  (shell_u32)(b.hi_z - b.lo_z + 1));
-    return shell_face_unit(layout, b, shell_unit_flags(layout, u), x.face, rx, ry, rz, nx, ny, nz);
+    return shell_face_unit(layout, b, shell_unit_flags(layout, u), x.face, rx, ry, rz);
 }
 
 /// Parameter where the ray enters the slab [0, n] on one axis; -inf if parallel.
@@ -439,7 +433,7 @@ SHELL_FN shell_unit shell_locate(shell_i32 layout, SHELL_GLOBAL const shell_unit
         *reads += 1;
         u = units[u.base + shell_face_unit(layout, b, shell_unit_flags(layout, u),
                                            2 * axis + (high ? 0 : 1), v[0] - b.lo_x, v[1] - b.lo_y,
-                                           v[2] - b.lo_z, nx, ny, nz)];
+                                           v[2] - b.lo_z)];
     }
 }
 

@@ -213,9 +213,10 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
     gpu.work_group_size = opt.work_group;
     say(out,
         "device: %s\nscene: %s, %dx%dx%d voxels, mu = %.4f (1 + HU/1000) /mm\n"
-        "work-group size: %s\n\n",
+        "work-group size: %s\nbuild options: %s\n\n",
         gpu.device().description().c_str(), scene.c_str(), g.dims[0], g.dims[1], g.dims[2],
-        mu_water, opt.work_group ? std::to_string(opt.work_group).c_str() : "driver's choice");
+        mu_water, opt.work_group ? std::to_string(opt.work_group).c_str() : "driver's choice",
+        gpu.build_options().c_str());
 
     // Every structure first, each built and uploaded once.
     say(out, "| structure | criterion (HU) | regions | voxels/region | MB | partition s | build s "

@@ -380,20 +380,33 @@ class context {
         return out;
     }
 
+    /// Options every program is built with: OpenCL C 1.2, then $SHELL_OPENCL_OPTIONS (a vendor's
+    /// tuning flags, e.g. -cl-nv-maxrregcount=N), then `extra_build_options`.
+    std::string build_options() const {
+        std::string options = "-cl-std=CL1.2";
+        if (const char* env = std::getenv("SHELL_OPENCL_OPTIONS"); env && *env)
+            options += std::string(" ") + env;
+        if (!extra_build_options.empty()) options += " " + extra_build_options;
+        return options;
+    }
+    /// Appended to the build options of programs compiled from now on.
+    std::string extra_build_options;
+
     /// The walks' program for an attribute decoding and a Shell unit layout (SHELL_LAYOUT_*),
     /// compiled on first use; its record layouts are checked against the host's before it is
     /// returned.
     const cl::Program& program(const std::string& decode, int layout = SHELL_LAYOUT_PAPER) {
         const std::string defines = "#define SHELL_DECODE(bits) (" + decode + ")\n" +
                                     "#define SHELL_LAYOUT " + std::to_string(layout) + "\n";
-        auto found = programs_.find(defines);
+        const std::string key = build_options() + "\n" + defines;
+        auto found = programs_.find(key);
         if (found != programs_.end()) return found->second;
         const std::string source = defines + kernels::walks;
         const auto start = std::chrono::steady_clock::now();
         cl::Program program =
             checked("creating the program", [&] { return cl::Program(context_, source); });
         try {
-            program.build(std::vector<cl::Device>{device_.handle}, "-cl-std=CL1.2");
+            program.build(std::vector<cl::Device>{device_.handle}, build_options().c_str());
         } catch (const cl::Error& e) {
             std::string log;
             try {
@@ -407,7 +420,7 @@ class context {
         compile_s_ +=
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         check_layout(program);
-        return programs_.emplace(defines, std::move(program)).first->second;
+        return programs_.emplace(key, std::move(program)).first->second;
     }
 
     /// A buffer of `bytes`, refused with the numbers when the device cannot hold it.

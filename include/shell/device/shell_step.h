@@ -71,13 +71,11 @@ typedef struct {
     shell_real ix, iy, iz;
 } shell_index_ray;
 
-/// Where a ray leaves a box: the parameter, the outside voxel it enters next, the face it leaves
-/// by (0..5 as x-,x+,y-,y+,z-,z+; the first of tied axes in the order x, y, z) and how many axes
-/// tie there (2: an edge, 3: a corner).
+/// Where a ray leaves a box: the parameter, the outside voxel it enters next, and how many axes
+/// tie there (1: a face, 2: an edge, 3: a corner).
 typedef struct {
     shell_real t;
     shell_i32 x, y, z;
-    shell_i32 face;
     shell_i32 ties;
 } shell_exit;
 
@@ -304,7 +302,6 @@ SHELL_FN shell_exit shell_exit_through(shell_index_ray r, shell_box b, shell_i32
     out.t = fmin(tx, fmin(ty, tz));
     int on_x = tx == out.t, on_y = ty == out.t, on_z = tz == out.t;
     out.ties = on_x + on_y + on_z;
-    out.face = on_x ? (r.dx > 0) : (on_y ? 2 + (r.dy > 0) : 4 + (r.dz > 0));
     if (one_face) {
         on_z = on_z && !on_x && !on_y;
         on_y = on_y && !on_x;
@@ -322,14 +319,21 @@ SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex,
 }
 
 /// Offset from the SR base of the unit a walk reads after exit x from the region of unit u (box
-/// b), in the given layout.
+/// b), in the given layout. It works from the exit voxel alone (which face it lies beyond follows
+/// from its coordinates), as the paper's formula does: carrying the exit face through the step
+/// costs the NVIDIA compiler some 20 registers per thread.
 SHELL_FN shell_u32 shell_next_offset(shell_i32 layout, shell_unit u, shell_box b, shell_exit x) {
     shell_i32 rx = x.x - b.lo_x, ry = x.y - b.lo_y, rz = x.z - b.lo_z;
-    if (layout == SHELL_LAYOUT_PAPER)
-        return shell_unit_offset(rx, ry, rz, (shell_u32)(b.hi_x - b.lo_x + 1),
-                                 (shell_u32)(b.hi_y - b.lo_y + 1),
-                                 (shell_u32)(b.hi_z - b.lo_z + 1));
-    return shell_face_unit(layout, b, shell_unit_flags(layout, u), x.face, rx, ry, rz);
+    shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
+    shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
+    shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
+    // The faces layout is the paper's SR cut after the faces; a one-face exit addresses a face.
+    if (layout != SHELL_LAYOUT_COMPRESSED) return shell_unit_offset(rx, ry, rz, dx, dy, dz);
+    shell_i32 sx = shell_side(rx, dx), sy = shell_side(ry, dy), sz = shell_side(rz, dz);
+    shell_i32 face = sx != 2 ? sx : (sy != 2 ? 2 + sy : 4 + sz);
+    shell_u32 flags = shell_unit_flags(layout, u);
+    shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
+    return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
 }
 
 /// Parameter where the ray enters the slab [0, n] on one axis; -inf if parallel.

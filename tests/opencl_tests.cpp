@@ -88,6 +88,26 @@ TEST_CASE("OpenCL: a kernel build failure reports the build log") {
     }
 }
 
+TEST_CASE("OpenCL: build options from $SHELL_OPENCL_OPTIONS reach the compiler, bad ones fail") {
+    opencl::context c;
+    {
+        const scoped_env env("SHELL_OPENCL_OPTIONS", "-DSHELL_TEST_OPTION=1");
+        CHECK(c.build_options() == "-cl-std=CL1.2 -DSHELL_TEST_OPTION=1");
+        c.extra_build_options = "-cl-mad-enable";
+        CHECK(c.build_options() == "-cl-std=CL1.2 -DSHELL_TEST_OPTION=1 -cl-mad-enable");
+        // Compiled under these options, and the program still walks: the options are in its key.
+        const auto s = testing::make_scene(thorax_phantom({9, 8, 7}), {{{0, 0, 0}, {8, 7, 6}}});
+        const std::vector<ray> rays = testing::random_rays(s.parts.grid, 50, 2);
+        const std::vector<float> on_device = c.upload(s.structure).path_integrals(rays);
+        const std::vector<float> on_host = scalar::path_integrals(s.structure, rays);
+        for (std::size_t i = 0; i < rays.size(); ++i)
+            CHECK(on_device[i] == doctest::Approx(on_host[i]).epsilon(1e-4));
+    }
+    c.extra_build_options = "-no-such-compiler-option";
+    CHECK_THROWS_WITH_AS(c.program("as_float(bits)"), doctest::Contains("kernel build failed"),
+                         opencl::error);
+}
+
 TEST_CASE("OpenCL: more memory than the device allocates is refused before allocating") {
     opencl::context& c = opencl_backend::device();
     const std::uint64_t too_much = c.device().max_allocation + 1;

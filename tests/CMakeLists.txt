@@ -151,7 +151,7 @@ if(TARGET shellrt)
                         drr ${lung} -O ${shellrt_scratch}/z -z "0 0")
         shellrt_refuses(unknown_structure "unknown structure"
                         drr ${lung} -O ${shellrt_scratch}/u --structure octopus)
-        shellrt_refuses(max_memory "compressed-layout Shell of 949575 regions would take 119.2 MB.*more than --max-memory 104857600 bytes"
+        shellrt_refuses(max_memory "compressed-layout Shell of 949575 regions would take 119.5 MB \\(119468320 bytes\\), more than --max-memory 104857600 bytes"
                         build ${lung} -o ${shellrt_scratch}/big.shell --threshold 60
                         --layout compressed --max-memory 100M)
         shellrt_refuses(unknown_layout "zigzag not in"

@@ -50,7 +50,7 @@ shell_plan<Layout> plan_shell(const partition<A>& p) {
         throw partition_error("partition has " + std::to_string(p.boxes.size()) + " boxes but " +
                               std::to_string(p.values.size()) + " values");
     std::uint64_t least = Layout::entry_units(g.dims);
-    for (const box& b : p.boxes) least += Layout::least_units(g, b);
+    for (const box& b : p.boxes) least += Layout::least_units(b);
     detail::refuse_beyond_offsets<Layout>(least, "at least ");
 
     shell_plan<Layout> plan;
@@ -120,11 +120,17 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
         } else {
             const shell_box sb = detail::to_shell_box(b);
             const std::uint32_t flags = plan.regions[id].flags;
-            for (int face = 0; face < 6; ++face)
-                for_each_voxel(detail::face_layer(b, face), [&](const index3& v) {
-                    sr[shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
-                                       v[2] - b.lo[2])] = unit_at(v);
-                });
+            auto fill = [&](int face, const index3& v) {
+                sr[shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
+                                   v[2] - b.lo[2])] = unit_at(v);
+            };
+            for (int face = 0; face < 6; ++face) {
+                const box layer = detail::face_layer(b, face);
+                if ((flags >> face) & 1u)
+                    fill(face, layer.lo); // one unit stands for the whole layer
+                else
+                    for_each_voxel(layer, [&](const index3& v) { fill(face, v); });
+            }
         }
     });
     return s;

@@ -99,27 +99,38 @@ inline std::uint64_t face_units(const index3& d) {
     return 2 * (y * z + x * z + x * y);
 }
 
-template <class Layout>
-void check_packing(const grid& g) {
-    for (int a = 0; a < 3; ++a)
-        if (g.dims[a] > Layout::max_dims[a])
-            throw layout_error("grid " + to_string(g.dims) + " exceeds the " +
-                               std::string(Layout::name) + " layout's packing limit " +
-                               to_string(Layout::max_dims));
-}
-
 } // namespace detail
 
-/// What every layout shares: the entry table (the grid's boundary layer as six faces) and 32-bit
-/// offsets, one value of which is the OSU.
+/// What every layout shares: the entry table (the grid's boundary layer as six faces), 32-bit
+/// offsets (one value of which is the OSU), and the refusal of a grid beyond L's packing.
+template <class L>
 struct layout_base {
     static std::uint64_t entry_units(const index3& n) { return detail::face_units(n); }
     /// Largest number of units one structure may hold.
     static constexpr std::uint64_t max_units = SHELL_OUTSIDE;
+    /// Throws layout_error unless the grid's coordinates fit the packed box fields.
+    static void check_grid(const grid& g) {
+        for (int a = 0; a < 3; ++a)
+            if (g.dims[a] > L::max_dims[a])
+                throw layout_error("grid " + to_string(g.dims) + " exceeds the " +
+                                   std::string(L::name) + " layout's packing limit " +
+                                   to_string(L::max_dims));
+    }
+};
+
+/// A layout whose SR size follows from the box alone (L::region_units of its extent).
+template <class L>
+struct sized_by_extent : layout_base<L> {
+    /// Fewest units the region can need, from its box alone (exact here).
+    static std::uint64_t least_units(const box& b) { return L::region_units(b.extent()); }
+    template <class RegionAt>
+    static region_plan plan(const grid&, const box& b, RegionAt&&) {
+        return {L::region_units(b.extent()), 0};
+    }
 };
 
 /// The paper layout: faces, edges and corners for every region.
-struct paper_layout : layout_base {
+struct paper_layout : sized_by_extent<paper_layout> {
     static constexpr int id = SHELL_LAYOUT_PAPER;
     static constexpr const char* name = "paper";
     static constexpr index3 max_dims{SHELL_MAX_NX, SHELL_MAX_NY, SHELL_MAX_NZ};
@@ -127,64 +138,49 @@ struct paper_layout : layout_base {
     static std::uint64_t region_units(const index3& d) {
         return detail::face_units(d) + 4 * (std::uint64_t(d[0]) + d[1] + d[2]) + 8;
     }
-    /// Throws layout_error unless the grid's coordinates fit the packed box fields.
-    static void check_grid(const grid& g) { detail::check_packing<paper_layout>(g); }
-    /// Fewest units the region can need, from its box alone (exact here).
-    static std::uint64_t least_units(const grid&, const box& b) { return region_units(b.extent()); }
-    template <class RegionAt>
-    static region_plan plan(const grid&, const box& b, RegionAt&&) {
-        return {region_units(b.extent()), 0};
-    }
     static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t) {
         return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
                 shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2])};
     }
 };
 
-/// Faces only: edge and corner exits resolved through zero-length passes.
-struct faces_layout : paper_layout {
+/// Faces only: edge and corner exits resolved through zero-length passes. Units pack as the
+/// paper's.
+struct faces_layout : sized_by_extent<faces_layout> {
     static constexpr int id = SHELL_LAYOUT_FACES;
     static constexpr const char* name = "faces";
+    static constexpr index3 max_dims = paper_layout::max_dims;
 
     static std::uint64_t region_units(const index3& d) { return detail::face_units(d); }
-    static void check_grid(const grid& g) { detail::check_packing<faces_layout>(g); }
-    static std::uint64_t least_units(const grid&, const box& b) { return region_units(b.extent()); }
-    template <class RegionAt>
-    static region_plan plan(const grid&, const box& b, RegionAt&&) {
-        return {region_units(b.extent()), 0};
+    static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t flags) {
+        return paper_layout::pack(b, flags);
     }
 };
 
 /// Faces only, a face with one region (or the outside) beyond it stored as one unit.
-struct compressed_layout : layout_base {
+struct compressed_layout : layout_base<compressed_layout> {
     static constexpr int id = SHELL_LAYOUT_COMPRESSED;
     static constexpr const char* name = "compressed";
     static constexpr index3 max_dims{SHELL_CMAX_NX, SHELL_CMAX_NY, SHELL_CMAX_NZ};
 
-    static void check_grid(const grid& g) { detail::check_packing<compressed_layout>(g); }
     /// One unit per face: what the region needs if every face compresses.
-    static std::uint64_t least_units(const grid&, const box&) { return 6; }
-    /// region_at(voxel) names the region containing a voxel inside the grid.
+    static std::uint64_t least_units(const box&) { return 6; }
+    /// region_at(voxel) names the region containing a voxel inside the grid. A layer outside the
+    /// grid (the face is the grid's boundary) is one unit too: the out-of-scene sentinel.
     template <class RegionAt>
     static region_plan plan(const grid& g, const box& b, RegionAt&& region_at) {
         region_plan out;
-        const index3 d = b.extent();
         for (int face = 0; face < 6; ++face) {
-            if (shell_face_on_boundary(detail::to_shell_box(b), face, g.dims[0], g.dims[1],
-                                       g.dims[2])) {
-                out.flags |= 1u << face;
-                continue;
-            }
             const box layer = detail::face_layer(b, face);
-            const std::uint32_t first = region_at(layer.lo);
-            bool one = true;
-            for_each_voxel(layer, [&](const index3& v) { one = one && region_at(v) == first; });
-            if (one) out.flags |= 1u << face;
+            bool one = !g.contains(layer.lo);
+            if (!one) {
+                const std::uint32_t first = region_at(layer.lo);
+                one = true;
+                for_each_voxel(layer, [&](const index3& v) { one = one && region_at(v) == first; });
+            }
+            out.flags |= one ? 1u << face : 0u;
+            out.units += one ? 1 : layer.voxel_count();
         }
-        const std::uint64_t area[3] = {std::uint64_t(d[1]) * d[2], std::uint64_t(d[0]) * d[2],
-                                       std::uint64_t(d[0]) * d[1]};
-        for (int face = 0; face < 6; ++face)
-            out.units += ((out.flags >> face) & 1u) ? 1 : area[face / 2];
         return out;
     }
     static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t flags) {
@@ -199,7 +195,8 @@ concept shell_layout = requires(const grid& g, const box& b) {
     { L::id } -> std::convertible_to<int>;
     { L::name } -> std::convertible_to<const char*>;
     { L::entry_units(b.extent()) } -> std::convertible_to<std::uint64_t>;
-    { L::least_units(g, b) } -> std::convertible_to<std::uint64_t>;
+    { L::max_units } -> std::convertible_to<std::uint64_t>;
+    { L::least_units(b) } -> std::convertible_to<std::uint64_t>;
     { L::pack(b, 0u) } -> std::convertible_to<std::array<std::uint32_t, 2>>;
     L::check_grid(g);
 };

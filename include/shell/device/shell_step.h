@@ -182,17 +182,6 @@ SHELL_FN shell_u32 shell_face_offset(shell_i32 face, shell_i32 rx, shell_i32 ry,
     return start + shell_face_position(face, rx, ry, rz, dx, dy);
 }
 
-/// Whether face `face` of box b lies on the grid's boundary (nothing but the outside beyond it).
-SHELL_FN int shell_face_on_boundary(shell_box b, shell_i32 face, shell_i32 nx, shell_i32 ny,
-                                    shell_i32 nz) {
-    if (face == 0) return b.lo_x == 0;
-    if (face == 1) return b.hi_x == nx - 1;
-    if (face == 2) return b.lo_y == 0;
-    if (face == 3) return b.hi_y == ny - 1;
-    if (face == 4) return b.lo_z == 0;
-    return b.hi_z == nz - 1;
-}
-
 /// Where face `face` starts in a compressed SR: the faces before it hold one unit each where
 /// their flag is set, else their area (ax = DyDz for x faces, ay = DxDz, az = DxDy). Branch-free:
 /// a walk computes it at every step.

@@ -5,6 +5,7 @@ project(shell VERSION 0.1.0 LANGUAGES C CXX
 option(SHELL_BUILD_TESTS "Build the test suite" ${PROJECT_IS_TOP_LEVEL})
 option(SHELL_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 option(SHELL_WARNINGS_AS_ERRORS "Treat warnings in the tests and examples as errors" ON)
+option(SHELL_BUILD_FUZZERS "Build the libFuzzer targets (clang only; scripts/test-fuzz)" OFF)
 option(SHELL_REQUIRE_IO "Fail unless shell::io (ITK, CGAL ImageIO) and shellrt can be built" ON)
 
 include(GNUInstallDirs)
@@ -142,4 +143,8 @@ endif()
 if(SHELL_BUILD_TESTS)
     enable_testing()
     add_subdirectory(tests)
+endif()
+
+if(SHELL_BUILD_FUZZERS)
+    add_subdirectory(tests/fuzz)
 endif()

@@ -26,7 +26,7 @@ doctest_discover_tests(shell_tests)
 # Volume input through ITK and CGAL (shell::io) and the shellrt commands, in their own program:
 # ITK's headers are heavy.
 if(TARGET shellrt)
-    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp)
+    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp)
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
                                ${PROJECT_SOURCE_DIR}/tools/shellrt)
     target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -125,6 +125,11 @@ if(TARGET shellrt)
     file(MAKE_DIRECTORY ${shellrt_scratch})
     file(WRITE ${shellrt_scratch}/garbage.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4\n")
     file(WRITE ${shellrt_scratch}/existing0000.mha "keep me")
+    # A valid 4x4x4 uint8 volume written as text: 64 bytes of 'A'.
+    string(REPEAT "A" 64 tiny_voxels)
+    file(WRITE ${shellrt_scratch}/tiny.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\n"
+         "ElementType = MET_UCHAR\nElementDataFile = LOCAL\n${tiny_voxels}")
+    file(MAKE_DIRECTORY ${shellrt_scratch}/no-opencl-vendors)
     set(lung ${PROJECT_SOURCE_DIR}/../shared/data/lung-t0.mha)
     # shellrt_refuses(NAME MESSAGE ARGS...): exit status non-zero and MESSAGE on stderr.
     function(shellrt_refuses name message)
@@ -143,6 +148,24 @@ if(TARGET shellrt)
     shellrt_refuses(unknown_option "The following argument was not expected|not expected"
                     drr x -O y --no-such-option)
     shellrt_refuses(bad_resolution "-r needs 2 numbers" drr x -O y -r "512")
+    # OpenCL failures: one line, exit 1, and no image left behind (checked by the next test).
+    function(shellrt_opencl_refuses name message environment)
+        shellrt_refuses(${name} "${message}" drr ${shellrt_scratch}/tiny.mha
+                        -O ${shellrt_scratch}/${name}- -r "8 8" --backend opencl ${ARGN})
+        set_tests_properties(shellrt.refuses.${name} shellrt.exit_status.${name} PROPERTIES
+                             ENVIRONMENT "${environment}")
+        add_test(NAME shellrt.no_output.${name}
+                 COMMAND ${CMAKE_COMMAND} -DPATTERN=${shellrt_scratch}/${name}-*
+                         -P ${CMAKE_CURRENT_SOURCE_DIR}/support/check_absent.cmake)
+        set_tests_properties(shellrt.no_output.${name} PROPERTIES
+                             DEPENDS "shellrt.refuses.${name};shellrt.exit_status.${name}")
+    endfunction()
+    shellrt_opencl_refuses(opencl_no_platform "OpenCL: no platform found"
+                           "OCL_ICD_VENDORS=${shellrt_scratch}/no-opencl-vendors")
+    shellrt_opencl_refuses(opencl_no_such_device "OpenCL: no device matches \"quantum\""
+                           "" --device quantum)
+    shellrt_opencl_refuses(opencl_build_failure "OpenCL: kernel build failed"
+                           "SHELL_OPENCL_OPTIONS=-cl-no-such-option")
     if(EXISTS ${lung})
         shellrt_refuses(existing_output "exists \\(use --force"
                         drr ${lung} -O ${shellrt_scratch}/existing -r "8 8")
@@ -160,3 +183,11 @@ if(TARGET shellrt)
         set_tests_properties(shellrt.info_json PROPERTIES PASS_REGULAR_EXPRESSION "\"voxel_type\": \"int16\"")
     endif()
 endif()
+
+# Hostile rays against the oracle on every structure and backend (scalar, OpenCL on PoCL here);
+# docs/reliability.md holds the long runs.
+add_executable(shell_hostile_rays hostile_rays.cpp)
+target_include_directories(shell_hostile_rays PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(shell_hostile_rays PRIVATE shell::testing shell::partitioners shell::opencl)
+target_compile_options(shell_hostile_rays PRIVATE ${shell_warnings})
+add_test(NAME hostile_rays.every_backend COMMAND shell_hostile_rays --rays 200000 --backend all)

@@ -1,6 +1,7 @@
 // Volume input (shell::io): every format written by an independent writer (ITK's, or an INR
 // header spelled out here) reads back to the same voxels at the same world positions; axis flips
 // are undone; what cannot be read is refused with the file and the reason.
+#include "shell/io/image_output.hpp"
 #include "shell/io/volume.hpp"
 #include "shell/phantom.hpp"
 #include "support/scratch.hpp"
@@ -9,6 +10,8 @@
 #include <itkImageFileWriter.h>
 #include <itkImageSeriesWriter.h>
 #include <itkNumericSeriesFileNames.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -220,4 +223,63 @@ TEST_CASE("io: what cannot be read is refused with the file and the reason") {
     std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     std::ofstream(scratch("truncated.mha"), std::ios::binary) << bytes.substr(0, bytes.size() - 40);
     CHECK_THROWS_AS(io::read_volume(scratch("truncated.mha").string()), io::io_error);
+}
+
+namespace {
+
+/// Files in a folder whose names contain `part`.
+std::size_t files_containing(const fs::path& folder, const std::string& part) {
+    std::size_t n = 0;
+    for (const auto& entry : fs::directory_iterator(folder))
+        n += entry.path().filename().string().find(part) != std::string::npos;
+    return n;
+}
+
+} // namespace
+
+TEST_CASE("io: a write interrupted by a signal leaves neither the output nor a temporary file") {
+    const fs::path out = scratch("interrupted.raw");
+    fs::remove(out);
+    for (const auto& entry : fs::directory_iterator(out.parent_path())) // earlier runs' leftovers
+        if (entry.path().filename().string().starts_with("interrupted.raw."))
+            fs::remove(entry.path());
+    for (int signal : {SIGTERM, SIGINT}) {
+        const pid_t child = ::fork();
+        REQUIRE(child >= 0);
+        if (child == 0) {
+            std::signal(signal, SIG_DFL); // as in a program of its own, not under doctest
+            io::write_atomically(out.string(), [&](std::FILE* f) {
+                std::fputs("half an image", f);
+                std::fflush(f);
+                ::raise(signal);
+            });
+            ::_exit(0); // not reached: the signal ends the process
+        }
+        int status = 0;
+        REQUIRE(::waitpid(child, &status, 0) == child);
+        CHECK(WIFSIGNALED(status));
+        CHECK(WTERMSIG(status) == signal);
+        CHECK(!fs::exists(out));
+        CHECK(files_containing(out.parent_path(), "interrupted.raw.") == 0);
+    }
+}
+
+TEST_CASE("io: a failed write keeps the existing file, and never touches a user's .partial file") {
+    const fs::path out = scratch("kept.raw"), users = scratch("kept.raw.partial");
+    std::ofstream(out) << "the user's image";
+    std::ofstream(users) << "the user's own file";
+    CHECK_THROWS_WITH(
+        io::write_atomically(out.string(), [](std::FILE*) { throw std::runtime_error("stop"); }),
+        "stop");
+    std::ifstream a(out), b(users);
+    std::string first, second;
+    std::getline(a, first);
+    std::getline(b, second);
+    CHECK(first == "the user's image");
+    CHECK(second == "the user's own file");
+    const float pixel = 1.5f;
+    io::write_raw(out.string(), 1, 1, &pixel);
+    CHECK(fs::file_size(out) == 4);
+    CHECK(fs::file_size(users) == std::string("the user's own file").size());
+    CHECK(files_containing(out.parent_path(), "kept.raw.") == 1); // the user's file alone
 }

@@ -373,6 +373,66 @@ TEST_CASE("shellrt: a version-1 scene (before the layouts) still loads, as the p
                       doctest::Contains("version 9 is not supported"));
 }
 
+TEST_CASE("shellrt: a scene altered behind a valid checksum is refused, not traced") {
+    const volume<float> v = thorax_phantom({12, 10, 8});
+    const fs::path path = scratch("altered-volume.mha"), scene = scratch("altered.shell");
+    write_volume(v, path);
+    rt::scene_request b;
+    b.volume = path.string();
+    b.criterion = 30.0;
+    rt::run_build(b, scene.string(), true);
+    std::ifstream in(scene, std::ios::binary);
+    const std::vector<unsigned char> good((std::istreambuf_iterator<char>(in)),
+                                          std::istreambuf_iterator<char>());
+    const auto loaded = io::parse_scene<density>(good, "good");
+    const std::size_t regions = loaded.parts.regions(), units = loaded.shell.units.size();
+    // Sections after the 104-byte header: boxes, values, tree nodes, bases, units, checksum.
+    const std::size_t boxes_at = 104, nodes_at = boxes_at + 28 * regions,
+                      bases_at = nodes_at + 20 * (2 * regions - 1),
+                      units_at = bases_at + 4 * regions;
+    REQUIRE(units_at + 16 * units + 4 == good.size());
+    auto altered = [&](std::size_t at, std::uint32_t value) {
+        std::vector<unsigned char> bytes = good;
+        std::memcpy(bytes.data() + at, &value, 4);
+        const auto crc = std::uint32_t(crc32(0L, bytes.data(), uInt(bytes.size() - 4)));
+        std::memcpy(bytes.data() + bytes.size() - 4, &crc, 4);
+        return bytes;
+    };
+    auto word = [&](std::size_t at) {
+        std::uint32_t value;
+        std::memcpy(&value, good.data() + at, 4);
+        return value;
+    };
+    const std::size_t last_unit = units_at + 16 * (units - 1);
+    std::size_t wide = 0; // a box more than one voxel wide in x: moving its lo keeps it inside
+    while (loaded.parts.boxes[wide].extent()[0] < 2) ++wide;
+    const std::size_t wide_lo = boxes_at + 24 * wide;
+    const std::pair<std::vector<unsigned char>, const char*> cases[] = {
+        {altered(last_unit + 12, word(last_unit + 12) ^ 1u), "differs from the one its partition"},
+        {altered(last_unit, word(last_unit) + 1), "differs from the one its partition"},
+        {altered(last_unit + 8, 0x7fffffffu), "differs from the one its partition"},
+        {altered(bases_at, word(bases_at) + 1), "differs from the one its partition"},
+        {altered(wide_lo, word(wide_lo) + 1), "split tree is invalid"},
+        {altered(nodes_at + 8, std::uint32_t(2 * regions)), "split tree is invalid"},
+        {altered(nodes_at + 4, 0), "split tree is invalid"},
+        {altered(20, 40), "split tree is invalid"},
+        {altered(80, std::uint32_t(regions + 1)), "sizes are corrupt"},
+        {altered(96, std::uint32_t(units - 1)), "trailing bytes"},
+    };
+    for (const auto& [bytes, reason] : cases) {
+        INFO(reason);
+        CHECK_THROWS_WITH_AS(io::parse_scene<density>(bytes, "altered"), doctest::Contains(reason),
+                             io::io_error);
+    }
+    // A paper Shell relabelled as faces: a valid partition whose units are not the faces layout's.
+    const auto relabelled = altered(16, SHELL_LAYOUT_FACES);
+    auto as_faces = [&] {
+        return io::parse_scene<density, faces_layout>(relabelled, "relabelled");
+    };
+    CHECK_THROWS_WITH_AS(as_faces(), doctest::Contains("Shell units where its partition needs"),
+                         io::io_error);
+}
+
 TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and refuses bad files") {
     const volume<float> v = thorax_phantom({24, 20, 16});
     const fs::path path = scratch("trace-volume.mha");
@@ -393,8 +453,8 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
             bin.write(reinterpret_cast<const char*>(record), sizeof record);
         }
     }
-    const std::vector<ray> from_csv = rt::read_rays(scratch("rays.csv").string());
-    const std::vector<ray> from_bin = rt::read_rays(scratch("rays.bin").string());
+    const std::vector<ray> from_csv = io::read_rays(scratch("rays.csv").string());
+    const std::vector<ray> from_bin = io::read_rays(scratch("rays.bin").string());
     REQUIRE(from_csv.size() == rays.size());
     REQUIRE(from_bin.size() == rays.size());
 
@@ -424,9 +484,9 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
     CHECK(count == want);
 
     std::ofstream(scratch("bad.csv")) << "1,2,3,0,0,1\n1,2,x\n";
-    CHECK_THROWS_WITH(rt::read_rays(scratch("bad.csv").string()), doctest::Contains("line 2"));
+    CHECK_THROWS_WITH(io::read_rays(scratch("bad.csv").string()), doctest::Contains("line 2"));
     std::ofstream(scratch("bad.bin"), std::ios::binary) << "0123456789";
-    CHECK_THROWS_WITH(rt::read_rays(scratch("bad.bin").string()),
+    CHECK_THROWS_WITH(io::read_rays(scratch("bad.bin").string()),
                       doctest::Contains("not a whole number"));
 }
 

@@ -79,6 +79,11 @@ inline region_map validate_partition(const grid& g, std::span<const box> boxes) 
     return map;
 }
 
+/// The region of a voxel through a region map: a callable for the builder's lookups.
+inline auto region_lookup(const grid& g, const region_map& map) {
+    return [&g, &map](const index3& v) { return map[g.linear_index(v[0], v[1], v[2])]; };
+}
+
 /// Boxes with their attribute values, over a grid.
 template <attribute A>
 struct partition {

@@ -63,13 +63,15 @@ inline double world_length(const ray& r) {
 
 /// The ray in index space, same parameter t. Direction components too small for a finite inverse
 /// are treated as 0 (the ray is parallel to that axis at the walk's precision). Throws invalid_ray
-/// if nothing is left of the direction.
+/// if nothing is left of the direction, or if the origin lies beyond float range in index space.
 inline shell_index_ray to_index_space(const grid& g, const ray& r) {
     shell_real o[3], d[3], inv[3];
     bool zero = true;
     for (int a = 0; a < 3; ++a) {
         o[a] = shell_real((double(r.origin[a]) - g.origin[a]) / g.spacing[a] + 0.5);
         d[a] = shell_real(double(r.direction[a]) / g.spacing[a]);
+        if (!std::isfinite(o[a]))
+            throw invalid_ray("invalid ray: origin is beyond the walk's float range");
         inv[a] = shell_inverse(d[a]);
         if (!std::isfinite(inv[a])) d[a] = inv[a] = 0;
         zero = zero && d[a] == 0;

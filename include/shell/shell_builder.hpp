@@ -14,10 +14,10 @@
 
 namespace shell {
 
-/// A structure's plan: the partition's region map and every SR's size and flags.
+/// A structure's plan: every SR's size and flags, and the region map they were planned from.
 template <shell_layout Layout>
 struct shell_plan {
-    region_map map;                   ///< region id of every voxel
+    region_map map;                   ///< region id of every voxel (empty if planned by a lookup)
     std::vector<region_plan> regions; ///< by region id
     std::uint64_t units = 0;          ///< entry table and every SR
 
@@ -36,6 +36,32 @@ void refuse_beyond_offsets(std::uint64_t units, const char* what) {
 
 inline constexpr shell_unit outside_unit{0, 0, SHELL_OUTSIDE, 0};
 
+/// Checks the grid, the values and the fewest units the layout could need: a structure beyond
+/// 32-bit offsets even at its fewest units is refused before anything voxel-sized is allocated.
+template <shell_layout Layout, attribute A>
+void check_plannable(const partition<A>& p) {
+    validate(p.grid);
+    Layout::check_grid(p.grid);
+    if (p.values.size() != p.boxes.size())
+        throw partition_error("partition has " + std::to_string(p.boxes.size()) + " boxes but " +
+                              std::to_string(p.values.size()) + " values");
+    std::uint64_t least = Layout::entry_units(p.grid.dims);
+    for (const box& b : p.boxes) least += Layout::least_units(b);
+    refuse_beyond_offsets<Layout>(least, "at least ");
+}
+
+/// Every SR's size and flags; region_at(v) names the region of voxel v.
+template <shell_layout Layout, attribute A, class RegionAt>
+void plan_regions(const partition<A>& p, const RegionAt& region_at, shell_plan<Layout>& plan) {
+    plan.regions.resize(p.boxes.size());
+    parallel_for(p.boxes.size(), [&](std::size_t id) {
+        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], region_at);
+    });
+    plan.units = Layout::entry_units(p.grid.dims);
+    for (const region_plan& r : plan.regions) plan.units += r.units;
+    refuse_beyond_offsets<Layout>(plan.units, "");
+}
+
 } // namespace detail
 
 /// Validates the partition and plans its structure. Throws partition_error for an invalid
@@ -43,34 +69,29 @@ inline constexpr shell_unit outside_unit{0, 0, SHELL_OUTSIDE, 0};
 /// beyond 32-bit offsets even at its fewest units is refused before the region map is built.
 template <shell_layout Layout, attribute A>
 shell_plan<Layout> plan_shell(const partition<A>& p) {
-    const grid& g = p.grid;
-    validate(g);
-    Layout::check_grid(g);
-    if (p.values.size() != p.boxes.size())
-        throw partition_error("partition has " + std::to_string(p.boxes.size()) + " boxes but " +
-                              std::to_string(p.values.size()) + " values");
-    std::uint64_t least = Layout::entry_units(g.dims);
-    for (const box& b : p.boxes) least += Layout::least_units(b);
-    detail::refuse_beyond_offsets<Layout>(least, "at least ");
-
+    detail::check_plannable<Layout>(p);
     shell_plan<Layout> plan;
-    plan.map = validate_partition(g, p.boxes);
-    plan.regions.resize(p.boxes.size());
-    const auto region_at = [&](const index3& v) {
-        return plan.map[g.linear_index(v[0], v[1], v[2])];
-    };
-    parallel_for(p.boxes.size(), [&](std::size_t id) {
-        plan.regions[id] = Layout::plan(g, p.boxes[id], region_at);
-    });
-    plan.units = Layout::entry_units(g.dims);
-    for (const region_plan& r : plan.regions) plan.units += r.units;
-    detail::refuse_beyond_offsets<Layout>(plan.units, "");
+    plan.map = validate_partition(p.grid, p.boxes);
+    detail::plan_regions(p, region_lookup(p.grid, plan.map), plan);
     return plan;
 }
 
-/// Builds the Shell structure of a partition from its plan (plan_shell of the same partition).
-template <attribute A, shell_layout Layout>
-shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<Layout>& plan) {
+/// Plans the structure of a partition known to be valid (its split tree validated, say) through
+/// a region lookup instead of a region map: region_at(v) names the region of voxel v. The plan
+/// holds no map; build it with build_shell(p, plan, region_at).
+template <shell_layout Layout, attribute A, class RegionAt>
+shell_plan<Layout> plan_shell(const partition<A>& p, const RegionAt& region_at) {
+    detail::check_plannable<Layout>(p);
+    shell_plan<Layout> plan;
+    detail::plan_regions(p, region_at, plan);
+    return plan;
+}
+
+/// Builds the Shell structure of a partition from its plan (plan_shell of the same partition) and
+/// the region lookup it was planned with.
+template <attribute A, shell_layout Layout, class RegionAt>
+shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<Layout>& plan,
+                                       const RegionAt& region_at) {
     const grid& g = p.grid;
     shell_structure<A, Layout> s;
     s.grid = g;
@@ -85,7 +106,7 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
 
     auto unit_at = [&](const index3& v) {
         if (!g.contains(v)) return detail::outside_unit;
-        const std::uint32_t id = plan.map[g.linear_index(v[0], v[1], v[2])];
+        const std::uint32_t id = region_at(v);
         const auto [lo, hi] = Layout::pack(p.boxes[id], plan.regions[id].flags);
         return shell_unit{lo, hi, s.bases[id], A::encode(p.values[id])};
     };
@@ -134,6 +155,12 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
         }
     });
     return s;
+}
+
+/// Builds the Shell structure of a partition from its plan (plan_shell of the same partition).
+template <attribute A, shell_layout Layout>
+shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<Layout>& plan) {
+    return build_shell(p, plan, region_lookup(p.grid, plan.map));
 }
 
 /// Plans and builds the Shell structure of a partition in one go.

@@ -143,6 +143,14 @@ inline void validate_split_tree(const grid& g, const split_tree& t, std::span<co
                                         std::to_string(seen[id]) + " times in the split tree");
 }
 
+/// The region of voxel v, found by descending a validated tree from its root: a region lookup
+/// that needs no voxel-sized map (depth steps per voxel).
+inline std::uint32_t locate_region(const split_tree& t, const index3& v) {
+    const split_node* n = &t.nodes[0];
+    while (!n->is_leaf()) n = &t.nodes[v[n->axis] < n->position ? n->left : n->right];
+    return n->region;
+}
+
 /// A split tree for any guillotine partition: at every node, the cut that separates its boxes
 /// nearest the middle of the cell. Throws partition_error for a partition no cut separates (a
 /// pinwheel), which no tree describes.

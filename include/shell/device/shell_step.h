@@ -247,13 +247,28 @@ SHELL_FN shell_real shell_inverse(shell_real d) {
 
 /// The voxel a ray is in just after parameter t on one axis: floor for a forward ray, ceil - 1 for
 /// a backward one (so a ray on a voxel boundary belongs to the voxel it moves into), the voxel of
-/// the origin for a ray parallel to the axis. Clamped to [lo, hi] in shell_real, before the
-/// conversion to int.
-SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real t, shell_i32 lo,
-                                     shell_i32 hi) {
+/// the origin for a ray parallel to the axis. The position o + t d only gives a first guess: the
+/// voxel is then the one whose near plane the ray has crossed by t and whose far plane it has not,
+/// judged with the crossing parameters (plane - o) * inv that every exit uses, so that a ray
+/// running within rounding of a plane (a small d, a long stretch) is put on the side its crossings
+/// say rather than the side its rounded position says. Clamped to [lo, hi] in shell_real, before
+/// the conversion to int.
+SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real inv, shell_real t,
+                                     shell_i32 lo, shell_i32 hi) {
     shell_real p = d == 0 ? o : o + t * d;
     p = fmin(fmax(p, (shell_real)lo - 1), (shell_real)hi + 2);
     shell_i32 v = d < 0 ? (shell_i32)ceil(p) - 1 : (shell_i32)floor(p);
+    if (d > 0) {
+        if (((shell_real)v - o) * inv > t)
+            v -= 1;
+        else if (((shell_real)(v + 1) - o) * inv <= t)
+            v += 1;
+    } else if (d < 0) {
+        if (((shell_real)(v + 1) - o) * inv > t)
+            v += 1;
+        else if (((shell_real)v - o) * inv <= t)
+            v -= 1;
+    }
     return v < lo ? lo : (v > hi ? hi : v);
 }
 
@@ -269,11 +284,11 @@ SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, 
 /// voxel after t, clamped between the entry voxel e and the box's far side: a walk never moves
 /// backwards on any axis, so every step raises sum(sign(d) * voxel) by at least one and no walk
 /// can loop (the step bound nx + ny + nz + 3 follows).
-SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real t, shell_i32 lo,
-                                   shell_i32 hi, shell_i32 e, int is_exit) {
+SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real inv, shell_real t,
+                                   shell_i32 lo, shell_i32 hi, shell_i32 e, int is_exit) {
     if (is_exit) return d > 0 ? hi + 1 : lo - 1;
-    if (d > 0) return shell_voxel_after(o, d, t, e, hi);
-    if (d < 0) return shell_voxel_after(o, d, t, lo, e);
+    if (d > 0) return shell_voxel_after(o, d, inv, t, e, hi);
+    if (d < 0) return shell_voxel_after(o, d, inv, t, lo, e);
     return e;
 }
 
@@ -295,9 +310,9 @@ SHELL_FN shell_exit shell_exit_through(shell_index_ray r, shell_box b, shell_i32
         on_z = on_z && !on_x && !on_y;
         on_y = on_y && !on_x;
     }
-    out.x = shell_axis_next(r.ox, r.dx, out.t, b.lo_x, b.hi_x, ex, on_x);
-    out.y = shell_axis_next(r.oy, r.dy, out.t, b.lo_y, b.hi_y, ey, on_y);
-    out.z = shell_axis_next(r.oz, r.dz, out.t, b.lo_z, b.hi_z, ez, on_z);
+    out.x = shell_axis_next(r.ox, r.dx, r.ix, out.t, b.lo_x, b.hi_x, ex, on_x);
+    out.y = shell_axis_next(r.oy, r.dy, r.iy, out.t, b.lo_y, b.hi_y, ey, on_y);
+    out.z = shell_axis_next(r.oz, r.dz, r.iz, out.t, b.lo_z, b.hi_z, ez, on_z);
     return out;
 }
 
@@ -357,9 +372,9 @@ SHELL_FN shell_entry shell_enter_grid(shell_index_ray r, shell_i32 nx, shell_i32
     if (shell_slab_misses(r.ox, r.dx, nx) || shell_slab_misses(r.oy, r.dy, ny) ||
         shell_slab_misses(r.oz, r.dz, nz) || !(e.t < e.t_end))
         return e;
-    e.x = shell_voxel_after(r.ox, r.dx, e.t, 0, nx - 1);
-    e.y = shell_voxel_after(r.oy, r.dy, e.t, 0, ny - 1);
-    e.z = shell_voxel_after(r.oz, r.dz, e.t, 0, nz - 1);
+    e.x = shell_voxel_after(r.ox, r.dx, r.ix, e.t, 0, nx - 1);
+    e.y = shell_voxel_after(r.oy, r.dy, r.iy, e.t, 0, ny - 1);
+    e.z = shell_voxel_after(r.oz, r.dz, r.iz, e.t, 0, nz - 1);
     if (t_min > t_near) {
         e.status = SHELL_ENTRY_INSIDE;
         return e;

@@ -27,6 +27,7 @@
 
 #include <zlib.h>
 
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
@@ -105,7 +106,7 @@ struct reader {
         if (count > (bytes.size() - at) / sizeof(T))
             throw io_error(path + ": scene file is truncated or its sizes are corrupt");
         std::vector<T> out(count);
-        std::memcpy(out.data(), bytes.data() + at, count * sizeof(T));
+        if (count > 0) std::memcpy(out.data(), bytes.data() + at, count * sizeof(T));
         at += count * sizeof(T);
         return out;
     }
@@ -192,37 +193,42 @@ inline std::uint32_t scene_layout(const std::string& path) {
     return detail::read_header(r, path).layout;
 }
 
-/// Reads a scene saved by save_scene with the same attribute policy and layout.
+/// A scene from the bytes of a scene file (`name` names it in errors), with the same attribute
+/// policy and layout. Everything a walk will follow is checked before it is returned: the boxes
+/// tile the grid (through the split tree, whose leaves must be exactly the boxes), and the stored
+/// Shell is exactly the one its partition builds, so that a file altered behind a valid checksum
+/// is refused rather than traced. Nothing is allocated from a size before it is checked against
+/// the bytes there are; the checks allocate no voxel-sized map.
 template <attribute A, shell_layout L = paper_layout>
-saved_scene<A, L> load_scene(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in) throw io_error(path + ": cannot open the scene file");
-    const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
-                                           std::istreambuf_iterator<char>());
+saved_scene<A, L> parse_scene(const std::vector<unsigned char>& bytes, const std::string& name) {
     if (bytes.size() < 8 + 4 || std::memcmp(bytes.data(), scene_magic, 8) != 0)
-        throw io_error(path + ": not a shell scene file");
+        throw io_error(name + ": not a shell scene file");
     std::uint32_t stored_crc;
     std::memcpy(&stored_crc, bytes.data() + bytes.size() - 4, 4);
     if (detail::crc(bytes.data(), bytes.size() - 4) != stored_crc)
-        throw io_error(path + ": scene file is corrupt (checksum mismatch) or truncated");
-    detail::reader r{bytes, 8, path};
-    const detail::scene_header header = detail::read_header(r, path);
+        throw io_error(name + ": scene file is corrupt (checksum mismatch) or truncated");
+    detail::reader r{bytes, 8, name};
+    const detail::scene_header header = detail::read_header(r, name);
     if (header.attribute != detail::attribute_id<A>())
-        throw io_error(path + ": scene holds another attribute type");
+        throw io_error(name + ": scene holds another attribute type");
     if (header.layout != std::uint32_t(L::id))
-        throw io_error(path + ": scene holds the " + layout_name(header.layout) +
+        throw io_error(name + ": scene holds the " + layout_name(header.layout) +
                        " layout, not the " + L::name + " layout");
     saved_scene<A, L> s;
     grid g;
     for (int a = 0; a < 3; ++a) g.dims[a] = r.get<std::int32_t>();
     for (int a = 0; a < 3; ++a) g.spacing[a] = r.get<double>();
     for (int a = 0; a < 3; ++a) g.origin[a] = r.get<double>();
-    validate(g);
+    try {
+        validate(g);
+    } catch (const std::invalid_argument& e) {
+        throw io_error(name + ": scene " + e.what());
+    }
     const auto regions = r.get<std::uint64_t>();
     const auto nodes = r.get<std::uint64_t>();
     const auto units = r.get<std::uint64_t>();
-    if (regions > bytes.size() || nodes > bytes.size() || units > bytes.size())
-        throw io_error(path + ": scene file sizes are corrupt");
+    if (regions == 0 || regions > bytes.size() || nodes != 2 * regions - 1 || units > bytes.size())
+        throw io_error(name + ": scene file sizes are corrupt");
     const auto raw_boxes = r.get_all<std::int32_t>(regions * 6);
     const auto encoded = r.get_all<std::uint32_t>(regions);
     s.parts.grid = g;
@@ -233,31 +239,51 @@ saved_scene<A, L> load_scene(const std::string& path) {
             b.lo[a] = raw_boxes[6 * i + a];
             b.hi[a] = raw_boxes[6 * i + 3 + a];
             if (b.lo[a] < 0 || b.hi[a] >= g.dims[a] || b.lo[a] > b.hi[a])
-                throw io_error(path + ": scene box " + std::to_string(i) +
+                throw io_error(name + ": scene box " + std::to_string(i) +
                                " lies outside its grid");
         }
         s.parts.values.push_back(A::decode(encoded[i]));
+        if constexpr (std::is_floating_point_v<typename A::value_type>)
+            if (!std::isfinite(s.parts.values.back()))
+                throw io_error(name + ": scene region " + std::to_string(i) +
+                               " has a value that is not finite");
     }
-    s.tree.nodes.resize(nodes);
-    for (split_node& n : s.tree.nodes) {
-        n.axis = r.get<std::int32_t>();
-        n.position = r.get<std::int32_t>();
-        n.left = r.get<std::uint32_t>();
-        n.right = r.get<std::uint32_t>();
-        n.region = r.get<std::uint32_t>();
+    static_assert(sizeof(split_node) == 20, "split nodes are stored as five 32-bit words");
+    const auto raw_nodes = r.get_all<split_node>(nodes);
+    s.tree.nodes.assign(raw_nodes.begin(), raw_nodes.end());
+    try {
+        validate_split_tree(g, s.tree, s.parts.boxes);
+    } catch (const std::invalid_argument& e) {
+        throw io_error(name + ": scene split tree is invalid: " + e.what());
     }
-    s.shell.grid = g;
-    s.shell.boxes = s.parts.boxes;
-    s.shell.bases = r.get_all<std::uint32_t>(regions);
-    s.shell.units = r.get_all<shell_unit>(units);
-    if (r.at + 4 != bytes.size()) throw io_error(path + ": scene file has trailing bytes");
-    // Every address a walk will follow stays inside the units.
-    for (std::uint32_t base : s.shell.bases)
-        if (base >= units) throw io_error(path + ": scene region base out of range");
-    for (const shell_unit& u : s.shell.units)
-        if (u.base != SHELL_OUTSIDE && u.base >= units)
-            throw io_error(path + ": scene unit names a region outside the file");
+    const auto bases = r.get_all<std::uint32_t>(regions);
+    const auto stored = r.get_all<shell_unit>(units);
+    if (r.at + 4 != bytes.size()) throw io_error(name + ": scene file has trailing bytes");
+    const auto region_at = [&](const index3& v) { return locate_region(s.tree, v); };
+    try {
+        const shell_plan<L> plan = plan_shell<L>(s.parts, region_at);
+        if (plan.units != units)
+            throw io_error(name + ": scene holds " + std::to_string(units) +
+                           " Shell units where its partition needs " + std::to_string(plan.units));
+        s.shell = build_shell(s.parts, plan, region_at);
+    } catch (const std::logic_error& e) { // partition_error, layout_error
+        throw io_error(name + ": scene cannot be rebuilt: " + e.what());
+    }
+    if (s.shell.bases != bases ||
+        std::memcmp(s.shell.units.data(), stored.data(), units * sizeof(shell_unit)) != 0)
+        throw io_error(name + ": scene's Shell differs from the one its partition builds "
+                              "(altered after it was written?)");
     return s;
+}
+
+/// Reads a scene saved by save_scene with the same attribute policy and layout (parse_scene).
+template <attribute A, shell_layout L = paper_layout>
+saved_scene<A, L> load_scene(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw io_error(path + ": cannot open the scene file");
+    const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
+                                           std::istreambuf_iterator<char>());
+    return parse_scene<A, L>(bytes, path);
 }
 
 } // namespace shell::io

@@ -21,11 +21,16 @@
 #include <itkNiftiImageIOFactory.h>
 #include <itkNrrdImageIOFactory.h>
 #include <itkOutputWindow.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <limits>
 #include <sstream>
@@ -202,18 +207,90 @@ inline loaded_volume read_dicom(const std::string& path) {
     return from_itk(path, reader->GetOutput(), info);
 }
 
+/// MetaIO loops or allocates without bound on a hostile NDims (found by fuzzing: NDims =
+/// 99999999 hangs it); a MetaImage header's NDims is checked before ITK sees the file.
+inline void check_metaimage_header(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string line;
+    for (int n = 0; n < 256 && std::getline(in, line); ++n) {
+        const auto eq = line.find('=');
+        if (eq == std::string::npos) continue;
+        std::string key = line.substr(0, eq);
+        key.erase(key.find_last_not_of(' ') + 1);
+        if (key == "ElementDataFile") return;
+        if (key != "NDims") continue;
+        std::istringstream value(line.substr(eq + 1));
+        std::string dims, rest;
+        value >> dims >> rest;
+        const bool small = !dims.empty() && dims.size() <= 2 && rest.empty() &&
+                           std::all_of(dims.begin(), dims.end(), ::isdigit);
+        if (!small || std::stoi(dims) < 1 || std::stoi(dims) > 16)
+            throw io_error(path + ": MetaImage NDims" + line.substr(eq + 1) + " is out of range");
+    }
+}
+
+/// ITK's NIfTI reader does not return on some hostile orientations (found by fuzzing: an sform
+/// entry of -1.7e38 hangs it), so a NIfTI-1 header (.nii, .nii.gz, .hdr) is checked first: its
+/// spacing, quaternion, offsets and sform rows must be finite and within 10^6 (a kilometre), the
+/// voxel offset within 2^31.
+inline void check_nifti_header(const std::string& path) {
+    const gzFile file = gzopen(path.c_str(), "rb");
+    if (!file) return; // ITK reports what cannot be opened
+    unsigned char h[348];
+    const int got = gzread(file, h, sizeof h);
+    gzclose(file);
+    if (got != int(sizeof h)) return;
+    std::int32_t size;
+    std::memcpy(&size, h, 4);
+    const bool swapped = size == 0x5c010000;
+    if (size != 348 && !swapped) return; // not NIfTI-1: ITK decides
+    auto value = [&](int at) {
+        unsigned char b[4];
+        for (int i = 0; i < 4; ++i) b[i] = h[at + (swapped ? 3 - i : i)];
+        float v;
+        std::memcpy(&v, b, 4);
+        return v;
+    };
+    auto check = [&](int at, int count, double limit, const char* field) {
+        for (int i = 0; i < count; ++i) {
+            const float v = value(at + 4 * i);
+            if (!std::isfinite(v) || std::fabs(v) > limit)
+                throw io_error(path + ": NIfTI " + field + " value " + std::to_string(v) +
+                               " is not plausible");
+        }
+    };
+    check(76, 8, 1e6, "pixdim");
+    check(108, 1, 2147483648.0, "vox_offset");
+    check(256, 6, 1e6, "quaternion or offset");
+    check(280, 12, 1e6, "sform");
+}
+
+/// Whether the voxel data of a file ITK reads lies in the file itself (so that the file's size
+/// bounds it).
+inline bool holds_its_data(const std::string& name, itk::ImageIOBase* io) {
+    const std::string kind = io->GetNameOfClass();
+    if (kind == "NiftiImageIO") return !ends_with(name, ".hdr");
+    if (kind == "NrrdImageIO") return !ends_with(name, ".nhdr");
+    if (kind == "MetaImageIO") return !ends_with(name, ".mhd");
+    return false;
+}
+
 inline loaded_volume read_itk_file(const std::string& path) {
+    const std::string name = lower(path);
+    if (ends_with(name, ".mha") || ends_with(name, ".mhd")) check_metaimage_header(path);
+    if (ends_with(name, ".nii") || ends_with(name, ".nii.gz") || ends_with(name, ".hdr"))
+        check_nifti_header(path);
     auto reader = itk::ImageFileReader<itk_image>::New();
     reader->SetFileName(path);
     reader->UpdateOutputInformation();
     itk::ImageIOBase* image_io = reader->GetImageIO();
     volume_info info;
-    const std::string name = image_io->GetNameOfClass();
-    info.format = name == "MetaImageIO"    ? "MetaImage"
-                  : name == "NrrdImageIO"  ? "NRRD"
-                  : name == "NiftiImageIO" ? "NIfTI"
-                  : name == "GDCMImageIO"  ? "DICOM file"
-                                           : name;
+    const std::string kind = image_io->GetNameOfClass();
+    info.format = kind == "MetaImageIO"    ? "MetaImage"
+                  : kind == "NrrdImageIO"  ? "NRRD"
+                  : kind == "NiftiImageIO" ? "NIfTI"
+                  : kind == "GDCMImageIO"  ? "DICOM file"
+                                           : kind;
     info.voxel_type = itk_type_name(image_io->GetComponentType());
     if (image_io->GetNumberOfComponents() != 1)
         throw io_error(path + ": " + std::to_string(image_io->GetNumberOfComponents()) +
@@ -222,11 +299,53 @@ inline loaded_volume read_itk_file(const std::string& path) {
         throw io_error(path + ": " + std::to_string(image_io->GetNumberOfDimensions()) +
                        "-dimensional image; a volume has 3");
     require_supported_type(path, info.voxel_type, false);
+    // Nothing is allocated for a size the file cannot hold: every dimension within the range
+    // from_itk accepts, and, where the data is in the file, no more than zlib's largest ratio
+    // (1032:1) could expand it to.
+    for (unsigned a = 0; a < 3; ++a)
+        if (image_io->GetDimensions(a) < 1 || image_io->GetDimensions(a) > 1u << 16)
+            throw io_error(path + ": dimension " + std::to_string(image_io->GetDimensions(a)) +
+                           " is out of range");
+    const std::uintmax_t size = std::filesystem::file_size(path);
+    if (holds_its_data(name, image_io) &&
+        std::uintmax_t(image_io->GetImageSizeInBytes()) / 1032 > size)
+        throw io_error(path + ": the header's size (" + std::to_string(image_io->GetDimensions(0)) +
+                       "x" + std::to_string(image_io->GetDimensions(1)) + "x" +
+                       std::to_string(image_io->GetDimensions(2)) +
+                       ") needs more data than the file holds (truncated?)");
     reader->Update();
     return from_itk(path, reader->GetOutput(), info);
 }
 
+/// CGAL's ImageIO allocates what an INR header says before reading: the header's sizes are checked
+/// against the file first (no more than zlib's largest ratio, 1032:1, for .inr.gz).
+inline void check_inr_header(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string header(256, '\0');
+    in.read(header.data(), 256);
+    if (ends_with(lower(path), ".gz")) return; // sizes are inside the compressed stream
+    std::uintmax_t bytes = 1;
+    for (const char* key : {"XDIM=", "YDIM=", "ZDIM=", "VDIM="}) {
+        const auto at = header.find(key);
+        long n = 1;
+        if (at != std::string::npos) n = std::strtol(header.c_str() + at + 5, nullptr, 10);
+        if (n < 1 || n > (1L << 16))
+            throw io_error(path + ": INR " + std::string(key, 4) + " " + std::to_string(n) +
+                           " is out of range");
+        bytes *= std::uintmax_t(n);
+    }
+    const auto pixsize = header.find("PIXSIZE=");
+    const long bits =
+        pixsize == std::string::npos ? 8 : std::strtol(header.c_str() + pixsize + 8, nullptr, 10);
+    if (bits < 8 || bits > 64)
+        throw io_error(path + ": INR PIXSIZE " + std::to_string(bits) + " is out of range");
+    if (bytes * std::uintmax_t(bits / 8) > std::filesystem::file_size(path))
+        throw io_error(path + ": the INR header's size needs more data than the file holds "
+                              "(truncated?)");
+}
+
 inline loaded_volume read_inr(const std::string& path) {
+    check_inr_header(path);
     CGAL::Image_3 image;
     if (!image.read(path)) throw io_error(path + ": not a readable INR image");
     const _image* im = image.image();

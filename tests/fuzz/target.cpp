@@ -1,0 +1,7 @@
+// One libFuzzer target: SHELL_FUZZ_HARNESS names the harness (tests/fuzz/CMakeLists.txt).
+#include "harnesses.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+    shell::fuzz::SHELL_FUZZ_HARNESS({data, size});
+    return 0;
+}

@@ -2,7 +2,7 @@
 /// C++ (the scalar backend, the builder) and as OpenCL C 1.2 (the device backend).
 ///
 /// Everything here works on values: no allocation, no recursion, no library calls beyond
-/// floor/ceil/fmin/fmax. Coordinates are in *index space*: voxel (i,j,k) covers
+/// floor/rint/fmin/fmax. Coordinates are in *index space*: voxel (i,j,k) covers
 /// [i,i+1) x [j,j+1) x [k,k+1). The layout these formulas address is explained once, with a
 /// diagram, in shell/shell_layout.hpp.
 #ifndef SHELL_DEVICE_SHELL_STEP_H
@@ -34,10 +34,10 @@ typedef std::uint32_t shell_u32;
 typedef std::int32_t shell_i32;
 typedef double shell_real;
 #define SHELL_INFINITY (std::numeric_limits<shell_real>::infinity())
-using std::ceil;
 using std::floor;
 using std::fmax;
 using std::fmin;
+using std::rint;
 #endif
 
 /// Bits of a packed voxel coordinate: x in bits 0-9, y in 10-20, z in 21-31 (DESIGN.md §3).
@@ -245,29 +245,23 @@ SHELL_FN shell_real shell_inverse(shell_real d) {
     return d != 0 ? (shell_real)1 / d : 0;
 }
 
-/// The voxel a ray is in just after parameter t on one axis: floor for a forward ray, ceil - 1 for
-/// a backward one (so a ray on a voxel boundary belongs to the voxel it moves into), the voxel of
-/// the origin for a ray parallel to the axis. The position o + t d only gives a first guess: the
-/// voxel is then the one whose near plane the ray has crossed by t and whose far plane it has not,
-/// judged with the crossing parameters (plane - o) * inv that every exit uses, so that a ray
-/// running within rounding of a plane (a small d, a long stretch) is put on the side its crossings
-/// say rather than the side its rounded position says. Clamped to [lo, hi] in shell_real, before
-/// the conversion to int.
+/// The voxel a ray is in just after parameter t on one axis: for a ray on a voxel boundary, the
+/// voxel it moves into; for a ray parallel to the axis, the voxel of its origin. The position
+/// o + t d only finds the nearest plane k; which side of it the ray is on follows from k's
+/// crossing parameter (k - o) * inv, the one every exit uses, so that a ray running within
+/// rounding of a plane (a small d over a long stretch) is put where its crossings say, not where
+/// its rounded position says. Clamped to [lo, hi] in shell_real, before the conversion to int.
 SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real inv, shell_real t,
                                      shell_i32 lo, shell_i32 hi) {
     shell_real p = d == 0 ? o : o + t * d;
     p = fmin(fmax(p, (shell_real)lo - 1), (shell_real)hi + 2);
-    shell_i32 v = d < 0 ? (shell_i32)ceil(p) - 1 : (shell_i32)floor(p);
-    if (d > 0) {
-        if (((shell_real)v - o) * inv > t)
-            v -= 1;
-        else if (((shell_real)(v + 1) - o) * inv <= t)
-            v += 1;
-    } else if (d < 0) {
-        if (((shell_real)(v + 1) - o) * inv > t)
-            v += 1;
-        else if (((shell_real)v - o) * inv <= t)
-            v -= 1;
+    shell_i32 v;
+    if (d == 0) {
+        v = (shell_i32)floor(p);
+    } else {
+        shell_real k = rint(p);
+        int crossed = (k - o) * inv <= t;
+        v = (shell_i32)k - (d > 0 ? !crossed : crossed);
     }
     return v < lo ? lo : (v > hi ? hi : v);
 }

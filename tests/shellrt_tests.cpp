@@ -53,6 +53,19 @@ void write_volume(const volume<float>& v, const fs::path& path) {
     writer->Update();
 }
 
+/// The bytes of a saved scene of a 12x10x8 phantom (octree, std-dev 30 HU), written as
+/// STEM.shell beside its volume.
+std::vector<unsigned char> phantom_scene(const std::string& stem) {
+    const fs::path path = scratch(stem + "-volume.mha"), scene = scratch(stem + ".shell");
+    write_volume(thorax_phantom({12, 10, 8}), path);
+    rt::scene_request b;
+    b.volume = path.string();
+    b.criterion = 30.0;
+    rt::run_build(b, scene.string(), true);
+    std::ifstream in(scene, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
 std::vector<float> read_raw(const std::string& path, std::size_t count) {
     std::vector<float> out(count);
     std::ifstream in(path, std::ios::binary);
@@ -344,15 +357,9 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR; limits r
 }
 
 TEST_CASE("shellrt: a version-1 scene (before the layouts) still loads, as the paper layout") {
-    const volume<float> v = thorax_phantom({12, 10, 8});
-    const fs::path path = scratch("v1-volume.mha"), scene = scratch("v2.shell");
-    write_volume(v, path);
-    rt::scene_request b;
-    b.volume = path.string();
-    b.criterion = 30.0;
-    rt::run_build(b, scene.string(), true);
-    std::ifstream in(scene, std::ios::binary);
-    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::vector<unsigned char> saved = phantom_scene("v2");
+    const fs::path scene = scratch("v2.shell");
+    const std::string bytes(saved.begin(), saved.end());
     // Version 1 is version 2 without the layout word after the attribute, re-checksummed.
     std::string old = bytes.substr(0, 8) + std::string("\x01\0\0\0", 4) + bytes.substr(12, 4) +
                       bytes.substr(20, bytes.size() - 24);
@@ -374,16 +381,7 @@ TEST_CASE("shellrt: a version-1 scene (before the layouts) still loads, as the p
 }
 
 TEST_CASE("shellrt: a scene altered behind a valid checksum is refused, not traced") {
-    const volume<float> v = thorax_phantom({12, 10, 8});
-    const fs::path path = scratch("altered-volume.mha"), scene = scratch("altered.shell");
-    write_volume(v, path);
-    rt::scene_request b;
-    b.volume = path.string();
-    b.criterion = 30.0;
-    rt::run_build(b, scene.string(), true);
-    std::ifstream in(scene, std::ios::binary);
-    const std::vector<unsigned char> good((std::istreambuf_iterator<char>(in)),
-                                          std::istreambuf_iterator<char>());
+    const std::vector<unsigned char> good = phantom_scene("altered");
     const auto loaded = io::parse_scene<density>(good, "good");
     const std::size_t regions = loaded.parts.regions(), units = loaded.shell.units.size();
     // Sections after the 104-byte header: boxes, values, tree nodes, bases, units, checksum.

@@ -84,7 +84,8 @@ inline std::vector<seed> partition_seeds() {
 inline std::vector<seed> scene_file_seeds() {
     const volume<float> v = thorax_phantom({6, 5, 4});
     std::vector<box> boxes;
-    byte_source cuts{std::span<const std::uint8_t>(partition_seeds()[0].data)};
+    const std::vector<seed> partitions = partition_seeds(); // the bytes outlive `cuts`
+    byte_source cuts{partitions[0].data};
     detail::guillotine(cuts, grid_box(v.grid), 8, boxes);
     const shell::partition<density> parts = make_partition<density>(v, boxes);
     const split_tree tree = derive_split_tree(v.grid, boxes);

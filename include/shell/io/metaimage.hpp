@@ -54,11 +54,7 @@ inline volume<float> read_metaimage(std::istream& in, const std::string& path) {
         if (key == "BinaryData") refuse_unless("True", "ASCII data");
         if (key == "ElementNumberOfChannels") refuse_unless("1", "more than one channel");
         if (key == "HeaderSize") refuse_unless("0", "a HeaderSize");
-        if (key == "CompressedData") {
-            std::string c;
-            value >> c;
-            if (c == "True") throw std::runtime_error(path + ": compressed data not supported");
-        }
+        if (key == "CompressedData") refuse_unless("False", "compressed data");
         if (key == "TransformMatrix") {
             double m[9];
             for (double& x : m) value >> x;

@@ -33,6 +33,7 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <regex>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -207,8 +208,25 @@ inline loaded_volume read_dicom(const std::string& path) {
     return from_itk(path, reader->GetOutput(), info);
 }
 
+/// Throws unless every number in `values` (space-, comma- or bracket-separated) is finite and
+/// within 10^6 (a kilometre, or a direction component): VNL aborts the process on a direction
+/// matrix that is not finite (found by fuzzing: a MetaImage TransformMatrix entry of 1e308).
+inline void require_plausible(const std::string& path, const std::string& field,
+                              std::string values) {
+    for (char& c : values)
+        if (c == ',' || c == '(' || c == ')' || c == '[' || c == ']') c = ' ';
+    std::istringstream in(values);
+    for (std::string token; in >> token;) {
+        char* end = nullptr;
+        const double v = std::strtod(token.c_str(), &end);
+        if (*end != '\0' || !std::isfinite(v) || std::fabs(v) > 1e6)
+            throw io_error(path + ": " + field + " value " + token + " is not plausible");
+    }
+}
+
 /// MetaIO loops or allocates without bound on a hostile NDims (found by fuzzing: NDims =
-/// 99999999 hangs it); a MetaImage header's NDims is checked before ITK sees the file.
+/// 99999999 hangs it), and VNL aborts on a non-finite orientation: a MetaImage header's NDims and
+/// geometry are checked before ITK sees the file.
 inline void check_metaimage_header(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     std::string line;
@@ -218,14 +236,33 @@ inline void check_metaimage_header(const std::string& path) {
         std::string key = line.substr(0, eq);
         key.erase(key.find_last_not_of(' ') + 1);
         if (key == "ElementDataFile") return;
+        const std::string value = line.substr(eq + 1);
+        if (key == "TransformMatrix" || key == "Rotation" || key == "Orientation" ||
+            key == "Offset" || key == "Position" || key == "Origin" || key == "ElementSpacing" ||
+            key == "ElementSize" || key == "CenterOfRotation")
+            require_plausible(path, "MetaImage " + key, value);
         if (key != "NDims") continue;
-        std::istringstream value(line.substr(eq + 1));
+        std::istringstream words(value);
         std::string dims, rest;
-        value >> dims >> rest;
+        words >> dims >> rest;
         const bool small = !dims.empty() && dims.size() <= 2 && rest.empty() &&
                            std::all_of(dims.begin(), dims.end(), ::isdigit);
         if (!small || std::stoi(dims) < 1 || std::stoi(dims) > 16)
-            throw io_error(path + ": MetaImage NDims" + line.substr(eq + 1) + " is out of range");
+            throw io_error(path + ": MetaImage NDims" + value + " is out of range");
+    }
+}
+
+/// The same for a NRRD header's geometry (text up to the first blank line).
+inline void check_nrrd_header(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::string line;
+    for (int n = 0; n < 256 && std::getline(in, line) && !line.empty(); ++n) {
+        const auto colon = line.find(':');
+        if (colon == std::string::npos) continue;
+        const std::string field = line.substr(0, colon);
+        if (field == "space directions" || field == "space origin" || field == "spacings")
+            require_plausible(path, "NRRD " + field,
+                              std::regex_replace(line.substr(colon + 1), std::regex("none"), ""));
     }
 }
 
@@ -278,6 +315,7 @@ inline bool holds_its_data(const std::string& name, itk::ImageIOBase* io) {
 inline loaded_volume read_itk_file(const std::string& path) {
     const std::string name = lower(path);
     if (ends_with(name, ".mha") || ends_with(name, ".mhd")) check_metaimage_header(path);
+    if (ends_with(name, ".nrrd") || ends_with(name, ".nhdr")) check_nrrd_header(path);
     if (ends_with(name, ".nii") || ends_with(name, ".nii.gz") || ends_with(name, ".hdr"))
         check_nifti_header(path);
     auto reader = itk::ImageFileReader<itk_image>::New();
@@ -412,7 +450,11 @@ inline loaded_volume read_volume(const std::string& path) {
     out.info.origin = out.voxels.grid.origin;
     out.info.min = *lo;
     out.info.max = *hi;
-    require_finite(out.voxels);
+    try {
+        require_finite(out.voxels);
+    } catch (const std::invalid_argument& e) {
+        throw io_error(path + ": " + e.what());
+    }
     return out;
 }
 

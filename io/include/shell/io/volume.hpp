@@ -252,7 +252,7 @@ inline void check_metaimage_header(const std::string& path) {
     }
 }
 
-/// The same for a NRRD header's geometry (text up to the first blank line).
+/// The same for a NRRD header's geometry and sizes (text up to the first blank line).
 inline void check_nrrd_header(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     std::string line;
@@ -260,9 +260,22 @@ inline void check_nrrd_header(const std::string& path) {
         const auto colon = line.find(':');
         if (colon == std::string::npos) continue;
         const std::string field = line.substr(0, colon);
+        const std::string value = line.substr(colon + 1);
         if (field == "space directions" || field == "space origin" || field == "spacings")
             require_plausible(path, "NRRD " + field,
-                              std::regex_replace(line.substr(colon + 1), std::regex("none"), ""));
+                              std::regex_replace(value, std::regex("none"), ""));
+        // teem allocates per axis and per voxel from these before ITK can look (found by
+        // fuzzing: a 48 GB calloc).
+        if (field == "dimension" || field == "sizes") {
+            std::istringstream words(value);
+            for (std::string word; words >> word;) {
+                const bool number =
+                    word.size() <= 5 && std::all_of(word.begin(), word.end(), ::isdigit);
+                if (!number || std::stol(word) < 1 ||
+                    std::stol(word) > (field == "sizes" ? 65536 : 16))
+                    throw io_error(path + ": NRRD " + field + " " + word + " is out of range");
+            }
+        }
     }
 }
 

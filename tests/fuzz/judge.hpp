@@ -107,11 +107,28 @@ inline double max_value(const testing::scene<density>& s) {
     return out;
 }
 
+/// True if the ray's parameters where it enters and leaves the grid's box (the held ray's, in
+/// double) are within a few double rounding steps of each other: a far origin crossing the grid
+/// in less than the oracle's own resolution of t, so that the oracle sees no chord where there
+/// may be one as long as the grid's diagonal.
+inline bool chord_unresolved(const grid& g, const held_ray& h) {
+    double t0 = -INFINITY, t1 = INFINITY;
+    for (int a = 0; a < 3; ++a) {
+        if (h.direction[a] == 0.0) continue;
+        const double ta = -h.origin[a] / h.direction[a];
+        const double tb = (g.dims[a] - h.origin[a]) / h.direction[a];
+        t0 = std::max(t0, std::min(ta, tb));
+        t1 = std::min(t1, std::max(ta, tb));
+    }
+    return std::fabs(t1 - t0) <= 16.0 * DBL_EPSILON * std::max(std::fabs(t0), std::fabs(t1));
+}
+
 /// Why `got` is not the integral of valid ray r, or nothing if it is. It must equal the oracle's of
 /// the ray as given (in double) or of the ray as the backend holds it (`held`: index space, at
-/// the backend's precision: the input's own rounding), within float error: 1e-5 of the magnitude, plus what float crossing
-/// parameters (plane - o) * inv lose with a far origin, 4 eps N (1 + |o|) max|value| length for N
-/// planes and |o| the largest index-space origin component.
+/// the backend's precision: the input's own rounding), within float error: 1e-5 of the
+/// magnitude, plus what float crossing parameters (plane - o) * inv lose with a far origin,
+/// 4 eps N (1 + |o|) max|value| L for N planes, |o| the largest index-space origin component
+/// and L the chord's length (the grid's diagonal where the oracle cannot resolve the chord).
 inline std::optional<std::string> integral_problem(const testing::scene<density>& s,
                                                    double max_value, const ray& r,
                                                    const held_ray& held_as, float got) {
@@ -119,11 +136,16 @@ inline std::optional<std::string> integral_problem(const testing::scene<density>
         oracle::line_integral(testing::raw(s.piecewise), testing::to_oracle(r));
     const auto& o = held_as.origin;
     const double far = std::max({std::fabs(o[0]), std::fabs(o[1]), std::fabs(o[2])});
-    const index3 n = s.parts.grid.dims;
+    const grid& g = s.parts.grid;
+    const index3 n = g.dims;
     const double planes = n[0] + n[1] + n[2] + 3;
+    const double diagonal =
+        std::hypot(n[0] * g.spacing[0], n[1] * g.spacing[1], n[2] * g.spacing[2]);
+    const bool unresolved = chord_unresolved(g, held_as);
     auto near = [&](const oracle::integral& o) {
+        const double chord = unresolved ? diagonal : o.length;
         const double rounding =
-            o.length > 0 ? 4.0 * FLT_EPSILON * planes * (1.0 + far) * max_value * o.length : 0.0;
+            chord > 0 ? 4.0 * FLT_EPSILON * planes * (1.0 + far) * max_value * chord : 0.0;
         return std::fabs(double(got) - o.value) <= 1e-5 * o.magnitude + 1e-6 + rounding;
     };
     if (near(want)) return std::nullopt;

@@ -97,6 +97,15 @@ if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO AND ZLIB_FOUND AND TARGET shell_image
                           ZLIB::ZLIB)
 endif()
 
+# Mesh files (OFF, OBJ, PLY, STL) through CGAL's IO, for graphics scenes; no ITK.
+add_library(shell_mesh_io INTERFACE)
+add_library(shell::mesh_io ALIAS shell_mesh_io)
+set_target_properties(shell_mesh_io PROPERTIES EXPORT_NAME mesh_io)
+target_include_directories(shell_mesh_io INTERFACE
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/io/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(shell_mesh_io INTERFACE shell CGAL::CGAL)
+
 # The conformance suite and its oracle checks, for users testing their own partitioners
 # (doctest-based: the consumer brings doctest).
 add_library(shell_testing INTERFACE)
@@ -106,7 +115,8 @@ target_link_libraries(shell_testing INTERFACE shell_scalar)
 
 install(DIRECTORY include/ partitioners/include/ backends/scalar/include/
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS shell shell_scalar shell_partitioners shell_testing EXPORT shellTargets)
+install(TARGETS shell shell_scalar shell_partitioners shell_mesh_io shell_testing
+        EXPORT shellTargets)
 set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 install(EXPORT shellTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 configure_package_config_file(cmake/shellConfig.cmake.in
@@ -126,6 +136,21 @@ if(SHELL_BUILD_TESTS OR SHELL_BUILD_EXAMPLES)
     if(NOT TARGET shell_opencl)
         message(FATAL_ERROR "OpenCL or its C++ header CL/opencl.hpp not found: the tests and examples need them (Debian: ocl-icd-opencl-dev opencl-clhpp-headers, and pocl-opencl-icd for a CPU device; scripts/install-deps installs them)")
     endif()
+endif()
+
+# CGAL's real meshes (Debian libcgal-demo ships them in a tarball): the graphics test scenes.
+set(SHELL_MESH_DIR ${PROJECT_BINARY_DIR}/meshes)
+set(cgal_data_archive /usr/share/doc/libcgal-dev/data.tar.gz)
+set(shell_meshes bunny00.off armadillo.off refined_elephant.off)
+if(EXISTS ${cgal_data_archive} AND NOT EXISTS ${SHELL_MESH_DIR}/bunny00.off)
+    list(TRANSFORM shell_meshes PREPEND data/meshes/ OUTPUT_VARIABLE mesh_members)
+    file(ARCHIVE_EXTRACT INPUT ${cgal_data_archive} DESTINATION ${PROJECT_BINARY_DIR}/cgal-data
+         PATTERNS ${mesh_members})
+    file(COPY ${PROJECT_BINARY_DIR}/cgal-data/data/meshes/ DESTINATION ${SHELL_MESH_DIR})
+    file(REMOVE_RECURSE ${PROJECT_BINARY_DIR}/cgal-data)
+endif()
+if(SHELL_BUILD_TESTS AND SHELL_REQUIRE_IO AND NOT EXISTS ${SHELL_MESH_DIR}/bunny00.off)
+    message(FATAL_ERROR "CGAL's meshes not found (${cgal_data_archive}): the graphics tests render them (Debian: libcgal-demo; scripts/install-deps installs it)")
 endif()
 
 set(shell_tool_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ERRORS}>:-Werror>)

@@ -25,6 +25,15 @@ doctest_discover_tests(shell_tests)
 
 # Volume input through ITK and CGAL (shell::io) and the shellrt commands, in their own program:
 # ITK's headers are heavy.
+if(EXISTS ${SHELL_MESH_DIR}/bunny00.off)
+    add_executable(shell_mesh_tests main.cpp mesh_tests.cpp)
+    target_compile_definitions(shell_mesh_tests PRIVATE SHELL_MESH_DIR="${SHELL_MESH_DIR}")
+    target_link_libraries(shell_mesh_tests PRIVATE shell::scalar shell::partitioners
+                          shell::mesh_io shell::opencl doctest::doctest)
+    target_compile_options(shell_mesh_tests PRIVATE ${shell_warnings})
+    doctest_discover_tests(shell_mesh_tests)
+endif()
+
 if(TARGET shellrt)
     add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp)
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}

@@ -70,17 +70,20 @@ struct walk_start {
     shell_entry entry;
 };
 
-/// Throws invalid_ray for an invalid ray.
-inline walk_start start_walk(const grid& g, const ray& r) {
+/// Throws invalid_ray for an invalid ray. A query that needs the ray's geometry (a first-hit
+/// test) is handed it here, through `begin(index_ray, ray)`, before any region.
+template <class Q>
+walk_start start_walk(const grid& g, const ray& r, Q& q) {
     require_valid(r);
     const shell_index_ray ir = to_index_space(g, r);
+    if constexpr (requires { q.begin(ir, r); }) q.begin(ir, r);
     return {ir, shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max)};
 }
 
 /// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.
 template <walk_query Q, attribute A, class L>
 walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r);
+    const auto [ir, e] = start_walk(s.grid, r, q);
     const index3 n = s.grid.dims;
     const shell_unit* units = s.units.data();
     walk_stats stats;

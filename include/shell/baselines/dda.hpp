@@ -37,7 +37,7 @@ dda_structure<A> build_dda(const volume<float>& v) {
 
 template <walk_query Q, attribute A>
 walk_stats walk(const dda_structure<A>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r);
+    const auto [ir, e] = start_walk(s.grid, r, q);
     walk_stats stats;
     if (e.status == SHELL_ENTRY_MISS) return stats;
     dda_state state = dda_start(ir, e.x, e.y, e.z);

@@ -117,7 +117,7 @@ kdrope_structure<A> build_kdrope(const partition<A>& p, const split_tree& tree) 
 
 template <walk_query Q, attribute A>
 walk_stats walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r);
+    const auto [ir, e] = start_walk(s.grid, r, q);
     walk_stats stats;
     std::uint32_t node_reads = 0;
     if (e.status == SHELL_ENTRY_MISS) return stats;

@@ -1,6 +1,7 @@
 // Mesh scenes and first hits: voxelised object lists, closest and any hits on Shell and the
 // Kd-rope, against brute force over all triangles and CGAL's AABB_tree, on real meshes (CGAL's
 // bunny and armadillo) and adversarial ones.
+#include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/io/mesh.hpp"
@@ -8,6 +9,7 @@
 #include "shell/partitioners/mesh_voxels.hpp"
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
+#include "shell/testing/opencl_backend.hpp"
 
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
@@ -50,6 +52,25 @@ traced_mesh trace_ready(const triangle_mesh& m, int resolution) {
     auto shell = build_shell(vm.parts);
     auto kd = build_kdrope(vm.parts, vm.tree);
     return {std::move(vm), std::move(shell), std::move(kd)};
+}
+
+/// Each walk's hits of the rays: Shell and the Kd-rope on the scalar backend and on the OpenCL
+/// device of the test run.
+std::vector<std::pair<std::string, std::vector<hit>>>
+every_walk(const traced_mesh& t, std::span<const ray> rays, bool any) {
+    const mesh_scene& scene = t.vm.scene;
+    std::vector<std::pair<std::string, std::vector<hit>>> out;
+    auto scalar_hits = [&](const auto& structure) {
+        return any ? scalar::trace(structure, rays, any_hit(scene))
+                   : scalar::trace(structure, rays, closest_hit(scene));
+    };
+    out.emplace_back("shell (scalar)", scalar_hits(t.shell));
+    out.emplace_back("kd-rope (scalar)", scalar_hits(t.kdrope));
+    opencl::context& device = testing::opencl_backend::device();
+    const opencl::device_mesh mesh = device.upload_mesh(scene);
+    out.emplace_back("shell (opencl)", device.upload(t.shell).first_hits(rays, mesh, any));
+    out.emplace_back("kd-rope (opencl)", device.upload(t.kdrope).first_hits(rays, mesh, any));
+    return out;
 }
 
 double diagonal(const triangle_mesh& m) {
@@ -147,16 +168,21 @@ TEST_CASE("closest hits on a lattice cube: rays through its edges and corners ne
             rays.push_back(r);
         }
     REQUIRE(rays.size() > 2000);
-    const auto shell_hits = scalar::trace(t.shell, rays, closest_hit(t.vm.scene));
-    const auto kd_hits = scalar::trace(t.kdrope, rays, closest_hit(t.vm.scene));
     std::size_t misses = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const hit brute = brute_force_hit(t.vm.scene, rays[i]);
-        CAPTURE(i);
-        misses += !shell_hits[i].found() + !kd_hits[i].found() + !brute.found();
+        misses += !brute.found();
         CHECK(brute.t == doctest::Approx(4.0).epsilon(1e-6));
-        CHECK(same_hit(shell_hits[i], brute, 10.0));
-        CHECK(same_hit(kd_hits[i], brute, 10.0));
+    }
+    for (const auto& [walk, hits] : every_walk(t, rays, false)) {
+        CAPTURE(walk);
+        std::size_t walk_misses = 0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            CAPTURE(i);
+            walk_misses += !hits[i].found();
+            CHECK(hits[i].t == doctest::Approx(4.0).epsilon(1e-6));
+        }
+        CHECK(walk_misses == 0);
     }
     CHECK(misses == 0);
 }
@@ -175,19 +201,24 @@ TEST_CASE("any hit agrees with the closest hit for every t range, rays inside an
         r.t_min = float(len(rng) * 0.25);
         r.t_max = float(r.t_min + len(rng));
     }
-    const auto closest = scalar::trace(t.shell, rays, closest_hit(t.vm.scene));
-    const auto any = scalar::trace(t.shell, rays, any_hit(t.vm.scene));
-    std::size_t found = 0;
-    for (std::size_t i = 0; i < rays.size(); ++i) {
-        const hit brute = brute_force_hit(t.vm.scene, rays[i]);
-        CHECK(same_hit(closest[i], brute, 10.0));
-        CHECK(any[i].found() == brute.found());
-        if (any[i].found()) {
-            CHECK(any[i].t >= rays[i].t_min);
-            CHECK(any[i].t <= rays[i].t_max);
-        }
-        found += brute.found();
+    std::vector<hit> brute;
+    for (const ray& r : rays) brute.push_back(brute_force_hit(t.vm.scene, r));
+    for (const auto& [walk, closest] : every_walk(t, rays, false)) {
+        CAPTURE(walk);
+        for (std::size_t i = 0; i < rays.size(); ++i) CHECK(same_hit(closest[i], brute[i], 10.0));
     }
+    for (const auto& [walk, any] : every_walk(t, rays, true)) {
+        CAPTURE(walk);
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            CHECK(any[i].found() == brute[i].found());
+            if (any[i].found()) {
+                CHECK(any[i].t >= rays[i].t_min);
+                CHECK(any[i].t <= rays[i].t_max);
+            }
+        }
+    }
+    std::size_t found = 0;
+    for (const hit& h : brute) found += h.found();
     CHECK(found > 100); // both outcomes are exercised
     CHECK(found < rays.size() - 100);
 }
@@ -208,8 +239,8 @@ TEST_CASE("a ray missing the grid, one stopped before the surface, one starting 
     from_face.origin = {-1.0f, 0.3f, 0.4f};
     from_face.direction = {1.0f, 0.0f, 0.0f};
     const std::vector<ray> rays{miss, short_of, reaching, from_face};
-    for (const auto& hits : {scalar::trace(t.shell, rays, closest_hit(t.vm.scene)),
-                             scalar::trace(t.kdrope, rays, closest_hit(t.vm.scene))}) {
+    for (const auto& [walk, hits] : every_walk(t, rays, false)) {
+        CAPTURE(walk);
         CHECK_FALSE(hits[0].found());
         CHECK_FALSE(hits[1].found());
         REQUIRE(hits[2].found());
@@ -282,8 +313,7 @@ TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tre
     const traced_mesh t = trace_ready(bunny, 64);
     const camera cam = framing(mesh_bounds(bunny), {0.3, 0.2, 1.0}, {0, 1, 0}, 96, 96);
     const std::vector<ray> rays = primary_rays(cam);
-    const auto shell_hits = scalar::trace(t.shell, rays, closest_hit(t.vm.scene));
-    const auto kd_hits = scalar::trace(t.kdrope, rays, closest_hit(t.vm.scene));
+    const auto walks = every_walk(t, rays, false);
 
     using K = CGAL::Exact_predicates_inexact_constructions_kernel;
     std::vector<K::Triangle_3> triangles;
@@ -296,7 +326,7 @@ TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tre
     using primitive = CGAL::AABB_triangle_primitive<K, std::vector<K::Triangle_3>::iterator>;
     CGAL::AABB_tree<CGAL::AABB_traits<K, primitive>> tree(triangles.begin(), triangles.end());
     const double scale = diagonal(bunny);
-    std::size_t hits = 0, brute_checked = 0;
+    std::size_t hits = 0, brute_checked = 0, same_triangle = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const ray& r = rays[i];
         const K::Ray_3 query({r.origin[0], r.origin[1], r.origin[2]},
@@ -313,14 +343,19 @@ TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tre
             cgal.t = float(std::sqrt(CGAL::squared_distance(query.source(), p)));
         }
         CAPTURE(i);
-        CHECK(same_hit(shell_hits[i], cgal, scale));
-        CHECK(same_hit(kd_hits[i], cgal, scale));
+        for (const auto& [walk, found] : walks) {
+            CAPTURE(walk);
+            CHECK(same_hit(found[i], cgal, scale));
+            same_triangle += found[i].triangle == cgal.triangle;
+        }
         hits += cgal.found();
         if (i % 7 == 0) {
-            CHECK(same_hit(shell_hits[i], brute_force_hit(t.vm.scene, r), scale));
+            CHECK(same_hit(walks[0].second[i], brute_force_hit(t.vm.scene, r), scale));
             ++brute_checked;
         }
     }
+    // Where the triangles differ the two hit within rounding of a shared edge or vertex.
+    CHECK(double(same_triangle) >= 0.999 * double(walks.size() * rays.size()));
     CHECK(hits > rays.size() / 8);
     CHECK(brute_checked > 1000);
 }

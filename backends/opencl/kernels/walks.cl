@@ -1,5 +1,5 @@
-// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in three modes (path
-// integrals, per-ray counts, region lists). The per-step arithmetic is the scalar backend's
+// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in four modes (path
+// integrals, per-ray counts, region lists, first hits on a mesh scene's object lists). The per-step arithmetic is the scalar backend's
 // (shell/device/*.h, compiled here in float); what this file adds is the loop around it, which
 // mirrors walker.hpp, kdrope.hpp and dda.hpp line for line. Rays arrive in index space
 // (shell_ray_record); a path integral is scaled to world units at the end. The host prepends
@@ -10,19 +10,30 @@
 #include "shell/device/kdrope_step.h"
 #include "shell/device/records.h"
 #include "shell/device/shell_step.h"
+#include "shell/device/triangle_hit.h"
 
 #define SHELL_MODE_INTEGRALS 0
 #define SHELL_MODE_COUNTS 1
 #define SHELL_MODE_VISITS 2
+#define SHELL_MODE_HITS 3
 
 /// What a walk feeds while it runs; its mode is a constant at every call, so the unused parts
-/// fold away.
+/// fold away. A first-hit sink tests each region's object list and stops the walk (mesh.hpp's
+/// first_hit_query): at the first hit (any), or once the best hit lies within the regions
+/// walked so far (closest).
 typedef struct {
     int mode;
     shell_real sum;
     shell_u32 regions, reads, extra_reads, passes;
     shell_u32 visit_at, visit_end;
     __global shell_visit_record* visits;
+    __global const shell_triangle* triangles;
+    __global const shell_u32* list_offsets;
+    __global const shell_u32* list_items;
+    int any;
+    shell_real t_min;
+    shell_hit_ray hit_ray;
+    shell_hit best;
 } shell_sink;
 
 SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* offsets,
@@ -34,11 +45,16 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
     s.visit_at = mode == SHELL_MODE_VISITS ? offsets[ray] : 0;
     s.visit_end = mode == SHELL_MODE_VISITS ? offsets[ray + 1] : 0;
     s.visits = visits;
+    s.triangles = 0;
+    s.list_offsets = 0;
+    s.list_items = 0;
+    s.any = 0;
     return s;
 }
 
-SHELL_FN void shell_sink_visit(shell_sink* s, shell_u32 handle, shell_real t_enter,
-                               shell_real t_exit, shell_u32 attribute) {
+/// Feeds one region to the sink; returns 0 where the walk stops.
+SHELL_FN int shell_sink_visit(shell_sink* s, shell_u32 handle, shell_real t_enter,
+                              shell_real t_exit, shell_u32 attribute) {
     if (s->mode == SHELL_MODE_INTEGRALS) {
         shell_u32 bits = attribute;
         s->sum += (shell_real)(SHELL_DECODE(bits)) * (t_exit - t_enter);
@@ -51,6 +67,13 @@ SHELL_FN void shell_sink_visit(shell_sink* s, shell_u32 handle, shell_real t_ent
         v.attribute = attribute;
         s->visits[s->visit_at++] = v;
     }
+    if (s->mode == SHELL_MODE_HITS) {
+        int found = shell_hit_list(&s->hit_ray, s->triangles, s->list_offsets, s->list_items,
+                                   attribute, s->t_min, s->any, &s->best);
+        if (s->any) return !found;
+        return !(s->best.triangle != SHELL_NO_TRIANGLE && s->best.t <= t_exit);
+    }
+    return 1;
 }
 
 /// How the ray meets the grid. A direction component whose inverse overflows counts as 0, as on
@@ -66,7 +89,7 @@ SHELL_FN shell_real shell_device_axis(shell_real d, shell_real* inv) {
     return *inv == 0 ? 0 : d;
 }
 
-SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dims,
+SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dims, shell_sink* s,
                                                     __global uint* flags) {
     shell_device_start st;
     st.ray.ox = r.origin[0];
@@ -80,6 +103,11 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         st.entry.status = SHELL_ENTRY_MISS;
         return st;
     }
+    if (s->mode == SHELL_MODE_HITS) {
+        s->hit_ray = shell_hit_setup(st.ray);
+        s->t_min = r.t_min;
+        s->best.t = r.t_max;
+    }
     st.entry = shell_enter_grid(st.ray, dims.x, dims.y, dims.z, r.t_min, r.t_max);
     return st;
 }
@@ -91,7 +119,7 @@ SHELL_FN shell_u32 shell_device_step_bound(int4 dims) {
 /// Shell: walker.hpp's walk, in the layout SHELL_LAYOUT.
 SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, int4 dims,
                          shell_sink* s, __global uint* flags) {
-    shell_device_start st = shell_device_start_walk(r, dims, flags);
+    shell_device_start st = shell_device_start_walk(r, dims, s, flags);
     shell_entry e = st.entry;
     if (e.status == SHELL_ENTRY_MISS) return;
     shell_unit u;
@@ -119,7 +147,7 @@ SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, i
             ++s->passes;
         } else {
             ++s->regions;
-            shell_sink_visit(s, u.base, t, t_out, u.attribute);
+            if (!shell_sink_visit(s, u.base, t, t_out, u.attribute)) return;
         }
         if (x.t >= e.t_end) return;
         shell_unit next = units[u.base + shell_next_offset(SHELL_LAYOUT, u, b, x)];
@@ -138,7 +166,7 @@ SHELL_FN void shell_walk(__global const shell_unit* units, shell_ray_record r, i
 /// only the one rope it leaves by.
 SHELL_FN void kdrope_walk(__global const kdrope_node* nodes, __global const kdrope_leaf* leaves,
                           shell_ray_record r, int4 dims, shell_sink* s, __global uint* flags) {
-    shell_device_start st = shell_device_start_walk(r, dims, flags);
+    shell_device_start st = shell_device_start_walk(r, dims, s, flags);
     shell_entry e = st.entry;
     if (e.status == SHELL_ENTRY_MISS) return;
     __global const uint4* heads = (__global const uint4*)leaves;
@@ -164,7 +192,7 @@ SHELL_FN void kdrope_walk(__global const kdrope_node* nodes, __global const kdro
             atomic_or(flags, SHELL_FLAG_STEP_BOUND);
             return;
         }
-        shell_sink_visit(s, leaf, t, t_out, head.z);
+        if (!shell_sink_visit(s, leaf, t, t_out, head.z)) return;
         if (x.t >= e.t_end) return;
         if (x.x < 0 || x.y < 0 || x.z < 0 || x.x >= dims.x || x.y >= dims.y || x.z >= dims.z)
             return;
@@ -180,7 +208,7 @@ SHELL_FN void kdrope_walk(__global const kdrope_node* nodes, __global const kdro
 /// 3D-DDA: dda.hpp's walk over the grid of encoded voxels.
 SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dims, shell_sink* s,
                        __global uint* flags) {
-    shell_device_start st = shell_device_start_walk(r, dims, flags);
+    shell_device_start st = shell_device_start_walk(r, dims, s, flags);
     shell_entry e = st.entry;
     if (e.status == SHELL_ENTRY_MISS) return;
     dda_state state = dda_start(st.ray, e.x, e.y, e.z);
@@ -194,7 +222,7 @@ SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dim
         ++s->regions;
         shell_real t_exit = dda_exit_t(state);
         shell_real t_out = fmin(fmax(t_exit, t), e.t_end);
-        shell_sink_visit(s, index, t, t_out, value);
+        if (!shell_sink_visit(s, index, t, t_out, value)) return;
         if (t_exit >= e.t_end) return;
         dda_advance(st.ray, &state);
         if (state.x < 0 || state.y < 0 || state.z < 0 || state.x >= dims.x || state.y >= dims.y ||
@@ -212,7 +240,8 @@ SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dim
 #define SHELL_PARAMS_dda __global const shell_u32* values
 #define SHELL_ARGS_dda values
 
-/// The three entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits.
+/// The four entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits,
+/// NAME_hits.
 #define SHELL_WALK_KERNELS(NAME)                                                                   \
     __kernel void NAME##_integrals(SHELL_PARAMS_##NAME, __global const shell_ray_record* rays,     \
                                    uint n, int4 dims, float4 spacing, __global float* integrals,   \
@@ -246,6 +275,28 @@ SHELL_FN void dda_walk(__global const uint* values, shell_ray_record r, int4 dim
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_VISITS, i, offsets, visits);                     \
         NAME##_walk(SHELL_ARGS_##NAME, rays[i], dims, &s, flags);                                  \
+    }                                                                                              \
+    __kernel void NAME##_hits(SHELL_PARAMS_##NAME, __global const shell_ray_record* rays, uint n,  \
+                              int4 dims, float4 spacing, __global const shell_triangle* triangles, \
+                              __global const uint* list_offsets, __global const uint* list_items,  \
+                              int any, __global shell_hit_record* hits, __global uint* flags) {    \
+        uint i = get_global_id(0);                                                                 \
+        if (i >= n) return;                                                                        \
+        shell_sink s = shell_sink_open(SHELL_MODE_HITS, i, 0, 0);                                  \
+        s.triangles = triangles;                                                                   \
+        s.list_offsets = list_offsets;                                                             \
+        s.list_items = list_items;                                                                 \
+        s.any = any;                                                                               \
+        s.best.triangle = SHELL_NO_TRIANGLE;                                                       \
+        s.best.t = INFINITY;                                                                       \
+        s.best.u = s.best.v = 0;                                                                   \
+        NAME##_walk(SHELL_ARGS_##NAME, rays[i], dims, &s, flags);                                  \
+        shell_hit_record h;                                                                        \
+        h.triangle = s.best.triangle;                                                              \
+        h.t = h.triangle == SHELL_NO_TRIANGLE ? INFINITY : (float)s.best.t;                        \
+        h.u = h.triangle == SHELL_NO_TRIANGLE ? 0.0f : (float)s.best.u;                            \
+        h.v = h.triangle == SHELL_NO_TRIANGLE ? 0.0f : (float)s.best.v;                            \
+        hits[i] = h;                                                                               \
     }
 
 SHELL_WALK_KERNELS(shell)

@@ -8,6 +8,7 @@
 
 #include "shell/device/kdrope_step.h"
 #include "shell/device/shell_step.h"
+#include "shell/device/triangle_hit.h"
 
 /// A ray as a device walks it: origin and direction in the grid's index space, t in the ray's own
 /// parameter. The host computes it in double, so a ray on an integer lattice plane, or with a
@@ -72,6 +73,13 @@ typedef struct SHELL_ALIGN(16) {
     FIELD(shell_visit_record, handle)                                                              \
     FIELD(shell_visit_record, t_enter)                                                             \
     FIELD(shell_visit_record, t_exit)                                                              \
-    FIELD(shell_visit_record, attribute)
+    FIELD(shell_visit_record, attribute)                                                           \
+    SIZE(shell_triangle)                                                                           \
+    FIELD(shell_triangle, v)                                                                       \
+    SIZE(shell_hit_record)                                                                         \
+    FIELD(shell_hit_record, t)                                                                     \
+    FIELD(shell_hit_record, triangle)                                                              \
+    FIELD(shell_hit_record, u)                                                                     \
+    FIELD(shell_hit_record, v)
 
 #endif

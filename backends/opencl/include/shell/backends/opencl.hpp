@@ -6,6 +6,9 @@
 ///     std::vector<float> drr = resident.path_integrals(rays);
 ///     double kernel_s = resident.last_timing().kernel_s;  // from profiling events
 ///
+///     auto mesh = gpu.upload_mesh(scene);     // a mesh scene's triangles and object lists
+///     std::vector<shell::hit> hits = resident.first_hits(rays, mesh, /*any=*/false);
+///
 /// Every failure is a shell::opencl::error (or invalid_ray) with a one-line reason: no platform,
 /// no device matching the request, a kernel build failure (with the build log), a structure or
 /// batch larger than the device's memory, host and device disagreeing on a record's layout, a
@@ -16,6 +19,7 @@
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/device/records.h"
+#include "shell/mesh.hpp"
 #include "shell/parallel.hpp"
 #include "shell/queries.hpp"
 #include "shell/ray.hpp"
@@ -196,6 +200,9 @@ template <>
 struct device_attribute<label> {
     static constexpr const char* decode = "(float)(bits)";
 };
+/// An object list's id is a label too; its walks compile to the same program.
+template <>
+struct device_attribute<object_list> : device_attribute<label> {};
 
 /// What a structure puts on the device: its kernels' name prefix, the Shell unit layout its
 /// program is built for, its buffers, and the bytes a walk's counted reads load.
@@ -313,6 +320,21 @@ class device_rays {
 template <class Structure>
 class resident;
 
+/// A mesh scene's triangles and object lists on one device, for first-hit walks.
+class device_mesh {
+  public:
+    const mesh_scene& scene() const { return *scene_; }
+    std::size_t bytes() const { return bytes_; }
+
+  private:
+    friend class context;
+    template <class>
+    friend class resident;
+    const mesh_scene* scene_ = nullptr;
+    cl::Buffer triangles_, offsets_, items_;
+    std::size_t bytes_ = 0;
+};
+
 /// One device, its queue (with profiling) and its compiled programs.
 class context {
   public:
@@ -336,6 +358,24 @@ class context {
     /// Uploads a structure; `s` must outlive the result, which maps walks back to its regions.
     template <class Structure>
     resident<Structure> upload(const Structure& s);
+
+    /// Uploads a mesh scene's triangles and object lists; `s` must outlive the result.
+    device_mesh upload_mesh(const mesh_scene& s) {
+        device_mesh out;
+        out.scene_ = &s;
+        auto put = [&](cl::Buffer& buffer, std::span<const std::byte> bytes, const char* what) {
+            buffer = allocate(bytes.size(), what);
+            checked(std::string("uploading ") + what, [&] {
+                if (!bytes.empty())
+                    queue_.enqueueWriteBuffer(buffer, CL_TRUE, 0, bytes.size(), bytes.data());
+            });
+            out.bytes_ += bytes.size();
+        };
+        put(out.triangles_, std::as_bytes(std::span(s.triangles)), "the mesh's triangles");
+        put(out.offsets_, std::as_bytes(std::span(s.lists.offsets)), "the object list offsets");
+        put(out.items_, std::as_bytes(std::span(s.lists.items)), "the object lists");
+        return out;
+    }
 
     /// Validates the rays, takes them to the grid's index space and copies them to the device.
     device_rays upload(std::span<const ray> rays, const grid& g) {
@@ -575,6 +615,33 @@ class resident {
         return lists;
     }
 
+    /// First hits on a mesh scene whose object lists this structure's attributes index: the
+    /// closest hit of each ray in [t_min, t_max], or with `any` whether it hits at all there
+    /// (the triangle of some hit, t and barycentrics of that hit).
+    std::vector<hit> first_hits(const device_rays& rays, const device_mesh& mesh, bool any) {
+        const grid& g = mesh.scene().grid;
+        if (g.dims != structure_->grid.dims || g.spacing != structure_->grid.spacing ||
+            g.origin != structure_->grid.origin)
+            throw error("OpenCL: the mesh scene lies on another grid than the structure");
+        std::vector<shell_hit_record> records(rays.size());
+        run<shell_hit_record>(rays, "_hits", records.data(), [&](cl::Kernel& k) {
+            k.setArg(arg_ + 4, mesh.triangles_);
+            k.setArg(arg_ + 5, mesh.offsets_);
+            k.setArg(arg_ + 6, mesh.items_);
+            k.setArg(arg_ + 7, cl_int(any ? 1 : 0));
+            return arg_ + 8;
+        });
+        std::vector<hit> out(rays.size());
+        for (std::size_t i = 0; i < out.size(); ++i) {
+            const shell_hit_record& r = records[i];
+            if (r.triangle != SHELL_NO_TRIANGLE) out[i] = {r.t, r.triangle, r.u, r.v};
+        }
+        return out;
+    }
+    std::vector<hit> first_hits(std::span<const ray> rays, const device_mesh& mesh, bool any) {
+        return first_hits(context_->upload(rays, structure_->grid), mesh, any);
+    }
+
   private:
     /// The kernel `suffix` with the structure, the batch's rays and the grid's size; its outputs
     /// go at arg_ + 4 onwards.
@@ -604,9 +671,10 @@ class resident {
         last_.kernel_s += event_seconds(done);
     }
 
-    /// Runs the kernel `suffix` over every batch, each writing one T per ray into out.
-    template <class T>
-    void run(const device_rays& rays, const char* suffix, T* out) {
+    /// Runs the kernel `suffix` over every batch, each writing one T per ray into out. `inputs`
+    /// sets the kernel's further inputs from arg_ + 4 and returns the argument after them.
+    template <class T, class Inputs>
+    void run(const device_rays& rays, const char* suffix, T* out, Inputs&& inputs) {
         const grid& g = structure_->grid;
         if (rays.grid().dims != g.dims || rays.grid().spacing != g.spacing ||
             rays.grid().origin != g.origin)
@@ -616,8 +684,9 @@ class resident {
             checked(std::string("running ") + traits::kernels + suffix, [&] {
                 cl::Buffer results = context_->allocate(b.count * sizeof(T), "results");
                 cl::Kernel k = kernel(suffix, b);
-                k.setArg(arg_ + 4, results);
-                k.setArg(arg_ + 5, flags_);
+                const cl_uint at = inputs(k);
+                k.setArg(at, results);
+                k.setArg(at + 1, flags_);
                 launch(k, b.count);
                 cl::Event done;
                 context_->queue().enqueueReadBuffer(results, CL_TRUE, 0, b.count * sizeof(T),
@@ -626,6 +695,11 @@ class resident {
             });
             check_flags();
         }
+    }
+
+    template <class T>
+    void run(const device_rays& rays, const char* suffix, T* out) {
+        run<T>(rays, suffix, out, [&](cl::Kernel&) { return arg_ + 4; });
     }
 
     void check_flags() {

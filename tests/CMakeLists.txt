@@ -175,6 +175,31 @@ if(TARGET shellrt)
                            "" --device quantum)
     shellrt_opencl_refuses(opencl_build_failure "OpenCL: kernel build failed"
                            "SHELL_OPENCL_OPTIONS=-cl-no-such-option")
+    # render: a shaded bunny on both backends and structures; bad requests refused.
+    file(WRITE ${shellrt_scratch}/existing.png "keep me")
+    file(WRITE ${shellrt_scratch}/mesh.xyz "0 0 0")
+    set(bunny ${SHELL_MESH_DIR}/bunny00.off)
+    foreach(backend scalar opencl)
+        foreach(structure shell kdrope)
+            add_test(NAME shellrt.render.${backend}_${structure}
+                     COMMAND shellrt render ${bunny} -o ${shellrt_scratch}/bunny-${backend}.png
+                             --size "96 64" --resolution 48 --force --backend ${backend}
+                             --structure ${structure})
+            set_tests_properties(shellrt.render.${backend}_${structure} PROPERTIES
+                PASS_REGULAR_EXPRESSION "75408 triangles.* Mrays/s primary \\(6144 rays\\)")
+        endforeach()
+    endforeach()
+    shellrt_refuses(render_missing_mesh "absent.off: no such file"
+                    render ${shellrt_scratch}/absent.off -o ${shellrt_scratch}/a.png)
+    shellrt_refuses(render_not_a_mesh "mesh.xyz: not a mesh"
+                    render ${shellrt_scratch}/mesh.xyz -o ${shellrt_scratch}/a.png)
+    shellrt_refuses(render_existing_output "exists \\(use --force"
+                    render ${bunny} -o ${shellrt_scratch}/existing.png)
+    shellrt_refuses(render_bad_size "--size needs 2 numbers" render ${bunny} -o x.png --size 64)
+    shellrt_refuses(render_bad_resolution "mesh resolution must be in"
+                    render ${bunny} -o ${shellrt_scratch}/r.png --resolution 0)
+    shellrt_refuses(render_zero_light "a direction is zero"
+                    render ${bunny} -o ${shellrt_scratch}/l.png --light "0 0 0" --size "8 8")
     if(EXISTS ${lung})
         shellrt_refuses(existing_output "exists \\(use --force"
                         drr ${lung} -O ${shellrt_scratch}/existing -r "8 8")

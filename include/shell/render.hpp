@@ -100,45 +100,45 @@ inline vec3 hit_point(const ray& r, const hit& h) {
             r.origin[2] + double(h.t) * r.direction[2]};
 }
 
-/// One shadow ray per primary ray: from its hit point towards the light (a unit direction),
-/// starting `offset` world units off the surface so that it does not hit its own triangle. A
-/// primary ray that missed gets a ray of length zero at its own origin (shading ignores it).
+/// One shadow ray per hit, in the order of the primary rays: from the hit point towards the
+/// light (a unit direction), starting `offset` world units off the surface so that it does not
+/// hit its own triangle.
 inline std::vector<ray> shadow_rays(std::span<const ray> primary, std::span<const hit> hits,
                                     const vec3& light, double offset) {
     const vec3 l = detail::unit(light);
-    std::vector<ray> out(primary.size());
+    std::vector<ray> out;
     for (std::size_t i = 0; i < primary.size(); ++i) {
-        ray& s = out[i];
-        for (int a = 0; a < 3; ++a) s.direction[a] = float(l[a]);
-        if (!hits[i].found()) {
-            s.origin = primary[i].origin;
-            s.t_min = s.t_max = 0.0f;
-            continue;
+        if (!hits[i].found()) continue;
+        ray s;
+        const vec3 p = hit_point(primary[i], hits[i]);
+        for (int a = 0; a < 3; ++a) {
+            s.origin[a] = float(p[a]);
+            s.direction[a] = float(l[a]);
         }
         s.t_min = float(offset);
-        const vec3 p = hit_point(primary[i], hits[i]);
-        for (int a = 0; a < 3; ++a) s.origin[a] = float(p[a]);
+        out.push_back(s);
     }
     return out;
 }
 
 /// An 8-bit grey image: background 0; a hit shaded 40 + 215 (|n.v| (0.25 + 0.75 lit max(0, n.l)))
-/// with the normal turned to face the viewer.
+/// with the normal turned to face the viewer. `shadows` are the hits of shadow_rays' rays.
 inline std::vector<std::uint8_t> shade(const mesh_scene& s, std::span<const ray> primary,
                                        std::span<const hit> hits, std::span<const hit> shadows,
                                        const vec3& light) {
     const vec3 l = detail::unit(light);
     std::vector<std::uint8_t> pixels(primary.size(), 0);
+    std::size_t shadow = 0;
     for (std::size_t i = 0; i < primary.size(); ++i) {
         if (!hits[i].found()) continue;
+        const bool lit = !shadows[shadow++].found();
         const auto& n = s.normals[hits[i].triangle];
         const ray& r = primary[i];
         double facing = n[0] * r.direction[0] + n[1] * r.direction[1] + n[2] * r.direction[2];
         const double sign = facing > 0.0 ? -1.0 : 1.0;
         facing = std::fabs(facing);
         const double lambert = std::max(0.0, sign * (n[0] * l[0] + n[1] * l[1] + n[2] * l[2]));
-        const double lit = shadows[i].found() ? 0.0 : 1.0;
-        const double value = 40.0 + 215.0 * facing * (0.25 + 0.75 * lit * lambert);
+        const double value = 40.0 + 215.0 * facing * (0.25 + 0.75 * (lit ? lambert : 0.0));
         pixels[i] = std::uint8_t(std::clamp(value, 0.0, 255.0));
     }
     return pixels;

@@ -1,4 +1,4 @@
-// shellrt: the command line of the Shell library for CT volumes.
+// shellrt: the command line of the Shell library for CT volumes and voxelised meshes.
 //
 //   shellrt info VOLUME [--json]
 //   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
@@ -6,9 +6,11 @@
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
 //   shellrt bench VOLUME [--threshold HU ...] [--max-deviation HU ...] [--rays N ...] [--json]
+//   shellrt render MESH -o IMAGE.png [camera] [--resolution N] [--structure ...] [--backend ...]
 //
 // Every failure is one line on stderr and exit status 1 (2 for a malformed command line).
 #include "drr_command.hpp"
+#include "render_command.hpp"
 #include "trace_command.hpp"
 
 #include "shell/bench/evaluation.hpp"
@@ -210,6 +212,30 @@ int main(int argc, char** argv) {
     add_memory_options(drr, q);
     drr->add_flag("--json", json, "print a JSON summary");
 
+    shell::rt::render_request rq;
+    std::string render_size = "1024 1024", render_eye, render_look_at, render_from = "0.3 0.2 1",
+                render_up = "0 1 0", render_light = "0.5 1 0.8";
+    CLI::App* render = app.add_subcommand(
+        "render", "a shaded image of a mesh: primary and shadow rays through its object lists");
+    render->add_option("MESH", rq.mesh, "an .off, .obj, .ply or .stl mesh")->required();
+    render->add_option("-o,--output", rq.output, "the PNG to write")->required();
+    render->add_flag("--force", rq.force, "overwrite an existing image");
+    render->add_option("--size", render_size, "image pixels \"W H\"")->capture_default_str();
+    render->add_option("--resolution", rq.resolution, "voxels along the mesh's longest side")
+        ->capture_default_str();
+    render->add_option("--eye", render_eye, "camera position \"x y z\" (default: framing)");
+    render->add_option("--look-at", render_look_at, "point looked at (default: mesh centre)");
+    render->add_option("--from", render_from, "without --eye: direction to the camera")
+        ->capture_default_str();
+    render->add_option("--up", render_up, "image up direction")->capture_default_str();
+    render->add_option("--fov", rq.fov, "vertical field of view, degrees")->capture_default_str();
+    render->add_option("--light", render_light, "direction towards the light")
+        ->capture_default_str();
+    render->add_option("--structure", rq.structure, "shell or kdrope")->capture_default_str();
+    render->add_option("--backend", rq.backend, "scalar or opencl")->capture_default_str();
+    render->add_option("--device", rq.device, "OpenCL device: index or name");
+    render->add_flag("--json", json, "print a JSON summary");
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
@@ -300,6 +326,43 @@ int main(int argc, char** argv) {
             }
             if (e.worst_check() > 1e-3)
                 throw std::runtime_error("device and scalar results disagree");
+            return 0;
+        }
+        if (*render) {
+            const auto wh = numbers<2>("--size", render_size);
+            if (wh[0] != std::floor(wh[0]) || wh[1] != std::floor(wh[1]))
+                throw std::invalid_argument("--size needs whole pixels");
+            rq.width = int(wh[0]);
+            rq.height = int(wh[1]);
+            if (!render_eye.empty()) rq.eye = numbers<3>("--eye", render_eye);
+            if (!render_look_at.empty()) rq.look_at = numbers<3>("--look-at", render_look_at);
+            rq.from = numbers<3>("--from", render_from);
+            rq.up = numbers<3>("--up", render_up);
+            rq.light = numbers<3>("--light", render_light);
+            const shell::rt::render_summary s = shell::rt::run_render(rq);
+            const double primary = s.primary_rays / s.primary_s / 1e6;
+            const double shadow = s.shadow_rays / s.shadow_s / 1e6;
+            if (json)
+                std::cout << nlohmann::json{{"image", rq.output},
+                                            {"triangles", s.triangles},
+                                            {"grid", s.grid},
+                                            {"regions", s.regions},
+                                            {"object_lists", s.lists},
+                                            {"build_s", s.build_s},
+                                            {"primary_rays", s.primary_rays},
+                                            {"shadow_rays", s.shadow_rays},
+                                            {"primary_mrays_per_s", primary},
+                                            {"shadow_mrays_per_s", shadow},
+                                            {"device", s.device}}
+                                 .dump(2)
+                          << "\n";
+            else
+                std::printf("%s: %zu triangles, grid %dx%dx%d, %zu regions, %zu object lists, "
+                            "built in %.2f s; %s on %s: %.2f Mrays/s primary (%zu rays), %.2f "
+                            "Mrays/s shadow (%zu rays)\n",
+                            rq.output.c_str(), s.triangles, s.grid[0], s.grid[1], s.grid[2],
+                            s.regions, s.lists, s.build_s, rq.structure.c_str(), s.device.c_str(),
+                            primary, s.primary_rays, shadow, s.shadow_rays);
             return 0;
         }
         if (*trace) {

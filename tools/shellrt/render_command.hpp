@@ -1,0 +1,133 @@
+/// `shellrt render`: a shaded image of a triangle mesh (a primary ray per pixel and a shadow ray
+/// per hit towards a directional light) through the mesh's voxelised object lists, walked by
+/// Shell or the Kd-rope on the scalar or OpenCL backend. Kept apart from main.cpp so that the
+/// tests run the command itself.
+#pragma once
+
+#include "shell/backends/opencl.hpp"
+#include "shell/backends/scalar.hpp"
+#include "shell/baselines/kdrope.hpp"
+#include "shell/io/image_output.hpp"
+#include "shell/io/mesh.hpp"
+#include "shell/mesh.hpp"
+#include "shell/partitioners/mesh_voxels.hpp"
+#include "shell/render.hpp"
+#include "shell/shell.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace shell::rt {
+
+struct render_request {
+    std::string mesh;
+    std::string output;
+    bool force = false;
+    int width = 1024, height = 1024;
+    int resolution = 128; ///< voxels along the mesh's longest side
+    std::optional<vec3> eye, look_at;
+    vec3 from{0.3, 0.2, 1.0}; ///< without --eye: the direction the camera looks from
+    vec3 up{0.0, 1.0, 0.0};
+    double fov = 40.0;
+    vec3 light{0.5, 1.0, 0.8};       ///< towards the light
+    std::string structure = "shell"; ///< shell | kdrope
+    std::string backend = "scalar";  ///< scalar | opencl
+    std::string device;
+};
+
+struct render_summary {
+    std::size_t triangles = 0, regions = 0, lists = 0;
+    index3 grid{};
+    double build_s = 0.0;
+    std::size_t primary_rays = 0, shadow_rays = 0, hits = 0;
+    double primary_s = 0.0, shadow_s = 0.0; ///< device kernel time on OpenCL, wall on scalar
+    std::string device;
+};
+
+namespace detail {
+
+inline double seconds_since(std::chrono::steady_clock::time_point start) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+/// Primary and shadow hits through one structure, timed.
+template <class Structure>
+void trace_render(const render_request& q, const Structure& structure, const mesh_scene& scene,
+                  std::span<const ray> primary, std::vector<hit>& hits, std::vector<ray>& shadow,
+                  std::vector<hit>& shadow_hits, double offset, render_summary& summary) {
+    if (q.backend == "opencl") {
+        opencl::context c(q.device);
+        summary.device = c.device().description();
+        auto resident = c.upload(structure);
+        const opencl::device_mesh mesh = c.upload_mesh(scene);
+        hits = resident.first_hits(primary, mesh, false);
+        summary.primary_s = resident.last_timing().kernel_s;
+        shadow = shadow_rays(primary, hits, q.light, offset);
+        shadow_hits = resident.first_hits(shadow, mesh, true);
+        summary.shadow_s = resident.last_timing().kernel_s;
+        return;
+    }
+    summary.device = "scalar backend, " +
+                     std::to_string(std::max(1u, std::thread::hardware_concurrency())) + " threads";
+    auto start = std::chrono::steady_clock::now();
+    hits = scalar::trace(structure, primary, closest_hit(scene));
+    summary.primary_s = seconds_since(start);
+    shadow = shadow_rays(primary, hits, q.light, offset);
+    start = std::chrono::steady_clock::now();
+    shadow_hits = scalar::trace(structure, shadow, any_hit(scene));
+    summary.shadow_s = seconds_since(start);
+}
+
+} // namespace detail
+
+inline render_summary run_render(const render_request& q) {
+    if (q.structure != "shell" && q.structure != "kdrope")
+        throw std::invalid_argument("unknown structure " + q.structure + " (shell or kdrope)");
+    if (q.backend != "scalar" && q.backend != "opencl")
+        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    shell::detail::unit(q.light); // a zero light is refused before any work
+    io::check_writable(q.output, q.force);
+
+    render_summary summary;
+    const triangle_mesh m = io::read_mesh(q.mesh);
+    const auto bounds = mesh_bounds(m);
+    camera cam = framing(bounds, q.from, q.up, q.width, q.height, q.fov);
+    if (q.look_at) cam.look_at = *q.look_at;
+    if (q.eye) cam.eye = *q.eye;
+    const std::vector<ray> primary = primary_rays(cam);
+
+    const auto start = std::chrono::steady_clock::now();
+    const partitioners::voxelized_mesh vm = partitioners::voxelize_mesh(m, q.resolution);
+    summary.triangles = m.triangles.size();
+    summary.regions = vm.parts.regions();
+    summary.lists = vm.scene.lists.count();
+    summary.grid = vm.scene.grid.dims;
+    const double diagonal = std::hypot(bounds[1][0] - bounds[0][0], bounds[1][1] - bounds[0][1],
+                                       bounds[1][2] - bounds[0][2]);
+    const double offset = 1e-4 * diagonal; // shadow rays start this far off their surface
+    std::vector<hit> hits, shadow_hits;
+    std::vector<ray> shadow;
+    if (q.structure == "shell") {
+        const auto s = build_shell(vm.parts);
+        summary.build_s = detail::seconds_since(start);
+        detail::trace_render(q, s, vm.scene, primary, hits, shadow, shadow_hits, offset, summary);
+    } else {
+        const auto s = build_kdrope(vm.parts, vm.tree);
+        summary.build_s = detail::seconds_since(start);
+        detail::trace_render(q, s, vm.scene, primary, hits, shadow, shadow_hits, offset, summary);
+    }
+    summary.primary_rays = primary.size();
+    summary.shadow_rays = shadow.size();
+    for (const hit& h : hits) summary.hits += h.found();
+    io::write_png(q.output, q.width, q.height,
+                  shade(vm.scene, primary, hits, shadow_hits, q.light));
+    return summary;
+}
+
+} // namespace shell::rt

@@ -16,6 +16,9 @@ find_package(CGAL QUIET COMPONENTS ImageIO)
 find_package(OpenCL QUIET)
 find_package(ITK QUIET COMPONENTS ITKCommon ITKIOImageBase ITKIOMeta ITKIONRRD ITKIONIFTI ITKIOGDCM)
 find_path(SHELL_OPENCL_CPP_INCLUDE_DIR CL/opencl.hpp HINTS ${OpenCL_INCLUDE_DIRS})
+# Embree 3, the CPU peer of the mesh benchmark (examples/mesh_bench.cpp); optional.
+find_path(SHELL_EMBREE_INCLUDE_DIR embree3/rtcore.h)
+find_library(SHELL_EMBREE_LIBRARY embree3)
 
 # The core: grid, partitions, the Shell layout and builder, the walker and its queries.
 # No CGAL, no OpenCL.

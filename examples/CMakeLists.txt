@@ -25,3 +25,12 @@ shell_example(shell_bench bench.cpp shell::scalar shell::partitioners)
 shell_example(custom_partitioner custom_partitioner.cpp shell::testing doctest::doctest)
 # The paper's evaluation on an OpenCL device: Shell vs Kd-rope vs 3D-DDA (scripts/gpu-bench).
 shell_example(shell_gpu_bench gpu_bench.cpp shell::evaluation)
+# First hits on meshes: Shell vs Kd-rope (scalar, OpenCL) vs Embree 3 where found (docs/benchmarks.md).
+shell_example(shell_mesh_bench mesh_bench.cpp shell::scalar shell::partitioners shell::mesh_io
+              shell::opencl)
+if(SHELL_EMBREE_INCLUDE_DIR AND SHELL_EMBREE_LIBRARY)
+    target_include_directories(shell_mesh_bench PRIVATE ${PROJECT_SOURCE_DIR}/bench/include
+                               ${SHELL_EMBREE_INCLUDE_DIR})
+    target_link_libraries(shell_mesh_bench PRIVATE ${SHELL_EMBREE_LIBRARY})
+    target_compile_definitions(shell_mesh_bench PRIVATE SHELL_HAVE_EMBREE)
+endif()

@@ -15,13 +15,18 @@ add_executable(shell_tests
     walker_tests.cpp
     lung_tests.cpp
     conformance_tests.cpp
-    opencl_tests.cpp)
+    opencl_tests.cpp
+    multi_device_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shell_tests PRIVATE shell::testing shell::partitioners shell::opencl
                       doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
+# One batch on three PoCL devices of unequal speed (two pthread devices, one single-core basic).
+add_test(NAME opencl.several_pocl_devices COMMAND shell_tests -tc=several*)
+set_tests_properties(opencl.several_pocl_devices PROPERTIES ENVIRONMENT
+    "POCL_DEVICES=pthread pthread basic;SHELL_OPENCL_DEVICES=all;SHELL_TEST_MIN_DEVICES=3")
 
 # Volume input through ITK and CGAL (shell::io) and the shellrt commands, in their own program:
 # ITK's headers are heavy.

@@ -340,13 +340,11 @@ class context {
   public:
     /// Opens the device `request` names (see select_device) and reports it on `log`, if given.
     explicit context(std::string_view request = {}, std::ostream* log = nullptr)
-        : device_(select_device(request)) {
-        checked("creating a context on " + device_.name, [&] {
-            context_ = cl::Context(device_.handle);
-            queue_ = cl::CommandQueue(context_, device_.handle, CL_QUEUE_PROFILING_ENABLE);
-        });
-        if (log)
-            *log << "OpenCL device [" << device_.index << "]: " << device_.description() << "\n";
+        : context(select_device(request), log, 0) {}
+
+    /// Opens one device of devices().
+    static std::unique_ptr<context> open(device_info device, std::ostream* log = nullptr) {
+        return std::unique_ptr<context>(new context(std::move(device), log, 0));
     }
 
     const device_info& device() const { return device_; }
@@ -491,6 +489,15 @@ class context {
     }
 
   private:
+    context(device_info device, std::ostream* log, int) : device_(std::move(device)) {
+        checked("creating a context on " + device_.name, [&] {
+            context_ = cl::Context(device_.handle);
+            queue_ = cl::CommandQueue(context_, device_.handle, CL_QUEUE_PROFILING_ENABLE);
+        });
+        if (log)
+            *log << "OpenCL device [" << device_.index << "]: " << device_.description() << "\n";
+    }
+
     /// Throws unless the device's sizes and offsets of the shared records equal the host's.
     void check_layout(const cl::Program& program) {
         const std::vector<cl_uint> host = host_layout(), device = device_layout(program);

@@ -34,3 +34,5 @@ if(SHELL_EMBREE_INCLUDE_DIR AND SHELL_EMBREE_LIBRARY)
     target_link_libraries(shell_mesh_bench PRIVATE ${SHELL_EMBREE_LIBRARY})
     target_compile_definitions(shell_mesh_bench PRIVATE SHELL_HAVE_EMBREE)
 endif()
+# One batch over 1..D OpenCL devices: rays/s, speed-up, efficiency (docs/benchmarks.md).
+shell_example(shell_scaling_bench scaling_bench.cpp shell::evaluation)

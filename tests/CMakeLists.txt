@@ -183,6 +183,22 @@ if(TARGET shellrt)
                            "" --device quantum)
     shellrt_opencl_refuses(opencl_build_failure "OpenCL: kernel build failed"
                            "SHELL_OPENCL_OPTIONS=-cl-no-such-option")
+    # drr on two identical PoCL devices at once gives one device's image, bit for bit.
+    foreach(devices one:0 two:all)
+        string(REPLACE ":" ";" pair ${devices})
+        list(GET pair 0 label)
+        list(GET pair 1 request)
+        add_test(NAME shellrt.drr.${label}_device
+                 COMMAND shellrt drr ${shellrt_scratch}/tiny.mha -O ${shellrt_scratch}/${label}-
+                         -t raw -r "512 512" --force --backend opencl --device ${request})
+        set_tests_properties(shellrt.drr.${label}_device PROPERTIES
+                             ENVIRONMENT "POCL_DEVICES=pthread pthread")
+    endforeach()
+    add_test(NAME shellrt.drr.devices_agree
+             COMMAND ${CMAKE_COMMAND} -E compare_files ${shellrt_scratch}/one-0000.raw
+                     ${shellrt_scratch}/two-0000.raw)
+    set_tests_properties(shellrt.drr.devices_agree PROPERTIES
+                         DEPENDS "shellrt.drr.one_device;shellrt.drr.two_device")
     # render: a shaded bunny on both backends and structures; bad requests refused.
     file(WRITE ${shellrt_scratch}/existing.png "keep me")
     file(WRITE ${shellrt_scratch}/mesh.xyz "0 0 0")

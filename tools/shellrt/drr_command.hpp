@@ -3,6 +3,7 @@
 /// apart from main.cpp so that the tests run the commands themselves.
 #pragma once
 
+#include "shell/backends/multi_device.hpp"
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
@@ -332,22 +333,28 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
 
     const auto start = std::chrono::steady_clock::now();
     std::function<std::vector<float>(const std::vector<ray>&)> trace;
-    std::optional<opencl::context> gpu;
+    // One device or several (--device all, all:TEXT, or a list): each view's rays are spread
+    // over them. The structure must fit the smallest.
+    std::optional<opencl::device_pool> gpu;
+    const opencl::device_info* device = nullptr;
     if (q.backend == "opencl") {
         gpu.emplace(q.device);
-        summary.device = gpu->device().description();
+        for (std::size_t d = 0; d < gpu->size(); ++d) {
+            const opencl::device_info& info = (*gpu)[d].device();
+            summary.device += (d ? "; " : "") + info.description();
+            if (!device || std::min(info.max_allocation, info.global_memory) <
+                               std::min(device->max_allocation, device->global_memory))
+                device = &info;
+        }
     }
-    const opencl::device_info* device = gpu ? &gpu->device() : nullptr;
     // `trace` owns the structure (and, on a device, its resident copy).
     auto serve = [&](auto structure) {
         using S = decltype(structure);
         auto held = std::make_shared<S>(std::move(structure));
         summary.structure_bytes = held->bytes();
         if (gpu) {
-            auto resident = std::make_shared<opencl::resident<S>>(gpu->upload(*held));
-            trace = [resident, held](const std::vector<ray>& r) {
-                return resident->path_integrals(r);
-            };
+            auto spread = std::make_shared<opencl::pooled<S>>(gpu->upload(*held));
+            trace = [spread, held](const std::vector<ray>& r) { return spread->path_integrals(r); };
         } else {
             trace = [held](const std::vector<ray>& r) { return scalar::path_integrals(*held, r); };
         }

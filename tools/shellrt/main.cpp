@@ -207,8 +207,9 @@ int main(int argc, char** argv) {
     drr->add_option("--structure", q.structure, "shell, kdrope or dda")->capture_default_str();
     drr->add_option("--backend", q.backend, "scalar or opencl")->capture_default_str();
     drr->add_option("--device", q.device,
-                    "OpenCL device: index or name (default $SHELL_OPENCL_DEVICE, "
-                    "else the first GPU)");
+                    "OpenCL device(s): index or name, a comma-separated list, all, or all:TEXT "
+                    "(every device whose name holds TEXT); default $SHELL_OPENCL_DEVICES, "
+                    "$SHELL_OPENCL_DEVICE, else the first GPU");
     add_memory_options(drr, q);
     drr->add_flag("--json", json, "print a JSON summary");
 

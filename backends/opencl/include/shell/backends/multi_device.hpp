@@ -8,7 +8,8 @@
 ///
 /// Chunks are guided (each grab takes a quarter of what is left divided by the device count,
 /// between min_chunk and max_chunk rays), so a fast device keeps taking work while a slow one
-/// finishes its last chunk, and the tail stays short. Every device walks its rays with the same
+/// finishes its last chunk, and the tail stays short; a pool of one device takes the whole batch
+/// at once, as resident does. Every device walks its rays with the same
 /// kernels as the single-device backend: the same devices give the same bits.
 #pragma once
 
@@ -163,7 +164,9 @@ class pooled {
             if (stop || next >= rays.size()) return false;
             const std::size_t left = rays.size() - next;
             const std::size_t guided = left / (4 * devices);
-            count = std::min(left, std::clamp(guided, pool_->min_chunk, pool_->max_chunk));
+            count = devices == 1
+                        ? left
+                        : std::min(left, std::clamp(guided, pool_->min_chunk, pool_->max_chunk));
             first = next;
             next += count;
             return true;

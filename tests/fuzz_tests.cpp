@@ -1,6 +1,7 @@
 // The fuzz harnesses (tests/fuzz) on their seeds, which they must serve, on every input kept in
 // tests/fuzz/regressions/<harness>/ (inputs that once broke a property), which must now pass, and
 // the ITK-backed volume harness on blind mutations of its seeds ($SHELL_FUZZ_MUTATIONS per seed).
+#include "fuzz/mesh_harness.hpp"
 #include "fuzz/volume_harness.hpp"
 
 #include <doctest/doctest.h>
@@ -17,9 +18,13 @@ namespace fs = std::filesystem;
 namespace {
 
 const std::pair<const char*, std::function<fuzz::outcome(fuzz::bytes)>> harnesses[] = {
-    {"hostile_rays", fuzz::hostile_rays},     {"ray_file", fuzz::ray_file},
-    {"partition", fuzz::partition},           {"scene_file", fuzz::scene_file},
-    {"metaimage_file", fuzz::metaimage_file}, {"volume_file", fuzz::volume_file}};
+    {"hostile_rays", fuzz::hostile_rays},
+    {"ray_file", fuzz::ray_file},
+    {"partition", fuzz::partition},
+    {"scene_file", fuzz::scene_file},
+    {"metaimage_file", fuzz::metaimage_file},
+    {"volume_file", fuzz::volume_file},
+    {"mesh_file", fuzz::mesh_file}};
 
 std::vector<fuzz::seed> seeds_of(const std::string& harness) {
     if (harness == "hostile_rays") return fuzz::hostile_ray_seeds();
@@ -27,6 +32,7 @@ std::vector<fuzz::seed> seeds_of(const std::string& harness) {
     if (harness == "partition") return fuzz::partition_seeds();
     if (harness == "scene_file") return fuzz::scene_file_seeds();
     if (harness == "metaimage_file") return fuzz::metaimage_file_seeds();
+    if (harness == "mesh_file") return fuzz::mesh_file_seeds();
     return fuzz::volume_file_seeds();
 }
 

@@ -95,6 +95,9 @@ struct mesh_scene {
     std::vector<shell_triangle> triangles;
     object_lists lists;
     std::vector<std::array<float, 3>> normals; ///< unit geometric normals, world space
+    /// Triangles of zero area (exactly, in index space): the voxeliser lists them nowhere, so no
+    /// walk hits them, and brute force leaves them out too.
+    std::vector<bool> degenerate;
 };
 
 /// The mesh's triangles in g's index space (computed in double, rounded once) and their normals.
@@ -176,7 +179,8 @@ inline hit brute_force_hit(const mesh_scene& s, const ray& r) {
     first_hit_query<false> q(s);
     q.begin(to_index_space(s.grid, r), r);
     for (std::uint32_t id = 0; id < s.triangles.size(); ++id)
-        shell_hit_triangle(&q.ray, &s.triangles[id], id, q.t_min, &q.best);
+        if (id >= s.degenerate.size() || !s.degenerate[id])
+            shell_hit_triangle(&q.ray, &s.triangles[id], id, q.t_min, &q.best);
     return q.result(r);
 }
 

@@ -13,11 +13,9 @@ int main(int argc, char** argv) {
     namespace fs = std::filesystem;
     using namespace shell::fuzz;
     const std::pair<const char*, std::vector<seed>> sets[] = {
-        {"hostile_rays", hostile_ray_seeds()},
-        {"ray_file", ray_file_seeds()},
-        {"partition", partition_seeds()},
-        {"scene_file", scene_file_seeds()},
-        {"metaimage_file", metaimage_file_seeds()}};
+        {"hostile_rays", hostile_ray_seeds()},      {"ray_file", ray_file_seeds()},
+        {"partition", partition_seeds()},           {"scene_file", scene_file_seeds()},
+        {"metaimage_file", metaimage_file_seeds()}, {"mesh_file", mesh_file_seeds()}};
     for (const auto& [harness, seeds] : sets) {
         const fs::path folder = fs::path(argv[1]) / harness;
         fs::create_directories(folder);

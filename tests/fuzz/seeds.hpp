@@ -122,4 +122,22 @@ inline std::vector<seed> metaimage_file_seeds() {
     return out;
 }
 
+/// One small mesh per format the mesh reader takes (the first byte picks the extension and the
+/// grid's resolution): a closed tetrahedron (OFF), a non-planar quad (OBJ), a triangle (ASCII
+/// PLY), a flat triangle (ASCII STL).
+inline std::vector<seed> mesh_file_seeds() {
+    using detail::text;
+    return {{"tetrahedron.off", text(0, "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n"
+                                        "3 0 3 2\n3 1 2 3\n")},
+            {"quad.obj", text(1 + 4 * 3, "v 0 0 0\nv 2 0 0\nv 2 1 0\nv 0 1 0.5\nf 1 2 3 4\n")},
+            {"triangle.ply",
+             text(2 + 4 * 1, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                             "property float y\nproperty float z\nelement face 1\n"
+                             "property list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n"
+                             "0 1 1\n3 0 1 2\n")},
+            {"flat.stl",
+             text(3 + 4 * 5, "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n"
+                             "vertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n")}};
+}
+
 } // namespace shell::fuzz

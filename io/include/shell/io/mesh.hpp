@@ -10,15 +10,78 @@
 #include <cmath>
 #include <cstddef>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <string>
 #include <vector>
 
 namespace shell::io {
 
+namespace detail {
+
+/// Refuses what CGAL's readers would act on unchecked (they take the header's word): a PLY
+/// property before any element (CGAL 5.5 reads elements_.back() of an empty vector), and element
+/// or OFF counts beyond what the file's bytes could hold (CGAL reserves them).
+inline void check_mesh_header(const std::string& path, const std::string& ext) {
+    std::ifstream in(path, std::ios::binary);
+    std::error_code ec;
+    const std::uintmax_t bytes = std::filesystem::file_size(path, ec);
+    auto too_many = [&](const std::string& count, const char* what) {
+        std::size_t used = 0;
+        unsigned long long n = 0;
+        try {
+            n = std::stoull(count, &used);
+        } catch (const std::exception&) {
+            throw io_error(path + ": " + what + " count \"" + count + "\" is not a number");
+        }
+        if (used != count.size() || count[0] == '-')
+            throw io_error(path + ": " + what + " count \"" + count + "\" is not a number");
+        if (n > bytes)
+            throw io_error(path + ": " + what + " count " + count + " exceeds what its " +
+                           std::to_string(bytes) + " bytes can hold");
+    };
+    std::string line;
+    if (ext == ".ply") {
+        bool element = false;
+        for (int k = 0; k < 10000 && std::getline(in, line); ++k) {
+            std::istringstream words(line);
+            std::string word, name, count;
+            words >> word;
+            if (word == "end_header") return;
+            if (word == "element") {
+                if (!(words >> name >> count))
+                    throw io_error(path + ": a PLY element line lacks its name or count");
+                too_many(count, "PLY element");
+                element = true;
+            } else if (word == "property" && !element) {
+                throw io_error(path + ": a PLY property comes before any element");
+            }
+        }
+        throw io_error(path + ": the PLY header does not end (no end_header)");
+    }
+    if (ext == ".off") {
+        // OFF, then the three counts on the first line that is not blank or a comment.
+        while (std::getline(in, line)) {
+            std::istringstream words(line);
+            std::string word;
+            if (!(words >> word) || word[0] == '#') continue;
+            if (word.find("OFF") != std::string::npos && !(words >> word)) continue;
+            if (word == "BINARY") return; // the counts follow as binary integers
+            std::string faces;
+            words >> faces;
+            too_many(word, "OFF vertex");
+            if (!faces.empty()) too_many(faces, "OFF face");
+            return;
+        }
+    }
+}
+
+} // namespace detail
+
 /// The mesh in `path`; polygons of more than three corners are split into a fan of triangles.
 /// Throws io_error naming the file for one that is missing, unreadable, of an unknown format,
 /// empty, or holding a non-finite point, a polygon of fewer than three corners or an index out
-/// of range.
+/// of range, or a header whose counts exceed the file.
 inline triangle_mesh read_mesh(const std::string& path) {
     namespace fs = std::filesystem;
     std::error_code ec;
@@ -27,6 +90,7 @@ inline triangle_mesh read_mesh(const std::string& path) {
     for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
     if (ext != ".off" && ext != ".obj" && ext != ".ply" && ext != ".stl")
         throw io_error(path + ": not a mesh (OFF, OBJ, PLY or STL by its extension)");
+    detail::check_mesh_header(path, ext);
     using point = CGAL::Exact_predicates_inexact_constructions_kernel::Point_3;
     std::vector<point> points;
     std::vector<std::vector<std::size_t>> polygons;

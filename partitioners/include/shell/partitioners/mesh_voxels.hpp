@@ -36,10 +36,14 @@ inline volume<float> voxelize(mesh_scene& s, double margin = 1.0 / 1024.0) {
     using kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
     const grid& g = s.grid;
     std::vector<std::pair<std::uint64_t, std::uint32_t>> overlaps; // (voxel, triangle)
+    s.degenerate.assign(s.triangles.size(), false);
     for (std::uint32_t id = 0; id < s.triangles.size(); ++id) {
         const float* v = s.triangles[id].v;
         const kernel::Triangle_3 tri({v[0], v[1], v[2]}, {v[3], v[4], v[5]}, {v[6], v[7], v[8]});
-        if (tri.is_degenerate()) continue; // no ray hits it (zero area)
+        if (tri.is_degenerate()) { // zero area: listed nowhere, never hit
+            s.degenerate[id] = true;
+            continue;
+        }
         index3 lo, hi;
         for (int a = 0; a < 3; ++a) {
             const double low = std::min({v[a], v[3 + a], v[6 + a]});

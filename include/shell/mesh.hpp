@@ -103,7 +103,7 @@ struct mesh_scene {
 /// The mesh's triangles in g's index space (computed in double, rounded once) and their normals.
 inline mesh_scene make_mesh_scene(const triangle_mesh& m, const grid& g, object_lists lists) {
     mesh_bounds(m);
-    mesh_scene s{g, {}, std::move(lists), {}};
+    mesh_scene s{g, {}, std::move(lists), {}, {}};
     s.triangles.reserve(m.triangles.size());
     s.normals.reserve(m.triangles.size());
     for (const auto& t : m.triangles) {

@@ -1,5 +1,6 @@
 find_package(PNG REQUIRED)
 find_package(doctest REQUIRED)
+find_package(CLI11 REQUIRED)
 
 set(example_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ERRORS}>:-Werror>)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
@@ -27,7 +28,7 @@ shell_example(custom_partitioner custom_partitioner.cpp shell::testing doctest::
 shell_example(shell_gpu_bench gpu_bench.cpp shell::evaluation)
 # First hits on meshes: Shell vs Kd-rope (scalar, OpenCL) vs Embree 3 where found (docs/benchmarks.md).
 shell_example(shell_mesh_bench mesh_bench.cpp shell::scalar shell::partitioners shell::mesh_io
-              shell::opencl)
+              shell::opencl CLI11::CLI11)
 if(SHELL_EMBREE_INCLUDE_DIR AND SHELL_EMBREE_LIBRARY)
     target_include_directories(shell_mesh_bench PRIVATE ${PROJECT_SOURCE_DIR}/bench/include
                                ${SHELL_EMBREE_INCLUDE_DIR})
@@ -35,4 +36,4 @@ if(SHELL_EMBREE_INCLUDE_DIR AND SHELL_EMBREE_LIBRARY)
     target_compile_definitions(shell_mesh_bench PRIVATE SHELL_HAVE_EMBREE)
 endif()
 # One batch over 1..D OpenCL devices: rays/s, speed-up, efficiency (docs/benchmarks.md).
-shell_example(shell_scaling_bench scaling_bench.cpp shell::evaluation)
+shell_example(shell_scaling_bench scaling_bench.cpp shell::evaluation CLI11::CLI11)

@@ -18,6 +18,8 @@
 #include "shell/bench/embree_peer.hpp"
 #endif
 
+#include <CLI/CLI.hpp>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -48,41 +50,21 @@ struct options {
 
 options parse(int argc, char** argv) {
     options o;
-    for (int i = 1; i < argc; ++i) {
-        const std::string a = argv[i];
-        auto value = [&]() -> std::string {
-            if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
-            return argv[++i];
-        };
-        auto whole = [&](int lo, int hi) {
-            const std::string text = value();
-            char* end = nullptr;
-            const long v = std::strtol(text.c_str(), &end, 10);
-            if (end == text.c_str() || *end || v < lo || v > hi)
-                throw std::invalid_argument(a + " needs a whole number in [" + std::to_string(lo) +
-                                            ", " + std::to_string(hi) + "], not \"" + text + "\"");
-            return int(v);
-        };
-        if (a == "--size")
-            o.size = whole(1, 8192);
-        else if (a == "--resolution")
-            o.resolution = whole(1, 1000);
-        else if (a == "--repeat")
-            o.repeat = whole(1, 100);
-        else if (a == "--device")
-            o.device = value();
-        else if (a == "--no-opencl")
-            o.opencl = false;
-        else if (a == "--no-scalar")
-            o.scalar = false;
-        else if (a == "--csv")
-            o.csv = value();
-        else if (!a.empty() && a[0] == '-')
-            throw std::invalid_argument("unknown option " + a);
-        else
-            o.meshes.push_back(a);
+    CLI::App app{"First hits on meshes: Shell vs Kd-rope (scalar, OpenCL) vs Embree 3"};
+    app.add_option("MESH", o.meshes, "meshes (OFF, OBJ, PLY, STL)")->required();
+    app.add_option("--size", o.size, "image pixels a side")->check(CLI::Range(1, 8192));
+    app.add_option("--resolution", o.resolution, "voxels along the longest side")
+        ->check(CLI::Range(1, 1000));
+    app.add_option("--repeat", o.repeat, "timed runs (best of)")->check(CLI::Range(1, 100));
+    app.add_option("--device", o.device, "OpenCL device: index or name");
+    app.add_flag("!--no-opencl", o.opencl, "skip the OpenCL device");
+    app.add_flag("!--no-scalar", o.scalar, "skip the CPU peers");
+    app.add_option("--csv", o.csv, "also write the rows as CSV");
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        std::exit(app.exit(e) == 0 ? 0 : 2); // --help is not an error
     }
-    if (o.meshes.empty()) throw std::invalid_argument("no mesh given (e.g. bunny00.off)");
     return o;
 }
 

@@ -16,6 +16,8 @@
 #include "shell/ray_sets.hpp"
 #include "shell/shell.hpp"
 
+#include <CLI/CLI.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -40,37 +42,20 @@ struct options {
 
 options parse(int argc, char** argv) {
     options o;
-    for (int i = 1; i < argc; ++i) {
-        const std::string a = argv[i];
-        auto value = [&]() -> std::string {
-            if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
-            return argv[++i];
-        };
-        auto number = [&](double lo, double hi) {
-            const std::string text = value();
-            char* end = nullptr;
-            const double v = std::strtod(text.c_str(), &end);
-            if (end == text.c_str() || *end || !(v >= lo && v <= hi))
-                throw std::invalid_argument(a + " needs a number in [" + std::to_string(lo) + ", " +
-                                            std::to_string(hi) + "], not \"" + text + "\"");
-            return v;
-        };
-        if (a == "--volume")
-            o.volume = value();
-        else if (a == "--devices")
-            o.devices = value();
-        else if (a == "--rays")
-            o.rays = std::size_t(number(1, 1 << 28));
-        else if (a == "--views")
-            o.views = int(number(1, 4096));
-        else if (a == "--drr-size")
-            o.drr_size = int(number(1, 4096));
-        else if (a == "--threshold")
-            o.threshold = number(0, 1e4);
-        else if (a == "--repeat")
-            o.repeat = int(number(1, 100));
-        else
-            throw std::invalid_argument("unknown argument " + a);
+    CLI::App app{"One batch of rays over 1..D OpenCL devices"};
+    app.add_option("--volume", o.volume, "a MetaImage CT (default: the thorax phantom)");
+    app.add_option("--devices", o.devices, "devices: all, all:TEXT or a list")
+        ->capture_default_str();
+    app.add_option("--rays", o.rays, "RC-1 rays")->check(CLI::Range(1, 1 << 28));
+    app.add_option("--views", o.views, "cone-beam views")->check(CLI::Range(1, 4096));
+    app.add_option("--drr-size", o.drr_size, "DRR pixels a side")->check(CLI::Range(1, 4096));
+    app.add_option("--threshold", o.threshold, "octree std-dev criterion, HU")
+        ->check(CLI::Range(0.0, 1e4));
+    app.add_option("--repeat", o.repeat, "timed runs (best of)")->check(CLI::Range(1, 100));
+    try {
+        app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+        std::exit(app.exit(e) == 0 ? 0 : 2); // --help is not an error
     }
     return o;
 }

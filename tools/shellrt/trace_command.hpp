@@ -11,11 +11,8 @@
 
 #include "shell/io/ray_file.hpp"
 
+#include <cstddef>
 #include <cstdio>
-#include <cstdlib>
-#include <fstream>
-#include <limits>
-#include <sstream>
 #include <string>
 #include <vector>
 

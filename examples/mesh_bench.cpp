@@ -1,7 +1,7 @@
 // First hits on real meshes (docs/benchmarks.md): primary rays of a WxW image and one shadow ray
-// per hit, through the voxelised object lists, by Shell and the Kd-rope over the same regions on
-// the scalar backend and on an OpenCL device, and by Embree 3 on the same CPU where it was found
-// at build time. Every peer traces the same rays in the same run; each is checked against Shell
+// per hit, through the voxelised object lists, by Shell (paper and compressed unit layouts) and
+// the Kd-rope over the same regions on the scalar backend and on an OpenCL device, and by Embree 3
+// on the same CPU where it was found at build time. Every peer traces the same rays in the same run; each is checked against Shell
 // on the scalar backend. Prints a Markdown table; --csv also writes its rows.
 //
 //   shell_mesh_bench MESH... [--size W] [--resolution N] [--repeat R] [--device D] [--no-opencl]
@@ -110,14 +110,15 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
     const auto build_start = std::chrono::steady_clock::now();
     const partitioners::voxelized_mesh vm = partitioners::voxelize_mesh(m, o.resolution);
     const auto shell_s = build_shell(vm.parts);
+    const auto compressed_s = build_shell<object_list, compressed_layout>(vm.parts);
     const auto kdrope_s = build_kdrope(vm.parts, vm.tree);
     const double build =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - build_start).count();
     std::printf("%s: %zu triangles, grid %dx%dx%d, %zu regions, %zu object lists (%zu entries), "
-                "Shell %.1f MB, Kd-rope %.1f MB, built in %.2f s\n",
+                "Shell %.1f MB (compressed %.1f MB), Kd-rope %.1f MB, built in %.2f s\n",
                 name.c_str(), m.triangles.size(), vm.scene.grid.dims[0], vm.scene.grid.dims[1],
                 vm.scene.grid.dims[2], vm.parts.regions(), vm.scene.lists.count(),
-                vm.scene.lists.items.size(), shell_s.bytes() / 1e6,
+                vm.scene.lists.items.size(), shell_s.bytes() / 1e6, compressed_s.bytes() / 1e6,
                 (kdrope_s.nodes.size() * sizeof(kdrope_node) +
                  kdrope_s.leaves.size() * sizeof(kdrope_leaf)) /
                     1e6,
@@ -143,7 +144,7 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
         r.agree_primary = agreement(hits, reference, scale, false);
         r.agree_shadow = agreement(shadow_hits, reference_shadow, scale, true);
         rows.push_back(r);
-        std::printf("  %-8s %-40s %8.2f Mrays/s primary %8.2f Mrays/s shadow\n", peer.c_str(),
+        std::printf("  %-16s %-40s %8.2f Mrays/s primary %8.2f Mrays/s shadow\n", peer.c_str(),
                     where.c_str(), primary.size() / r.primary_s / 1e6,
                     shadow.size() / r.shadow_s / 1e6);
     };
@@ -161,6 +162,7 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
     };
     if (o.scalar) {
         scalar_peer("Shell", shell_s);
+        scalar_peer("Shell compressed", compressed_s);
         scalar_peer("Kd-rope", kdrope_s);
 #ifdef SHELL_HAVE_EMBREE
         const bench::embree_scene embree(m);
@@ -195,6 +197,7 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
                 });
         };
         device_peer("Shell", shell_s);
+        device_peer("Shell compressed", compressed_s);
         device_peer("Kd-rope", kdrope_s);
     }
 }

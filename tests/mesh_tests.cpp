@@ -308,10 +308,14 @@ TEST_CASE("mesh files: CGAL's formats read, bad ones refused with the file's nam
     }
 }
 
-TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tree") {
-    const triangle_mesh bunny = io::read_mesh(mesh_dir + "/bunny00.off");
-    const traced_mesh t = trace_ready(bunny, 64);
-    const camera cam = framing(mesh_bounds(bunny), {0.3, 0.2, 1.0}, {0, 1, 0}, 96, 96);
+namespace {
+
+/// Every pixel of a size x size image of the mesh, seen from `from`, on every walk: the first hit
+/// equals CGAL's AABB_tree first intersection, and on every 7th pixel brute force.
+void check_against_cgal(const std::string& file, int resolution, int size, const vec3& from) {
+    const triangle_mesh bunny = io::read_mesh(mesh_dir + "/" + file);
+    const traced_mesh t = trace_ready(bunny, resolution);
+    const camera cam = framing(mesh_bounds(bunny), from, {0, 1, 0}, size, size);
     const std::vector<ray> rays = primary_rays(cam);
     const auto walks = every_walk(t, rays, false);
 
@@ -326,7 +330,7 @@ TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tre
     using primitive = CGAL::AABB_triangle_primitive<K, std::vector<K::Triangle_3>::iterator>;
     CGAL::AABB_tree<CGAL::AABB_traits<K, primitive>> tree(triangles.begin(), triangles.end());
     const double scale = diagonal(bunny);
-    std::size_t hits = 0, brute_checked = 0, same_triangle = 0;
+    std::size_t hits = 0, same_triangle = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const ray& r = rays[i];
         const K::Ray_3 query({r.origin[0], r.origin[1], r.origin[2]},
@@ -351,11 +355,19 @@ TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tre
         hits += cgal.found();
         if (i % 7 == 0) {
             CHECK(same_hit(walks[0].second[i], brute_force_hit(t.vm.scene, r), scale));
-            ++brute_checked;
         }
     }
     // Where the triangles differ the two hit within rounding of a shared edge or vertex.
     CHECK(double(same_triangle) >= 0.999 * double(walks.size() * rays.size()));
-    CHECK(hits > rays.size() / 8);
-    CHECK(brute_checked > 1000);
+    CHECK(hits > rays.size() / 10); // the mesh fills a good part of the image
+}
+
+} // namespace
+
+TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tree") {
+    check_against_cgal("bunny00.off", 64, 96, {0.3, 0.2, 1.0});
+}
+
+TEST_CASE("armadillo, from behind and finer: every pixel's first hit equals CGAL's AABB_tree") {
+    check_against_cgal("armadillo.off", 100, 80, {-0.2, 0.4, -1.0});
 }

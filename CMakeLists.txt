@@ -118,6 +118,8 @@ target_link_libraries(shell_testing INTERFACE shell_scalar)
 
 install(DIRECTORY include/ partitioners/include/ backends/scalar/include/
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES io/include/shell/io/mesh.hpp io/include/shell/io/io_error.hpp
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/shell/io)
 install(TARGETS shell shell_scalar shell_partitioners shell_mesh_io shell_testing
         EXPORT shellTargets)
 set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)

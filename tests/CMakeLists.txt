@@ -213,6 +213,12 @@ if(TARGET shellrt)
                 PASS_REGULAR_EXPRESSION "75408 triangles.* Mrays/s primary \\(6144 rays\\)")
         endforeach()
     endforeach()
+    add_test(NAME shellrt.render.two_devices
+             COMMAND shellrt render ${bunny} -o ${shellrt_scratch}/bunny-two.png --size "300 300"
+                     --resolution 48 --force --backend opencl --device all)
+    set_tests_properties(shellrt.render.two_devices PROPERTIES
+        ENVIRONMENT "POCL_DEVICES=pthread pthread"
+        PASS_REGULAR_EXPRESSION "pthread.*; .*pthread.* Mrays/s primary \\(90000 rays\\)")
     shellrt_refuses(render_missing_mesh "absent.off: no such file"
                     render ${shellrt_scratch}/absent.off -o ${shellrt_scratch}/a.png)
     shellrt_refuses(render_not_a_mesh "mesh.xyz: not a mesh"

@@ -234,7 +234,9 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     render->add_option("--structure", rq.structure, "shell or kdrope")->capture_default_str();
     render->add_option("--backend", rq.backend, "scalar or opencl")->capture_default_str();
-    render->add_option("--device", rq.device, "OpenCL device: index or name");
+    render->add_option("--device", rq.device,
+                       "OpenCL device(s): index or name, a comma-separated list, all, or "
+                       "all:TEXT");
     render->add_flag("--json", json, "print a JSON summary");
 
     try {

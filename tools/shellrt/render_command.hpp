@@ -4,7 +4,7 @@
 /// tests run the command itself.
 #pragma once
 
-#include "shell/backends/opencl.hpp"
+#include "shell/backends/multi_device.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/io/image_output.hpp"
@@ -46,7 +46,8 @@ struct render_summary {
     index3 grid{};
     double build_s = 0.0;
     std::size_t primary_rays = 0, shadow_rays = 0, hits = 0;
-    double primary_s = 0.0, shadow_s = 0.0; ///< device kernel time on OpenCL, wall on scalar
+    /// Kernel time on one OpenCL device, wall clock on several and on the scalar backend.
+    double primary_s = 0.0, shadow_s = 0.0;
     std::string device;
 };
 
@@ -62,15 +63,19 @@ void trace_render(const render_request& q, const Structure& structure, const mes
                   std::span<const ray> primary, std::vector<hit>& hits, std::vector<ray>& shadow,
                   std::vector<hit>& shadow_hits, double offset, render_summary& summary) {
     if (q.backend == "opencl") {
-        opencl::context c(q.device);
-        summary.device = c.device().description();
-        auto resident = c.upload(structure);
-        const opencl::device_mesh mesh = c.upload_mesh(scene);
-        hits = resident.first_hits(primary, mesh, false);
-        summary.primary_s = resident.last_timing().kernel_s;
+        // One device (its kernel time) or several (the batch's wall-clock time, transfers in).
+        opencl::device_pool pool(q.device);
+        for (std::size_t d = 0; d < pool.size(); ++d)
+            summary.device += (d ? "; " : "") + pool[d].device().description();
+        auto spread = pool.upload(structure);
+        auto seconds = [&] {
+            return pool.size() == 1 ? spread.last_shares()[0].kernel_s : spread.last_wall_seconds();
+        };
+        hits = spread.first_hits(primary, scene, false);
+        summary.primary_s = seconds();
         shadow = shadow_rays(primary, hits, q.light, offset);
-        shadow_hits = resident.first_hits(shadow, mesh, true);
-        summary.shadow_s = resident.last_timing().kernel_s;
+        shadow_hits = spread.first_hits(shadow, scene, true);
+        summary.shadow_s = seconds();
         return;
     }
     summary.device = "scalar backend, " +

@@ -26,17 +26,6 @@ struct drr_geometry {
     vec3 isocenter{0.0, 0.0, 0.0};
 };
 
-namespace detail {
-inline vec3 cross(const vec3& a, const vec3& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
-}
-inline vec3 unit(const vec3& a, const char* what) {
-    const double n = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
-    if (!(n > 0.0) || !std::isfinite(n)) throw std::invalid_argument(what);
-    return {a[0] / n, a[1] / n, a[2] / n};
-}
-} // namespace detail
-
 /// A view in explicit form (TIGRE/ASTRA users convert to it without ambiguity): the source, the
 /// detector's centre, and the world step from one pixel to the next along a row (u) and down a
 /// column (v). Pixel (c, r) lies at centre + (c - c0) u + (r - r0) v.

@@ -48,6 +48,18 @@ struct grid {
     }
 };
 
+namespace detail {
+inline vec3 cross(const vec3& a, const vec3& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+/// a / |a|; throws std::invalid_argument(what) for a zero or non-finite a.
+inline vec3 unit(const vec3& a, const char* what) {
+    const double n = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (!(n > 0.0) || !std::isfinite(n)) throw std::invalid_argument(what);
+    return {a[0] / n, a[1] / n, a[2] / n};
+}
+} // namespace detail
+
 inline std::string to_string(const index3& v) {
     return std::to_string(v[0]) + "x" + std::to_string(v[1]) + "x" + std::to_string(v[2]);
 }

@@ -114,10 +114,8 @@ inline mesh_scene make_mesh_scene(const triangle_mesh& m, const grid& g, object_
         }
         s.triangles.push_back(tri);
         const vec3 &a = m.points[t[0]], &b = m.points[t[1]], &c = m.points[t[2]];
-        const vec3 e1{b[0] - a[0], b[1] - a[1], b[2] - a[2]};
-        const vec3 e2{c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-        const vec3 n{e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
-                     e1[0] * e2[1] - e1[1] * e2[0]};
+        const vec3 n = detail::cross({b[0] - a[0], b[1] - a[1], b[2] - a[2]},
+                                     {c[0] - a[0], c[1] - a[1], c[2] - a[2]});
         const double length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
         const double scale = length > 0.0 ? 1.0 / length : 0.0;
         s.normals.push_back({float(n[0] * scale), float(n[1] * scale), float(n[2] * scale)});

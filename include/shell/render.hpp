@@ -19,13 +19,7 @@ namespace shell {
 namespace detail {
 
 inline vec3 unit(const vec3& v) {
-    const double n = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    if (!(n > 0.0) || !std::isfinite(n)) throw std::invalid_argument("a direction is zero");
-    return {v[0] / n, v[1] / n, v[2] / n};
-}
-
-inline vec3 cross3(const vec3& a, const vec3& b) {
-    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return unit(v, "a direction is zero");
 }
 
 } // namespace detail
@@ -72,8 +66,8 @@ inline std::vector<ray> primary_rays(const camera& c) {
         throw std::invalid_argument("the field of view must be in (0, 180) degrees");
     const vec3 forward =
         detail::unit({c.look_at[0] - c.eye[0], c.look_at[1] - c.eye[1], c.look_at[2] - c.eye[2]});
-    const vec3 right = detail::unit(detail::cross3(forward, c.up));
-    const vec3 up = detail::cross3(right, forward);
+    const vec3 right = detail::unit(detail::cross(forward, c.up));
+    const vec3 up = detail::cross(right, forward);
     const double pi = 3.14159265358979323846;
     const double half = std::tan(0.5 * c.fov_degrees * pi / 180.0);
     const double aspect = double(c.width) / double(c.height);

@@ -339,9 +339,9 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     const opencl::device_info* device = nullptr;
     if (q.backend == "opencl") {
         gpu.emplace(q.device);
+        summary.device = gpu->description();
         for (std::size_t d = 0; d < gpu->size(); ++d) {
             const opencl::device_info& info = (*gpu)[d].device();
-            summary.device += (d ? "; " : "") + info.description();
             if (!device || std::min(info.max_allocation, info.global_memory) <
                                std::min(device->max_allocation, device->global_memory))
                 device = &info;

@@ -65,8 +65,7 @@ void trace_render(const render_request& q, const Structure& structure, const mes
     if (q.backend == "opencl") {
         // One device (its kernel time) or several (the batch's wall-clock time, transfers in).
         opencl::device_pool pool(q.device);
-        for (std::size_t d = 0; d < pool.size(); ++d)
-            summary.device += (d ? "; " : "") + pool[d].device().description();
+        summary.device = pool.description();
         auto spread = pool.upload(structure);
         auto seconds = [&] {
             return pool.size() == 1 ? spread.last_shares()[0].kernel_s : spread.last_wall_seconds();

@@ -43,13 +43,8 @@ inline std::vector<device_info> select_devices(std::string_view request = {}) {
     std::vector<device_info> out;
     if (wanted == "all" || wanted.rfind("all:", 0) == 0) {
         const std::string text = wanted == "all" ? "" : wanted.substr(4);
-        auto lower = [](std::string s) {
-            for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
-            return s;
-        };
         for (const device_info& d : devices())
-            if (lower(d.platform + " / " + d.name).find(lower(text)) != std::string::npos)
-                out.push_back(d);
+            if (d.matches(text)) out.push_back(d);
         if (out.empty()) throw error("OpenCL: no device matches \"" + text + "\"");
         return out;
     }
@@ -90,6 +85,13 @@ class device_pool {
 
     std::size_t size() const { return contexts_.size(); }
     context& operator[](std::size_t i) { return *contexts_[i]; }
+    /// Every device's description, "; " between them.
+    std::string description() const {
+        std::string out;
+        for (const auto& c : contexts_)
+            out += (out.empty() ? "" : "; ") + c->device().description();
+        return out;
+    }
 
     /// Rays per grab: at least min_chunk (a launch must fill a device), at most max_chunk.
     std::size_t min_chunk = std::size_t(1) << 16;

@@ -112,6 +112,15 @@ struct device_info {
     unsigned compute_units = 0;
     cl::Device handle;
 
+    /// Whether "platform / device" holds `text`, ignoring case (what a name request matches).
+    bool matches(std::string_view text) const {
+        auto lower = [](std::string s) {
+            for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
+            return s;
+        };
+        return lower(platform + " / " + name).find(lower(std::string(text))) != std::string::npos;
+    }
+
     /// "platform / device (OpenCL version, N compute units, G GiB)".
     std::string description() const {
         return platform + " / " + name + " (" + version + ", " + std::to_string(compute_units) +
@@ -179,12 +188,8 @@ inline device_info select_device(std::string_view request = {}) {
             throw error("OpenCL: no device " + wanted + "; devices:" + listing());
         return all[index];
     }
-    auto lower = [](std::string s) {
-        for (char& c : s) c = char(std::tolower(static_cast<unsigned char>(c)));
-        return s;
-    };
     for (const device_info& d : all)
-        if (lower(d.platform + " / " + d.name).find(lower(wanted)) != std::string::npos) return d;
+        if (d.matches(wanted)) return d;
     throw error("OpenCL: no device matches \"" + wanted + "\"; devices:" + listing());
 }
 

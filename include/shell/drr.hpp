@@ -1,4 +1,4 @@
-/// Cone-beam DRR geometry with plastimatch's names and meanings (DESIGN.md §9).
+/// Cone-beam DRR geometry with plastimatch's names and meanings (docs/design.md §9).
 ///
 /// source = iso + sad * n; plt = unit(n x vup); pup = unit(plt x n); detector centre =
 /// source - sid * n; pixel (c, r) at centre + (c - c0) (Wmm/W) (-plt) + (r - r0) (Hmm/H) (-pup);

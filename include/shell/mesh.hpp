@@ -1,5 +1,5 @@
 /// Graphics scenes: a triangle mesh over a voxel grid whose regions carry object lists (the
-/// triangles overlapping them), and the first-hit queries that walk it (DESIGN.md §4-5).
+/// triangles overlapping them), and the first-hit queries that walk it (docs/design.md §4.7, §5.2).
 ///
 /// A mesh scene holds the triangles in the grid's index space and one compact table of object
 /// lists; a region's 32-bit attribute is the index of its list. The walk tests a region's list

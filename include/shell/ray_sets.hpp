@@ -1,4 +1,4 @@
-/// The paper's four ray sets (Xiao et al., section 5; DESIGN.md §7): every ray starts on the
+/// The paper's four ray sets (Xiao et al., section 5; docs/design.md §7.1): every ray starts on the
 /// volume's surface and points inwards.
 ///
 /// | set  | directions                              | origins                                  |

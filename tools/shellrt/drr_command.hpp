@@ -1,6 +1,6 @@
 /// `shellrt build` and `shellrt drr`: a saved scene of a CT, and DRRs of a CT or a scene with
-/// plastimatch's geometry (DESIGN.md §9) through a chosen partition, structure and backend. Kept
-/// apart from main.cpp so that the tests run the commands themselves.
+/// plastimatch's geometry (docs/design.md §9) through a chosen partition, structure and backend.
+/// Kept apart from main.cpp so that the tests run the commands themselves.
 #pragma once
 
 #include "shell/backends/multi_device.hpp"

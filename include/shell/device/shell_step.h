@@ -40,7 +40,7 @@ using std::fmin;
 using std::rint;
 #endif
 
-/// Bits of a packed voxel coordinate: x in bits 0-9, y in 10-20, z in 21-31 (DESIGN.md §3).
+/// Bits of a packed voxel coordinate: x in bits 0-9, y in 10-20, z in 21-31 (docs/design.md §3.2).
 #define SHELL_BITS_X 10
 #define SHELL_BITS_Y 11
 #define SHELL_BITS_Z 11

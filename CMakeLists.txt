@@ -38,14 +38,21 @@ target_include_directories(shell_scalar INTERFACE
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(shell_scalar INTERFACE shell Threads::Threads)
 
-# The partitioners: octree through CGAL's Orthtree, single voxels, user box lists.
+# The partitioners without CGAL: BSP, single voxels, user box lists, the homogeneity criteria.
 add_library(shell_partitioners INTERFACE)
 add_library(shell::partitioners ALIAS shell_partitioners)
 set_target_properties(shell_partitioners PROPERTIES EXPORT_NAME partitioners)
 target_include_directories(shell_partitioners INTERFACE
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/partitioners/include>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(shell_partitioners INTERFACE shell CGAL::CGAL)
+target_link_libraries(shell_partitioners INTERFACE shell)
+
+# The partitioners through CGAL (same folder): octree (Orthtree), Kd-tree (Kd_tree) and mesh
+# voxelisation (the exact triangle-box test).
+add_library(shell_cgal_partitioners INTERFACE)
+add_library(shell::cgal_partitioners ALIAS shell_cgal_partitioners)
+set_target_properties(shell_cgal_partitioners PROPERTIES EXPORT_NAME cgal_partitioners)
+target_link_libraries(shell_cgal_partitioners INTERFACE shell_partitioners CGAL::CGAL)
 
 # The OpenCL backend: the same walks on any OpenCL 1.2 device. Its kernels are backends/opencl/
 # kernels/*.cl, embedded with their includes into a generated header.
@@ -76,7 +83,8 @@ if(TARGET shell_opencl AND CGAL_FOUND)
     add_library(shell_evaluation INTERFACE)
     add_library(shell::evaluation ALIAS shell_evaluation)
     target_include_directories(shell_evaluation INTERFACE ${PROJECT_SOURCE_DIR}/bench/include)
-    target_link_libraries(shell_evaluation INTERFACE shell_opencl shell_scalar shell_partitioners)
+    target_link_libraries(shell_evaluation INTERFACE shell_opencl shell_scalar
+                          shell_cgal_partitioners)
 endif()
 
 # 2-D image output (raw float32, MetaImage, 8-bit PNG), atomic.
@@ -109,19 +117,23 @@ target_include_directories(shell_mesh_io INTERFACE
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(shell_mesh_io INTERFACE shell CGAL::CGAL)
 
-# The conformance suite and its oracle checks, for users testing their own partitioners
-# (doctest-based: the consumer brings doctest).
+# The conformance suite and its oracle checks, for users testing their own partitioners, outside
+# the core: it runs the scalar backend (and OpenCL's, testing/opencl_backend.hpp, with
+# shell::opencl) and needs doctest and Boost.Hana, which the consumer brings.
 add_library(shell_testing INTERFACE)
 add_library(shell::testing ALIAS shell_testing)
 set_target_properties(shell_testing PROPERTIES EXPORT_NAME testing)
+target_include_directories(shell_testing INTERFACE
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/testing/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(shell_testing INTERFACE shell_scalar)
 
-install(DIRECTORY include/ partitioners/include/ backends/scalar/include/
+install(DIRECTORY include/ partitioners/include/ backends/scalar/include/ testing/include/
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(FILES io/include/shell/io/mesh.hpp io/include/shell/io/io_error.hpp
         DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/shell/io)
-install(TARGETS shell shell_scalar shell_partitioners shell_mesh_io shell_testing
-        EXPORT shellTargets)
+install(TARGETS shell shell_scalar shell_partitioners shell_cgal_partitioners shell_mesh_io
+        shell_testing EXPORT shellTargets)
 set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 install(EXPORT shellTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 configure_package_config_file(cmake/shellConfig.cmake.in

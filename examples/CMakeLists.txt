@@ -15,19 +15,19 @@ function(shell_example name source)
 endfunction()
 
 # The main job on the embedded default: a cone-beam DRR of the thorax phantom (scripts/demo).
-shell_example(drr_phantom drr_phantom.cpp shell::scalar shell::partitioners shell::images)
+shell_example(drr_phantom drr_phantom.cpp shell::scalar shell::cgal_partitioners shell::images)
 # The structure table of docs/structure.md: regions, units and bytes of a CT at several thresholds.
-shell_example(structure_report structure_report.cpp shell::shell shell::partitioners)
+shell_example(structure_report structure_report.cpp shell::shell shell::cgal_partitioners)
 # Regions, time and peak memory per partitioner (docs/structure.md).
-shell_example(partitioner_report partitioner_report.cpp shell::shell shell::partitioners)
+shell_example(partitioner_report partitioner_report.cpp shell::shell shell::cgal_partitioners)
 # The paper's evaluation on the CPU: Shell vs Kd-rope vs 3D-DDA, the four ray sets (docs/benchmarks.md).
-shell_example(shell_bench bench.cpp shell::scalar shell::partitioners)
+shell_example(shell_bench bench.cpp shell::scalar shell::cgal_partitioners)
 # A user's own decomposition run through the conformance suite (also run by ctest).
 shell_example(custom_partitioner custom_partitioner.cpp shell::testing doctest::doctest)
 # The paper's evaluation on an OpenCL device: Shell vs Kd-rope vs 3D-DDA (scripts/gpu-bench).
 shell_example(shell_gpu_bench gpu_bench.cpp shell::evaluation)
 # First hits on meshes: Shell vs Kd-rope (scalar, OpenCL) vs Embree 3 where found (docs/benchmarks.md).
-shell_example(shell_mesh_bench mesh_bench.cpp shell::scalar shell::partitioners shell::mesh_io
+shell_example(shell_mesh_bench mesh_bench.cpp shell::scalar shell::cgal_partitioners shell::mesh_io
               shell::opencl CLI11::CLI11)
 if(SHELL_EMBREE_INCLUDE_DIR AND SHELL_EMBREE_LIBRARY)
     target_include_directories(shell_mesh_bench PRIVATE ${PROJECT_SOURCE_DIR}/bench/include

@@ -18,7 +18,7 @@ add_executable(shell_tests
     opencl_tests.cpp
     multi_device_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(shell_tests PRIVATE shell::testing shell::partitioners shell::opencl
+target_link_libraries(shell_tests PRIVATE shell::testing shell::cgal_partitioners shell::opencl
                       doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
@@ -32,8 +32,10 @@ set_tests_properties(opencl.several_pocl_devices PROPERTIES ENVIRONMENT
 # ITK's headers are heavy.
 if(EXISTS ${SHELL_MESH_DIR}/bunny00.off)
     add_executable(shell_mesh_tests main.cpp mesh_tests.cpp)
-    target_compile_definitions(shell_mesh_tests PRIVATE SHELL_MESH_DIR="${SHELL_MESH_DIR}")
-    target_link_libraries(shell_mesh_tests PRIVATE shell::scalar shell::partitioners
+    target_compile_definitions(shell_mesh_tests PRIVATE SHELL_MESH_DIR="${SHELL_MESH_DIR}"
+                               SHELL_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
+    target_include_directories(shell_mesh_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+    target_link_libraries(shell_mesh_tests PRIVATE shell::testing shell::cgal_partitioners
                           shell::mesh_io shell::opencl doctest::doctest)
     target_compile_options(shell_mesh_tests PRIVATE ${shell_warnings})
     doctest_discover_tests(shell_mesh_tests)
@@ -43,9 +45,10 @@ if(TARGET shellrt)
     add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp)
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
                                ${PROJECT_SOURCE_DIR}/tools/shellrt)
-    target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                               SHELL_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
     target_link_libraries(shell_io_tests PRIVATE shell::io shell::images shell::evaluation
-                          doctest::doctest)
+                          shell::testing doctest::doctest)
     target_compile_options(shell_io_tests PRIVATE ${shell_warnings})
     doctest_discover_tests(shell_io_tests)
 endif()
@@ -55,6 +58,7 @@ file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/include/shell/*.hpp ${PROJECT_SOURCE_DIR}/include/shell/*.h
     ${PROJECT_SOURCE_DIR}/partitioners/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/testing/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/io/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/bench/include/shell/*.hpp)
@@ -74,14 +78,27 @@ if(NOT SHELL_EMBREE_INCLUDE_DIR)
     list(FILTER header_sources EXCLUDE REGEX "embree_peer")
 endif()
 add_library(shell_header_check OBJECT ${header_sources})
-target_link_libraries(shell_header_check PRIVATE shell::testing shell::partitioners shell::opencl
-                      shell::evaluation doctest::doctest)
+target_link_libraries(shell_header_check PRIVATE shell::testing shell::cgal_partitioners
+                      shell::opencl shell::evaluation doctest::doctest)
 if(TARGET shell_io)
     target_link_libraries(shell_header_check PRIVATE shell::io shell::images)
 endif()
 target_compile_options(shell_header_check PRIVATE ${shell_warnings})
 add_test(NAME headers.compile_alone
          COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target shell_header_check)
+
+# The core, the scalar backend and shell::partitioners (all but the CGAL partitioners) compile
+# without CGAL: each header alone, not one of CGAL's headers opened on the way.
+set(headers_without_cgal ${shell_public_headers})
+list(FILTER headers_without_cgal INCLUDE REGEX
+     "^(include|backends/scalar/include|partitioners/include)/")
+list(FILTER headers_without_cgal EXCLUDE REGEX "/partitioners/(octree|kdtree|mesh_voxels)\\.hpp$")
+string(JOIN "," headers_without_cgal ${headers_without_cgal})
+add_test(NAME headers.compile_without_cgal
+         COMMAND ${CMAKE_COMMAND} -DCOMPILER=${CMAKE_CXX_COMPILER} -DROOT=${PROJECT_SOURCE_DIR}
+                 -DINCLUDES=include,backends/scalar/include,partitioners/include
+                 -DHEADERS=${headers_without_cgal} -DSCRATCH=${CMAKE_CURRENT_BINARY_DIR}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/support/check_without_cgal.cmake)
 
 # The per-step header compiles as OpenCL C 1.2, in float and in double (clang's OpenCL front end;
 # scripts/install-deps installs clang).
@@ -108,7 +125,8 @@ function(shell_compile_fail name message)
     add_test(NAME compile_fail.${name}
              COMMAND ${CMAKE_CXX_COMPILER} -std=c++20 -fsyntax-only
                      -I${PROJECT_SOURCE_DIR}/include -I${PROJECT_SOURCE_DIR}/partitioners/include
-                     -I${PROJECT_SOURCE_DIR}/backends/scalar/include -I${doctest_includes}
+                     -I${PROJECT_SOURCE_DIR}/backends/scalar/include
+                     -I${PROJECT_SOURCE_DIR}/testing/include -I${doctest_includes}
                      ${CMAKE_CURRENT_SOURCE_DIR}/compile_fail/${name}.cpp)
     set_tests_properties(compile_fail.${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
 endfunction()
@@ -252,6 +270,7 @@ endif()
 # docs/reliability.md holds the long runs.
 add_executable(shell_hostile_rays hostile_rays.cpp)
 target_include_directories(shell_hostile_rays PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(shell_hostile_rays PRIVATE shell::testing shell::partitioners shell::opencl)
+target_link_libraries(shell_hostile_rays PRIVATE shell::testing shell::cgal_partitioners
+                      shell::opencl)
 target_compile_options(shell_hostile_rays PRIVATE ${shell_warnings})
 add_test(NAME hostile_rays.every_backend COMMAND shell_hostile_rays --rays 200000 --backend all)

@@ -1,5 +1,5 @@
-// The conformance suite over the library's own partitioners (include/shell/testing/conformance.hpp)
-// on the scalar and the OpenCL backends.
+// The conformance suite (testing/include/shell/testing/conformance.hpp) over the library's own
+// partitioners on the scalar and the OpenCL backends.
 #include "support/custom_partitions.hpp"
 
 #include "shell/partitioners/bsp.hpp"

@@ -10,6 +10,7 @@
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
 #include "shell/testing/opencl_backend.hpp"
+#include "support/scratch.hpp"
 
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
@@ -20,7 +21,6 @@
 
 #include <cmath>
 #include <cstdint>
-#include <filesystem>
 #include <fstream>
 #include <random>
 #include <string>
@@ -286,21 +286,20 @@ TEST_CASE("mesh files: CGAL's formats read, bad ones refused with the file's nam
     const triangle_mesh bunny = io::read_mesh(mesh_dir + "/bunny00.off");
     CHECK(bunny.points.size() == 37706);
     CHECK(bunny.triangles.size() == 75408);
-    const std::string dir = "mesh-test-files";
-    std::filesystem::create_directories(dir);
-    {
-        std::ofstream(dir + "/quad.obj") << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
-        std::ofstream(dir + "/garbage.off") << "OFF\n3 1 0\n0 0 0\n1 0\n";
-        std::ofstream(dir + "/out_of_range.off") << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n";
-        std::ofstream(dir + "/no_faces.off") << "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n";
-        std::ofstream(dir + "/mesh.txt") << "nothing";
-    }
-    CHECK(io::read_mesh(dir + "/quad.obj").triangles.size() == 2);
+    const auto file = [](const std::string& name) {
+        return test::scratch_file("shell-mesh-tests", name).string();
+    };
+    std::ofstream(file("quad.obj")) << "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
+    std::ofstream(file("garbage.off")) << "OFF\n3 1 0\n0 0 0\n1 0\n";
+    std::ofstream(file("out_of_range.off")) << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n";
+    std::ofstream(file("no_faces.off")) << "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n";
+    std::ofstream(file("mesh.txt")) << "nothing";
+    CHECK(io::read_mesh(file("quad.obj")).triangles.size() == 2);
     for (const char* name :
          {"garbage.off", "out_of_range.off", "no_faces.off", "mesh.txt", "missing.off"}) {
         CAPTURE(name);
         try {
-            io::read_mesh(dir + "/" + name);
+            io::read_mesh(file(name));
             FAIL("read");
         } catch (const io::io_error& e) {
             CHECK(std::string(e.what()).find(name) != std::string::npos);

@@ -11,14 +11,14 @@ foreach(harness hostile_rays ray_file partition scene_file metaimage_file)
     target_compile_definitions(fuzz_${harness} PRIVATE SHELL_FUZZ_HARNESS=${harness})
     target_compile_options(fuzz_${harness} PRIVATE ${shell_fuzz_flags})
     target_link_options(fuzz_${harness} PRIVATE ${shell_fuzz_flags})
-    target_link_libraries(fuzz_${harness} PRIVATE shell::scalar shell::images ZLIB::ZLIB)
+    target_link_libraries(fuzz_${harness} PRIVATE shell::testing shell::images ZLIB::ZLIB)
 endforeach()
 # The mesh reader's harness needs CGAL (mesh_harness.hpp).
 add_executable(fuzz_mesh_file target.cpp)
 target_compile_definitions(fuzz_mesh_file PRIVATE SHELL_FUZZ_HARNESS=mesh_file SHELL_FUZZ_MESH)
 target_compile_options(fuzz_mesh_file PRIVATE ${shell_fuzz_flags})
 target_link_options(fuzz_mesh_file PRIVATE ${shell_fuzz_flags})
-target_link_libraries(fuzz_mesh_file PRIVATE shell::scalar shell::images shell::partitioners
-                      shell::mesh_io ZLIB::ZLIB)
+target_link_libraries(fuzz_mesh_file PRIVATE shell::testing shell::images
+                      shell::cgal_partitioners shell::mesh_io ZLIB::ZLIB)
 add_executable(fuzz_make_seeds make_seeds.cpp)
-target_link_libraries(fuzz_make_seeds PRIVATE shell::scalar shell::images ZLIB::ZLIB)
+target_link_libraries(fuzz_make_seeds PRIVATE shell::testing shell::images ZLIB::ZLIB)

@@ -20,7 +20,7 @@
 /// file's length.
 #pragma once
 
-#include "shell/io/image_output.hpp"
+#include "shell/io/atomic_file.hpp"
 #include "shell/io/io_error.hpp"
 #include "shell/shell.hpp"
 #include "shell/split_tree.hpp"

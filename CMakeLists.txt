@@ -10,11 +10,12 @@ option(SHELL_REQUIRE_IO "Fail unless shell::io (ITK, CGAL ImageIO) and shellrt c
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 
 find_package(Threads REQUIRED)
 find_package(CGAL QUIET COMPONENTS ImageIO)
 find_package(OpenCL QUIET)
-find_package(ITK QUIET COMPONENTS ITKCommon ITKIOImageBase ITKIOMeta ITKIONRRD ITKIONIFTI ITKIOGDCM)
+include(cmake/shellFindITK.cmake)
 find_path(SHELL_OPENCL_CPP_INCLUDE_DIR CL/opencl.hpp HINTS ${OpenCL_INCLUDE_DIRS})
 # Embree 3, the CPU peer of the mesh benchmark (examples/mesh_bench.cpp); optional.
 find_path(SHELL_EMBREE_INCLUDE_DIR embree3/rtcore.h)
@@ -92,20 +93,32 @@ find_package(PNG QUIET)
 if(PNG_FOUND)
     add_library(shell_images INTERFACE)
     add_library(shell::images ALIAS shell_images)
-    target_include_directories(shell_images INTERFACE ${PROJECT_SOURCE_DIR}/io/include)
+    set_target_properties(shell_images PROPERTIES EXPORT_NAME images)
+    target_include_directories(shell_images INTERFACE
+        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/io/include>
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
     target_link_libraries(shell_images INTERFACE PNG::PNG)
+    install(TARGETS shell_images EXPORT shellTargets)
 endif()
 
 # Volume input in the formats medical users have: ITK (MetaImage, NRRD, NIfTI, DICOM series) and
-# CGAL's ImageIO (INR). Optional, so that the core stays header-only and light.
+# CGAL's ImageIO (INR); saved scenes and ray files. Optional, so that the core stays header-only
+# and light. ITK's include folders and libraries are attached here for the build tree only: the
+# installed package finds ITK on the consumer's machine and attaches them there, for a consumer
+# that asks for the component io (hence an export set of its own).
 find_package(ZLIB QUIET)
 if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO AND ZLIB_FOUND AND TARGET shell_images)
     add_library(shell_io INTERFACE)
     add_library(shell::io ALIAS shell_io)
-    # Not installed yet: its exported form would have to find ITK for the consumer.
-    target_include_directories(shell_io INTERFACE ${PROJECT_SOURCE_DIR}/io/include ${ITK_INCLUDE_DIRS})
-    target_link_libraries(shell_io INTERFACE shell shell_images ${ITK_LIBRARIES} CGAL::CGAL_ImageIO
-                          ZLIB::ZLIB)
+    set_target_properties(shell_io PROPERTIES EXPORT_NAME io)
+    target_include_directories(shell_io INTERFACE
+        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/io/include>
+        "$<BUILD_INTERFACE:${ITK_INCLUDE_DIRS}>"
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+    target_link_libraries(shell_io INTERFACE shell shell_images
+                          "$<BUILD_INTERFACE:${ITK_LIBRARIES}>" CGAL::CGAL_ImageIO ZLIB::ZLIB)
+    install(TARGETS shell_io EXPORT shellIOTargets)
+    install(EXPORT shellIOTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 endif()
 
 # Mesh files (OFF, OBJ, PLY, STL) through CGAL's IO, for graphics scenes; no ITK.
@@ -129,19 +142,16 @@ target_include_directories(shell_testing INTERFACE
 target_link_libraries(shell_testing INTERFACE shell_scalar)
 
 install(DIRECTORY include/ partitioners/include/ backends/scalar/include/ testing/include/
-        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(FILES io/include/shell/io/mesh.hpp io/include/shell/io/io_error.hpp
-        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/shell/io)
+        io/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(TARGETS shell shell_scalar shell_partitioners shell_cgal_partitioners shell_mesh_io
         shell_testing EXPORT shellTargets)
-set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 install(EXPORT shellTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 configure_package_config_file(cmake/shellConfig.cmake.in
     ${PROJECT_BINARY_DIR}/shellConfig.cmake INSTALL_DESTINATION ${SHELL_CMAKE_DIR})
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/shellConfigVersion.cmake
     COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
 install(FILES ${PROJECT_BINARY_DIR}/shellConfig.cmake ${PROJECT_BINARY_DIR}/shellConfigVersion.cmake
-        DESTINATION ${SHELL_CMAKE_DIR})
+        cmake/shellFindITK.cmake DESTINATION ${SHELL_CMAKE_DIR})
 
 if(SHELL_BUILD_TESTS OR SHELL_BUILD_EXAMPLES)
     if(NOT CGAL_FOUND)

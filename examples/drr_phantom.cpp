@@ -98,7 +98,7 @@ int main(int argc, char** argv) try {
     shell::drr_geometry geometry;
     geometry.resolution = {opt.pixels, opt.pixels};
     geometry.size_mm = {800.0, 800.0}; // the whole 500 mm phantom at magnification 1.5
-    const std::vector<shell::ray> rays = shell::drr_rays(geometry);
+    const std::vector<shell::ray> rays = shell::drr_rays(geometry, mu.grid); // about its centre
     start = std::chrono::steady_clock::now();
     const std::vector<float> image = shell::scalar::path_integrals(structure, rays);
     const double trace_s = seconds_since(start);

@@ -128,7 +128,7 @@ int main(int argc, char** argv) {
         std::vector<ray> drr;
         for (int k = 0; k < o.views; ++k) {
             const std::vector<ray> view =
-                drr_rays(bench::view(v.grid, o.drr_size, 360.0 * k / o.views));
+                drr_rays(bench::view(v.grid, o.drr_size, 360.0 * k / o.views), v.grid);
             drr.insert(drr.end(), view.begin(), view.end());
         }
         scale(o, structure, all,

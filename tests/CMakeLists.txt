@@ -135,17 +135,26 @@ shell_compile_fail(not_an_attribute "A must model shell::attribute")
 shell_compile_fail(not_a_conformance_policy "a partitioner policy needs static name, epsilon")
 
 # The installed package works for a consumer: install into the build tree, then configure,
-# build and run tests/consumer against it alone.
+# build and run tests/consumer against it alone, the README's example among it (on a small
+# MetaImage in HU, two slabs of 65 and 122).
 set(consumer_prefix ${CMAKE_CURRENT_BINARY_DIR}/consumer-install)
+set(consumer_build ${CMAKE_CURRENT_BINARY_DIR}/consumer-build)
+set(consumer_ct ${CMAKE_CURRENT_BINARY_DIR}/consumer-ct.mha)
+string(REPEAT "A" 2048 low_slab)
+string(REPEAT "z" 2048 high_slab)
+file(WRITE ${consumer_ct} "ObjectType = Image\nNDims = 3\nDimSize = 16 16 16\n"
+     "ElementSpacing = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n"
+     "${low_slab}${high_slab}")
 add_test(NAME package.install
          COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${consumer_prefix})
 add_test(NAME package.consumer_configure
-         COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/consumer
-                 -B ${CMAKE_CURRENT_BINARY_DIR}/consumer-build
-                 -DCMAKE_PREFIX_PATH=${consumer_prefix} -DCMAKE_BUILD_TYPE=Release)
-add_test(NAME package.consumer_build
-         COMMAND ${CMAKE_COMMAND} --build ${CMAKE_CURRENT_BINARY_DIR}/consumer-build)
-add_test(NAME package.consumer_run COMMAND ${CMAKE_CURRENT_BINARY_DIR}/consumer-build/shell_consumer)
+         COMMAND ${CMAKE_COMMAND} -S ${CMAKE_CURRENT_SOURCE_DIR}/consumer -B ${consumer_build}
+                 -DCMAKE_PREFIX_PATH=${consumer_prefix} -DCMAKE_BUILD_TYPE=Release
+                 -DSHELL_CONSUMER_IO=$<TARGET_EXISTS:shell_io>)
+add_test(NAME package.consumer_build COMMAND ${CMAKE_COMMAND} --build ${consumer_build})
+add_test(NAME package.consumer_run COMMAND ${consumer_build}/shell_consumer)
+add_test(NAME package.readme_example_run
+         COMMAND ${consumer_build}/readme_drr ${consumer_ct} ${consumer_build}/readme-drr.png)
 set_tests_properties(package.install PROPERTIES FIXTURES_SETUP shell_installed)
 set_tests_properties(package.consumer_configure PROPERTIES
     FIXTURES_REQUIRED shell_installed FIXTURES_SETUP consumer_configured)
@@ -153,6 +162,18 @@ set_tests_properties(package.consumer_build PROPERTIES
     FIXTURES_REQUIRED consumer_configured FIXTURES_SETUP consumer_built)
 set_tests_properties(package.consumer_run PROPERTIES
     FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "consumer: ok")
+set_tests_properties(package.readme_example_run PROPERTIES FIXTURES_REQUIRED consumer_built
+    PASS_REGULAR_EXPRESSION "[0-9]+ regions; the centre ray crosses [1-9][0-9]*; wrote ")
+if(TARGET shell_io)
+    add_test(NAME package.consumer_io_run COMMAND ${consumer_build}/shell_consumer_io ${consumer_ct})
+    set_tests_properties(package.consumer_io_run PROPERTIES
+        FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "consumer io: ok")
+endif()
+# The README's C++ example is the file the consumer builds, character for character.
+add_test(NAME readme.example_in_sync
+         COMMAND ${CMAKE_COMMAND} -DREADME=${PROJECT_SOURCE_DIR}/README.md
+                 -DEXAMPLE=${CMAKE_CURRENT_SOURCE_DIR}/consumer/readme_drr.cpp
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/support/check_readme_example.cmake)
 
 # shellrt refuses bad input with one line and a non-zero exit (run as the user runs it).
 if(TARGET shellrt)

@@ -135,8 +135,8 @@ TEST_CASE("shellrt: pixel rays follow plastimatch's geometry, spelled out indepe
     g.resolution = {7, 5};
     g.size_mm = {140.0, 90.0};
     g.center_px = {2.5, 1.0};
-    g.isocenter = {10.0, -4.0, 3.0};
-    const std::vector<ray> rays = drr_rays(g);
+    g.isocenter = vec3{10.0, -4.0, 3.0};
+    const std::vector<ray> rays = drr_rays(g, grid{}); // an isocenter given: the grid is not used
     // n = unit(normal); plt = unit(n x vup); pup = unit(plt x n); src = iso + sad n;
     // pixel = src - sid n + (c - c0)(Wmm/W)(-plt) + (r - r0)(Hmm/H)(-pup).
     const double len = std::sqrt(0.09 + 1.0 + 0.04);
@@ -152,7 +152,7 @@ TEST_CASE("shellrt: pixel rays follow plastimatch's geometry, spelled out indepe
         for (int c = 0; c < 7; ++c) {
             const ray& got = rays[std::size_t(r) * 7 + c];
             for (int a = 0; a < 3; ++a) {
-                const double src = g.isocenter[a] + 700.0 * n[a];
+                const double src = (*g.isocenter)[a] + 700.0 * n[a];
                 const double pixel =
                     src - 1100.0 * n[a] + (c - 2.5) * 20.0 * -plt[a] + (r - 1.0) * 18.0 * -pup[a];
                 CHECK(got.origin[a] == doctest::Approx(src).epsilon(1e-6));
@@ -163,6 +163,24 @@ TEST_CASE("shellrt: pixel rays follow plastimatch's geometry, spelled out indepe
         }
     // Row 0 lies on the vup side.
     CHECK(rays.front().direction[2] > rays.back().direction[2]);
+}
+
+TEST_CASE("DRR geometry: an isocenter left unset is the centre of the volume's box") {
+    grid volume;
+    volume.dims = {10, 20, 5};
+    volume.spacing = {1.0, 0.5, 2.0};
+    volume.origin = {-3.0, 4.0, 10.0};
+    drr_geometry g;
+    g.resolution = {3, 2};
+    const std::vector<ray> centred = drr_rays(g, volume);
+    g.isocenter = vec3{1.5, 8.75, 14.0}; // origin + (dims - 1) spacing / 2
+    const std::vector<ray> given = drr_rays(g, volume);
+    REQUIRE(centred.size() == given.size());
+    for (std::size_t i = 0; i < given.size(); ++i)
+        for (int a = 0; a < 3; ++a) {
+            CHECK(centred[i].origin[a] == given[i].origin[a]);
+            CHECK(centred[i].direction[a] == given[i].direction[a]);
+        }
 }
 
 TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the oracle per pixel") {

@@ -6,4 +6,10 @@ target_include_directories(shellrt PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/shellrt)
 target_link_libraries(shellrt PRIVATE shell::io shell::images shell::evaluation CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_compile_options(shellrt PRIVATE ${shell_tool_warnings})
-install(TARGETS shellrt)
+# Installed only once built: scripts/demo builds the demo alone, and `cmake --install` after it
+# must still install the header-only library, which needs nothing built; it says how to add shellrt.
+install(TARGETS shellrt OPTIONAL)
+install(CODE "if(NOT EXISTS \"$<TARGET_FILE:shellrt>\")
+    message(STATUS \"Not installing shellrt, which is not built: \"
+                   \"cmake --build ${PROJECT_BINARY_DIR} --target shellrt\")
+endif()")

@@ -10,6 +10,7 @@
 #include "shell/ray.hpp"
 
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 #include <vector>
 
@@ -23,8 +24,19 @@ struct drr_geometry {
     std::array<int, 2> resolution{512, 512};     ///< W, H pixels
     std::array<double, 2> size_mm{400.0, 400.0}; ///< detector width, height
     std::array<double, 2> center_px{-1.0, -1.0}; ///< c0, r0; negative means (W-1)/2, (H-1)/2
-    vec3 isocenter{0.0, 0.0, 0.0};
+    /// The point the source turns about, mm; unset: the centre of the volume's box, resolved
+    /// where the volume's grid is known (view_of, drr_rays), as shellrt drr does.
+    std::optional<vec3> isocenter;
 };
+
+/// The isocenter `g` means for a volume on grid `volume`: its own, else the volume's centre.
+inline vec3 isocenter_of(const drr_geometry& g, const grid& volume) {
+    if (g.isocenter) return *g.isocenter;
+    vec3 centre{};
+    for (int a = 0; a < 3; ++a)
+        centre[a] = volume.origin[a] + 0.5 * (volume.dims[a] - 1) * volume.spacing[a];
+    return centre;
+}
 
 /// A view in explicit form (TIGRE/ASTRA users convert to it without ambiguity): the source, the
 /// detector's centre, and the world step from one pixel to the next along a row (u) and down a
@@ -38,8 +50,8 @@ struct drr_view {
     std::array<double, 2> center_px{-1.0, -1.0}; ///< negative means (W-1)/2, (H-1)/2
 };
 
-/// The explicit form of a plastimatch geometry.
-inline drr_view view_of(const drr_geometry& g) {
+/// The explicit form of a plastimatch geometry, for a volume on grid `volume`.
+inline drr_view view_of(const drr_geometry& g, const grid& volume) {
     const vec3 n = detail::unit(g.normal, "DRR normal must be a non-zero vector");
     const vec3 plt =
         detail::unit(detail::cross(n, g.vup), "DRR vup must not be parallel to the normal");
@@ -48,9 +60,10 @@ inline drr_view view_of(const drr_geometry& g) {
     if (g.resolution[0] < 1 || g.resolution[1] < 1)
         throw std::invalid_argument("DRR resolution must be at least 1x1");
     const double du = g.size_mm[0] / g.resolution[0], dv = g.size_mm[1] / g.resolution[1];
+    const vec3 iso = isocenter_of(g, volume);
     drr_view view;
     for (int a = 0; a < 3; ++a) {
-        view.source[a] = g.isocenter[a] + g.sad * n[a];
+        view.source[a] = iso[a] + g.sad * n[a];
         view.center[a] = view.source[a] - g.sid * n[a];
         view.u[a] = -du * plt[a];
         view.v[a] = -dv * pup[a];
@@ -82,8 +95,8 @@ inline std::vector<ray> drr_rays(const drr_view& view) {
     return rays;
 }
 
-inline std::vector<ray> drr_rays(const drr_geometry& g) {
-    return drr_rays(view_of(g));
+inline std::vector<ray> drr_rays(const drr_geometry& g, const grid& volume) {
+    return drr_rays(view_of(g, volume));
 }
 
 } // namespace shell

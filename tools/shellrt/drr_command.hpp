@@ -65,7 +65,6 @@ struct drr_request : scene_request {
 
     // Geometry, plastimatch's names and meanings; angles rotate the normal about vup.
     drr_geometry geometry;
-    bool isocenter_given = false; ///< else the volume's centre
     int angles = 1;
     double start_angle = 0.0; ///< degrees
     double angle_step = -1.0; ///< degrees; negative means 360 / angles
@@ -276,10 +275,7 @@ inline build_summary run_build(const scene_request& q, const std::string& output
 inline std::vector<drr_view> views(const drr_request& q, const grid& g) {
     if (q.explicit_view) return {*q.explicit_view};
     if (q.angles < 1) throw std::invalid_argument("-a needs at least one angle");
-    drr_geometry base = q.geometry;
-    if (!q.isocenter_given)
-        for (int a = 0; a < 3; ++a)
-            base.isocenter[a] = g.origin[a] + 0.5 * (g.dims[a] - 1) * g.spacing[a];
+    const drr_geometry& base = q.geometry;
     if (!(base.sad > 0.0) || !(base.sid > 0.0))
         throw std::invalid_argument("--sad and --sid must be positive");
     if (!(base.size_mm[0] > 0.0) || !(base.size_mm[1] > 0.0))
@@ -290,7 +286,7 @@ inline std::vector<drr_view> views(const drr_request& q, const grid& g) {
     for (int k = 0; k < q.angles; ++k) {
         drr_geometry view = base;
         view.normal = detail::rotated(base.normal, axis, (q.start_angle + k * step) * pi / 180.0);
-        out.push_back(view_of(view));
+        out.push_back(view_of(view, g));
     }
     return out;
 }

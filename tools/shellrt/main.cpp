@@ -397,8 +397,7 @@ int main(int argc, char** argv) {
         }
         if (!isocenter.empty()) {
             const auto o = numbers<3>("-o", isocenter);
-            q.geometry.isocenter = {o[0], o[1], o[2]};
-            q.isocenter_given = true;
+            q.geometry.isocenter = shell::vec3{o[0], o[1], o[2]};
         }
         const auto n = numbers<3>("-n", normal), up = numbers<3>("--vup", vup);
         q.geometry.normal = {n[0], n[1], n[2]};

@@ -169,8 +169,9 @@ inline shell::hierarchical_partition partition(const options::criterion& k,
                      : p::octree(p::std_dev_threshold(bound)).partition_tree(mu);
 }
 
-/// A cone-beam view about the volume's centre; the detector is 1.6 times the volume's largest
-/// extent (800 mm for the 500 mm lung CT), enough for the whole volume at magnification 1.5.
+/// A cone-beam view about the volume's centre (the default isocenter); the detector is 1.6 times
+/// the volume's largest extent (800 mm for the 500 mm lung CT), enough for the whole volume at
+/// magnification 1.5.
 inline shell::drr_geometry view(const shell::grid& g, int size, double degrees) {
     shell::drr_geometry d;
     d.resolution = {size, size};
@@ -179,7 +180,6 @@ inline shell::drr_geometry view(const shell::grid& g, int size, double degrees) 
     d.size_mm = {1.6 * extent, 1.6 * extent};
     const double a = degrees * pi / 180.0;
     d.normal = {std::sin(a), -std::cos(a), 0.0};
-    for (int k = 0; k < 3; ++k) d.isocenter[k] = g.origin[k] + 0.5 * (g.dims[k] - 1) * g.spacing[k];
     return d;
 }
 
@@ -273,7 +273,7 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
     for (int v = 0; v < opt.views; ++v) {
         const double degrees = 180.0 * v / std::max(1, opt.views);
         cases.push_back({"DRR " + std::to_string(int(degrees)) + " deg",
-                         shell::drr_rays(view(g, opt.drr_size, degrees)), true});
+                         shell::drr_rays(view(g, opt.drr_size, degrees), g), true});
     }
 
     std::vector<row> rows;

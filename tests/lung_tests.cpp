@@ -1,5 +1,7 @@
-// The real lung CT (../shared/data/lung-t0.mha, 256x256x128 int16 HU): every partitioner against
-// the oracle. Skipped, with a message, where the file is absent.
+// Real CTs in HU: every partitioner and the OpenCL backend against the oracle on the lung CT
+// (lung-t0.mha, 256x256x128 int16) where it is found, else on the head CT of scripts/fetch-data
+// (data/head-ct.mha, 256x256x108 int16); and each one's grid as documented. Skipped, with a
+// message, where the file is absent.
 #include "shell/testing/opencl_backend.hpp"
 #include "shell/testing/oracle_checks.hpp"
 #include "support/lung.hpp"
@@ -11,6 +13,8 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <limits>
 
 using namespace shell;
@@ -20,12 +24,12 @@ using partitioners::std_dev_threshold;
 
 namespace {
 
-const std::optional<volume<float>>& lung() {
-    static const std::optional<volume<float>> ct = test::lung_ct();
+const std::optional<test::real_ct>& real_ct() {
+    static const std::optional<test::real_ct> ct = test::any_real_ct();
     return ct;
 }
 
-std::vector<ray> lung_rays(const grid& g) {
+std::vector<ray> ct_rays(const grid& g) {
     std::vector<ray> rays = testing::random_rays(g, 1500, 101);
     for (const ray& r : testing::inside_rays(g, 500, 102)) rays.push_back(r);
     for (const ray& r : testing::adversarial_rays(g)) rays.push_back(r);
@@ -35,23 +39,59 @@ std::vector<ray> lung_rays(const grid& g) {
 } // namespace
 
 TEST_CASE("lung CT: the grid is read as documented") {
-    if (!lung()) {
+    const std::optional<volume<float>> lung = test::lung_ct();
+    if (!lung) {
         MESSAGE(test::lung_ct_absent);
         return;
     }
-    const grid& g = lung()->grid;
+    const grid& g = lung->grid;
     CHECK(g.dims == index3{256, 256, 128});
     CHECK(g.spacing[2] == doctest::Approx(2.5));
     CHECK(g.origin[0] == doctest::Approx(-249.512));
 }
 
-TEST_CASE("lung CT: every partitioner traces like the oracle") {
-    if (!lung()) {
-        MESSAGE(test::lung_ct_absent);
+TEST_CASE("head CT: the grid and the patient's axes are as scripts/inv3-to-mha writes them") {
+    const std::optional<volume<float>> head = test::head_ct();
+    if (!head) {
+        MESSAGE(test::real_ct_absent);
         return;
     }
-    const volume<float>& ct = *lung();
-    const std::vector<ray> rays = lung_rays(ct.grid);
+    const grid& g = head->grid;
+    CHECK(g.dims == index3{256, 256, 108});
+    CHECK(g.spacing[0] == doctest::Approx(0.9570312));
+    CHECK(g.spacing[2] == doctest::Approx(1.5));
+    CHECK(g.origin[0] == doctest::Approx(-0.5 * 255 * 0.9570312)); // centred on the origin
+    CHECK(g.origin[2] == doctest::Approx(-0.5 * 107 * 1.5));
+    // Hounsfield units as they are: air -1000, the padding outside the scan -1024, bone > 1000.
+    const auto [low, high] = std::minmax_element(head->values.begin(), head->values.end());
+    CHECK(*low == -1024.0f);
+    CHECK(*high == 2986.0f);
+    CHECK(head->at(128, 10, 100) == doctest::Approx(-1000.0).epsilon(0.02)); // air, above the brow
+    // DICOM's patient axes (x left, y posterior, z superior): the tip of the nose is the most
+    // anterior tissue (lowest y), on the midline and below the middle; the top slice is air.
+    index3 nose{0, g.dims[1], 0};
+    bool top_is_air = true;
+    for (int z = 0; z < g.dims[2]; ++z)
+        for (int y = 0; y < g.dims[1]; ++y)
+            for (int x = 0; x < g.dims[0]; ++x)
+                if (head->at(x, y, z) > -300.0f) {
+                    if (y < nose[1]) nose = {x, y, z};
+                    if (z == g.dims[2] - 1) top_is_air = false;
+                }
+    CHECK(nose[1] < 20);
+    CHECK(std::abs(nose[0] - 128) < 8);
+    CHECK(nose[2] < g.dims[2] / 2);
+    CHECK(top_is_air);
+}
+
+TEST_CASE("real CT: every partitioner traces like the oracle") {
+    if (!real_ct()) {
+        MESSAGE(test::real_ct_absent);
+        return;
+    }
+    MESSAGE("on the ", real_ct()->name, " CT, ", real_ct()->path);
+    const volume<float>& ct = real_ct()->ct;
+    const std::vector<ray> rays = ct_rays(ct.grid);
     auto check = [&](hierarchical_partition hp, double epsilon) {
         const testing::scene s = testing::make_tree_scene(ct, std::move(hp));
         MESSAGE(s.parts.regions(), " regions, ", s.parts.mean_voxels_per_region(),
@@ -85,13 +125,14 @@ TEST_CASE("lung CT: every partitioner traces like the oracle") {
     }
 }
 
-TEST_CASE("lung CT: the OpenCL backend traces like the oracle") {
-    if (!lung()) {
-        MESSAGE(test::lung_ct_absent);
+TEST_CASE("real CT: the OpenCL backend traces like the oracle") {
+    if (!real_ct()) {
+        MESSAGE(test::real_ct_absent);
         return;
     }
-    const volume<float>& ct = *lung();
-    const std::vector<ray> rays = lung_rays(ct.grid);
+    MESSAGE("on the ", real_ct()->name, " CT, ", real_ct()->path);
+    const volume<float>& ct = real_ct()->ct;
+    const std::vector<ray> rays = ct_rays(ct.grid);
     const testing::scene s =
         testing::make_tree_scene(ct, octree(max_deviation(20.0)).partition_tree(ct));
     using device = testing::opencl_backend;

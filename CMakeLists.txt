@@ -55,6 +55,16 @@ add_library(shell::cgal_partitioners ALIAS shell_cgal_partitioners)
 set_target_properties(shell_cgal_partitioners PROPERTIES EXPORT_NAME cgal_partitioners)
 target_link_libraries(shell_cgal_partitioners INTERFACE shell_partitioners CGAL::CGAL)
 
+# The planner: a tolerance to the fastest structure that keeps it, verified on exact rays (BSP
+# partitions, the scalar backend; no CGAL).
+add_library(shell_planner INTERFACE)
+add_library(shell::planner ALIAS shell_planner)
+set_target_properties(shell_planner PROPERTIES EXPORT_NAME planner)
+target_include_directories(shell_planner INTERFACE
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/planner/include>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(shell_planner INTERFACE shell_partitioners shell_scalar)
+
 # The OpenCL backend: the same walks on any OpenCL 1.2 device. Its kernels are backends/opencl/
 # kernels/*.cl, embedded with their includes into a generated header.
 if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
@@ -84,7 +94,7 @@ if(TARGET shell_opencl AND CGAL_FOUND)
     add_library(shell_evaluation INTERFACE)
     add_library(shell::evaluation ALIAS shell_evaluation)
     target_include_directories(shell_evaluation INTERFACE ${PROJECT_SOURCE_DIR}/bench/include)
-    target_link_libraries(shell_evaluation INTERFACE shell_opencl shell_scalar
+    target_link_libraries(shell_evaluation INTERFACE shell_opencl shell_scalar shell_planner
                           shell_cgal_partitioners)
 endif()
 
@@ -142,8 +152,10 @@ target_include_directories(shell_testing INTERFACE
 target_link_libraries(shell_testing INTERFACE shell_scalar)
 
 install(DIRECTORY include/ partitioners/include/ backends/scalar/include/ testing/include/
+        planner/include/
         io/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS shell shell_scalar shell_partitioners shell_cgal_partitioners shell_mesh_io
+install(TARGETS shell shell_scalar shell_partitioners shell_cgal_partitioners shell_planner
+        shell_mesh_io
         shell_testing EXPORT shellTargets)
 install(EXPORT shellTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 configure_package_config_file(cmake/shellConfig.cmake.in

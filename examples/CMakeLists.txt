@@ -22,6 +22,8 @@ shell_example(structure_report structure_report.cpp shell::shell shell::cgal_par
 shell_example(partitioner_report partitioner_report.cpp shell::shell shell::cgal_partitioners)
 # The paper's evaluation on the CPU: Shell vs Kd-rope vs 3D-DDA, the four ray sets (docs/benchmarks.md).
 shell_example(shell_bench bench.cpp shell::scalar shell::cgal_partitioners)
+# The planner's costs and the tolerance frontier on a CT (docs/results/planner-calibration.md).
+shell_example(planner_calibration planner_calibration.cpp shell::planner CLI11::CLI11)
 # A user's own decomposition run through the conformance suite (also run by ctest).
 shell_example(custom_partitioner custom_partitioner.cpp shell::testing doctest::doctest)
 # The paper's evaluation on an OpenCL device: Shell vs Kd-rope vs 3D-DDA (scripts/gpu-bench).

@@ -1,7 +1,8 @@
 // The paper's evaluation on an OpenCL device (shell/bench/evaluation.hpp, docs/benchmarks.md).
 // Prints Markdown tables; --csv writes every row.
 //
-//   shell_gpu_bench --volume CT.mha [[--partitioner octree|bsp] [--threshold HU | --max-deviation HU]]...
+//   shell_gpu_bench --volume CT.mha [[--partitioner octree|bsp] [--threshold HU | --max-deviation HU]
+//                   | --tolerance E]...
 //                   [--rays N ...] [--drr-size N] [--views N] [--repeat R] [--sample N]
 //                   [--device D] [--csv FILE] [--work-group N] [--upsample K]
 //                   [--layout paper|faces|compressed ...]
@@ -51,6 +52,8 @@ options parse(int argc, char** argv) {
             o.criteria.push_back({partitioner, false, number(0.0, 1e4)});
         else if (a == "--max-deviation")
             o.criteria.push_back({partitioner, true, number(0.0, 1e4)});
+        else if (a == "--tolerance")
+            o.criteria.push_back({"tolerance", true, number(1e-6, 0.5)});
         else if (a == "--layout") {
             if (!layouts_given) o.layouts.clear();
             layouts_given = true;

@@ -16,10 +16,11 @@ add_executable(shell_tests
     lung_tests.cpp
     conformance_tests.cpp
     opencl_tests.cpp
-    multi_device_tests.cpp)
+    multi_device_tests.cpp
+    planner_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shell_tests PRIVATE shell::testing shell::cgal_partitioners shell::opencl
-                      doctest::doctest)
+                      shell::planner doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
@@ -186,7 +187,6 @@ if(TARGET shellrt)
     file(WRITE ${shellrt_scratch}/tiny.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\n"
          "ElementType = MET_UCHAR\nElementDataFile = LOCAL\n${tiny_voxels}")
     file(MAKE_DIRECTORY ${shellrt_scratch}/no-opencl-vendors)
-    set(lung ${PROJECT_SOURCE_DIR}/../shared/data/lung-t0.mha)
     # shellrt_refuses(NAME MESSAGE ARGS...): exit status non-zero and MESSAGE on stderr.
     function(shellrt_refuses name message)
         add_test(NAME shellrt.refuses.${name} COMMAND shellrt ${ARGN})
@@ -197,17 +197,64 @@ if(TARGET shellrt)
     endfunction()
     shellrt_refuses(missing_volume "no such file" info ${shellrt_scratch}/absent.mha)
     shellrt_refuses(corrupt_volume "garbage.mha: " info ${shellrt_scratch}/garbage.mha)
-    shellrt_refuses(unknown_format "Could not create IO object|not a readable"
+    shellrt_refuses(unknown_format "main.cpp: not a volume shellrt reads"
                     info ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
     shellrt_refuses(missing_output_folder "does not exist"
                     drr ${shellrt_scratch}/garbage.mha -O ${shellrt_scratch}/nowhere/x)
     shellrt_refuses(unknown_option "The following argument was not expected|not expected"
                     drr x -O y --no-such-option)
-    shellrt_refuses(bad_resolution "-r needs 2 numbers" drr x -O y -r "512")
+    shellrt_refuses(bad_resolution "-r needs 2 numbers"
+                    drr ${shellrt_scratch}/tiny.mha -O y -r "512")
+    # Nonsense that would give an image of zeros, or be ignored, is refused with one line.
+    set(tiny ${shellrt_scratch}/tiny.mha)
+    shellrt_refuses(detector_before_isocenter "--sid must exceed --sad"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --sad 1500 --sid 1000)
+    shellrt_refuses(rays_miss_volume "no pixel's ray crosses the volume"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -c "10000 10000")
+    shellrt_refuses(negative_mu_water "--mu-water must be a positive"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --mu-water -1)
+    shellrt_refuses(tolerance_out_of_range "--tolerance must be at least 0 and below 1"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --tolerance 2)
+    shellrt_refuses(tolerance_with_criterion "--tolerance chooses the partition itself"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --tolerance 0.01 --threshold 5)
+    shellrt_refuses(missing_input_first "nope.mha: no such file"
+                    drr ${shellrt_scratch}/nope.mha -O ${shellrt_scratch}/existing)
+    shellrt_refuses(render_not_png "render writes PNG"
+                    render ${CMAKE_CURRENT_SOURCE_DIR}/support/quad.obj -o ${shellrt_scratch}/m.jpg)
+    shellrt_refuses(trace_output_name "integrals are written as .csv or as float32"
+                    trace ${tiny} --rays ${shellrt_scratch}/rays.csv -o ${shellrt_scratch}/p.json)
+    file(WRITE ${shellrt_scratch}/rays.csv "ox,oy,oz,dx,dy,dz\n-1,1.5,1.5,1,0,0\n")
+    file(WRITE ${shellrt_scratch}/trailing-comma.csv "-1,1.5,1.5,1,0,0,\n")
+    file(WRITE ${shellrt_scratch}/blank-line.csv "-1,1.5,1.5,1,0,0\n\n-1,1.5,1.5,1,0,0\n")
+    file(WRITE ${shellrt_scratch}/empty-field.csv "-1,,1.5,1,0,0\n")
+    foreach(bad trailing-comma blank-line empty-field)
+        shellrt_refuses(ray_file_${bad} "${bad}.csv: line [12] (has an empty field|is blank)"
+                        trace ${tiny} --rays ${shellrt_scratch}/${bad}.csv
+                        -o ${shellrt_scratch}/p.csv --force)
+    endforeach()
+    shellrt_refuses(malformed_command_line_is_one_line "^shellrt: [^\n]*--bogus[^\n]*\n$"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --bogus)
+    add_test(NAME shellrt.exit_status.malformed_command_line_is_2
+             COMMAND ${CMAKE_COMMAND} -DCOMMAND=$<TARGET_FILE:shellrt> -DEXPECTED=2
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/support/exit_status.cmake)
+    # A saved scene: its partition is its own, and it holds no CT to verify a tolerance against.
+    add_test(NAME shellrt.build.tiny_scene
+             COMMAND shellrt build ${tiny} -o ${shellrt_scratch}/tiny.shell --force)
+    shellrt_refuses(scene_with_threshold "a saved scene has its own"
+                    drr ${shellrt_scratch}/tiny.shell -O ${shellrt_scratch}/n- --threshold 5)
+    shellrt_refuses(scene_with_tolerance "holds no CT to verify --tolerance"
+                    drr ${shellrt_scratch}/tiny.shell -O ${shellrt_scratch}/n- --tolerance 0.01)
+    set_tests_properties(shellrt.refuses.scene_with_threshold shellrt.refuses.scene_with_tolerance
+                         shellrt.exit_status.scene_with_threshold
+                         shellrt.exit_status.scene_with_tolerance PROPERTIES
+                         DEPENDS shellrt.build.tiny_scene)
+    add_test(NAME shellrt.info.scene COMMAND shellrt info ${shellrt_scratch}/tiny.shell)
+    set_tests_properties(shellrt.info.scene PROPERTIES DEPENDS shellrt.build.tiny_scene
+        PASS_REGULAR_EXPRESSION "shell scene, 4 x 4 x 4 voxels, .* 1 regions? ")
     # OpenCL failures: one line, exit 1, and no image left behind (checked by the next test).
     function(shellrt_opencl_refuses name message environment)
         shellrt_refuses(${name} "${message}" drr ${shellrt_scratch}/tiny.mha
-                        -O ${shellrt_scratch}/${name}- -r "8 8" --backend opencl ${ARGN})
+                        -O ${shellrt_scratch}/${name}- -r "8 8" -z "8 8" --backend opencl ${ARGN})
         set_tests_properties(shellrt.refuses.${name} shellrt.exit_status.${name} PROPERTIES
                              ENVIRONMENT "${environment}")
         add_test(NAME shellrt.no_output.${name}
@@ -269,20 +316,35 @@ if(TARGET shellrt)
                     render ${bunny} -o ${shellrt_scratch}/r.png --resolution 0)
     shellrt_refuses(render_zero_light "a direction is zero"
                     render ${bunny} -o ${shellrt_scratch}/l.png --light "0 0 0" --size "8 8")
+    # A real CT in HU: the lung CT where it is found, else the head CT that scripts/fetch-data
+    # writes (CMake looks when it configures). Only --max-memory's numbers are the CT's own.
+    set(lung ${PROJECT_SOURCE_DIR}/../shared/data/lung-t0.mha)
+    set(head_ct ${PROJECT_SOURCE_DIR}/data/head-ct.mha)
     if(EXISTS ${lung})
+        set(real_ct ${lung})
+        set(real_ct_shell "949575 regions would take 119.5 MB \\(119468320 bytes\\)")
+    elseif(EXISTS ${head_ct})
+        set(real_ct ${head_ct})
+        set(real_ct_shell "1123523 regions would take 132.4 MB \\(132370512 bytes\\)")
+    else()
+        message(STATUS "tests: no real CT (scripts/fetch-data writes data/head-ct.mha): "
+                       "the shellrt tests on one are left out")
+    endif()
+    if(DEFINED real_ct)
         shellrt_refuses(existing_output "exists \\(use --force"
-                        drr ${lung} -O ${shellrt_scratch}/existing -r "8 8")
-        shellrt_refuses(source_inside "source lies inside" drr ${lung} -O ${shellrt_scratch}/s --sad 10)
+                        drr ${real_ct} -O ${shellrt_scratch}/existing -r "8 8")
+        shellrt_refuses(source_inside "source lies inside"
+                        drr ${real_ct} -O ${shellrt_scratch}/s --sad 10)
         shellrt_refuses(zero_detector "detector size must be positive"
-                        drr ${lung} -O ${shellrt_scratch}/z -z "0 0")
+                        drr ${real_ct} -O ${shellrt_scratch}/z -z "0 0")
         shellrt_refuses(unknown_structure "unknown structure"
-                        drr ${lung} -O ${shellrt_scratch}/u --structure octopus)
-        shellrt_refuses(max_memory "compressed-layout Shell of 949575 regions would take 119.5 MB \\(119468320 bytes\\), more than --max-memory 104857600 bytes"
-                        build ${lung} -o ${shellrt_scratch}/big.shell --threshold 60
+                        drr ${real_ct} -O ${shellrt_scratch}/u --structure octopus)
+        shellrt_refuses(max_memory "compressed-layout Shell of ${real_ct_shell}, more than --max-memory 104857600 bytes"
+                        build ${real_ct} -o ${shellrt_scratch}/big.shell --threshold 60
                         --layout compressed --max-memory 100M)
         shellrt_refuses(unknown_layout "zigzag not in"
-                        build ${lung} -o ${shellrt_scratch}/l.shell --layout zigzag)
-        add_test(NAME shellrt.info_json COMMAND shellrt info ${lung} --json)
+                        build ${real_ct} -o ${shellrt_scratch}/l.shell --layout zigzag)
+        add_test(NAME shellrt.info_json COMMAND shellrt info ${real_ct} --json)
         set_tests_properties(shellrt.info_json PROPERTIES PASS_REGULAR_EXPRESSION "\"voxel_type\": \"int16\"")
     endif()
 endif()

@@ -1,6 +1,6 @@
 // shellrt drr: the geometry equals an independent spelling of plastimatch's formulas, and the
-// images of the phantom and the lung CT through a lossless partition equal the exact oracle per
-// pixel, on every structure and backend.
+// images of the phantom and of a real CT (the lung CT, else the head CT of scripts/fetch-data)
+// through a lossless partition equal the exact oracle per pixel, on every structure and backend.
 #include "drr_command.hpp"
 #include "support/lung.hpp"
 #include "support/scratch.hpp"
@@ -189,6 +189,7 @@ TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the or
     write_volume(v, path);
     rt::drr_request q;
     q.volume = path.string();
+    q.hu_conversion = "none"; // the oracle integrates the HU as they are
     q.format = "raw";
     q.force = true;
     q.geometry.resolution = {48, 40};
@@ -209,21 +210,24 @@ TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the or
         }
 }
 
-TEST_CASE("shellrt: a DRR of the lung CT at threshold 0 equals the oracle per pixel") {
-    const std::optional<volume<float>> ct = test::lung_ct();
+TEST_CASE("shellrt: a DRR of a real CT at threshold 0 equals the oracle per pixel") {
+    const std::optional<test::real_ct> ct = test::any_real_ct();
     if (!ct) {
-        MESSAGE(test::lung_ct_absent);
+        MESSAGE(test::real_ct_absent);
         return;
     }
+    MESSAGE("on the ", ct->name, " CT, ", ct->path);
     rt::drr_request q;
-    q.volume = test::lung_ct_path();
+    q.volume = ct->path;
+    q.hu_conversion = "none"; // the oracle integrates the HU as they are
+    q.structure = "shell";
     q.format = "raw";
     q.force = true;
-    q.prefix = scratch("lung-").string();
+    q.prefix = scratch(ct->name + "-").string();
     q.bounded = false; // the paper's std-dev threshold, at 0: lossless
     q.geometry.resolution = {64, 48};
     q.geometry.size_mm = {800.0, 600.0};
-    check_against_oracle(q, *ct, 1e-5);
+    check_against_oracle(q, ct->ct, 1e-5);
 }
 
 TEST_CASE("shellrt: outputs are refused before any work when they cannot be written") {
@@ -476,6 +480,8 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
 
     rt::trace_request q;
     q.volume = path.string();
+    q.hu_conversion = "none";
+    q.structure = "shell";
     q.rays = scratch("rays.bin").string();
     q.output = scratch("integrals.raw").string();
     q.force = true;
@@ -539,4 +545,65 @@ TEST_CASE("shellrt bench: every structure on the same rays, checked against the 
         }
         if (r.rays_label.rfind("DRR", 0) == 0) CHECK(r.drr_max >= 0.0);
     }
+}
+
+TEST_CASE("shellrt drr: HU recognised and converted; auto plans; a tolerance is kept and said") {
+    const volume<float> hu = thorax_phantom({40, 32, 24});
+    const fs::path path = scratch("tolerance-phantom.mha");
+    write_volume(hu, path);
+    volume<float> mu = hu;
+    to_attenuation(mu);
+    rt::drr_request q;
+    q.volume = path.string();
+    q.format = "raw";
+    q.force = true;
+    q.geometry.resolution = {48, 40};
+    q.geometry.size_mm = {160.0, 120.0};
+    q.angles = 2;
+
+    // Defaults: HU converted (with a note), the planner's exact DDA, equal to the oracle of mu.
+    q.prefix = scratch("auto-").string();
+    const rt::drr_summary exact = rt::run_drr(q);
+    CHECK(exact.note.find("values in HU") != std::string::npos);
+    CHECK(exact.structure == "dda");
+    CHECK(exact.plan.find("exact 3D-DDA") != std::string::npos);
+    CHECK(exact.explain.size() == 3);
+    CHECK(!exact.measured);
+    q.hu_conversion = "linear";
+    check_against_oracle(q, mu, 1e-5);
+    q.hu_conversion = "auto";
+
+    // A tolerance through Shell: calibrated, measured on the samples, and kept on every body
+    // pixel of the images written (against the exact images above).
+    for (const double tolerance : {0.02, 0.005}) {
+        CAPTURE(tolerance);
+        q.structure = "shell";
+        q.tolerance = tolerance;
+        q.prefix = scratch("tolerance-").string();
+        const rt::drr_summary s = rt::run_drr(q);
+        CHECK(s.measured);
+        CHECK(s.error.worst <= tolerance);
+        CHECK(s.error.body_rays > 0);
+        CHECK(s.partition.find("calibrated") != std::string::npos);
+        CHECK(s.regions < mu.grid.voxel_count());
+        for (std::size_t k = 0; k < s.files.size(); ++k) {
+            const std::vector<float> image = read_raw(s.files[k], 48 * 40),
+                                     truth = read_raw(exact.files[k], 48 * 40);
+            CHECK(relative_error(image, truth).worst <= tolerance);
+        }
+    }
+
+    // A lossy partition without a tolerance states its measured error too.
+    q.tolerance = 0.0;
+    q.criterion = 60.0;
+    q.bounded = false;
+    q.prefix = scratch("lossy-").string();
+    const rt::drr_summary lossy = rt::run_drr(q);
+    CHECK(lossy.measured);
+    CHECK(lossy.error.worst > 0.0);
+
+    // -e writes a radiograph: air (exp(-0) = 1) dark, the most attenuated pixel bright.
+    const std::vector<float> transmitted{1.0f, 0.5f, 0.1f};
+    CHECK(rt::detail::png_pixels(transmitted, true) == std::vector<std::uint8_t>{0, 142, 255});
+    CHECK(rt::detail::png_pixels({0.0f, 2.0f}, false) == std::vector<std::uint8_t>{0, 255});
 }

@@ -3,7 +3,7 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 add_executable(shellrt shellrt/main.cpp)
 target_include_directories(shellrt PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/shellrt)
-target_link_libraries(shellrt PRIVATE shell::io shell::images shell::evaluation CLI11::CLI11
+target_link_libraries(shellrt PRIVATE shell::io shell::images shell::evaluation shell::planner CLI11::CLI11
                       nlohmann_json::nlohmann_json)
 target_compile_options(shellrt PRIVATE ${shell_tool_warnings})
 # Installed only once built: scripts/demo builds the demo alone, and `cmake --install` after it

@@ -17,12 +17,15 @@
 #include "shell/partitioners/kdtree.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/partitioners/voxels.hpp"
+#include "shell/planner/drr_planner.hpp"
 #include "shell/shell.hpp"
+#include "timing.hpp"
 
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <memory>
@@ -47,15 +50,19 @@ inline void report(const progress_report& progress, const std::string& phase) {
 /// What makes a scene: the volume, its value conversion and its partition.
 struct scene_request {
     std::string volume;                 ///< a volume, or (drr only) a saved scene
-    std::string hu_conversion = "none"; ///< none | linear
+    std::string hu_conversion = "auto"; ///< auto (linear for a volume in HU) | none | linear
     double mu_water = shell::mu_water;  ///< per mm, for linear
     std::string partitioner = "octree"; ///< octree | kdtree | bsp | voxels
     bool bounded = true;                ///< max-deviation (true) or std-dev threshold
     double criterion = 0.0;             ///< in the input's units (HU for a CT)
+    bool criterion_given = false;       ///< --partitioner, --threshold or --max-deviation given
     /// Shell unit layout: paper | faces | compressed; empty: paper for a volume, a scene's own.
     std::string layout;
     std::uint64_t max_memory = 0; ///< bytes the structure may take; 0: no limit
     std::string device;           ///< OpenCL device request (build: the device to fit)
+    /// drr and trace: the relative error body rays may have (docs/design.md §10); 0: exact.
+    double tolerance = 0.0;
+    std::size_t samples_per_view = 4096; ///< rays of each view traced exactly to verify
 };
 
 struct drr_request : scene_request {
@@ -70,18 +77,32 @@ struct drr_request : scene_request {
     double angle_step = -1.0; ///< degrees; negative means 360 / angles
     std::optional<drr_view> explicit_view;
 
-    bool exponential = false;        ///< write exp(-integral)
-    std::string structure = "shell"; ///< shell | kdrope | dda
-    std::string backend = "scalar";  ///< scalar | opencl
+    bool exponential = false;       ///< write exp(-integral)
+    std::string structure = "auto"; ///< auto (the planner's choice) | shell | kdrope | dda
+    std::string backend = "scalar"; ///< scalar | opencl
 };
 
-struct drr_summary {
+/// What a lossy result measured against the exact one, and what the planner chose.
+struct accuracy_report {
+    std::string structure;            ///< what traced: dda | shell | kdrope
+    std::string plan;                 ///< why, when the planner chose; else empty
+    std::vector<std::string> explain; ///< the planner's estimates, one line each
+    std::string partition;            ///< the criterion the partition was built with
+    double tolerance = 0.0;
+    bool measured = false; ///< whether `error` was measured (a lossy result)
+    ray_error error;       ///< over the sampled body rays
+};
+
+struct drr_summary : accuracy_report {
     std::vector<std::string> files;
     std::string layout; ///< Shell's, when the structure is Shell
+    std::string note;   ///< what was recognised in the input (HU converted)
     std::size_t regions = 0;
     double voxels_per_region = 1.0;
     std::size_t structure_bytes = 0;
-    double build_s = 0.0;
+    double read_s = 0.0;  ///< reading the volume or the scene, converting its values
+    double plan_s = 0.0;  ///< exact samples and the planner
+    double build_s = 0.0; ///< partition and structure (and its upload)
     double trace_s = 0.0;
     std::size_t rays = 0;
     std::string device;
@@ -108,8 +129,9 @@ inline bool inside(const grid& g, const vec3& p) {
     return true;
 }
 
-/// Refuses a view whose source or detector lies inside the volume: its rays would start inside
-/// the patient and the image would mean nothing.
+/// Refuses a view whose source or detector lies inside the volume (its rays would start inside
+/// the patient and the image would mean nothing), or whose rays all miss the volume (an image of
+/// zeros: an isocenter or image centre far off).
 inline void require_outside(const grid& g, const drr_view& v) {
     if (inside(g, v.source)) throw std::invalid_argument("the DRR source lies inside the volume");
     const int w = v.resolution[0], h = v.resolution[1];
@@ -121,6 +143,15 @@ inline void require_outside(const grid& g, const drr_view& v) {
         for (int a = 0; a < 3; ++a) p[a] = v.center[a] + (c - c0) * v.u[a] + (r - r0) * v.v[a];
         if (inside(g, p)) throw std::invalid_argument("the DRR detector lies inside the volume");
     }
+    const std::vector<ray> rays = drr_rays(v);
+    const bool any = std::any_of(rays.begin(), rays.end(), [&](const ray& r) {
+        const shell_index_ray ir = to_index_space(g, r);
+        return shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max).status !=
+               SHELL_ENTRY_MISS;
+    });
+    if (!any)
+        throw std::invalid_argument("no pixel's ray crosses the volume: check -o, -c, -n and the "
+                                    "detector size");
 }
 
 inline hierarchical_partition partition(const scene_request& q, const volume<float>& v) {
@@ -145,17 +176,45 @@ inline bool is_scene(const std::string& path) {
     return in.read(magic, 8) && std::memcmp(magic, io::scene_magic, 8) == 0;
 }
 
-/// The volume of a request, its values converted, and the partition's criterion in their units.
-inline io::loaded_volume converted_volume(const scene_request& q, double& criterion) {
-    if (q.hu_conversion != "none" && q.hu_conversion != "linear")
-        throw std::invalid_argument("--hu-conversion must be none or linear");
-    io::loaded_volume in = io::read_volume(q.volume);
-    criterion = q.criterion;
-    if (q.hu_conversion == "linear") {
-        to_attenuation(in.voxels, q.mu_water);
-        criterion = attenuation_difference(q.criterion, q.mu_water);
+/// Refuses a missing input before anything else is looked at.
+inline void require_input(const std::string& path) {
+    std::error_code ec;
+    if (!std::filesystem::exists(path, ec)) throw io::io_error(path + ": no such file or folder");
+}
+
+/// Whether a volume holds CT numbers: signed, its minimum about air (-1000 HU; scanners pad the
+/// field of view down to -3024) and its maximum within what HU reach.
+inline bool holds_hounsfield_units(const io::volume_info& i) {
+    const bool signed_type = i.voxel_type == "int16" || i.voxel_type == "float";
+    return signed_type && i.min <= -900.0f && i.min >= -3100.0f && i.max > 0.0f &&
+           i.max <= 32767.0f;
+}
+
+/// A request's volume with its values converted, and the partition's criterion in their units.
+struct converted_volume {
+    io::loaded_volume in;
+    double criterion = 0.0;
+    std::string note; ///< what --hu-conversion auto recognised, if it converted
+};
+
+inline converted_volume read_converted(const scene_request& q) {
+    if (q.hu_conversion != "auto" && q.hu_conversion != "none" && q.hu_conversion != "linear")
+        throw std::invalid_argument("--hu-conversion must be auto, none or linear");
+    if (!(q.mu_water > 0.0) || !std::isfinite(q.mu_water))
+        throw std::invalid_argument("--mu-water must be a positive attenuation per mm");
+    converted_volume c{io::read_volume(q.volume), q.criterion, {}};
+    const bool linear = q.hu_conversion == "linear" ||
+                        (q.hu_conversion == "auto" && holds_hounsfield_units(c.in.info));
+    if (linear) {
+        to_attenuation(c.in.voxels, q.mu_water);
+        c.criterion = attenuation_difference(q.criterion, q.mu_water);
+        if (q.hu_conversion == "auto")
+            c.note = "values in HU (" + c.in.info.voxel_type + ", minimum " +
+                     std::to_string(int(c.in.info.min)) +
+                     "): converted to attenuation, mu = mu_water (1 + HU/1000); "
+                     "--hu-conversion none keeps them";
     }
-    return in;
+    return c;
 }
 
 /// Calls f with the layout policy a name picks, as a std::type_identity.
@@ -233,6 +292,7 @@ io::saved_scene<density, L> build_scene(const scene_request& q, const volume<flo
 
 struct build_summary {
     std::string layout;
+    std::string note; ///< what was recognised in the input (HU converted)
     std::size_t regions = 0;
     double voxels_per_region = 0.0;
     std::size_t structure_bytes = 0;
@@ -244,15 +304,18 @@ struct build_summary {
 /// chosen device), builds it and saves the scene to `output`.
 inline build_summary run_build(const scene_request& q, const std::string& output, bool force,
                                const progress_report& progress = {}) {
+    detail::require_input(q.volume);
     io::check_writable(output, force);
     const std::string layout = detail::layout_for(q, false);
     std::optional<opencl::device_info> device;
     if (!q.device.empty()) device = opencl::select_device(q.device);
     const auto start = std::chrono::steady_clock::now();
     report(progress, "reading " + q.volume);
-    double criterion = 0.0;
-    const io::loaded_volume in = detail::converted_volume(q, criterion);
+    const detail::converted_volume c = detail::read_converted(q);
+    const io::loaded_volume& in = c.in;
+    const double criterion = c.criterion;
     build_summary out;
+    out.note = c.note;
     out.layout = layout;
     detail::with_layout(layout, [&](auto tag) {
         using L = typename decltype(tag)::type;
@@ -271,6 +334,32 @@ inline build_summary run_build(const scene_request& q, const std::string& output
     return out;
 }
 
+/// What `shellrt info` says of a saved scene.
+struct scene_info {
+    shell::grid grid;
+    std::string layout;
+    std::size_t regions = 0;
+    double voxels_per_region = 0.0;
+    std::size_t structure_bytes = 0;
+    float min = 0.0f, max = 0.0f; ///< of the region values
+};
+
+inline scene_info read_scene_info(const std::string& path) {
+    scene_info out;
+    out.layout = io::layout_name(io::scene_layout(path));
+    detail::with_layout(out.layout, [&](auto tag) {
+        const auto s = io::load_scene<density, typename decltype(tag)::type>(path);
+        out.grid = s.parts.grid;
+        out.regions = s.parts.regions();
+        out.voxels_per_region = s.parts.mean_voxels_per_region();
+        out.structure_bytes = s.shell.bytes();
+        const auto [lo, hi] = std::minmax_element(s.parts.values.begin(), s.parts.values.end());
+        out.min = *lo;
+        out.max = *hi;
+    });
+    return out;
+}
+
 /// The views a request asks for, in explicit form.
 inline std::vector<drr_view> views(const drr_request& q, const grid& g) {
     if (q.explicit_view) return {*q.explicit_view};
@@ -278,6 +367,9 @@ inline std::vector<drr_view> views(const drr_request& q, const grid& g) {
     const drr_geometry& base = q.geometry;
     if (!(base.sad > 0.0) || !(base.sid > 0.0))
         throw std::invalid_argument("--sad and --sid must be positive");
+    if (!(base.sid > base.sad))
+        throw std::invalid_argument("--sid must exceed --sad: the detector lies beyond the "
+                                    "isocenter, seen from the source");
     if (!(base.size_mm[0] > 0.0) || !(base.size_mm[1] > 0.0))
         throw std::invalid_argument("-z: the detector size must be positive");
     const double step = q.angle_step < 0.0 ? 360.0 / q.angles : q.angle_step;
@@ -299,36 +391,154 @@ inline std::string output_name(const drr_request& q, std::size_t view) {
 
 namespace detail {
 
-/// run_drr's work once the Shell layout is fixed: read, build (planned and checked against the
-/// limits first), trace every view.
+/// The planner's estimates, one line each, for --explain.
+inline std::vector<std::string> explained(const planner::plan& p, const std::string& backend) {
+    std::vector<std::string> lines;
+    char line[400];
+    if (p.tolerance > 0.0)
+        std::snprintf(line, sizeof line,
+                      "%s; noise %.3g per voxel: a region value costs a ray %.3g%% (1 sd, p99)",
+                      backend.c_str(), p.noise_sigma, 100.0 * p.noise_floor);
+    else
+        std::snprintf(line, sizeof line, "%s", backend.c_str());
+    lines.push_back(line);
+    for (const planner::estimate& e : p.compared) {
+        std::snprintf(line, sizeof line, "%s (%s): %s%.2f s build + %.2f s trace = %.2f s, %s; %s",
+                      e.structure.c_str(), e.criterion.c_str(),
+                      e.feasible ? "" : "not possible: ", e.build_s, e.trace_s, e.total_s(),
+                      megabytes(std::uint64_t(e.bytes)).c_str(), e.note.c_str());
+        lines.push_back(line);
+    }
+    return lines;
+}
+
+/// The cost model of the backend a run traces on.
+inline planner::cost_model costs_of(const opencl::device_info* device) {
+    if (device && device->gpu) return planner::gpu_costs(device->name);
+    return planner::scalar_costs();
+}
+
+/// Whether a request's partition may differ from its volume: a criterion above 0 or a tolerance.
+inline bool lossy_partition(const scene_request& q) {
+    return q.criterion > 0.0 || q.tolerance > 0.0;
+}
+
+/// A view's PNG, windowed over its range; exp(-integral) in radiograph polarity (air dark,
+/// bone bright), line integrals as they are (bone bright too).
+inline std::vector<std::uint8_t> png_pixels(const std::vector<float>& image, bool exponential) {
+    const auto [lo, hi] = std::minmax_element(image.begin(), image.end());
+    std::vector<std::uint8_t> pixels = io::windowed(image, *lo, *hi);
+    if (exponential)
+        for (std::uint8_t& p : pixels) p = std::uint8_t(255 - p);
+    return pixels;
+}
+
+/// Whether a request names its partition (--partitioner, --threshold, --max-deviation): then
+/// `auto` means the Shell over it.
+inline bool asks_partition(const scene_request& q) {
+    return q.criterion_given || q.criterion > 0.0;
+}
+
+/// Refuses what a tolerance cannot be combined with, before any work.
+inline void check_tolerance(const scene_request& q, bool scene_input) {
+    if (!(q.tolerance >= 0.0 && q.tolerance < 1.0))
+        throw std::invalid_argument("--tolerance must be at least 0 and below 1 (0.005 is 0.5 %)");
+    if (scene_input && q.criterion_given)
+        throw std::invalid_argument("--partitioner, --threshold and --max-deviation build a "
+                                    "partition; a saved scene has its own");
+    if (q.tolerance == 0.0) return;
+    if (scene_input)
+        throw std::invalid_argument("a saved scene holds no CT to verify --tolerance against: "
+                                    "give the CT instead");
+    if (q.criterion_given)
+        throw std::invalid_argument("--tolerance chooses the partition itself (BSP, calibrated "
+                                    "on exact rays): drop --partitioner, --threshold and "
+                                    "--max-deviation");
+}
+
+/// The partition a Shell or Kd-rope of a volume is built on: calibrated to the tolerance, the
+/// lossless BSP the planner estimated, or the request's own.
+inline std::pair<hierarchical_partition, shell::partition<density>>
+partition_for(const scene_request& q, const volume<float>& v, double criterion, bool planned,
+              const std::vector<planner::ray_sample>& samples, accuracy_report& report_to) {
+    namespace p = partitioners;
+    if (q.tolerance > 0.0) {
+        planner::request r;
+        r.tolerance = q.tolerance;
+        planner::calibrated_partition c =
+            planner::calibrate(v, samples, r, planner::starting_deviation(v, q.tolerance));
+        char text[160];
+        std::snprintf(text, sizeof text,
+                      "BSP max-deviation %.3g, calibrated on exact rays (%d partition%s tried)",
+                      c.max_deviation, c.partitions, c.partitions == 1 ? "" : "s");
+        report_to.partition = text;
+        return {std::move(c.regions), std::move(c.parts)};
+    }
+    hierarchical_partition hp;
+    if (planned) {
+        hp = p::bsp(p::max_deviation(0.0)).partition_tree(v);
+        report_to.partition = "BSP lossless";
+    } else {
+        scene_request scaled = q;
+        scaled.criterion = criterion;
+        hp = partition(scaled, v);
+        report_to.partition = q.partitioner + (q.bounded ? " max-deviation " : " std-dev ") +
+                              std::to_string(q.criterion);
+    }
+    shell::partition<density> parts = make_partition<density>(v, hp.boxes);
+    return {std::move(hp), std::move(parts)};
+}
+
+/// The sampled pixels of an image against their exact values; refuses an image beyond the
+/// tolerance, naming the view.
+inline ray_error measured(const std::vector<float>& image, const planner::ray_sample& sample,
+                          double tolerance, std::size_t view) {
+    std::vector<float> at;
+    at.reserve(sample.indices.size());
+    for (const std::uint32_t i : sample.indices) at.push_back(image[i]);
+    const ray_error e = relative_error(at, sample.exact);
+    if (tolerance > 0.0 && e.worst > tolerance) {
+        char text[200];
+        std::snprintf(text, sizeof text,
+                      "view %zu: sampled body rays up to %.3g%% off, beyond the tolerance %.3g%%; "
+                      "not written",
+                      view, 100.0 * e.worst, 100.0 * tolerance);
+        throw std::runtime_error(text);
+    }
+    return e;
+}
+
+/// run_drr's work once the Shell layout is fixed: read, plan, build (planned and checked against
+/// the limits first), trace every view, measure a lossy result on each view's exact samples.
 template <shell_layout L>
 void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
                  const progress_report& progress) {
     // A saved scene carries its partition (values converted when it was built); a volume is
     // partitioned here.
+    auto phase = clock::now();
     std::optional<io::saved_scene<density, L>> scene;
     volume<float> v;
     double criterion = 0.0;
     report(progress, "reading " + q.volume);
     if (scene_input) {
-        if (q.hu_conversion != "none")
-            throw std::invalid_argument("a scene's values were converted when it was built: use "
-                                        "--hu-conversion none with a scene");
+        if (q.hu_conversion == "linear")
+            throw std::invalid_argument("a scene's values were converted when it was built: drop "
+                                        "--hu-conversion with a scene");
         scene = io::load_scene<density, L>(q.volume);
         v = volume<float>(scene->parts.grid);
         for (std::size_t id = 0; id < scene->parts.boxes.size(); ++id)
             for_each_voxel(scene->parts.boxes[id],
                            [&](const index3& p) { v.at(p) = scene->parts.values[id]; });
     } else {
-        v = converted_volume(q, criterion).voxels;
+        converted_volume c = read_converted(q);
+        v = std::move(c.in.voxels);
+        criterion = c.criterion;
+        summary.note = c.note;
     }
+    summary.read_s = seconds_since(phase);
     const std::vector<drr_view> all = views(q, v.grid);
     for (const drr_view& view : all) require_outside(v.grid, view);
-    scene_request scaled = q;
-    scaled.criterion = criterion;
 
-    const auto start = std::chrono::steady_clock::now();
-    std::function<std::vector<float>(const std::vector<ray>&)> trace;
     // One device or several (--device all, all:TEXT, or a list): each view's rays are spread
     // over them. The structure must fit the smallest.
     std::optional<opencl::device_pool> gpu;
@@ -343,10 +553,46 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
                 device = &info;
         }
     }
+
+    // The structure, asked for or planned. The planner, and any lossy partition, need each
+    // view's lattice of pixels traced exactly.
+    phase = clock::now();
+    std::string structure = q.structure;
+    if (structure == "auto" && (scene || asks_partition(q))) {
+        structure = "shell";
+        summary.plan = scene ? "the scene's Shell" : "Shell over the partition asked for";
+    }
+    std::optional<dda_structure<density>> exact;
+    std::vector<planner::ray_sample> samples;
+    if (!scene && (structure == "auto" || (structure != "dda" && lossy_partition(q)))) {
+        report(progress, "tracing a lattice of each view's pixels exactly");
+        exact = build_dda(v);
+        samples = planner::sample_views(*exact, all, q.samples_per_view);
+    }
+    const bool planned = structure == "auto";
+    if (planned) {
+        std::size_t rays = 0;
+        for (const drr_view& view : all)
+            rays += std::size_t(view.resolution[0]) * view.resolution[1];
+        planner::request r;
+        r.tolerance = q.tolerance;
+        r.max_memory = q.max_memory;
+        const planner::cost_model costs = costs_of(device);
+        const planner::plan p = planner::choose(v, *exact, samples, rays, r, costs);
+        structure = p.structure;
+        summary.plan = p.why;
+        summary.explain = explained(p, costs.backend);
+    }
+    summary.structure = structure;
+    summary.tolerance = q.tolerance;
+    summary.plan_s = seconds_since(phase);
+
+    phase = clock::now();
+    std::function<std::vector<float>(const std::vector<ray>&)> trace;
     // `trace` owns the structure (and, on a device, its resident copy).
-    auto serve = [&](auto structure) {
-        using S = decltype(structure);
-        auto held = std::make_shared<S>(std::move(structure));
+    auto serve = [&](auto built) {
+        using S = decltype(built);
+        auto held = std::make_shared<S>(std::move(built));
         summary.structure_bytes = held->bytes();
         if (gpu) {
             auto spread = std::make_shared<opencl::pooled<S>>(gpu->upload(*held));
@@ -355,42 +601,41 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
             trace = [held](const std::vector<ray>& r) { return scalar::path_integrals(*held, r); };
         }
     };
-    report(progress, "building the " + q.structure + " structure");
-    if (q.structure == "shell") summary.layout = L::name;
-    if (q.structure == "dda") {
+    report(progress, "building the " + structure + " structure");
+    if (structure == "shell") summary.layout = L::name;
+    if (structure == "dda") {
         summary.regions = v.grid.voxel_count();
         check_fits("the 3D-DDA grid", v.grid.voxel_count() * sizeof(std::uint32_t), q, device);
-        serve(build_dda(v));
+        serve(exact ? std::move(*exact) : build_dda(v));
     } else if (scene) {
         summary.regions = scene->parts.regions();
         summary.voxels_per_region = scene->parts.mean_voxels_per_region();
-        if (q.structure == "shell") {
+        if (structure == "shell") {
             check_fits("the scene's Shell", scene->shell.bytes(), q, device);
             serve(std::move(scene->shell));
         } else {
             serve(build_kdrope(scene->parts, scene->tree));
         }
     } else {
-        hierarchical_partition hp = partition(scaled, v);
-        const shell::partition<density> parts = make_partition<density>(v, hp.boxes);
+        auto [hp, parts] = partition_for(q, v, criterion, planned, samples, summary);
         summary.regions = parts.regions();
         summary.voxels_per_region = parts.mean_voxels_per_region();
-        if (q.structure == "shell")
+        if (structure == "shell")
             serve(planned_shell<L>(parts, q, device));
         else
             serve(build_kdrope(parts, hp.tree));
     }
-    summary.build_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    summary.build_s = seconds_since(phase);
 
+    summary.measured = structure != "dda" && !samples.empty();
     for (std::size_t k = 0; k < all.size(); ++k) {
         const drr_view& view = all[k];
         const std::vector<ray> rays = drr_rays(view);
-        const auto traced = std::chrono::steady_clock::now();
+        const auto traced = clock::now();
         std::vector<float> image = trace(rays);
-        summary.trace_s +=
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - traced).count();
+        summary.trace_s += seconds_since(traced);
         summary.rays += rays.size();
+        if (summary.measured) summary.error.add(measured(image, samples[k], q.tolerance, k));
         if (q.exponential)
             for (float& p : image) p = std::exp(-p);
         const int w = view.resolution[0], h = view.resolution[1];
@@ -404,8 +649,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
                 std::sqrt(view.v[0] * view.v[0] + view.v[1] * view.v[1] + view.v[2] * view.v[2]);
             io::write_mha_2d(file, w, h, {du, dv}, image.data());
         } else {
-            const auto [lo, hi] = std::minmax_element(image.begin(), image.end());
-            io::write_png(file, w, h, io::windowed(image, *lo, *hi));
+            io::write_png(file, w, h, png_pixels(image, q.exponential));
         }
         report(progress, "view " + std::to_string(k + 1) + "/" + std::to_string(all.size()));
     }
@@ -417,19 +661,23 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
 inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
     if (q.format != "raw" && q.format != "mha" && q.format != "png")
         throw std::invalid_argument("unknown output format " + q.format + " (raw, mha or png)");
-    if (q.structure != "shell" && q.structure != "kdrope" && q.structure != "dda")
-        throw std::invalid_argument("unknown structure " + q.structure + " (shell, kdrope or dda)");
+    if (q.structure != "auto" && q.structure != "shell" && q.structure != "kdrope" &&
+        q.structure != "dda")
+        throw std::invalid_argument("unknown structure " + q.structure +
+                                    " (auto, shell, kdrope or dda)");
     if (q.backend != "scalar" && q.backend != "opencl")
         throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    detail::require_input(q.volume);
+    const bool scene_input = detail::is_scene(q.volume);
+    detail::check_tolerance(q, scene_input);
 
-    // The outputs first: nothing is read or computed for a run that could not write its images.
+    // The outputs next: nothing is read or computed for a run that could not write its images.
     drr_summary summary;
     const std::size_t count = q.explicit_view ? 1 : std::size_t(std::max(q.angles, 1));
     for (std::size_t k = 0; k < count; ++k) {
         summary.files.push_back(output_name(q, k));
         io::check_writable(summary.files.back(), q.force);
     }
-    const bool scene_input = detail::is_scene(q.volume);
     detail::with_layout(detail::layout_for(q, scene_input), [&](auto tag) {
         detail::trace_views<typename decltype(tag)::type>(q, scene_input, summary, progress);
     });

@@ -8,7 +8,7 @@
 //   shellrt bench VOLUME [--threshold HU ...] [--max-deviation HU ...] [--rays N ...] [--json]
 //   shellrt render MESH -o IMAGE.png [camera] [--resolution N] [--structure ...] [--backend ...]
 //
-// Every failure is one line on stderr and exit status 1 (2 for a malformed command line).
+// Every failure is one line on stderr and exit status 1, or 2 for a malformed command line.
 #include "drr_command.hpp"
 #include "render_command.hpp"
 #include "trace_command.hpp"
@@ -63,6 +63,45 @@ std::array<double, N> numbers(const std::string& option, const std::string& text
     return out;
 }
 
+/// "1 view", "16 views".
+std::string plural(std::size_t n, const char* noun) {
+    return std::to_string(n) + " " + noun + (n == 1 ? "" : "s");
+}
+
+/// The planner's choice and a lossy result's measured error, as drr and trace print them.
+void print_accuracy(const shell::rt::accuracy_report& a, const std::string& note, bool explain) {
+    if (!note.empty()) std::printf("note: %s\n", note.c_str());
+    if (!a.plan.empty()) std::printf("planner: %s\n", a.plan.c_str());
+    if (explain)
+        for (const std::string& line : a.explain) std::printf("  %s\n", line.c_str());
+    if (!a.partition.empty() && a.structure != "dda")
+        std::printf("partition: %s\n", a.partition.c_str());
+    if (!a.measured) return;
+    char stated[48] = "no tolerance stated";
+    if (a.tolerance > 0.0)
+        std::snprintf(stated, sizeof stated, "tolerance %g%%", 100.0 * a.tolerance);
+    std::printf("%s: sampled body rays worst %.3g%%, mean %.3g%% off the exact DDA (%zu body rays "
+                "of %zu sampled)\n",
+                stated, 100.0 * a.error.worst, 100.0 * a.error.mean(), a.error.body_rays,
+                a.error.rays);
+}
+
+void accuracy_json(nlohmann::json& out, const shell::rt::accuracy_report& a,
+                   const std::string& note) {
+    out["tolerance"] = a.tolerance;
+    out["plan"] = a.plan;
+    out["explain"] = a.explain;
+    out["partition"] = a.partition;
+    out["note"] = note;
+    if (a.measured)
+        out["sample_error"] = {{"worst", a.error.worst},
+                               {"mean", a.error.mean()},
+                               {"body_rays", a.error.body_rays},
+                               {"rays", a.error.rays}};
+    else
+        out["sample_error"] = nullptr;
+}
+
 nlohmann::json info_json(const shell::io::volume_info& i) {
     return {{"format", i.format},    {"voxel_type", i.voxel_type},
             {"dims", i.dims},        {"spacing_mm", i.spacing},
@@ -80,9 +119,10 @@ int main(int argc, char** argv) {
     bool json = false;
 
     std::string info_path;
-    CLI::App* info = app.add_subcommand("info", "dims, spacing, origin, orientation, value range");
-    info->add_option("VOLUME", info_path,
-                     "a .mha/.mhd, .nrrd, .nii[.gz], .inr[.gz] or DICOM folder")
+    CLI::App* info = app.add_subcommand(
+        "info", "dims, spacing, origin, orientation, value range; a scene's regions and layout");
+    info->add_option("INPUT", info_path,
+                     "a .mha/.mhd, .nrrd, .nii[.gz], .inr[.gz], DICOM folder, or saved scene")
         ->required();
     info->add_flag("--json", json, "print JSON");
 
@@ -121,16 +161,34 @@ int main(int argc, char** argv) {
                      "ray file: .csv (ox,oy,oz,dx,dy,dz[,t_min,t_max]) or "
                      "float32 records of those 8 values")
         ->required();
-    trace->add_option("-o,--output", tr.output, "integrals: .csv or float32; regions: CSV")
+    trace
+        ->add_option("-o,--output", tr.output,
+                     "integrals: .csv, or float32 (.raw, .f32, .bin); regions: CSV")
         ->required();
     trace->add_option("--query", tr.query, "integrals or regions")->capture_default_str();
+    trace
+        ->add_option("--structure", tr.structure,
+                     "auto (the planner's choice), shell or dda (region lists: voxels)")
+        ->capture_default_str();
+    trace
+        ->add_option("--tolerance", tr.tolerance,
+                     "for a CT: relative error every body ray may have, verified on exact rays")
+        ->capture_default_str();
+    bool trace_explain = false;
+    trace->add_flag("--explain", trace_explain, "print the planner's estimates");
     trace->add_option("--backend", tr.backend, "scalar or opencl")->capture_default_str();
     trace->add_option("--device", tr.device, "OpenCL device: index or name");
     trace->add_flag("--force", tr.force, "overwrite an existing output");
+    auto* tp = trace
+                   ->add_option("--partitioner", tr.partitioner,
+                                "for a CT: octree, kdtree, bsp "
+                                "or voxels")
+                   ->capture_default_str();
     auto* tt = trace->add_option("--threshold", trace_threshold, "for a CT: std-dev criterion");
-    trace->add_option("--max-deviation", trace_max_deviation, "for a CT: max-deviation bound")
-        ->excludes(tt);
-    trace->add_option("--hu-conversion", tr.hu_conversion, "for a CT: none or linear")
+    auto* tm =
+        trace->add_option("--max-deviation", trace_max_deviation, "for a CT: max-deviation bound")
+            ->excludes(tt);
+    trace->add_option("--hu-conversion", tr.hu_conversion, "for a CT: auto, none or linear")
         ->capture_default_str();
     add_memory_options(trace, tr);
     trace->add_flag("--json", json, "print a JSON summary");
@@ -144,6 +202,9 @@ int main(int argc, char** argv) {
     bench->add_option("--partitioner", bench_partitioner, "octree or bsp")->capture_default_str();
     bench->add_option("--threshold", bench_thresholds, "std-dev criteria, HU (repeatable)");
     bench->add_option("--max-deviation", bench_bounds, "max-deviation criteria, HU (repeatable)");
+    std::vector<double> bench_tolerances;
+    bench->add_option("--tolerance", bench_tolerances,
+                      "tolerances on the DRR views' body rays, calibrated (repeatable)");
     bench->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed")
         ->check(CLI::IsMember({"paper", "faces", "compressed"}))
         ->capture_default_str();
@@ -192,19 +253,31 @@ int main(int argc, char** argv) {
     drr->add_option("--u-step", u_step, "explicit view: world step to the next pixel in a row");
     drr->add_option("--v-step", v_step, "explicit view: world step to the next row");
     drr->add_option("--hu-conversion", q.hu_conversion,
+                    "auto: linear for a volume in HU (signed, minimum about -1000), else none; "
                     "none: pixels are the line integral in value x mm; linear: HU to "
                     "mu = mu_water (1 + HU/1000) >= 0")
         ->capture_default_str();
     drr->add_option("--mu-water", q.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
     drr->add_flag("-e,--exponential", q.exponential, "write exp(-integral) instead");
-    drr->add_option("--partitioner", q.partitioner, "octree, kdtree, bsp or voxels")
+    drr->add_option("--tolerance", q.tolerance,
+                    "relative error every body ray (exact integral >= a tenth of the view's "
+                    "largest) may have, verified on exact rays (default 0: exact)")
         ->capture_default_str();
+    auto* drr_partitioner =
+        drr->add_option("--partitioner", q.partitioner, "octree, kdtree, bsp or voxels")
+            ->capture_default_str();
     auto* t = drr->add_option("--threshold", threshold, "std-dev split criterion, input units");
-    drr->add_option("--max-deviation", max_deviation,
-                    "bound on |voxel - region value|, input units (default 0: lossless)")
-        ->excludes(t);
-    drr->add_option("--structure", q.structure, "shell, kdrope or dda")->capture_default_str();
+    auto* drr_bound =
+        drr->add_option("--max-deviation", max_deviation,
+                        "bound on |voxel - region value|, input units (default 0: lossless)")
+            ->excludes(t);
+    drr->add_option("--structure", q.structure,
+                    "auto (the fastest that keeps the tolerance, by the planner), shell, kdrope "
+                    "or dda")
+        ->capture_default_str();
+    bool explain = false;
+    drr->add_flag("--explain", explain, "print the planner's estimates");
     drr->add_option("--backend", q.backend, "scalar or opencl")->capture_default_str();
     drr->add_option("--device", q.device,
                     "OpenCL device(s): index or name, a comma-separated list, all, or all:TEXT "
@@ -242,7 +315,9 @@ int main(int argc, char** argv) {
     try {
         app.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-        return app.exit(e) == 0 ? 0 : 2; // --help is not an error
+        if (e.get_exit_code() == 0) return app.exit(e); // --help is not an error
+        std::fprintf(stderr, "shellrt: %s (shellrt --help lists the options)\n", e.what());
+        return 2;
     }
     // Long work says what it is doing on a terminal, and nothing when stderr is not one.
     const bool terminal = isatty(STDERR_FILENO);
@@ -251,6 +326,34 @@ int main(int argc, char** argv) {
     };
     try {
         if (*info) {
+            shell::rt::detail::require_input(info_path);
+            if (shell::rt::detail::is_scene(info_path)) {
+                const shell::rt::scene_info i = shell::rt::read_scene_info(info_path);
+                if (json)
+                    std::cout << nlohmann::json{{"format", "shell scene"},
+                                                {"dims", i.grid.dims},
+                                                {"spacing_mm", i.grid.spacing},
+                                                {"origin_mm", i.grid.origin},
+                                                {"layout", i.layout},
+                                                {"regions", i.regions},
+                                                {"voxels_per_region", i.voxels_per_region},
+                                                {"structure_bytes", i.structure_bytes},
+                                                {"min", i.min},
+                                                {"max", i.max}}
+                                     .dump(2)
+                              << "\n";
+                else
+                    std::printf("%s: shell scene, %d x %d x %d voxels, spacing %g x %g x %g mm, "
+                                "origin (%g, %g, %g) mm, %s (%.2f voxels/region), "
+                                "%s-layout Shell %.1f MB, region values [%g, %g]\n",
+                                info_path.c_str(), i.grid.dims[0], i.grid.dims[1], i.grid.dims[2],
+                                i.grid.spacing[0], i.grid.spacing[1], i.grid.spacing[2],
+                                i.grid.origin[0], i.grid.origin[1], i.grid.origin[2],
+                                plural(i.regions, "region").c_str(), i.voxels_per_region,
+                                i.layout.c_str(), i.structure_bytes / 1e6, double(i.min),
+                                double(i.max));
+                return 0;
+            }
             const shell::io::volume_info i = shell::io::read_volume(info_path).info;
             if (json) {
                 std::cout << info_json(i).dump(2) << "\n";
@@ -294,6 +397,7 @@ int main(int argc, char** argv) {
                 throw std::invalid_argument("--partitioner must be octree or bsp");
             for (double t : bench_thresholds) bo.criteria.push_back({bench_partitioner, false, t});
             for (double e : bench_bounds) bo.criteria.push_back({bench_partitioner, true, e});
+            for (double e : bench_tolerances) bo.criteria.push_back({"tolerance", true, e});
             if (bo.criteria.empty()) bo.criteria = {{bench_partitioner, false, 60.0}};
             if (bo.rays.empty()) bo.rays = {25600, 1000000};
             shell::volume<float> ct = shell::io::read_volume(bo.volume).voxels;
@@ -371,18 +475,24 @@ int main(int argc, char** argv) {
         if (*trace) {
             tr.bounded = !trace_threshold.has_value();
             tr.criterion = trace_threshold ? *trace_threshold : trace_max_deviation.value_or(0.0);
+            tr.criterion_given = tp->count() + tt->count() + tm->count() > 0;
             const shell::rt::trace_summary s = shell::rt::run_trace(tr);
-            if (json)
-                std::cout << nlohmann::json{{"output", tr.output},
-                                            {"rays", s.rays},
-                                            {"regions", s.regions},
-                                            {"trace_s", s.trace_s}}
-                                 .dump(2)
-                          << "\n";
-            else
-                std::printf("%zu rays -> %s (%s) through %zu regions in %.3f s on %s\n", s.rays,
-                            tr.output.c_str(), tr.query.c_str(), s.regions, s.trace_s,
-                            tr.backend.c_str());
+            if (json) {
+                nlohmann::json out{{"output", tr.output},  {"rays", s.rays},
+                                   {"regions", s.regions}, {"structure", s.structure},
+                                   {"read_s", s.read_s},   {"plan_s", s.plan_s},
+                                   {"build_s", s.build_s}, {"trace_s", s.trace_s}};
+                accuracy_json(out, s, s.note);
+                std::cout << out.dump(2) << "\n";
+            } else {
+                std::printf("%s -> %s (%s) through %s over %zu %s; read %.2f s, plan %.2f s, "
+                            "build %.2f s, trace %.3f s on %s\n",
+                            plural(s.rays, "ray").c_str(), tr.output.c_str(), tr.query.c_str(),
+                            s.structure.c_str(), s.regions,
+                            s.structure == "dda" ? "voxels" : "regions", s.read_s, s.plan_s,
+                            s.build_s, s.trace_s, tr.backend.c_str());
+                print_accuracy(s, s.note, trace_explain);
+            }
             return 0;
         }
         auto r2 = numbers<2>("-r", resolution);
@@ -422,31 +532,38 @@ int main(int argc, char** argv) {
         }
         q.bounded = !threshold.has_value();
         q.criterion = threshold ? *threshold : max_deviation.value_or(0.0);
+        q.criterion_given = drr_partitioner->count() + t->count() + drr_bound->count() > 0;
 
         const shell::rt::drr_summary s = shell::rt::run_drr(q, progress);
         if (json) {
-            std::cout << nlohmann::json{{"files", s.files},
-                                        {"regions", s.regions},
-                                        {"voxels_per_region", s.voxels_per_region},
-                                        {"structure_bytes", s.structure_bytes},
-                                        {"build_s", s.build_s},
-                                        {"trace_s", s.trace_s},
-                                        {"rays", s.rays},
-                                        {"rays_per_s", double(s.rays) / s.trace_s},
-                                        {"structure", q.structure},
-                                        {"layout", s.layout},
-                                        {"backend", q.backend},
-                                        {"device", s.device}}
-                             .dump(2)
-                      << "\n";
+            nlohmann::json out{{"files", s.files},
+                               {"regions", s.regions},
+                               {"voxels_per_region", s.voxels_per_region},
+                               {"structure_bytes", s.structure_bytes},
+                               {"read_s", s.read_s},
+                               {"plan_s", s.plan_s},
+                               {"build_s", s.build_s},
+                               {"trace_s", s.trace_s},
+                               {"rays", s.rays},
+                               {"rays_per_s", double(s.rays) / s.trace_s},
+                               {"structure", s.structure},
+                               {"layout", s.layout},
+                               {"backend", q.backend},
+                               {"device", s.device}};
+            accuracy_json(out, s, s.note);
+            std::cout << out.dump(2) << "\n";
         } else {
-            std::printf(
-                "%zu view(s) -> %s ... ; %s%s%s over %zu regions (%.2f voxels/region, %.1f MB), "
-                "built in %.2f s; %zu rays in %.3f s (%.3g rays/s) on %s%s\n",
-                s.files.size(), s.files.front().c_str(), q.structure.c_str(),
-                s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions, s.voxels_per_region,
-                s.structure_bytes / 1e6, s.build_s, s.rays, s.trace_s, double(s.rays) / s.trace_s,
-                q.backend.c_str(), s.device.empty() ? "" : (" (" + s.device + ")").c_str());
+            const std::size_t views = s.files.size();
+            std::printf("%s -> %s%s; %s%s%s over %zu %s (%.2f voxels/region, %.1f MB); read %.2f "
+                        "s, plan %.2f s, build %.2f s, %s in %.3f s (%.3g rays/s) on %s%s\n",
+                        plural(views, "view").c_str(), s.files.front().c_str(),
+                        views > 1 ? (" ... " + s.files.back()).c_str() : "", s.structure.c_str(),
+                        s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions,
+                        s.structure == "dda" ? "voxels" : "regions", s.voxels_per_region,
+                        s.structure_bytes / 1e6, s.read_s, s.plan_s, s.build_s,
+                        plural(s.rays, "ray").c_str(), s.trace_s, double(s.rays) / s.trace_s,
+                        q.backend.c_str(), s.device.empty() ? "" : (" (" + s.device + ")").c_str());
+            print_accuracy(s, s.note, explain);
         }
         return 0;
     } catch (const std::exception& e) {

@@ -13,10 +13,12 @@
 #include "shell/partitioners/mesh_voxels.hpp"
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
+#include "timing.hpp"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -52,10 +54,6 @@ struct render_summary {
 };
 
 namespace detail {
-
-inline double seconds_since(std::chrono::steady_clock::time_point start) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
 
 /// Primary and shadow hits through one structure, timed.
 template <class Structure>
@@ -96,6 +94,8 @@ inline render_summary run_render(const render_request& q) {
     if (q.backend != "scalar" && q.backend != "opencl")
         throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
     shell::detail::unit(q.light); // a zero light is refused before any work
+    if (std::filesystem::path(q.output).extension() != ".png")
+        throw std::invalid_argument(q.output + ": render writes PNG; name the image .png");
     io::check_writable(q.output, q.force);
 
     render_summary summary;

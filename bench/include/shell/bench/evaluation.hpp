@@ -9,12 +9,14 @@
 /// difference from its region's value) is applied to mu.
 #pragma once
 
+#include "shell/accuracy.hpp"
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/drr.hpp"
 #include "shell/hounsfield.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/octree.hpp"
+#include "shell/planner/drr_planner.hpp"
 #include "shell/ray_sets.hpp"
 #include "shell/shell.hpp"
 
@@ -31,21 +33,28 @@
 #include <string>
 #include <vector>
 
+#include <unistd.h>
+
 namespace shell::bench {
 
 constexpr double pi = 3.14159265358979323846;
 
 struct options {
     std::string volume;
-    /// Octree criteria: a standard-deviation threshold or a max-deviation bound, in HU.
+    /// Partition criteria: a standard-deviation threshold or a max-deviation bound in HU, or
+    /// (partitioner "tolerance") a relative tolerance on the DRR views' body rays, calibrated on
+    /// their exact samples by the planner (shell/planner/drr_planner.hpp).
     struct criterion {
-        std::string partitioner; ///< octree or bsp
+        std::string partitioner; ///< octree, bsp or tolerance
         bool bounded;
-        double hu;
+        double hu; ///< the tolerance, for partitioner "tolerance"
         std::string label() const {
             char text[64];
-            std::snprintf(text, sizeof text, "%s %s %g", partitioner.c_str(),
-                          bounded ? "max-dev" : "std-dev", hu);
+            if (partitioner == "tolerance")
+                std::snprintf(text, sizeof text, "tolerance %g", hu);
+            else
+                std::snprintf(text, sizeof text, "%s %s %g", partitioner.c_str(),
+                              bounded ? "max-dev" : "std-dev", hu);
             return text;
         }
     };
@@ -157,18 +166,6 @@ inline double sample_check(const candidate& c, std::span<const shell::ray> rays,
     return worst;
 }
 
-/// The partition a criterion asks for, with its split tree.
-inline shell::hierarchical_partition partition(const options::criterion& k,
-                                               const shell::volume<float>& mu) {
-    namespace p = shell::partitioners;
-    const double bound = shell::attenuation_difference(k.hu);
-    if (k.partitioner == "bsp")
-        return k.bounded ? p::bsp(p::max_deviation(bound)).partition_tree(mu)
-                         : p::bsp(p::std_dev_threshold(bound)).partition_tree(mu);
-    return k.bounded ? p::octree(p::max_deviation(bound)).partition_tree(mu)
-                     : p::octree(p::std_dev_threshold(bound)).partition_tree(mu);
-}
-
 /// A cone-beam view about the volume's centre (the default isocenter); the detector is 1.6 times
 /// the volume's largest extent (800 mm for the 500 mm lung CT), enough for the whole volume at
 /// magnification 1.5.
@@ -181,6 +178,35 @@ inline shell::drr_geometry view(const shell::grid& g, int size, double degrees) 
     const double a = degrees * pi / 180.0;
     d.normal = {std::sin(a), -std::cos(a), 0.0};
     return d;
+}
+
+/// The DRR views of an evaluation: `views` over half a turn.
+inline std::vector<shell::drr_view> drr_views(const shell::grid& g, const options& opt) {
+    std::vector<shell::drr_view> out;
+    for (int v = 0; v < opt.views; ++v)
+        out.push_back(shell::view_of(view(g, opt.drr_size, 180.0 * v / std::max(1, opt.views)), g));
+    return out;
+}
+
+/// The partition a criterion asks for, with its split tree.
+inline shell::hierarchical_partition partition(const options::criterion& k,
+                                               const shell::volume<float>& mu, const options& opt) {
+    namespace p = shell::partitioners;
+    if (k.partitioner == "tolerance") {
+        if (opt.views < 1)
+            throw std::invalid_argument("a tolerance is calibrated on DRR views: --views >= 1");
+        const shell::dda_structure<> dda = shell::build_dda(mu);
+        const auto samples = planner::sample_views(dda, drr_views(mu.grid, opt), 4096);
+        planner::request q;
+        q.tolerance = k.hu;
+        return planner::calibrate(mu, samples, q, planner::starting_deviation(mu, k.hu)).regions;
+    }
+    const double bound = shell::attenuation_difference(k.hu);
+    if (k.partitioner == "bsp")
+        return k.bounded ? p::bsp(p::max_deviation(bound)).partition_tree(mu)
+                         : p::bsp(p::std_dev_threshold(bound)).partition_tree(mu);
+    return k.bounded ? p::octree(p::max_deviation(bound)).partition_tree(mu)
+                     : p::octree(p::std_dev_threshold(bound)).partition_tree(mu);
 }
 
 /// Everything one evaluation measured.
@@ -224,7 +250,7 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
     std::vector<std::unique_ptr<candidate>> candidates;
     for (const options::criterion& k : opt.criteria) {
         auto start = std::chrono::steady_clock::now();
-        const auto hp = partition(k, mu);
+        const auto hp = partition(k, mu, opt);
         const auto parts = shell::make_partition<shell::density>(mu, hp.boxes);
         const double partition_s = seconds_since(start);
         const double vpr = parts.mean_voxels_per_region();
@@ -270,11 +296,10 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
          {shell::ray_set::rc1, shell::ray_set::rc2, shell::ray_set::rc3, shell::ray_set::rc4})
         for (const std::size_t count : opt.rays)
             cases.push_back({shell::name(set), shell::make_ray_set(set, g, count), false});
-    for (int v = 0; v < opt.views; ++v) {
-        const double degrees = 180.0 * v / std::max(1, opt.views);
-        cases.push_back({"DRR " + std::to_string(int(degrees)) + " deg",
-                         shell::drr_rays(view(g, opt.drr_size, degrees), g), true});
-    }
+    const std::vector<shell::drr_view> views = drr_views(g, opt);
+    for (int v = 0; v < opt.views; ++v)
+        cases.push_back({"DRR " + std::to_string(int(180.0 * v / std::max(1, opt.views))) + " deg",
+                         shell::drr_rays(views[std::size_t(v)]), true});
 
     std::vector<row> rows;
     for (const ray_case& rc : cases) {
@@ -314,24 +339,14 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
                         r.kernel_s;
             }
             if (!rc.drr) continue;
-            // Error against the exact 3D-DDA over the pixels whose ray crosses the body (line
-            // integral at least a tenth of the image's largest).
-            const std::vector<float>& exact = images.back();
-            const float peak = *std::max_element(exact.begin(), exact.end());
-            double worst = 0.0, sum = 0.0;
-            std::size_t counted = 0;
-            for (std::size_t i = 0; i < exact.size(); ++i) {
-                if (exact[i] < 0.1f * peak) continue;
-                const double e = std::fabs(double(images[k][i]) - exact[i]) / exact[i];
-                worst = std::max(worst, e);
-                sum += e;
-                ++counted;
-            }
-            r.drr_max = worst;
-            r.drr_mean = counted ? sum / double(counted) : 0.0;
+            // Error against the exact 3D-DDA over the body rays (shell/accuracy.hpp).
+            const ray_error e = relative_error(images[k], images.back());
+            r.drr_max = e.worst;
+            r.drr_mean = e.mean();
         }
         rows.insert(rows.end(), block.begin(), block.end());
-        if (out) std::fprintf(stderr, "done: %s, %zu rays\n", rc.label.c_str(), rc.rays.size());
+        if (out && isatty(STDERR_FILENO))
+            std::fprintf(stderr, "done: %s, %zu rays\n", rc.label.c_str(), rc.rays.size());
     }
 
     evaluation out_result;

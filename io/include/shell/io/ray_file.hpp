@@ -1,7 +1,9 @@
 /// Ray files, as `shellrt trace` reads them:
 /// - CSV (`.csv`): one ray per line, `ox,oy,oz,dx,dy,dz[,t_min,t_max]` in world units (mm);
 ///   t_min and t_max default to 0 and infinity (`inf` is accepted); lines starting with `#` and a
-///   first line that does not start with a number (a header) are skipped.
+///   first line of names (a header: no field a number) are skipped. Anything else is refused with
+///   its line: a blank line, an empty field (`1,,2`, a trailing comma), a field that is not a
+///   number, a count other than 6 or 8.
 /// - binary (any other name): little-endian float32 records of 8 values, in that order.
 ///
 /// Reading checks the form only; whether each ray can be traced is shell::require_valid's call.
@@ -32,28 +34,34 @@ inline std::vector<ray> parse_rays(std::istream& in, const std::string& path, bo
     if (csv) {
         std::string line;
         for (std::size_t number = 1; std::getline(in, line); ++number) {
-            if (line.empty() || line[0] == '#') continue;
-            for (char& c : line)
-                if (c == ',') c = ' ';
-            std::istringstream fields(line);
+            if (!line.empty() && line.back() == '\r') line.pop_back(); // CRLF files
+            if (!line.empty() && line[0] == '#') continue;
+            auto refuse = [&](const std::string& why) {
+                return io_error(path + ": line " + std::to_string(number) + " " + why +
+                                " (ox,oy,oz,dx,dy,dz[,t_min,t_max])");
+            };
+            if (line.find_first_not_of(" \t") == std::string::npos) throw refuse("is blank");
             float v[8] = {0, 0, 0, 0, 0, 0, 0, std::numeric_limits<float>::infinity()};
-            int read = 0;
-            bool numeric = true;
-            for (std::string token; fields >> token;) {
+            int read = 0, names = 0;
+            std::istringstream fields(line);
+            for (std::string field; std::getline(fields, field, ',');) {
+                const std::size_t first = field.find_first_not_of(" \t");
+                if (first == std::string::npos) throw refuse("has an empty field");
+                const std::size_t last = field.find_last_not_of(" \t");
+                const std::string token = field.substr(first, last - first + 1);
                 char* end = nullptr;
                 const float value = std::strtof(token.c_str(), &end); // takes inf and nan
-                if (*end || read == 8) {
-                    numeric = false;
-                    break;
+                if (*end || end == token.c_str()) {
+                    ++names;
+                } else if (read < 8) {
+                    v[read] = value;
                 }
-                v[read++] = value;
+                ++read;
             }
-            const bool numbers = numeric && (read == 6 || read == 8);
-            if (!numbers) {
-                if (number == 1 && read == 0) continue; // a header line (no leading number)
-                throw io_error(path + ": line " + std::to_string(number) +
-                               " is not 6 or 8 numbers (ox,oy,oz,dx,dy,dz[,t_min,t_max])");
-            }
+            if (line.back() == ',') throw refuse("has an empty field");
+            if (names == read && number == 1) continue; // a header of names
+            if (names > 0) throw refuse("holds a field that is not a number");
+            if (read != 6 && read != 8) throw refuse("is not 6 or 8 numbers");
             ray r;
             r.origin = {v[0], v[1], v[2]};
             r.direction = {v[3], v[4], v[5]};

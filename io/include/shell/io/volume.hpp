@@ -116,6 +116,9 @@ inline bool ends_with(const std::string& s, const std::string& tail) {
 /// The first line of an ITK exception's description.
 inline std::string itk_reason(const itk::ExceptionObject& e) {
     std::string text = e.GetDescription();
+    if (text.find("Could not create IO object") != std::string::npos)
+        return "not a volume shellrt reads (MetaImage .mha/.mhd, NRRD, NIfTI .nii[.gz], a DICOM "
+               "folder, INR)";
     return text.substr(0, text.find('\n'));
 }
 

@@ -13,6 +13,9 @@
 #include "shell/partitioners/criteria.hpp"
 #include "shell/split_tree.hpp"
 
+#include <algorithm>
+#include <cmath>
+#include <concepts>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -40,6 +43,7 @@ class summed_volume {
         const double s = over(sum_, b);
         return over(squares_, b) - s * s / double(b.voxel_count());
     }
+    double mean(const box& b) const { return over(sum_, b) / double(b.voxel_count()); }
 
   private:
     std::size_t corners() const {
@@ -78,11 +82,15 @@ class bsp {
     hierarchical_partition partition_tree(const volume<float>& v) const {
         require_finite(v); // a NaN would fail every criterion and every cost comparison
         const summed_volume sums(v);
+        // Rounding of a mean from the sums: float values, prefix sums of up to every voxel.
+        float largest = 0.0f;
+        for (const float x : v.values) largest = std::max(largest, std::abs(x));
+        const double slack = double(largest) * (1e-6 + 4e-15 * double(v.values.size()));
         struct none {};
         return refine_top_down(
             v.grid, none{},
             [&](const box& cell) {
-                return cell.voxel_count() == 1 || criterion_.homogeneous(statistics(v, cell));
+                return cell.voxel_count() == 1 || homogeneous(v, sums, cell, slack);
             },
             [&](const box& cell, none) {
                 cell_cut<none> best{-1, 0, {}, {}};
@@ -99,6 +107,27 @@ class bsp {
     }
 
   private:
+    /// The criterion's verdict on a cell. For a max-deviation bound, a scan against the mean from
+    /// the sums (O(1)) rejects a cell at the first voxel clearly beyond the bound, which for a
+    /// cell that is cut again is usually among the first; only a cell that passes it pays the
+    /// exact statistics. The whole partition so reads about every voxel twice instead of once
+    /// per level. `slack` covers the sums' rounding, so the verdict is the criterion's own.
+    bool homogeneous(const volume<float>& v, const summed_volume& sums, const box& cell,
+                     double slack) const {
+        if constexpr (std::same_as<Criterion, max_deviation>) {
+            const double mean = sums.mean(cell);
+            const double lo = mean - criterion_.epsilon - slack,
+                         hi = mean + criterion_.epsilon + slack;
+            for (int z = cell.lo[2]; z <= cell.hi[2]; ++z)
+                for (int y = cell.lo[1]; y <= cell.hi[1]; ++y) {
+                    const float* row = &v.at(cell.lo[0], y, z);
+                    for (int x = 0; x <= cell.hi[0] - cell.lo[0]; ++x)
+                        if (!(double(row[x]) >= lo && double(row[x]) <= hi)) return false;
+                }
+        }
+        return criterion_.homogeneous(statistics(v, cell));
+    }
+
     Criterion criterion_;
 };
 

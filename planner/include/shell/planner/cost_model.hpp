@@ -1,0 +1,71 @@
+/// What each structure costs on a backend, and how many regions a tolerance leaves a ray: the
+/// planner's model (docs/design.md §10), calibrated by measurements kept in the repository
+/// (docs/results/planner-calibration.md, made by examples/planner_calibration.cpp).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <thread>
+
+namespace shell::planner {
+
+/// Seconds per unit of work on one backend, with all its parallelism.
+struct cost_model {
+    std::string backend;             ///< what the numbers were measured on, for --explain
+    double dda_step_s = 0.0;         ///< one voxel step of the exact 3D-DDA
+    double shell_crossing_s = 0.0;   ///< one region crossing of Shell (paper layout)
+    double dda_build_voxel_s = 0.0;  ///< encoding one voxel for the DDA (and uploading it)
+    double partition_voxel_s = 0.0;  ///< one voxel through the BSP max-deviation partition
+    double shell_build_unit_s = 0.0; ///< one shell unit built (and uploaded)
+};
+
+/// The scalar backend on `threads` cores. Per-core costs measured on a 2-core AMD EPYC (the CI
+/// machine, docs/results/planner-calibration.md); the partition and the build run on one core.
+inline cost_model scalar_costs(unsigned threads = std::max(1u,
+                                                           std::thread::hardware_concurrency())) {
+    const double cores = double(threads);
+    return {"scalar backend, " + std::to_string(threads) + " threads",
+            1.15e-8 / cores,
+            6.4e-8 / cores,
+            4.0e-9,
+            9.0e-8,
+            2.2e-9};
+}
+
+/// The OpenCL backend on an NVIDIA H100-class GPU: kernel rates measured on an H100 (DDA 5e11
+/// voxel steps/s, Shell 1.4e11 crossings/s on coherent rays; docs/results/h100-lung-512.md) and
+/// PCIe uploads at about 20 GB/s; the partition and the build run on the host.
+inline cost_model gpu_costs(const std::string& device) {
+    return {"OpenCL on " + device + " (H100-class rates)",
+            2.0e-12,
+            7.1e-12,
+            4.0e-9 + 4 / 20e9,
+            9.0e-8,
+            2.2e-9 + 16 / 20e9};
+}
+
+/// How many regions a tolerance leaves on a ray, as a fraction of its voxel steps, from the
+/// ratio x of the tolerance to the CT's noise floor (the relative error that replacing noisy
+/// voxels by any region value costs a ray, one standard deviation). Below `min_ratio` no
+/// partition coarser than the voxels keeps the tolerance. Fitted to BSP max-deviation partitions
+/// of two real CTs at 0.35-7 % worst error (docs/results/planner-calibration.md): the head CT's
+/// fit, the more favourable to Shell, so that the planner builds and measures before it gives
+/// Shell up; the lung's regions per ray are 1.5-1.8x these.
+struct tolerance_model {
+    double min_ratio = 2.0;
+    double scale = 0.6;
+    double exponent = 0.35;
+    double voxels_scale = 1.5;    ///< voxels per region = voxels_scale * x^voxels_exponent
+    double voxels_exponent = 0.9; ///< (both at least 1)
+
+    bool feasible(double x) const { return x >= min_ratio; }
+    double crossing_fraction(double x) const {
+        return std::clamp(scale * std::pow(x, -exponent), 0.0, 1.0);
+    }
+    double voxels_per_region(double x) const {
+        return std::max(1.0, voxels_scale * std::pow(x, voxels_exponent));
+    }
+};
+
+} // namespace shell::planner

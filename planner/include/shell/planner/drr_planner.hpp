@@ -1,0 +1,413 @@
+/// The planner: from a tolerance, the views, a memory limit and a backend's costs, the fastest
+/// structure that keeps the tolerance, and the partition that keeps it, verified on rays traced
+/// exactly (docs/design.md §10).
+///
+/// A tolerance E means: every body ray (exact integral >= body_fraction of its view's largest)
+/// within E x I_exact. The run traces a lattice of each view's pixels with the exact 3D-DDA; a
+/// partition is accepted only if those rays meet E through it (with a margin for the rays between
+/// them), so the bound is measured, not assumed. The structure is chosen by estimated time, from
+/// the cost model and the CT's own noise floor: where the noise alone forces regions of about a
+/// voxel, the exact DDA is both exact and the fastest, and no partition is built.
+#pragma once
+
+#include "shell/accuracy.hpp"
+#include "shell/backends/scalar.hpp"
+#include "shell/baselines/dda.hpp"
+#include "shell/drr.hpp"
+#include "shell/partitioners/bsp.hpp"
+#include "shell/planner/cost_model.hpp"
+#include "shell/shell.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shell::planner {
+
+/// What a run asks of the planner.
+struct request {
+    std::string structure = "auto";      ///< auto (the planner's choice) | shell | dda
+    double tolerance = 0.0;              ///< relative, on body rays; 0: exact
+    std::uint64_t max_memory = 0;        ///< bytes a structure may take; 0: no limit
+    std::size_t samples_per_view = 4096; ///< rays of each view traced exactly to verify
+    /// The share of the tolerance the sampled rays may use: the rays between them may be worse.
+    double margin = 0.8;
+};
+
+/// Rays of one view (or of any ray set) traced exactly: the planner's evidence.
+struct ray_sample {
+    std::vector<std::uint32_t> indices; ///< which of the view's rays
+    std::vector<ray> rays;
+    std::vector<float> exact;
+};
+
+/// A lattice of each view's pixels, traced exactly through the DDA.
+inline std::vector<ray_sample> sample_views(const dda_structure<density>& dda,
+                                            std::span<const drr_view> views, std::size_t per_view) {
+    std::vector<ray_sample> out;
+    for (const drr_view& view : views) {
+        ray_sample s;
+        s.indices = sample_pixels(view.resolution[0], view.resolution[1], per_view);
+        const std::vector<ray> all = drr_rays(view);
+        for (const std::uint32_t i : s.indices) s.rays.push_back(all[i]);
+        s.exact = scalar::path_integrals(dda, s.rays);
+        out.push_back(std::move(s));
+    }
+    return out;
+}
+
+/// The error of traced results (each sample's rays, in order) against the samples' exact ones,
+/// each sample judged against its own largest value.
+inline ray_error sample_error(const std::vector<ray_sample>& samples,
+                              const std::vector<std::vector<float>>& traced) {
+    ray_error e;
+    for (std::size_t k = 0; k < samples.size(); ++k)
+        e.add(relative_error(traced[k], samples[k].exact));
+    return e;
+}
+
+/// One structure's estimated cost for the whole run.
+struct estimate {
+    std::string structure; ///< dda | shell
+    std::string criterion; ///< what it is built with
+    double build_s = 0.0;
+    double trace_s = 0.0;
+    double bytes = 0.0;
+    bool feasible = true;
+    std::string note; ///< why not, or what the estimate rests on
+
+    double total_s() const { return build_s + trace_s; }
+};
+
+/// The planner's choice and what it compared.
+struct plan {
+    std::string structure = "dda"; ///< dda | shell
+    double tolerance = 0.0;
+    double dda_steps_per_ray = 0.0;
+    double noise_sigma = 0.0; ///< per voxel, in the volume's units
+    double noise_floor = 0.0; ///< relative error the noise alone costs a ray (1 sd, p99)
+    std::vector<estimate> compared;
+    std::string why;
+};
+
+namespace detail {
+
+/// For each body ray of the samples: the relative error that replacing its noisy voxels by
+/// their regions' values costs it, one standard deviation: sigma sqrt(sum of squared chord
+/// lengths through voxels of the body) / I. Returns the 99th percentile.
+inline double noise_floor(const dda_structure<density>& dda, const std::vector<ray_sample>& samples,
+                          double sigma, float body_value) {
+    std::vector<ray> rays;
+    std::vector<float> exact;
+    for (const ray_sample& s : samples) {
+        const float largest = *std::max_element(s.exact.begin(), s.exact.end());
+        // At most 512 body rays of each sample: the percentile needs no more.
+        std::size_t stride = std::max<std::size_t>(1, s.rays.size() / 512);
+        for (std::size_t i = 0; i < s.rays.size(); i += stride)
+            if (s.exact[i] >= body_fraction * largest && s.exact[i] > 0.0f) {
+                rays.push_back(s.rays[i]);
+                exact.push_back(s.exact[i]);
+            }
+    }
+    if (rays.empty() || sigma == 0.0) return 0.0;
+    const auto lists = scalar::region_lists(dda, rays);
+    std::vector<double> floors;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        const ray& r = rays[i];
+        const double length = std::sqrt(double(r.direction[0]) * r.direction[0] +
+                                        double(r.direction[1]) * r.direction[1] +
+                                        double(r.direction[2]) * r.direction[2]);
+        double squares = 0.0;
+        for (const region_segment& s : lists[i])
+            if (density::decode(s.attribute) >= body_value) {
+                const double l = (s.t_exit - s.t_enter) * length;
+                squares += l * l;
+            }
+        floors.push_back(sigma * std::sqrt(squares) / double(exact[i]));
+    }
+    std::sort(floors.begin(), floors.end());
+    return floors[std::min(floors.size() - 1, floors.size() * 99 / 100)];
+}
+
+/// At most 512 rays of each sample, for statistics that need no more.
+inline std::vector<ray> some_rays(const std::vector<ray_sample>& samples) {
+    std::vector<ray> rays;
+    for (const ray_sample& s : samples) {
+        const std::size_t stride = std::max<std::size_t>(1, s.rays.size() / 512);
+        for (std::size_t i = 0; i < s.rays.size(); i += stride) rays.push_back(s.rays[i]);
+    }
+    return rays;
+}
+
+/// The mean number of changes of value along the sampled rays' voxels.
+inline double value_changes_per_ray(const dda_structure<density>& dda,
+                                    const std::vector<ray_sample>& samples) {
+    const std::vector<ray> rays = some_rays(samples);
+    if (rays.empty()) return 0.0;
+    std::size_t changes = 0;
+    for (const auto& list : scalar::region_lists(dda, rays))
+        for (std::size_t i = 1; i < list.size(); ++i)
+            changes += list[i].attribute != list[i - 1].attribute;
+    return double(changes) / double(rays.size());
+}
+
+/// Units of a paper-layout shell region of a cube holding `voxels`.
+inline double units_per_region(double voxels) {
+    const double d = std::cbrt(voxels);
+    return std::pow(d + 2.0, 3.0) - voxels;
+}
+
+inline std::string format(const char* f, double a, double b = 0.0, double c = 0.0) {
+    char text[160];
+    std::snprintf(text, sizeof text, f, a, b, c);
+    return text;
+}
+
+} // namespace detail
+
+/// Chooses between the exact 3D-DDA and a Shell over a BSP partition kept within the tolerance,
+/// by the cost model's estimate for `rays` rays in all. Traces nothing but `samples`' rays'
+/// region lists.
+inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
+                   const std::vector<ray_sample>& samples, std::size_t rays, const request& q,
+                   const cost_model& costs, const tolerance_model& model = {}) {
+    if (!(q.tolerance >= 0.0 && q.tolerance < 1.0))
+        throw std::invalid_argument("the tolerance must be at least 0 and below 1");
+    plan p;
+    p.tolerance = q.tolerance;
+    std::size_t sampled = 0;
+    std::vector<ray> all;
+    for (const ray_sample& s : samples) all.insert(all.end(), s.rays.begin(), s.rays.end());
+    sampled = all.size();
+    p.dda_steps_per_ray = sampled ? scalar::count_walks(dda, all).regions_per_ray() : 0.0;
+    const double voxels = double(v.grid.voxel_count());
+
+    estimate exact{"dda",
+                   "exact",
+                   voxels * costs.dda_build_voxel_s,
+                   double(rays) * p.dda_steps_per_ray * costs.dda_step_s,
+                   voxels * 4.0,
+                   true,
+                   ""};
+    exact.note = detail::format("%.0f voxel steps per ray", p.dda_steps_per_ray);
+    if (q.max_memory && exact.bytes > double(q.max_memory)) {
+        exact.feasible = false;
+        exact.note = "beyond --max-memory";
+    }
+    p.compared.push_back(exact);
+
+    estimate shell{"shell", "", 0.0, 0.0, 0.0, true, ""};
+    if (q.tolerance == 0.0) {
+        // Lossless: a ray crosses at least one region per change of value along it, and the
+        // BSP's cuts about double that; regions number about the voxels that differ from their
+        // x-neighbour. A CT's noise makes both nearly every voxel.
+        std::size_t equal = 0, pairs = 0;
+        const index3 n = v.grid.dims;
+        for (int z = 0; z < n[2]; ++z)
+            for (int y = 0; y < n[1]; ++y)
+                for (int x = 0; x + 1 < n[0]; ++x, ++pairs)
+                    equal += v.at(x, y, z) == v.at(x + 1, y, z);
+        const double differ = pairs ? 1.0 - double(equal) / double(pairs) : 1.0;
+        const double changes = detail::value_changes_per_ray(dda, samples);
+        const double per_ray = std::min(p.dda_steps_per_ray, 2.0 * (changes + 1.0));
+        const double regions = std::max(1.0, voxels * differ);
+        shell.criterion = "lossless";
+        shell.note = detail::format("%.0f changes of value per ray, %.0f%% of x-neighbours "
+                                    "differ: about %.0f regions per ray",
+                                    changes, 100.0 * differ, per_ray);
+        shell.bytes = regions * detail::units_per_region(voxels / regions) * 16.0;
+        shell.build_s =
+            voxels * costs.partition_voxel_s + shell.bytes / 16.0 * costs.shell_build_unit_s;
+        shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
+    } else {
+        const float largest = *std::max_element(v.values.begin(), v.values.end());
+        const float body_value = body_fraction * largest;
+        p.noise_sigma = noise_sigma(v, body_value);
+        p.noise_floor = detail::noise_floor(dda, samples, p.noise_sigma, body_value);
+        const double x = p.noise_floor > 0.0 ? q.tolerance / p.noise_floor : 1e9;
+        shell.criterion = "max-deviation, calibrated";
+        if (!model.feasible(x)) {
+            shell.feasible = false;
+            shell.note = detail::format("the CT's noise alone costs a ray %.2f%% (1 sd, p99): a "
+                                        "tolerance of %.2f%% leaves regions of about a voxel",
+                                        100.0 * p.noise_floor, 100.0 * q.tolerance);
+        } else {
+            const double per_ray = model.crossing_fraction(x) * p.dda_steps_per_ray;
+            const double per_region = model.voxels_per_region(x);
+            shell.note = detail::format("tolerance %.1fx the noise floor: about %.0f regions per "
+                                        "ray, %.1f voxels per region",
+                                        x, per_ray, per_region);
+            shell.bytes = voxels / per_region * detail::units_per_region(per_region) * 16.0;
+            // A calibration partitions about twice; the Shell is built once.
+            shell.build_s = 2.0 * voxels * costs.partition_voxel_s +
+                            shell.bytes / 16.0 * costs.shell_build_unit_s;
+            shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
+        }
+    }
+    if (shell.feasible && q.max_memory && shell.bytes > double(q.max_memory)) {
+        shell.feasible = false;
+        shell.note += "; beyond --max-memory";
+    }
+    p.compared.push_back(shell);
+
+    const bool use_shell = shell.feasible && (!exact.feasible || shell.total_s() < exact.total_s());
+    p.structure = use_shell ? "shell" : "dda";
+    if (!use_shell && !exact.feasible)
+        throw std::invalid_argument("no structure fits --max-memory: the exact DDA needs " +
+                                    detail::format("%.0f bytes", exact.bytes));
+    if (use_shell) {
+        p.why = detail::format("shell (max-deviation, calibrated): estimated %.2f s against the "
+                               "exact DDA's %.2f s",
+                               shell.total_s(), exact.total_s());
+    } else if (!shell.feasible) {
+        p.why = "the exact 3D-DDA: " + shell.note;
+    } else {
+        p.why = detail::format("the exact 3D-DDA: estimated %.2f s against Shell's %.2f s",
+                               exact.total_s(), shell.total_s());
+    }
+    return p;
+}
+
+/// A partition found to keep a tolerance on the samples, and the error it left there.
+struct calibrated_partition {
+    hierarchical_partition regions;
+    shell::partition<density> parts;
+    double max_deviation = 0.0;
+    ray_error error;    ///< on the samples
+    int partitions = 0; ///< partitions tried
+};
+
+/// Where the calibration starts: a max-deviation of 2 E times the body's mean value.
+inline double starting_deviation(const volume<float>& v, double tolerance) {
+    const float largest = *std::max_element(v.values.begin(), v.values.end());
+    double sum = 0.0;
+    std::size_t body = 0;
+    for (const float x : v.values)
+        if (x >= body_fraction * largest) sum += x, ++body;
+    return body ? 2.0 * tolerance * sum / double(body) : 0.0;
+}
+
+/// The BSP max-deviation partition at `epsilon` and its samples' error. The samples are traced
+/// through the volume with every voxel set to its region's value, by the DDA: what any structure
+/// over the partition returns, up to rounding.
+inline calibrated_partition partition_at(const volume<float>& v,
+                                         const std::vector<ray_sample>& samples, double epsilon) {
+    calibrated_partition c;
+    c.max_deviation = epsilon;
+    c.regions = partitioners::bsp(partitioners::max_deviation(epsilon)).partition_tree(v);
+    c.parts = make_partition<density>(v, c.regions.boxes);
+    volume<float> flat(v.grid);
+    for (std::size_t id = 0; id < c.parts.boxes.size(); ++id)
+        for_each_voxel(c.parts.boxes[id],
+                       [&](const index3& p) { flat.at(p) = c.parts.values[id]; });
+    const dda_structure<density> through = build_dda(flat);
+    std::vector<std::vector<float>> traced;
+    for (const ray_sample& s : samples) traced.push_back(scalar::path_integrals(through, s.rays));
+    c.error = sample_error(samples, traced);
+    return c;
+}
+
+/// The coarsest BSP max-deviation partition found in a few tries whose sampled rays keep
+/// margin x tolerance, starting from `start` (the error grows about as epsilon^0.7). Throws, with
+/// the numbers, if none of the tries keeps it.
+inline calibrated_partition calibrate(const volume<float>& v,
+                                      const std::vector<ray_sample>& samples, const request& q,
+                                      double start) {
+    const double target = q.margin * q.tolerance;
+    std::optional<calibrated_partition> held, broke;
+    double epsilon = start;
+    int tries = 0;
+    while (tries < 6) {
+        calibrated_partition c = partition_at(v, samples, epsilon);
+        ++tries;
+        const double worst = c.error.worst;
+        const double step = std::pow(0.85 * target / std::max(worst, 1e-12), 1.0 / 0.7);
+        if (worst <= target) {
+            const bool done = worst >= 0.6 * target || broke || worst == 0.0;
+            held = std::move(c);
+            if (done) break;
+            epsilon *= std::min(4.0, step);
+        } else {
+            broke = std::move(c);
+            if (held) break; // a coarser try broke it: keep the one that held
+            epsilon *= std::max(0.1, step);
+        }
+    }
+    if (!held)
+        throw std::runtime_error(detail::format("no partition kept the tolerance %.3g on the "
+                                                "sampled rays: the finest tried (max deviation "
+                                                "%.3g) left them %.3g off",
+                                                q.tolerance, broke->max_deviation,
+                                                broke->error.worst));
+    held->partitions = tries;
+    return std::move(*held);
+}
+
+/// DRRs within a tolerance, on the scalar backend: the one call of the C++ API.
+struct drr_result {
+    std::vector<std::vector<float>> images; ///< one per view, row 0 first
+    plan chosen;
+    ray_error error;         ///< measured on the sampled rays of the images returned
+    std::size_t regions = 0; ///< of the partition (voxels for the DDA)
+    double build_s = 0.0;    ///< sampling, planning, partition and structure
+    double trace_s = 0.0;
+};
+
+/// The views of `v` (in attenuation, or any non-negative quantity) within relative tolerance
+/// `q.tolerance` on every body ray (0: exact), through the structure the planner picks for the
+/// scalar backend.
+inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, const request& q,
+                       const cost_model& costs = scalar_costs()) {
+    const auto start = std::chrono::steady_clock::now();
+    auto seconds = [](auto from) {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - from).count();
+    };
+    const dda_structure<density> dda = build_dda(v);
+    const std::vector<ray_sample> samples = sample_views(dda, views, q.samples_per_view);
+    std::size_t rays = 0;
+    for (const drr_view& view : views) rays += std::size_t(view.resolution[0]) * view.resolution[1];
+    drr_result out;
+    out.chosen = choose(v, dda, samples, rays, q, costs);
+    if (q.structure != "auto") {
+        if (q.structure != "shell" && q.structure != "dda")
+            throw std::invalid_argument("unknown structure " + q.structure +
+                                        " (auto, shell or dda)");
+        out.chosen.structure = q.structure;
+        out.chosen.why = "asked for";
+    }
+    std::optional<shell_structure<density>> shell;
+    if (out.chosen.structure == "shell") {
+        const shell::partition<density> parts =
+            q.tolerance == 0.0
+                ? make_partition<density>(
+                      v,
+                      partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(v).boxes)
+                : calibrate(v, samples, q, starting_deviation(v, q.tolerance)).parts;
+        out.regions = parts.regions();
+        shell = build_shell(parts);
+    } else {
+        out.regions = v.grid.voxel_count();
+    }
+    out.build_s = seconds(start);
+    const auto traced = std::chrono::steady_clock::now();
+    for (const drr_view& view : views) {
+        const std::vector<ray> r = drr_rays(view);
+        out.images.push_back(shell ? scalar::path_integrals(*shell, r)
+                                   : scalar::path_integrals(dda, r));
+    }
+    out.trace_s = seconds(traced);
+    for (std::size_t k = 0; k < views.size(); ++k) {
+        std::vector<float> at;
+        for (const std::uint32_t i : samples[k].indices) at.push_back(out.images[k][i]);
+        out.error.add(relative_error(at, samples[k].exact));
+    }
+    return out;
+}
+
+} // namespace shell::planner

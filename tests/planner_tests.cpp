@@ -1,0 +1,223 @@
+// The tolerance and the planner (shell/planner): the error measure's body rule, the sampling
+// lattice, a calibrated partition that keeps its tolerance on every body pixel against the
+// independent oracle on adversarial volumes (thin plates and lines of bone along an axis, noise,
+// steps), and the planner's choices where the answer is known.
+#include "shell/hounsfield.hpp"
+#include "shell/oracle.hpp"
+#include "shell/phantom.hpp"
+#include "shell/planner/drr_planner.hpp"
+
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <set>
+#include <vector>
+
+using namespace shell;
+
+namespace {
+
+/// A soft-tissue box (attenuation of water) in air, 64 x 48 x 40 voxels of 1.5 x 1.5 x 2 mm.
+volume<float> body() {
+    grid g;
+    g.dims = {64, 48, 40};
+    g.spacing = {1.5, 1.5, 2.0};
+    g.origin = {-47.25, -35.25, -39.0};
+    volume<float> v(g);
+    for (int z = 4; z < 36; ++z)
+        for (int y = 6; y < 42; ++y)
+            for (int x = 5; x < 59; ++x) v.at(x, y, z) = float(mu_water);
+    return v;
+}
+
+/// Bone (1000 HU above water) where `inside` holds, within the body.
+template <class F>
+volume<float> with_bone(F inside) {
+    volume<float> v = body();
+    for (int z = 4; z < 36; ++z)
+        for (int y = 6; y < 42; ++y)
+            for (int x = 5; x < 59; ++x)
+                if (inside(x, y, z)) v.at(x, y, z) = float(2.0 * mu_water);
+    return v;
+}
+
+/// Views from the four sides about z and one from above, whose central rays graze axis-aligned
+/// features: 64 x 64 pixels over 160 mm.
+std::vector<drr_view> views_of(const volume<float>& v) {
+    std::vector<drr_view> out;
+    for (const vec3& n : {vec3{0, -1, 0}, vec3{1, 0, 0}, vec3{0, 1, 0}, vec3{-1, 0, 0}}) {
+        drr_geometry g;
+        g.normal = n;
+        g.resolution = {64, 64};
+        g.size_mm = {160.0, 160.0};
+        out.push_back(view_of(g, v.grid));
+    }
+    drr_geometry top;
+    top.normal = {0.0, 0.0, 1.0};
+    top.vup = {0.0, 1.0, 0.0};
+    top.resolution = {64, 64};
+    top.size_mm = {160.0, 160.0};
+    out.push_back(view_of(top, v.grid));
+    return out;
+}
+
+/// The worst relative error of every body pixel of every view against the oracle.
+double worst_against_oracle(const volume<float>& v, const std::vector<drr_view>& views,
+                            const std::vector<std::vector<float>>& images) {
+    const oracle::raw_grid raw{
+        {v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]}, v.grid.spacing, v.grid.origin, v.values};
+    double worst = 0.0;
+    for (std::size_t k = 0; k < views.size(); ++k) {
+        const std::vector<ray> rays = drr_rays(views[k]);
+        std::vector<float> exact;
+        for (const ray& r : rays)
+            exact.push_back(
+                float(oracle::line_integral(raw, {{r.origin[0], r.origin[1], r.origin[2]},
+                                                  {r.direction[0], r.direction[1], r.direction[2]},
+                                                  r.t_min,
+                                                  r.t_max})
+                          .value));
+        worst = std::max(worst, relative_error(images[k], exact).worst);
+    }
+    return worst;
+}
+
+} // namespace
+
+TEST_CASE("accuracy: the relative error counts body rays only, and a tolerance needs a body") {
+    const std::vector<float> exact{10.0f, 5.0f, 1.0f, 0.5f, 0.0f};
+    const std::vector<float> traced{10.5f, 5.0f, 1.2f, 0.9f, 3.0f};
+    const ray_error e = relative_error(traced, exact);
+    CHECK(e.body_rays == 3); // 10, 5 and 1 reach a tenth of 10; 0.5 and 0 do not
+    CHECK(e.rays == 5);
+    CHECK(e.worst == doctest::Approx(0.2));
+    CHECK(e.mean() == doctest::Approx((0.05 + 0.0 + 0.2) / 3));
+    CHECK_THROWS_WITH_AS(relative_error(std::vector<float>{1.0f}, std::vector<float>{-2.0f}),
+                         doctest::Contains("positive line integrals"), std::invalid_argument);
+    CHECK_THROWS_AS(relative_error(traced, std::vector<float>{1.0f}), std::invalid_argument);
+}
+
+TEST_CASE("accuracy: the sampling lattice covers a view evenly, inside it, once per pixel") {
+    for (const auto [w, h, n] : {std::array<int, 3>{512, 512, 4096},
+                                 {64, 64, 4096},
+                                 {1, 1, 10},
+                                 {300, 7, 100},
+                                 {7, 300, 100}}) {
+        const std::vector<std::uint32_t> s = sample_pixels(w, h, std::size_t(n));
+        const std::set<std::uint32_t> unique(s.begin(), s.end());
+        CHECK(unique.size() == s.size());
+        CHECK(!s.empty());
+        CHECK(s.size() <= std::max<std::size_t>(std::size_t(n), 1) + std::size_t(w + h));
+        for (const std::uint32_t i : s) CHECK(i < std::uint32_t(w * h));
+    }
+    // A 512^2 view sampled at 4096: every 8th row and column, centred in its cells.
+    const std::vector<std::uint32_t> s = sample_pixels(512, 512, 4096);
+    CHECK(s.size() == 4096);
+    CHECK(s.front() == 4u * 512u + 4u);
+    CHECK_THROWS_AS(sample_pixels(0, 4, 10), std::invalid_argument);
+}
+
+TEST_CASE("tolerance: a calibrated partition keeps every body pixel within it, by the oracle") {
+    auto noise = [](volume<float> v, double sd) {
+        for (int z = 4; z < 36; ++z)
+            for (int y = 6; y < 42; ++y)
+                for (int x = 5; x < 59; ++x)
+                    v.at(x, y, z) += float(sd * (detail::voxel_hash(x, y, z, 7) - 0.5) * 3.46);
+        return v;
+    };
+    struct scene {
+        const char* name;
+        volume<float> v;
+    };
+    const std::vector<scene> scenes{
+        // A plate one voxel thick in the plane x = 30: the side views' central rays run along it.
+        {"thin plate along x", with_bone([](int x, int, int) { return x == 30; })},
+        // A plate one voxel thick in z = 20, seen edge-on by the four side views.
+        {"thin plate along z", with_bone([](int, int, int z) { return z == 20; })},
+        // Lines of bone along each axis.
+        {"lines along the axes", with_bone([](int x, int y, int z) {
+             return (y == 24 && z == 20) || (x == 32 && z == 12) || (x == 16 && y == 30);
+         })},
+        // Steps: slabs of three attenuations.
+        {"steps", with_bone([](int x, int, int z) { return x > 20 && (x < 40 || z > 25); })},
+        // Noise of 2 % of water over a plate.
+        {"noise over a plate",
+         noise(with_bone([](int, int y, int) { return y == 20; }), 0.02 * mu_water)},
+    };
+    for (const scene& s : scenes)
+        for (const double tolerance : {0.01, 0.002}) {
+            CAPTURE(s.name);
+            CAPTURE(tolerance);
+            const std::vector<drr_view> views = views_of(s.v);
+            planner::request q;
+            q.structure = "shell";
+            q.tolerance = tolerance;
+            const planner::drr_result r = planner::drrs(s.v, views, q);
+            CHECK(r.regions < s.v.grid.voxel_count()); // a partition, not the voxels
+            CHECK(r.error.worst <= tolerance);
+            CHECK(r.error.body_rays > 0);
+            CHECK(worst_against_oracle(s.v, views, r.images) <= tolerance);
+        }
+}
+
+TEST_CASE("planner: exact means the DDA on a noisy CT, and its images equal the oracle") {
+    const volume<float> ct = [] {
+        volume<float> v = thorax_phantom({48, 40, 32});
+        to_attenuation(v);
+        return v;
+    }();
+    const std::vector<drr_view> views = views_of(ct);
+    const planner::drr_result r = planner::drrs(ct, views, {});
+    CHECK(r.chosen.structure == "dda");
+    CHECK(r.error.worst < 1e-5);
+    CHECK(worst_against_oracle(ct, views, r.images) < 1e-5);
+
+    // A tolerance far below the phantom's noise floor leaves no partition worth building.
+    planner::request tight;
+    tight.tolerance = 0.1 * [&] {
+        const dda_structure<density> dda = build_dda(ct);
+        const auto samples = planner::sample_views(dda, views, 1024);
+        planner::request probe;
+        probe.tolerance = 0.5;
+        return planner::choose(ct, dda, samples, 64 * 64 * 5, probe, planner::scalar_costs())
+            .noise_floor;
+    }();
+    const planner::drr_result t = planner::drrs(ct, views, tight);
+    CHECK(t.chosen.structure == "dda");
+    CHECK(t.chosen.why.find("noise") != std::string::npos);
+}
+
+TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choice") {
+    // Steps without noise: a lossless partition has few regions, so Shell wins on many views.
+    const volume<float> steps =
+        with_bone([](int x, int, int z) { return x > 20 && (x < 40 || z > 25); });
+    const dda_structure<density> dda = build_dda(steps);
+    const std::vector<drr_view> views = views_of(steps);
+    const auto samples = planner::sample_views(dda, views, 1024);
+    const planner::plan p =
+        planner::choose(steps, dda, samples, std::size_t(1e9), {}, planner::scalar_costs());
+    CHECK(p.structure == "shell");
+    REQUIRE(p.compared.size() == 2);
+    CHECK(p.compared[1].total_s() < p.compared[0].total_s());
+    // The same with a memory limit below Shell's estimate but above the DDA's: the DDA.
+    planner::request limited;
+    limited.max_memory = std::uint64_t(p.compared[0].bytes * 1.01);
+    if (p.compared[1].bytes > double(limited.max_memory)) {
+        const planner::plan m = planner::choose(steps, dda, samples, std::size_t(1e9), limited,
+                                                planner::scalar_costs());
+        CHECK(m.structure == "dda");
+    }
+    // Exact through Shell: the lossless partition's images equal the oracle.
+    planner::request exact;
+    exact.structure = "shell";
+    const planner::drr_result r = planner::drrs(steps, views, exact);
+    CHECK(r.regions < steps.grid.voxel_count() / 100);
+    CHECK(worst_against_oracle(steps, views, r.images) < 1e-5);
+    // Out-of-range tolerances are refused.
+    planner::request bad;
+    bad.tolerance = 1.5;
+    CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
+    bad.tolerance = -0.1;
+    CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
+}

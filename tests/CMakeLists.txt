@@ -317,7 +317,8 @@ if(TARGET shellrt)
     shellrt_refuses(render_zero_light "a direction is zero"
                     render ${bunny} -o ${shellrt_scratch}/l.png --light "0 0 0" --size "8 8")
     # A real CT in HU: the lung CT where it is found, else the head CT that scripts/fetch-data
-    # writes (CMake looks when it configures). Only --max-memory's numbers are the CT's own.
+    # writes (CMake looks when it configures). Only --max-memory's numbers are the CT's own (on
+    # the HU as they are).
     set(lung ${PROJECT_SOURCE_DIR}/../shared/data/lung-t0.mha)
     set(head_ct ${PROJECT_SOURCE_DIR}/data/head-ct.mha)
     if(EXISTS ${lung})
@@ -341,7 +342,7 @@ if(TARGET shellrt)
                         drr ${real_ct} -O ${shellrt_scratch}/u --structure octopus)
         shellrt_refuses(max_memory "compressed-layout Shell of ${real_ct_shell}, more than --max-memory 104857600 bytes"
                         build ${real_ct} -o ${shellrt_scratch}/big.shell --threshold 60
-                        --layout compressed --max-memory 100M)
+                        --layout compressed --max-memory 100M --hu-conversion none)
         shellrt_refuses(unknown_layout "zigzag not in"
                         build ${real_ct} -o ${shellrt_scratch}/l.shell --layout zigzag)
         add_test(NAME shellrt.info_json COMMAND shellrt info ${real_ct} --json)

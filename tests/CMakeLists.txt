@@ -1,6 +1,16 @@
 find_package(doctest REQUIRED)
 include(doctest)
 
+# doctest_discover_tests splits a test case's name at ';' (a CMake list), and each half then
+# matches no test case and passes having run nothing: refuse such names here.
+file(GLOB_RECURSE shell_test_sources ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+foreach(source ${shell_test_sources})
+    file(STRINGS ${source} split_names REGEX "TEST_CASE\\(\"[^\"]*;")
+    if(split_names)
+        message(FATAL_ERROR "${source}: a test case's name holds ';', which ctest would split: ${split_names}")
+    endif()
+endforeach()
+
 # Warnings are errors in tests. GCC 12 reports a false -Wrestrict inside std::string's operator+
 # at -O3 (GCC bug 105651), so that warning is off there.
 set(shell_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ERRORS}>:-Werror>)

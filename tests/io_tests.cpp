@@ -111,7 +111,7 @@ TEST_CASE("io: MetaImage, NRRD and NIfTI read back voxel for voxel") {
     CHECK(io::read_volume(scratch("ct.nii.gz").string()).info.format == "NIfTI");
 }
 
-TEST_CASE("io: uint8, uint16 and float voxels read back; other types are refused") {
+TEST_CASE("io: uint8, uint16 and float voxels read back, other types are refused") {
     volume<float> v = sample();
     auto check_type = [&](auto image, const char* name, const char* type) {
         const fs::path path = scratch(name);

@@ -117,7 +117,7 @@ TEST_CASE("the octree covers the grid with cells that meet the criterion") {
     }
 }
 
-TEST_CASE("looser criteria give fewer, larger regions; noise-free scenes compress losslessly") {
+TEST_CASE("looser criteria give fewer, larger regions, and noise-free scenes compress losslessly") {
     const volume<float> ct = thorax_phantom({64, 64, 32});
     std::size_t previous = ct.grid.voxel_count() + 1;
     for (double eps : {0.0, 20.0, 100.0, 1000.0}) {

@@ -307,7 +307,7 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
     CHECK_THROWS_AS(rt::run_drr(q), io::io_error);
 }
 
-TEST_CASE("shellrt: every layout builds, saves and traces the same DRR; limits refuse first") {
+TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limits refuse first") {
     const volume<float> v = thorax_phantom({30, 26, 20});
     const fs::path path = scratch("layout-volume.mha");
     write_volume(v, path);
@@ -547,7 +547,7 @@ TEST_CASE("shellrt bench: every structure on the same rays, checked against the 
     }
 }
 
-TEST_CASE("shellrt drr: HU recognised and converted; auto plans; a tolerance is kept and said") {
+TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is kept and said") {
     const volume<float> hu = thorax_phantom({40, 32, 24});
     const fs::path path = scratch("tolerance-phantom.mha");
     write_volume(hu, path);

@@ -570,18 +570,18 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         samples = planner::sample_views(*exact, all, q.samples_per_view);
     }
     const bool planned = structure == "auto";
+    std::size_t rays = 0;
+    for (const drr_view& view : all) rays += std::size_t(view.resolution[0]) * view.resolution[1];
+    const planner::cost_model costs = costs_of(device);
+    std::optional<planner::plan> plan;
     if (planned) {
-        std::size_t rays = 0;
-        for (const drr_view& view : all)
-            rays += std::size_t(view.resolution[0]) * view.resolution[1];
         planner::request r;
         r.tolerance = q.tolerance;
         r.max_memory = q.max_memory;
-        const planner::cost_model costs = costs_of(device);
-        const planner::plan p = planner::choose(v, *exact, samples, rays, r, costs);
-        structure = p.structure;
-        summary.plan = p.why;
-        summary.explain = explained(p, costs.backend);
+        plan = planner::choose(v, *exact, samples, rays, r, costs);
+        structure = plan->structure;
+        summary.plan = plan->why;
+        summary.explain = explained(*plan, costs.backend);
     }
     summary.structure = structure;
     summary.tolerance = q.tolerance;
@@ -620,10 +620,22 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         auto [hp, parts] = partition_for(q, v, criterion, planned, samples, summary);
         summary.regions = parts.regions();
         summary.voxels_per_region = parts.mean_voxels_per_region();
-        if (structure == "shell")
-            serve(planned_shell<L>(parts, q, device));
-        else
+        if (structure == "shell") {
+            shell_structure<density, L> built = planned_shell<L>(parts, q, device);
+            if (plan) planner::recheck(*plan, built, samples, rays, costs);
+            if (plan && plan->structure == "dda") {
+                structure = summary.structure = "dda";
+                summary.plan = plan->why;
+                summary.layout.clear();
+                summary.regions = v.grid.voxel_count();
+                summary.voxels_per_region = 1.0;
+                serve(std::move(*exact));
+            } else {
+                serve(std::move(built));
+            }
+        } else {
             serve(build_kdrope(parts, hp.tree));
+        }
     }
     summary.build_s = seconds_since(phase);
 

@@ -21,43 +21,46 @@ struct cost_model {
 };
 
 /// The scalar backend on `threads` cores. Per-core costs measured on a 2-core AMD EPYC (the CI
-/// machine, docs/results/planner-calibration.md); the partition and the build run on one core.
+/// machine) on the lung and the head CT (docs/results/planner-calibration.md): a Shell crossing
+/// 4.3-6.3x a DDA voxel step, here their mean; the partition and the build run on one core.
 inline cost_model scalar_costs(unsigned threads = std::max(1u,
                                                            std::thread::hardware_concurrency())) {
     const double cores = double(threads);
     return {"scalar backend, " + std::to_string(threads) + " threads",
-            1.15e-8 / cores,
-            6.4e-8 / cores,
-            4.0e-9,
-            9.0e-8,
-            2.2e-9};
+            1.11e-8 / cores,
+            5.9e-8 / cores,
+            3.7e-9,
+            8.0e-8,
+            1.15e-8};
 }
 
 /// The OpenCL backend on an NVIDIA H100-class GPU: kernel rates measured on an H100 (DDA 5e11
 /// voxel steps/s, Shell 1.4e11 crossings/s on coherent rays; docs/results/h100-lung-512.md) and
-/// PCIe uploads at about 20 GB/s; the partition and the build run on the host.
+/// uploads at about 20 GB/s; the partition and the build run on the host, at the CI machine's
+/// per-core costs.
 inline cost_model gpu_costs(const std::string& device) {
     return {"OpenCL on " + device + " (H100-class rates)",
             2.0e-12,
             7.1e-12,
-            4.0e-9 + 4 / 20e9,
-            9.0e-8,
-            2.2e-9 + 16 / 20e9};
+            3.7e-9 + 4 / 20e9,
+            8.0e-8,
+            1.15e-8 + 16 / 20e9};
 }
 
 /// How many regions a tolerance leaves on a ray, as a fraction of its voxel steps, from the
 /// ratio x of the tolerance to the CT's noise floor (the relative error that replacing noisy
 /// voxels by any region value costs a ray, one standard deviation). Below `min_ratio` no
-/// partition coarser than the voxels keeps the tolerance. Fitted to BSP max-deviation partitions
-/// of two real CTs at 0.35-7 % worst error (docs/results/planner-calibration.md): the head CT's
-/// fit, the more favourable to Shell, so that the planner builds and measures before it gives
-/// Shell up; the lung's regions per ray are 1.5-1.8x these.
+/// partition coarser than the voxels keeps the tolerance. Fitted to calibrated BSP max-deviation
+/// partitions of two real CTs at x = 2-26 (docs/results/planner-calibration.md): the head CT's
+/// fit (0.62 of the DDA's steps at x = 2.1, 0.35 at 8.3), the more favourable to Shell, so that
+/// the planner builds and measures (planner::recheck) before it gives Shell up; the lung needs
+/// 1.3-2x these.
 struct tolerance_model {
     double min_ratio = 2.0;
-    double scale = 0.6;
-    double exponent = 0.35;
-    double voxels_scale = 1.5;    ///< voxels per region = voxels_scale * x^voxels_exponent
-    double voxels_exponent = 0.9; ///< (both at least 1)
+    double scale = 0.85;
+    double exponent = 0.42;
+    double voxels_scale = 1.4;    ///< voxels per region = voxels_scale * x^voxels_exponent
+    double voxels_exponent = 0.7; ///< (both at least 1)
 
     bool feasible(double x) const { return x >= min_ratio; }
     double crossing_fraction(double x) const {

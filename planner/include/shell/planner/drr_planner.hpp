@@ -18,6 +18,7 @@
 #include "shell/planner/cost_model.hpp"
 #include "shell/shell.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -314,8 +315,10 @@ inline calibrated_partition partition_at(const volume<float>& v,
 }
 
 /// The coarsest BSP max-deviation partition found in a few tries whose sampled rays keep
-/// margin x tolerance, starting from `start` (the error grows about as epsilon^0.7). Throws, with
-/// the numbers, if none of the tries keeps it.
+/// margin x tolerance, starting from `start`: steps by the measured error (which grows about as
+/// epsilon^0.7) until one bound holds and one breaks, then bisects between them. Stops once a
+/// partition holding the target uses 60 % of it, the two bounds are within 30 %, or after six
+/// partitions. Throws, with the numbers, if none of them keeps it.
 inline calibrated_partition calibrate(const volume<float>& v,
                                       const std::vector<ray_sample>& samples, const request& q,
                                       double start) {
@@ -329,14 +332,17 @@ inline calibrated_partition calibrate(const volume<float>& v,
         const double worst = c.error.worst;
         const double step = std::pow(0.85 * target / std::max(worst, 1e-12), 1.0 / 0.7);
         if (worst <= target) {
-            const bool done = worst >= 0.6 * target || broke || worst == 0.0;
+            const bool close = worst >= 0.6 * target || worst == 0.0;
             held = std::move(c);
-            if (done) break;
-            epsilon *= std::min(4.0, step);
+            if (close) break;
         } else {
             broke = std::move(c);
-            if (held) break; // a coarser try broke it: keep the one that held
-            epsilon *= std::max(0.1, step);
+        }
+        if (held && broke) {
+            if (broke->max_deviation < 1.3 * held->max_deviation) break;
+            epsilon = std::sqrt(held->max_deviation * broke->max_deviation);
+        } else {
+            epsilon *= std::clamp(step, 0.1, 4.0);
         }
     }
     if (!held)
@@ -347,6 +353,29 @@ inline calibrated_partition calibrate(const volume<float>& v,
                                                 broke->error.worst));
     held->partitions = tries;
     return std::move(*held);
+}
+
+/// After the build: whether the exact DDA would trace `rays` faster than a Shell whose measured
+/// regions per ray are `shell_regions_per_ray` (the estimate that chose Shell may have hoped for
+/// fewer).
+inline bool dda_faster(const plan& p, double shell_regions_per_ray, std::size_t rays,
+                       const cost_model& costs) {
+    return p.dda_steps_per_ray * costs.dda_step_s <
+               shell_regions_per_ray * costs.shell_crossing_s &&
+           rays > 0;
+}
+
+/// Measures the built Shell's regions per ray on the samples and turns the plan to the exact DDA
+/// where that traces the run faster after all, saying so.
+template <class Structure>
+void recheck(plan& p, const Structure& built, const std::vector<ray_sample>& samples,
+             std::size_t rays, const cost_model& costs) {
+    const double per_ray = scalar::count_walks(built, detail::some_rays(samples)).regions_per_ray();
+    if (!dda_faster(p, per_ray, rays, costs)) return;
+    p.structure = "dda";
+    p.why = detail::format("the exact 3D-DDA: the Shell built crosses %.0f regions per ray against "
+                           "the DDA's %.0f voxel steps, slower to trace",
+                           per_ray, p.dda_steps_per_ray);
 }
 
 /// DRRs within a tolerance, on the scalar backend: the one call of the C++ API.
@@ -391,7 +420,10 @@ inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, 
                 : calibrate(v, samples, q, starting_deviation(v, q.tolerance)).parts;
         out.regions = parts.regions();
         shell = build_shell(parts);
-    } else {
+        if (q.structure == "auto") recheck(out.chosen, *shell, samples, rays, costs);
+    }
+    if (out.chosen.structure == "dda") {
+        shell.reset();
         out.regions = v.grid.voxel_count();
     }
     out.build_s = seconds(start);

@@ -153,6 +153,7 @@ TEST_CASE("tolerance: a calibrated partition keeps every body pixel within it, b
             planner::request q;
             q.structure = "shell";
             q.tolerance = tolerance;
+            q.samples_per_view = 512; // every third row and column: most pixels are not sampled
             const planner::drr_result r = planner::drrs(s.v, views, q);
             CHECK(r.regions < s.v.grid.voxel_count()); // a partition, not the voxels
             CHECK(r.error.worst <= tolerance);

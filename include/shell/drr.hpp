@@ -75,23 +75,30 @@ inline drr_view view_of(const drr_geometry& g, const grid& volume) {
 
 /// One ray per pixel, row 0 first, x (column) fastest, from the source (t = 0) to the pixel
 /// (t = 1).
-inline std::vector<ray> drr_rays(const drr_view& view) {
+/// The ray of pixel `index` (row-major, x fastest) of a view, from the source (t = 0) to the
+/// pixel (t = 1).
+inline ray drr_ray(const drr_view& view, std::size_t index) {
     const int w = view.resolution[0], h = view.resolution[1];
     if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
     const double c0 = view.center_px[0] < 0.0 ? 0.5 * (w - 1) : view.center_px[0];
     const double r0 = view.center_px[1] < 0.0 ? 0.5 * (h - 1) : view.center_px[1];
+    const double c = double(index % std::size_t(w)), r = double(index / std::size_t(w));
+    ray out;
+    for (int a = 0; a < 3; ++a) {
+        const double pixel = view.center[a] + (c - c0) * view.u[a] + (r - r0) * view.v[a];
+        out.origin[a] = float(view.source[a]);
+        out.direction[a] = float(pixel - view.source[a]);
+    }
+    out.t_min = 0.0f;
+    out.t_max = 1.0f;
+    return out;
+}
+
+inline std::vector<ray> drr_rays(const drr_view& view) {
+    const int w = view.resolution[0], h = view.resolution[1];
+    if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
     std::vector<ray> rays(std::size_t(w) * std::size_t(h));
-    for (int r = 0; r < h; ++r)
-        for (int c = 0; c < w; ++c) {
-            ray& out = rays[std::size_t(r) * w + c];
-            for (int a = 0; a < 3; ++a) {
-                const double pixel = view.center[a] + (c - c0) * view.u[a] + (r - r0) * view.v[a];
-                out.origin[a] = float(view.source[a]);
-                out.direction[a] = float(pixel - view.source[a]);
-            }
-            out.t_min = 0.0f;
-            out.t_max = 1.0f;
-        }
+    for (std::size_t i = 0; i < rays.size(); ++i) rays[i] = drr_ray(view, i);
     return rays;
 }
 

@@ -62,7 +62,7 @@ struct scene_request {
     std::string device;           ///< OpenCL device request (build: the device to fit)
     /// drr and trace: the relative error body rays may have (docs/design.md §10); 0: exact.
     double tolerance = 0.0;
-    std::size_t samples_per_view = 4096; ///< rays of each view traced exactly to verify
+    std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to verify
 };
 
 struct drr_request : scene_request {
@@ -567,7 +567,10 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     if (!scene && (structure == "auto" || (structure != "dda" && lossy_partition(q)))) {
         report(progress, "tracing a lattice of each view's pixels exactly");
         exact = build_dda(v);
-        samples = planner::sample_views(*exact, all, q.samples_per_view);
+        // The planner needs a few rays of each view; a lossy partition is calibrated and
+        // measured on many.
+        samples =
+            planner::sample_views(*exact, all, structure == "auto" ? 256 : q.samples_per_view);
     }
     const bool planned = structure == "auto";
     std::size_t rays = 0;
@@ -582,6 +585,8 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         structure = plan->structure;
         summary.plan = plan->why;
         summary.explain = explained(*plan, costs.backend);
+        if (structure != "dda" && lossy_partition(q))
+            samples = planner::sample_views(*exact, all, q.samples_per_view);
     }
     summary.structure = structure;
     summary.tolerance = q.tolerance;

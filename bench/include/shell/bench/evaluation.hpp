@@ -196,7 +196,7 @@ inline shell::hierarchical_partition partition(const options::criterion& k,
         if (opt.views < 1)
             throw std::invalid_argument("a tolerance is calibrated on DRR views: --views >= 1");
         const shell::dda_structure<> dda = shell::build_dda(mu);
-        const auto samples = planner::sample_views(dda, drr_views(mu.grid, opt), 4096);
+        const auto samples = planner::sample_views(dda, drr_views(mu.grid, opt), 16384);
         planner::request q;
         q.tolerance = k.hu;
         return planner::calibrate(mu, samples, q, planner::starting_deviation(mu, k.hu)).regions;

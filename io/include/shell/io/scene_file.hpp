@@ -279,10 +279,13 @@ saved_scene<A, L> parse_scene(const std::vector<unsigned char>& bytes, const std
 /// Reads a scene saved by save_scene with the same attribute policy and layout (parse_scene).
 template <attribute A, shell_layout L = paper_layout>
 saved_scene<A, L> load_scene(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
+    std::ifstream in(path, std::ios::binary | std::ios::ate);
     if (!in) throw io_error(path + ": cannot open the scene file");
-    const std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)),
-                                           std::istreambuf_iterator<char>());
+    // One read of the whole file, at the disk's speed.
+    std::vector<unsigned char> bytes(std::size_t(in.tellg()));
+    in.seekg(0);
+    if (!in.read(reinterpret_cast<char*>(bytes.data()), std::streamsize(bytes.size())))
+        throw io_error(path + ": reading the scene file failed");
     return parse_scene<A, L>(bytes, path);
 }
 

@@ -20,7 +20,7 @@ struct cost_model {
     double shell_build_unit_s = 0.0; ///< one shell unit built (and uploaded)
 };
 
-/// The scalar backend on `threads` cores. Per-core costs measured on a 2-core AMD EPYC (the CI
+/// The scalar backend on `threads` cores. Per-core costs measured on a 2-core Intel Xeon (the CI
 /// machine) on the lung and the head CT (docs/results/planner-calibration.md): a Shell crossing
 /// 4.3-6.3x a DDA voxel step, here their mean; the partition and the build run on one core.
 inline cost_model scalar_costs(unsigned threads = std::max(1u,
@@ -52,15 +52,15 @@ inline cost_model gpu_costs(const std::string& device) {
 /// voxels by any region value costs a ray, one standard deviation). Below `min_ratio` no
 /// partition coarser than the voxels keeps the tolerance. Fitted to calibrated BSP max-deviation
 /// partitions of two real CTs at x = 2-26 (docs/results/planner-calibration.md): the head CT's
-/// fit (0.62 of the DDA's steps at x = 2.1, 0.35 at 8.3), the more favourable to Shell, so that
+/// fit (0.58 of the DDA's steps at x = 2.1, 0.28 at 20.9), the more favourable to Shell, so that
 /// the planner builds and measures (planner::recheck) before it gives Shell up; the lung needs
-/// 1.3-2x these.
+/// 1.3-1.8x these.
 struct tolerance_model {
     double min_ratio = 2.0;
-    double scale = 0.85;
-    double exponent = 0.42;
-    double voxels_scale = 1.4;    ///< voxels per region = voxels_scale * x^voxels_exponent
-    double voxels_exponent = 0.7; ///< (both at least 1)
+    double scale = 0.73;
+    double exponent = 0.32;
+    double voxels_scale = 2.2;     ///< voxels per region = voxels_scale * x^voxels_exponent
+    double voxels_exponent = 0.56; ///< (both at least 1)
 
     bool feasible(double x) const { return x >= min_ratio; }
     double crossing_fraction(double x) const {

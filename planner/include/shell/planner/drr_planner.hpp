@@ -33,12 +33,14 @@ namespace shell::planner {
 
 /// What a run asks of the planner.
 struct request {
-    std::string structure = "auto";      ///< auto (the planner's choice) | shell | dda
-    double tolerance = 0.0;              ///< relative, on body rays; 0: exact
-    std::uint64_t max_memory = 0;        ///< bytes a structure may take; 0: no limit
-    std::size_t samples_per_view = 4096; ///< rays of each view traced exactly to verify
+    std::string structure = "auto";       ///< auto (the planner's choice) | shell | dda
+    double tolerance = 0.0;               ///< relative, on body rays; 0: exact
+    std::uint64_t max_memory = 0;         ///< bytes a structure may take; 0: no limit
+    std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to verify
     /// The share of the tolerance the sampled rays may use: the rays between them may be worse.
-    double margin = 0.8;
+    /// On the head CT at 0.5 % the worst of every body pixel was 1.4x the sampled rays' worst
+    /// (docs/results/planner-calibration.md), which 0.8 did not cover.
+    double margin = 0.6;
 };
 
 /// Rays of one view (or of any ray set) traced exactly: the planner's evidence.
@@ -55,8 +57,7 @@ inline std::vector<ray_sample> sample_views(const dda_structure<density>& dda,
     for (const drr_view& view : views) {
         ray_sample s;
         s.indices = sample_pixels(view.resolution[0], view.resolution[1], per_view);
-        const std::vector<ray> all = drr_rays(view);
-        for (const std::uint32_t i : s.indices) s.rays.push_back(all[i]);
+        for (const std::uint32_t i : s.indices) s.rays.push_back(drr_ray(view, i));
         s.exact = scalar::path_integrals(dda, s.rays);
         out.push_back(std::move(s));
     }
@@ -398,7 +399,9 @@ inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, 
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - from).count();
     };
     const dda_structure<density> dda = build_dda(v);
-    const std::vector<ray_sample> samples = sample_views(dda, views, q.samples_per_view);
+    // The planner needs a few rays of each view; a lossy partition is calibrated and measured on
+    // many.
+    std::vector<ray_sample> samples = sample_views(dda, views, 256);
     std::size_t rays = 0;
     for (const drr_view& view : views) rays += std::size_t(view.resolution[0]) * view.resolution[1];
     drr_result out;
@@ -410,6 +413,8 @@ inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, 
         out.chosen.structure = q.structure;
         out.chosen.why = "asked for";
     }
+    if (out.chosen.structure == "shell" && q.tolerance > 0.0)
+        samples = sample_views(dda, views, q.samples_per_view);
     std::optional<shell_structure<density>> shell;
     if (out.chosen.structure == "shell") {
         const shell::partition<density> parts =

@@ -258,6 +258,15 @@ if(TARGET shellrt)
                          shellrt.exit_status.scene_with_threshold
                          shellrt.exit_status.scene_with_tolerance PROPERTIES
                          DEPENDS shellrt.build.tiny_scene)
+    # Summaries count in words ("1 view", "64 rays"); progress stays off a non-terminal.
+    add_test(NAME shellrt.drr.one_view_summary
+             COMMAND shellrt drr ${tiny} -O ${shellrt_scratch}/one-view- -r "8 8" -z "8 8" --force)
+    set_tests_properties(shellrt.drr.one_view_summary PROPERTIES
+        PASS_REGULAR_EXPRESSION "^1 view -> [^\n]*, 64 rays in ")
+    add_test(NAME shellrt.bench.quiet_off_a_terminal
+             COMMAND shellrt bench ${tiny} --rays 100 --views 1 --drr-size 8 --repeat 1 --sample 8)
+    set_tests_properties(shellrt.bench.quiet_off_a_terminal PROPERTIES
+        FAIL_REGULAR_EXPRESSION "done:")
     add_test(NAME shellrt.info.scene COMMAND shellrt info ${shellrt_scratch}/tiny.shell)
     set_tests_properties(shellrt.info.scene PROPERTIES DEPENDS shellrt.build.tiny_scene
         PASS_REGULAR_EXPRESSION "shell scene, 4 x 4 x 4 voxels, .* 1 regions? ")

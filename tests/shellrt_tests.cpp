@@ -602,6 +602,14 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
     CHECK(lossy.measured);
     CHECK(lossy.error.worst > 0.0);
 
+    // Raw HU through a lossy partition: integrals of air are negative, so a view may have no
+    // body to measure; the run says so rather than failing.
+    q.hu_conversion = "none";
+    q.prefix = scratch("lossy-raw-").string();
+    const rt::drr_summary raw = rt::run_drr(q);
+    CHECK(raw.measured);
+    CHECK(raw.error.rays == 2 * 48 * 40); // every pixel sampled: 1,920 of 16,384 asked
+
     // -e writes a radiograph: air (exp(-0) = 1) dark, the most attenuated pixel bright.
     const std::vector<float> transmitted{1.0f, 0.5f, 0.1f};
     CHECK(rt::detail::png_pixels(transmitted, true) == std::vector<std::uint8_t>{0, 142, 255});

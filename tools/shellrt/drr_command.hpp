@@ -489,6 +489,14 @@ partition_for(const scene_request& q, const volume<float>& v, double criterion, 
     return {std::move(hp), std::move(parts)};
 }
 
+/// Whether a sample's relative error means something: its exact integrals reach above 0 (raw HU
+/// through air do not). Without a tolerance an unmeasurable view counts no body rays; with one,
+/// relative_error refuses it.
+inline bool measurable(const planner::ray_sample& sample, double tolerance) {
+    return tolerance > 0.0 ||
+           std::any_of(sample.exact.begin(), sample.exact.end(), [](float x) { return x > 0.0f; });
+}
+
 /// The sampled pixels of an image against their exact values; refuses an image beyond the
 /// tolerance, naming the view.
 inline ray_error measured(const std::vector<float>& image, const planner::ray_sample& sample,
@@ -496,7 +504,8 @@ inline ray_error measured(const std::vector<float>& image, const planner::ray_sa
     std::vector<float> at;
     at.reserve(sample.indices.size());
     for (const std::uint32_t i : sample.indices) at.push_back(image[i]);
-    const ray_error e = relative_error(at, sample.exact);
+    const ray_error e = measurable(sample, tolerance) ? relative_error(at, sample.exact)
+                                                      : ray_error{0.0, 0.0, 0, at.size()};
     if (tolerance > 0.0 && e.worst > tolerance) {
         char text[200];
         std::snprintf(text, sizeof text,

@@ -175,7 +175,7 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
         const planner::ray_sample& s = samples.front();
         std::vector<float> at;
         for (const std::uint32_t i : s.indices) at.push_back(out[i]);
-        summary.error = relative_error(at, s.exact);
+        if (measurable(s, q.tolerance)) summary.error = relative_error(at, s.exact);
         if (q.tolerance > 0.0 && summary.error.worst > q.tolerance)
             throw std::runtime_error("sampled body rays up to " +
                                      std::to_string(100.0 * summary.error.worst) +

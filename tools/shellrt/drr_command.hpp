@@ -498,20 +498,18 @@ inline bool measurable(const planner::ray_sample& sample, double tolerance) {
 }
 
 /// The sampled pixels of an image against their exact values; refuses an image beyond the
-/// tolerance, naming the view.
+/// tolerance, naming `what` (a view, or the rays of trace).
 inline ray_error measured(const std::vector<float>& image, const planner::ray_sample& sample,
-                          double tolerance, std::size_t view) {
-    std::vector<float> at;
-    at.reserve(sample.indices.size());
-    for (const std::uint32_t i : sample.indices) at.push_back(image[i]);
-    const ray_error e = measurable(sample, tolerance) ? relative_error(at, sample.exact)
-                                                      : ray_error{0.0, 0.0, 0, at.size()};
+                          double tolerance, const std::string& what) {
+    const ray_error e = measurable(sample, tolerance)
+                            ? planner::image_error(image, sample)
+                            : ray_error{0.0, 0.0, 0, sample.indices.size()};
     if (tolerance > 0.0 && e.worst > tolerance) {
         char text[200];
         std::snprintf(text, sizeof text,
-                      "view %zu: sampled body rays up to %.3g%% off, beyond the tolerance %.3g%%; "
+                      "%s: sampled body rays up to %.3g%% off, beyond the tolerance %.3g%%; "
                       "not written",
-                      view, 100.0 * e.worst, 100.0 * tolerance);
+                      what.c_str(), 100.0 * e.worst, 100.0 * tolerance);
         throw std::runtime_error(text);
     }
     return e;
@@ -636,7 +634,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         summary.voxels_per_region = parts.mean_voxels_per_region();
         if (structure == "shell") {
             shell_structure<density, L> built = planned_shell<L>(parts, q, device);
-            if (plan) planner::recheck(*plan, built, samples, rays, costs);
+            if (plan) planner::recheck(*plan, built, samples, costs);
             if (plan && plan->structure == "dda") {
                 structure = summary.structure = "dda";
                 summary.plan = plan->why;
@@ -661,7 +659,9 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         std::vector<float> image = trace(rays);
         summary.trace_s += seconds_since(traced);
         summary.rays += rays.size();
-        if (summary.measured) summary.error.add(measured(image, samples[k], q.tolerance, k));
+        if (summary.measured)
+            summary.error.add(
+                measured(image, samples[k], q.tolerance, "view " + std::to_string(k)));
         if (q.exponential)
             for (float& p : image) p = std::exp(-p);
         const int w = view.resolution[0], h = view.resolution[1];

@@ -171,16 +171,7 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
     }
     // A lossy partition's integrals are measured on the samples; region lists are what they are.
     summary.measured = structure != "dda" && sampled && q.query == "integrals";
-    if (summary.measured) {
-        const planner::ray_sample& s = samples.front();
-        std::vector<float> at;
-        for (const std::uint32_t i : s.indices) at.push_back(out[i]);
-        if (measurable(s, q.tolerance)) summary.error = relative_error(at, s.exact);
-        if (q.tolerance > 0.0 && summary.error.worst > q.tolerance)
-            throw std::runtime_error("sampled body rays up to " +
-                                     std::to_string(100.0 * summary.error.worst) +
-                                     "% off, beyond the tolerance; nothing written");
-    }
+    if (summary.measured) summary.error = measured(out, samples.front(), q.tolerance, "the rays");
     if (q.query == "integrals") write_integrals(q.output, out);
     return summary;
 }

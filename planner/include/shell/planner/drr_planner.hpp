@@ -74,6 +74,19 @@ inline ray_error sample_error(const std::vector<ray_sample>& samples,
     return e;
 }
 
+/// The error of a whole traced image of a view against that view's sample: its sampled pixels.
+inline ray_error image_error(std::span<const float> image, const ray_sample& sample) {
+    std::vector<float> at;
+    at.reserve(sample.indices.size());
+    for (const std::uint32_t i : sample.indices) at.push_back(image[i]);
+    return relative_error(at, sample.exact);
+}
+
+/// The smallest value of a body voxel: body_fraction of the volume's largest.
+inline float body_value(const volume<float>& v) {
+    return float(body_fraction) * *std::max_element(v.values.begin(), v.values.end());
+}
+
 /// One structure's estimated cost for the whole run.
 struct estimate {
     std::string structure; ///< dda | shell
@@ -121,10 +134,7 @@ inline double noise_floor(const dda_structure<density>& dda, const std::vector<r
     const auto lists = scalar::region_lists(dda, rays);
     std::vector<double> floors;
     for (std::size_t i = 0; i < rays.size(); ++i) {
-        const ray& r = rays[i];
-        const double length = std::sqrt(double(r.direction[0]) * r.direction[0] +
-                                        double(r.direction[1]) * r.direction[1] +
-                                        double(r.direction[2]) * r.direction[2]);
+        const double length = world_length(rays[i]);
         double squares = 0.0;
         for (const region_segment& s : lists[i])
             if (density::decode(s.attribute) >= body_value) {
@@ -183,11 +193,9 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
         throw std::invalid_argument("the tolerance must be at least 0 and below 1");
     plan p;
     p.tolerance = q.tolerance;
-    std::size_t sampled = 0;
     std::vector<ray> all;
     for (const ray_sample& s : samples) all.insert(all.end(), s.rays.begin(), s.rays.end());
-    sampled = all.size();
-    p.dda_steps_per_ray = sampled ? scalar::count_walks(dda, all).regions_per_ray() : 0.0;
+    p.dda_steps_per_ray = all.empty() ? 0.0 : scalar::count_walks(dda, all).regions_per_ray();
     const double voxels = double(v.grid.voxel_count());
 
     estimate exact{"dda",
@@ -228,10 +236,9 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
             voxels * costs.partition_voxel_s + shell.bytes / 16.0 * costs.shell_build_unit_s;
         shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
     } else {
-        const float largest = *std::max_element(v.values.begin(), v.values.end());
-        const float body_value = body_fraction * largest;
-        p.noise_sigma = noise_sigma(v, body_value);
-        p.noise_floor = detail::noise_floor(dda, samples, p.noise_sigma, body_value);
+        const float body = body_value(v);
+        p.noise_sigma = noise_sigma(v, body);
+        p.noise_floor = detail::noise_floor(dda, samples, p.noise_sigma, body);
         const double x = p.noise_floor > 0.0 ? q.tolerance / p.noise_floor : 1e9;
         shell.criterion = "max-deviation, calibrated";
         if (!model.feasible(x)) {
@@ -287,11 +294,11 @@ struct calibrated_partition {
 
 /// Where the calibration starts: a max-deviation of 2 E times the body's mean value.
 inline double starting_deviation(const volume<float>& v, double tolerance) {
-    const float largest = *std::max_element(v.values.begin(), v.values.end());
+    const float lowest = body_value(v);
     double sum = 0.0;
     std::size_t body = 0;
     for (const float x : v.values)
-        if (x >= body_fraction * largest) sum += x, ++body;
+        if (x >= lowest) sum += x, ++body;
     return body ? 2.0 * tolerance * sum / double(body) : 0.0;
 }
 
@@ -356,23 +363,20 @@ inline calibrated_partition calibrate(const volume<float>& v,
     return std::move(*held);
 }
 
-/// After the build: whether the exact DDA would trace `rays` faster than a Shell whose measured
+/// After the build: whether the exact DDA traces a ray faster than a Shell whose measured
 /// regions per ray are `shell_regions_per_ray` (the estimate that chose Shell may have hoped for
 /// fewer).
-inline bool dda_faster(const plan& p, double shell_regions_per_ray, std::size_t rays,
-                       const cost_model& costs) {
-    return p.dda_steps_per_ray * costs.dda_step_s <
-               shell_regions_per_ray * costs.shell_crossing_s &&
-           rays > 0;
+inline bool dda_faster(const plan& p, double shell_regions_per_ray, const cost_model& costs) {
+    return p.dda_steps_per_ray * costs.dda_step_s < shell_regions_per_ray * costs.shell_crossing_s;
 }
 
 /// Measures the built Shell's regions per ray on the samples and turns the plan to the exact DDA
 /// where that traces the run faster after all, saying so.
 template <class Structure>
 void recheck(plan& p, const Structure& built, const std::vector<ray_sample>& samples,
-             std::size_t rays, const cost_model& costs) {
+             const cost_model& costs) {
     const double per_ray = scalar::count_walks(built, detail::some_rays(samples)).regions_per_ray();
-    if (!dda_faster(p, per_ray, rays, costs)) return;
+    if (!dda_faster(p, per_ray, costs)) return;
     p.structure = "dda";
     p.why = detail::format("the exact 3D-DDA: the Shell built crosses %.0f regions per ray against "
                            "the DDA's %.0f voxel steps, slower to trace",
@@ -425,7 +429,7 @@ inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, 
                 : calibrate(v, samples, q, starting_deviation(v, q.tolerance)).parts;
         out.regions = parts.regions();
         shell = build_shell(parts);
-        if (q.structure == "auto") recheck(out.chosen, *shell, samples, rays, costs);
+        if (q.structure == "auto") recheck(out.chosen, *shell, samples, costs);
     }
     if (out.chosen.structure == "dda") {
         shell.reset();
@@ -439,11 +443,8 @@ inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, 
                                    : scalar::path_integrals(dda, r));
     }
     out.trace_s = seconds(traced);
-    for (std::size_t k = 0; k < views.size(); ++k) {
-        std::vector<float> at;
-        for (const std::uint32_t i : samples[k].indices) at.push_back(out.images[k][i]);
-        out.error.add(relative_error(at, samples[k].exact));
-    }
+    for (std::size_t k = 0; k < views.size(); ++k)
+        out.error.add(image_error(out.images[k], samples[k]));
     return out;
 }
 

@@ -7,6 +7,7 @@ option(SHELL_BUILD_EXAMPLES "Build the examples" ${PROJECT_IS_TOP_LEVEL})
 option(SHELL_WARNINGS_AS_ERRORS "Treat warnings in the tests and examples as errors" ON)
 option(SHELL_BUILD_FUZZERS "Build the libFuzzer targets (clang only; scripts/test-fuzz)" OFF)
 option(SHELL_REQUIRE_IO "Fail unless shell::io (ITK, CGAL ImageIO) and shellrt can be built" ON)
+option(SHELL_BUILD_PYTHON "Build the Python extension (python/; pip install . turns it on)" OFF)
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -198,6 +199,10 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
 endif()
 if(TARGET shell_io AND TARGET shell_images AND TARGET shell_opencl AND CGAL_FOUND)
     add_subdirectory(tools)
+endif()
+
+if(SHELL_BUILD_PYTHON)
+    add_subdirectory(python)
 endif()
 
 if(SHELL_BUILD_EXAMPLES)

@@ -1,0 +1,19 @@
+# shellrt, the Python package (pip install . at the repository root; pyproject.toml): the
+# extension shellrt._core over the same headers as the CLI, whose checks it reuses.
+find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+                OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
+find_package(nanobind CONFIG REQUIRED)
+if(NOT (TARGET shell_io AND TARGET shell_opencl AND CGAL_FOUND))
+    message(FATAL_ERROR "the Python package needs ITK, CGAL and OpenCL, as shellrt does (Debian: scripts/install-deps installs them)")
+endif()
+
+nanobind_add_module(_core NB_STATIC src/module.cpp)
+target_include_directories(_core PRIVATE ${PROJECT_SOURCE_DIR}/tools/shellrt)
+target_link_libraries(_core PRIVATE shell::io shell::images shell::planner shell::opencl
+                      shell::cgal_partitioners shell::mesh_io)
+target_compile_options(_core PRIVATE ${shell_tool_warnings})
+install(TARGETS _core LIBRARY DESTINATION shellrt COMPONENT python)
+# The module's signatures and docstrings as a stub, from the module itself once installed.
+nanobind_add_stub(shellrt_stub INSTALL_TIME MODULE _core OUTPUT shellrt/_core.pyi
+                  PYTHON_PATH shellrt COMPONENT python)

@@ -1,0 +1,211 @@
+"""shellrt: DRRs, path integrals and region lists of CT volumes through the Shell structure.
+
+The Python side of the `shell` library and its CLI (`shellrt`): the same headers, the same
+checks, the same images. Volumes are numpy arrays indexed ``[z, y, x]`` with ``spacing`` and
+``origin`` in ``(x, y, z)`` order, as SimpleITK's ``GetArrayFromImage``, ``GetSpacing`` and
+``GetOrigin`` give them. See docs/python.md.
+
+Errors: ``ValueError`` for a bad argument or geometry, :class:`InputError` (an ``OSError``) for a
+missing, unreadable or corrupt file, ``RuntimeError`` for a tolerance the run could not keep or
+an OpenCL failure. Each carries the one-line message shellrt prints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from ._core import InputError, Scene, Volume, devices, phantom, read_volume
+from . import _core
+
+__all__ = [
+    "DRRResult",
+    "InputError",
+    "Scene",
+    "Volume",
+    "backends",
+    "devices",
+    "drr",
+    "phantom",
+    "read_volume",
+    "render",
+    "trace",
+]
+
+MU_WATER = 0.0195
+"""Linear attenuation of water per mm at about 70 keV: hu_conversion's default mu_water."""
+
+
+@dataclass
+class DRRResult:
+    """The images of a drr call and what the run chose and measured."""
+
+    images: np.ndarray
+    """float32, (views, rows, cols); row 0 lies on the vup side. Path integrals in value x mm
+    (exp(-integral) with exponential=True)."""
+    structure: str
+    """What traced: 'dda' (exact 3D-DDA), 'shell' or 'kdrope'."""
+    plan: str
+    """Why: the planner's reason, or 'asked for', or "the scene's Shell"."""
+    explain: list = field(default_factory=list)
+    """The planner's estimates, one line each (shellrt drr --explain)."""
+    tolerance: float = 0.0
+    measured: bool = False
+    """Whether the error was measured: a lossy structure, against exact rays."""
+    error_worst: float = 0.0
+    """Worst relative error over the sampled body rays (0 when exact)."""
+    error_mean: float = 0.0
+    body_rays: int = 0
+    regions: int = 0
+    """Regions of the partition traced (voxels for the DDA)."""
+    build_s: float = 0.0
+    trace_s: float = 0.0
+    note: str = ""
+    """What was recognised in the input (HU converted), as shellrt prints it."""
+
+    def __array__(self, dtype=None, copy=None):
+        return self.images if dtype is None else self.images.astype(dtype)
+
+
+def backends() -> list:
+    """The backends this machine can trace on: 'scalar', and 'opencl' where a device exists."""
+    return ["scalar"] + (["opencl"] if devices() else [])
+
+
+def _pair(value, name: str) -> tuple:
+    values = tuple(float(v) for v in np.ravel(value))
+    if len(values) == 1:
+        values = values * 2
+    if len(values) != 2:
+        raise ValueError(f"{name} takes one or two numbers")
+    return values
+
+
+def drr(
+    source: Union[Volume, Scene],
+    *,
+    sad: float = 1000.0,
+    sid: float = 1500.0,
+    resolution: Union[int, Sequence[int]] = (512, 512),
+    size: Union[float, Sequence[float]] = (400.0, 400.0),
+    normal: Sequence[float] = (0.0, -1.0, 0.0),
+    vup: Sequence[float] = (0.0, 0.0, 1.0),
+    center: Optional[Sequence[float]] = None,
+    isocenter: Optional[Sequence[float]] = None,
+    angles: int = 1,
+    start_angle: float = 0.0,
+    angle_step: Optional[float] = None,
+    tolerance: float = 0.0,
+    structure: str = "auto",
+    hu_conversion: str = "auto",
+    mu_water: float = MU_WATER,
+    exponential: bool = False,
+    backend: str = "scalar",
+    device: str = "",
+    max_memory: int = 0,
+    samples_per_view: int = 16384,
+) -> DRRResult:
+    """Cone-beam DRRs of a volume or a scene, with plastimatch's geometry (shellrt drr).
+
+    sad, sid: source to isocenter and to detector, mm (sid > sad). resolution: (W, H) pixels.
+    size: detector (width, height) mm. normal: isocenter -> source direction; vup: detector up.
+    center: (c, r) pixel of the detector centre (default the middle). isocenter: (x, y, z) mm
+    (default the volume's centre). angles views rotate the normal about vup from start_angle,
+    every angle_step degrees (default 360 / angles).
+
+    A Volume is planned and traced on the scalar backend by shell::planner::drrs: tolerance E
+    (relative, on body rays; 0 exact) and structure 'auto' (the planner's choice), 'shell' or
+    'dda'. A Scene is traced through its own Shell ('shell', or 'kdrope' or 'dda' over its
+    regions) on backend 'scalar' or 'opencl' (device: an index or text of devices()).
+
+    hu_conversion 'auto' converts a volume in HU (signed, minimum about -1000) to attenuation
+    mu = mu_water (1 + HU/1000); 'linear' forces it, 'none' integrates the values as they are.
+    exponential=True returns exp(-integral). The GIL is released while tracing.
+    """
+    w, h = (int(v) for v in _pair(resolution, "resolution"))
+    request = _core._drr_request(
+        float(sad), float(sid), tuple(normal), tuple(vup), (w, h), _pair(size, "size"),
+        None if center is None else _pair(center, "center"),
+        None if isocenter is None else tuple(isocenter), int(angles), float(start_angle),
+        None if angle_step is None else float(angle_step), float(tolerance), structure,
+        hu_conversion, float(mu_water), backend, device, int(max_memory), int(samples_per_view))
+    if isinstance(source, Scene):
+        out = _core._drr_scene(source, request, bool(exponential))
+    elif isinstance(source, Volume):
+        out = _core._drr_volume(source, request, bool(exponential))
+    else:
+        raise TypeError("drr takes a shellrt.Volume or a shellrt.Scene "
+                        "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
+    return DRRResult(**out)
+
+
+def _rays(rays) -> np.ndarray:
+    # A DLPack producer (torch, cupy on the host) is viewed without a copy; numpy keeps a
+    # C-contiguous float32 array as it is.
+    if hasattr(rays, "__dlpack__") and not isinstance(rays, np.ndarray):
+        rays = np.from_dlpack(rays)
+    a = np.ascontiguousarray(rays, dtype=np.float32)
+    if a.ndim != 2 or a.shape[1] not in (6, 8):
+        raise ValueError("rays must be an (N, 6) array of ox,oy,oz,dx,dy,dz or an (N, 8) array "
+                         f"with t_min,t_max; got shape {a.shape}")
+    return a
+
+
+def trace(
+    source: Union[Volume, Scene],
+    rays,
+    *,
+    query: str = "integrals",
+    structure: str = "auto",
+    hu_conversion: str = "auto",
+    mu_water: float = MU_WATER,
+    backend: str = "scalar",
+    device: str = "",
+):
+    """Your own rays through a scene's Shell, or a volume exactly (the 3D-DDA), as shellrt trace.
+
+    rays: (N, 6) ox,oy,oz,dx,dy,dz in mm (t from 0 to infinity) or (N, 8) with t_min, t_max;
+    a C-contiguous float32 (N, 8) array is traced in place. Rays may start inside the volume.
+
+    query='integrals' returns float32 (N,) path integrals in value x mm. query='regions' returns
+    a dict of equal-length arrays 'ray', 'region', 't_enter', 't_exit' (in the ray's parameter)
+    and 'value', one entry per region crossed (voxels for a Volume), in ray order.
+    """
+    a = _rays(rays)
+    if isinstance(source, Scene):
+        out = _core._trace_scene(source, a, query, structure, backend, device)
+    elif isinstance(source, Volume):
+        out = _core._trace_volume(source, a, query, structure, backend, device, hu_conversion,
+                                  float(mu_water))
+    else:
+        raise TypeError("trace takes a shellrt.Volume or a shellrt.Scene")
+    return out["integrals"] if query == "integrals" else out
+
+
+def render(
+    mesh: str,
+    *,
+    size: Sequence[int] = (1024, 1024),
+    resolution: int = 128,
+    eye: Optional[Sequence[float]] = None,
+    look_at: Optional[Sequence[float]] = None,
+    view_from: Sequence[float] = (0.3, 0.2, 1.0),
+    up: Sequence[float] = (0.0, 1.0, 0.0),
+    fov: float = 40.0,
+    light: Sequence[float] = (0.5, 1.0, 0.8),
+    structure: str = "shell",
+    backend: str = "scalar",
+    device: str = "",
+) -> np.ndarray:
+    """A shaded uint8 (H, W) image of a mesh file (OFF, OBJ, PLY, STL), as shellrt render.
+
+    The mesh is voxelised (resolution voxels along its longest side) into object lists walked
+    by 'shell' or 'kdrope'; a primary ray per pixel and a shadow ray per hit towards light.
+    Without eye, the camera frames the mesh from the direction view_from.
+    """
+    w, h = (int(v) for v in _pair(size, "size"))
+    return _core._render(mesh, (w, h), int(resolution), None if eye is None else tuple(eye),
+                         None if look_at is None else tuple(look_at), tuple(view_from), tuple(up),
+                         float(fov), tuple(light), structure, backend, device)

@@ -6,7 +6,8 @@ checks, the same images. Volumes are numpy arrays indexed ``[z, y, x]`` with ``s
 ``GetOrigin`` give them. See docs/python.md.
 
 Errors: ``ValueError`` for a bad argument or geometry, :class:`InputError` (an ``OSError``) for a
-missing, unreadable or corrupt file, ``RuntimeError`` for a tolerance the run could not keep or
+missing, unreadable or corrupt file, :class:`OutputError` (an ``OSError``) for a file that
+cannot be written (an existing one without ``overwrite=True``), ``RuntimeError`` for a tolerance the run could not keep or
 an OpenCL failure. Each carries the one-line message shellrt prints.
 """
 
@@ -17,12 +18,13 @@ from typing import Optional, Sequence, Union
 
 import numpy as np
 
-from ._core import InputError, Scene, Volume, devices, phantom, read_volume
+from ._core import InputError, OutputError, Scene, Volume, devices, phantom, read_volume
 from . import _core
 
 __all__ = [
     "DRRResult",
     "InputError",
+    "OutputError",
     "Scene",
     "Volume",
     "backends",

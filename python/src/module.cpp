@@ -622,6 +622,7 @@ std::vector<nb::dict> devices() {
 NB_MODULE(_core, m) {
     m.doc() = "The compiled core of shellrt; use the shellrt package's functions.";
     nb::exception<shell::io::io_error>(m, "InputError", PyExc_OSError);
+    nb::exception<shell::io::output_error>(m, "OutputError", PyExc_OSError);
 
     nb::class_<py_volume>(m, "Volume",
                           "A CT or any scalar volume: voxels with spacing and origin.\n\n"

@@ -443,8 +443,12 @@ inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, 
                                    : scalar::path_integrals(dda, r));
     }
     out.trace_s = seconds(traced);
+    // Without a tolerance, a view whose exact integrals are nowhere positive (raw HU through
+    // air) counts no body rays, as shellrt drr's; with one, relative_error refuses it.
     for (std::size_t k = 0; k < views.size(); ++k)
-        out.error.add(image_error(out.images[k], samples[k]));
+        if (q.tolerance > 0.0 || std::any_of(samples[k].exact.begin(), samples[k].exact.end(),
+                                             [](float x) { return x > 0.0f; }))
+            out.error.add(image_error(out.images[k], samples[k]));
     return out;
 }
 

@@ -1,0 +1,651 @@
+"""DRRs of many CTs over a Dask cluster: one task per group of views, one file per view.
+
+``run(cts, views, output, client=...)`` sends the views of every CT to a ``dask.distributed``
+cluster. Each worker reads a CT (or builds or loads its scene) once and keeps it in an LRU
+cache sized by the worker's memory limit; each view is traced by ``shellrt.drr`` on the worker,
+planned on its own (so its image never depends on which worker or which group traced it), and
+written atomically to ``output/<ct>/view-NNNN.npy``. ``output/manifest.json`` lists every
+view with its status, error, plan and measured error; a re-run skips the views it lists as done
+whose files still have their size. A killed worker's tasks run again elsewhere; a CT that
+cannot be read fails its own views with shellrt's one-line message. See docs/batch.md.
+
+``python -m shellrt.batch`` (or ``shellrt-batch``) is the command line of the same function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import contextlib
+import json
+import os
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Optional, Sequence, Union
+
+import numpy as np
+
+import shellrt
+
+__all__ = ["BatchSummary", "expand_views", "run", "main"]
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = "shellrt.batch/1"
+PARTIAL = ".partial"
+"""The suffix of a file still being written: never a finished output, removed by a re-run."""
+
+GEOMETRY_KEYS = ("sad", "sid", "resolution", "size", "normal", "vup", "center", "isocenter",
+                 "angles", "start_angle", "angle_step")
+SCENE_KEYS = ("partitioner", "max_deviation", "threshold", "layout", "max_memory", "device")
+FORMATS = ("npy", "raw")
+
+
+@dataclass
+class BatchSummary:
+    """What a run did: views traced now, skipped as done before, failed, and why."""
+
+    done: int = 0
+    skipped: int = 0
+    failed: int = 0
+    total: int = 0
+    seconds: float = 0.0
+    views_per_second: float = 0.0
+    """Views traced now per second of the whole run (submission to the last result)."""
+    errors: dict = field(default_factory=dict)
+    """Each distinct error message with the number of views it failed."""
+    manifest: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.failed == 0
+
+    def lines(self) -> list:
+        out = [f"{self.done} done, {self.skipped} skipped (done before), {self.failed} failed, "
+               f"of {self.total} views in {self.seconds:.2f} s ({self.views_per_second:.2f} "
+               f"views/s); manifest {self.manifest}"]
+        out += [f"failed ({n} views): {message}" for message, n in self.errors.items()]
+        return out
+
+
+def _plain(value):
+    """A keyword's value as JSON keeps it (numpy scalars and tuples to numbers and lists)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def expand_views(views: Union[Mapping, Sequence[Mapping]]) -> list:
+    """One dict of shellrt.drr geometry keywords per view, each with angles=1.
+
+    views: drr's geometry keywords (sad, sid, resolution, size, normal, vup, center, isocenter,
+    angles, start_angle, angle_step), or a list of such dicts. A dict of `angles` views becomes
+    that many, view k at start_angle + k * angle_step (360 / angles by default), computed as
+    shellrt.drr computes it, so that a view's image equals the k-th of drr's run bit for bit.
+    """
+    groups = [views] if isinstance(views, Mapping) else list(views)
+    if not groups:
+        raise ValueError("no views: give drr's geometry keywords or a list of them")
+    out = []
+    for group in groups:
+        if not isinstance(group, Mapping):
+            raise TypeError("views takes a dict of drr's geometry keywords or a list of dicts")
+        unknown = sorted(set(group) - set(GEOMETRY_KEYS))
+        if unknown:
+            raise ValueError(f"unknown view keyword {unknown[0]} (one of {', '.join(GEOMETRY_KEYS)})")
+        angles = int(group.get("angles", 1))
+        if angles < 1:
+            raise ValueError("angles must be at least 1")
+        step = group.get("angle_step")
+        step = 360.0 / angles if step is None else float(step)
+        start = float(group.get("start_angle", 0.0))
+        base = {k: _plain(v) for k, v in group.items()
+                if k not in ("angles", "start_angle", "angle_step") and v is not None}
+        for k in range(angles):
+            out.append({**base, "start_angle": start + k * step})
+    return out
+
+
+# --- on the workers ---------------------------------------------------------------------------
+
+class _Cache:
+    """A worker's volumes and scenes, least recently used first out, within a byte budget.
+
+    A CT that several of the worker's threads ask for at once is read once: the others wait on
+    its gate. `loads` counts the reads and builds, which the tests check."""
+
+    def __init__(self):
+        self._items = collections.OrderedDict()
+        self._bytes = 0
+        self._lock = threading.Lock()
+        self._gates = {}
+        self.loads = 0
+
+    def get(self, key, load: Callable, budget: float):
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key][0]
+            gate = self._gates.setdefault(key, threading.Lock())
+        with gate:
+            with self._lock:
+                if key in self._items:
+                    self._items.move_to_end(key)
+                    return self._items[key][0]
+            try:
+                value, size = load()
+            finally:
+                with self._lock:
+                    self._gates.pop(key, None)
+            with self._lock:
+                self.loads += 1
+                if size <= budget:
+                    self._items[key] = (value, size)
+                    self._bytes += size
+                    while self._bytes > budget:
+                        _, (_, dropped) = self._items.popitem(last=False)
+                        self._bytes -= dropped
+            return value
+
+    def keys(self) -> list:
+        with self._lock:
+            return list(self._items)
+
+
+_cache = _Cache()
+
+
+def _budget(fraction: float) -> float:
+    """The cache's share of this worker's memory limit (of the machine's memory without one)."""
+    limit = 0
+    with contextlib.suppress(ImportError, ValueError):
+        from distributed import get_worker
+        limit = get_worker().memory_manager.memory_limit or 0
+    if not limit:
+        import psutil
+        limit = psutil.virtual_memory().total
+    return fraction * limit
+
+
+def _source(task: dict):
+    path = task["ct"]
+    stat = os.stat(path) if os.path.exists(path) else None
+    # The file's size and time are in the key: a CT rewritten between runs is read again.
+    key = (path, (stat.st_size, stat.st_mtime_ns) if stat else None, json.dumps(task["scene"]))
+
+    def load():
+        if path.endswith(".shell"):
+            scene = shellrt.Scene.load(path)
+            return scene, scene.structure_bytes
+        volume = shellrt.read_volume(path)
+        if task["scene"] is None:
+            return volume, volume.array.nbytes
+        scene = shellrt.Scene(volume, hu_conversion=task["trace"]["hu_conversion"],
+                              mu_water=task["trace"]["mu_water"], **task["scene"])
+        return scene, scene.structure_bytes
+
+    return _cache.get(key, load, _budget(task["cache_fraction"]))
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    return text or type(error).__name__
+
+
+def _write_atomic(path: str, data: Callable) -> int:
+    """Writes `data(file)` to a temporary name beside `path`, syncs it and renames it over
+    `path`: a reader (or a re-run) sees the old file or the whole new one, never a part."""
+    folder = os.path.dirname(path)
+    partial = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex[:12]}{PARTIAL}")
+    fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            data(f)
+            f.flush()
+            os.fsync(f.fileno())
+            size = f.tell()
+        os.replace(partial, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(partial)
+        raise
+    # The rename itself is durable only once the folder is synced.
+    dfd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(dfd)
+    finally:
+        os.close(dfd)
+    return size
+
+
+def _image_writer(image: np.ndarray, fmt: str) -> Callable:
+    if fmt == "npy":
+        return lambda f: np.save(f, image, allow_pickle=False)
+    return lambda f: f.write(np.ascontiguousarray(image, dtype="<f4").tobytes())
+
+
+def _worker_address() -> str:
+    with contextlib.suppress(ImportError, ValueError):
+        from distributed import get_worker
+        return get_worker().address
+    return ""
+
+
+def _trace_task(task: dict) -> list:
+    """Traces and writes a group of one CT's views; returns one record per view.
+
+    A CT or a view that shellrt refuses is that view's failure (its message), not the task's: it
+    would fail the same way anywhere. Writing errors are raised, so that Dask retries them."""
+    where = _worker_address()
+    try:
+        source = _source(task)
+    except Exception as error:  # shellrt's InputError, ValueError, ...: the CT's own failure
+        message = _one_line(error)
+        return [{"id": v["id"], "status": "failed", "error": message, "worker": where}
+                for v in task["views"]]
+    records = []
+    for v in task["views"]:
+        start = time.perf_counter()
+        try:
+            r = shellrt.drr(source, angles=1, **v["params"], **task["trace"])
+        except Exception as error:
+            records.append({"id": v["id"], "status": "failed", "error": _one_line(error),
+                            "worker": where})
+            continue
+        image = r.images[0]
+        size = _write_atomic(v["output"], _image_writer(image, task["format"]))
+        records.append({
+            "id": v["id"], "status": "done", "error": None, "bytes": size,
+            "shape": list(image.shape), "worker": where,
+            "seconds": time.perf_counter() - start,
+            "plan": {"structure": r.structure, "plan": r.plan, "tolerance": r.tolerance,
+                     "measured": r.measured, "error_worst": r.error_worst,
+                     "error_mean": r.error_mean, "body_rays": r.body_rays,
+                     "regions": r.regions, "note": r.note},
+        })
+    return records
+
+
+# --- on the client ----------------------------------------------------------------------------
+
+def _folder_name(path: str) -> str:
+    name = os.path.basename(os.path.normpath(path))
+    for suffix in (".nii.gz", ".mha", ".mhd", ".nrrd", ".nhdr", ".nii", ".inr", ".shell"):
+        if name.lower().endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def _read_manifest(path: Path) -> dict:
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise shellrt.InputError(f"{path}: not a readable manifest ({_one_line(error)})")
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        raise shellrt.InputError(f"{path}: not a {MANIFEST_FORMAT} manifest")
+    return manifest
+
+
+def _write_manifest(path: Path, manifest: dict) -> None:
+    text = json.dumps(manifest, indent=1).encode()
+    _write_atomic(str(path), lambda f: f.write(text))
+
+
+def _done_before(entry: Optional[dict], root: Path) -> bool:
+    if not entry or entry.get("status") != "done":
+        return False
+    out = root / entry["output"]
+    return out.is_file() and out.stat().st_size == entry.get("bytes")
+
+
+def _partial_of(name: str) -> Optional[str]:
+    """The file a partial file was being written for, or None for any other name."""
+    if not (name.startswith(".") and name.endswith(PARTIAL)):
+        return None
+    return name[1:-len(PARTIAL)].rpartition(".")[0]
+
+
+def _check_folder(root: Path, ours: set) -> None:
+    """Refuses a folder holding anything a batch did not write: its manifest, the outputs the
+    manifest lists, and partial files of those (left by a worker killed while writing)."""
+    for folder, _, files in os.walk(root):
+        rel = Path(folder).relative_to(root)
+        for name in files:
+            path = rel / (_partial_of(name) or name)
+            if str(path) != MANIFEST and path.as_posix() not in ours:
+                raise shellrt.OutputError(
+                    f"{root / rel / name}: not written by shellrt.batch; a batch writes into a "
+                    f"new or empty folder, or one it wrote before (with its {MANIFEST})")
+
+
+def _remove_partials(root: Path, folders) -> None:
+    for folder in folders:
+        with contextlib.suppress(FileNotFoundError):
+            for name in os.listdir(root / folder):
+                if _partial_of(name) is not None:
+                    with contextlib.suppress(FileNotFoundError):
+                        os.unlink(root / folder / name)
+
+
+def _connect(client, scheduler, local_workers):
+    """The client to send work to, and what to close after the run (none for the caller's)."""
+    if sum(x is not None for x in (client, scheduler, local_workers)) != 1:
+        raise ValueError("pass one of client (a distributed.Client), scheduler (its address) "
+                         "and local_workers (a number of local worker processes)")
+    if client is not None:
+        return client, []
+    from distributed import Client, LocalCluster
+    if scheduler is not None:
+        client = Client(scheduler, timeout="20s")
+        return client, [client]
+    if int(local_workers) < 1:
+        raise ValueError("local_workers must be at least 1")
+    # The scalar backend traces on every core already: one thread a worker.
+    cluster = LocalCluster(n_workers=int(local_workers), threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    client = Client(cluster)
+    return client, [client, cluster]
+
+
+def run(
+    cts: Sequence[Union[str, os.PathLike]],
+    views: Union[Mapping, Sequence[Mapping]],
+    output: Union[str, os.PathLike],
+    *,
+    client=None,
+    scheduler: Optional[str] = None,
+    local_workers: Optional[int] = None,
+    tolerance: float = 0.0,
+    structure: str = "auto",
+    hu_conversion: str = "auto",
+    mu_water: float = shellrt.MU_WATER,
+    exponential: bool = False,
+    backend: str = "scalar",
+    device: str = "",
+    max_memory: int = 0,
+    samples_per_view: int = 16384,
+    scene: Optional[Mapping] = None,
+    format: str = "npy",
+    views_per_task: int = 1,
+    retries: int = 2,
+    cache_fraction: float = 0.25,
+    overwrite: bool = False,
+    progress: Optional[Callable[[dict], None]] = None,
+) -> BatchSummary:
+    """DRRs of every CT at every view on a Dask cluster, one file per view under `output`.
+
+    cts: paths that shellrt.read_volume reads (or scene files, .shell), seen by every worker at
+    the same path (a shared file system). views: see expand_views. One of client (a
+    distributed.Client), scheduler (its address) or local_workers (a LocalCluster of that many
+    one-thread worker processes, started and closed here; call run under
+    ``if __name__ == "__main__":`` then, as the processes re-import the script). The trace keywords (tolerance, structure,
+    hu_conversion, ...) are shellrt.drr's, passed to every view. scene: Scene keywords
+    (partitioner, max_deviation, threshold, layout) to build each CT's Scene once per worker
+    and trace views through it instead of planning each from the volume.
+
+    Writes output/<ct>/view-NNNN.<format> ('npy', or 'raw': float32, row 0 first) atomically
+    and output/manifest.json. Views the manifest lists as done, whose files have their size,
+    are skipped; a done view asked again with other parameters is refused unless overwrite.
+    views_per_task views of a CT go to a worker together; retries: how often Dask reruns a
+    task that raised (a write that failed); a worker that dies has its tasks moved anyway.
+    cache_fraction: the share of a worker's memory limit its cache of CTs may take.
+    progress(entry) is called on the client with each view's manifest entry once it is done
+    or failed.
+    Returns a BatchSummary; raises ValueError, InputError or OutputError before any work for
+    bad arguments, an unreadable manifest or a folder with files not its own.
+    """
+    if sum(x is not None for x in (client, scheduler, local_workers)) != 1:
+        raise ValueError("pass one of client (a distributed.Client), scheduler (its address) "
+                         "and local_workers (a number of local worker processes)")
+    if format not in FORMATS:
+        raise ValueError(f"unknown format {format} ({' or '.join(FORMATS)})")
+    if int(views_per_task) < 1:
+        raise ValueError("views_per_task must be at least 1")
+    if int(retries) < 0:
+        raise ValueError("retries must be at least 0")
+    if not 0.0 < float(cache_fraction) <= 1.0:
+        raise ValueError("cache_fraction must lie in (0, 1]")
+    if isinstance(cts, (str, os.PathLike)):
+        cts = [cts]
+    cts = [os.path.abspath(os.fspath(ct)) for ct in cts]
+    if not cts:
+        raise ValueError("no CTs")
+    if scene is not None:
+        unknown = sorted(set(scene) - set(SCENE_KEYS))
+        if unknown:
+            raise ValueError(f"unknown scene keyword {unknown[0]} (one of {', '.join(SCENE_KEYS)})")
+        scene = {k: _plain(v) for k, v in scene.items()}
+    per_view = expand_views(views)
+    trace = {"tolerance": float(tolerance), "structure": structure,
+             "hu_conversion": hu_conversion, "mu_water": float(mu_water),
+             "exponential": bool(exponential), "backend": backend, "device": device,
+             "max_memory": int(max_memory), "samples_per_view": int(samples_per_view)}
+
+    root = Path(output).absolute()
+    if root.exists() and not root.is_dir():
+        raise shellrt.OutputError(f"{root}: exists and is not a folder")
+    manifest_path = root / MANIFEST
+    old = _read_manifest(manifest_path) if manifest_path.exists() else {"views": []}
+    entries = {e["output"]: e for e in old["views"]}
+    if root.exists():
+        _check_folder(root, set(entries))
+
+    # A CT keeps the folder an earlier run gave it; a new one takes its file's name, made unique.
+    folders = {e["ct"]: e["output"].split("/")[0] for e in old["views"]}
+    taken = set(folders.values())
+    for ct in cts:
+        if ct not in folders:
+            name, n = _folder_name(ct), 2
+            while name in taken:
+                name, n = f"{_folder_name(ct)}-{n}", n + 1
+            folders[ct] = name
+            taken.add(name)
+
+    ext = "npy" if format == "npy" else "raw"
+    wanted, skipped = [], 0
+    for ct in dict.fromkeys(cts):
+        for k, params in enumerate(per_view):
+            rel = f"{folders[ct]}/view-{k:04d}.{ext}"
+            entry = {"ct": ct, "view": k, "params": params, "trace": trace, "scene": scene,
+                     "format": format, "output": rel}
+            before = entries.get(rel)
+            same = before is not None and all(before.get(key) == value
+                                              for key, value in entry.items())
+            if same and _done_before(before, root):
+                skipped += 1
+                continue
+            if before is not None and not same and before.get("status") == "done" \
+                    and not overwrite:
+                raise shellrt.OutputError(
+                    f"{root / rel}: made by an earlier run with other parameters; write to "
+                    "another folder, or pass overwrite=True (--overwrite)")
+            wanted.append(entry)
+    root.mkdir(parents=True, exist_ok=True)
+    for entry in wanted:
+        entry.update(status="pending", error=None)
+        entries[entry["output"]] = entry
+        (root / folders[entry["ct"]]).mkdir(exist_ok=True)
+    # Partial files of a run whose worker died while writing: never an output, so dropped.
+    _remove_partials(root, {".", *folders.values()})
+
+    summary = BatchSummary(skipped=skipped, total=skipped + len(wanted),
+                           manifest=str(manifest_path))
+    manifest = {"format": MANIFEST_FORMAT, "views": list(entries.values())}
+    _write_manifest(manifest_path, manifest)
+    if not wanted:
+        _finish(summary, manifest, manifest_path, 0.0)
+        return summary
+
+    client, to_close = _connect(client, scheduler, local_workers)
+    started = time.perf_counter()
+    futures = {}
+    try:
+        from distributed import as_completed
+        by_ct = collections.defaultdict(list)
+        for entry in wanted:
+            by_ct[entry["ct"]].append(entry)
+        run_id = uuid.uuid4().hex[:8]
+        for ct, group in by_ct.items():
+            for i in range(0, len(group), int(views_per_task)):
+                chunk = group[i:i + int(views_per_task)]
+                task = {"ct": ct, "scene": scene, "trace": trace, "format": format,
+                        "cache_fraction": float(cache_fraction),
+                        "views": [{"id": e["output"], "params": e["params"],
+                                   "output": str(root / e["output"])} for e in chunk]}
+                future = client.submit(_trace_task, task, retries=int(retries), pure=False,
+                                       key=f"shellrt-batch-{run_id}-{len(futures)}")
+                futures[future] = chunk
+        written = time.monotonic()
+        for future in as_completed(futures):
+            try:
+                # A result lost with a worker that died after the task finished is computed
+                # again (its files rewritten, the same bits): result() waits for it.
+                records = future.result()
+            except Exception as error:
+                # A task that raised after its retries, or whose workers kept dying (KilledWorker).
+                records = [{"id": e["output"], "status": "failed", "error": _one_line(error)}
+                           for e in futures[future]]
+            for record in records:
+                entry = entries[record.pop("id")]
+                entry.update(record)
+                summary.done += entry["status"] == "done"
+                summary.failed += entry["status"] == "failed"
+                if entry["status"] == "failed":
+                    summary.errors[entry["error"]] = summary.errors.get(entry["error"], 0) + 1
+                if progress is not None:
+                    progress(entry)
+            # The manifest is rewritten at most once a second: it lists every view, and a
+            # batch of many views would otherwise spend its time rewriting it.
+            if time.monotonic() - written > 1.0:
+                _write_manifest(manifest_path, manifest)
+                written = time.monotonic()
+    finally:
+        for future in futures:
+            future.release()
+        for resource in to_close:
+            resource.close()
+        _remove_partials(root, {".", *folders.values()})
+        _finish(summary, manifest, manifest_path, time.perf_counter() - started)
+    return summary
+
+
+def _finish(summary: BatchSummary, manifest: dict, path: Path, seconds: float) -> None:
+    summary.seconds = seconds
+    summary.views_per_second = summary.done / seconds if seconds > 0 else 0.0
+    manifest["summary"] = {k: v for k, v in asdict(summary).items() if k != "manifest"}
+    _write_manifest(path, manifest)
+
+
+# --- the command line -------------------------------------------------------------------------
+
+class _Refusal(Exception):
+    pass
+
+
+def _numbers(text: str, count: Sequence[int], option: str, kind=float):
+    try:
+        values = [kind(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        values = []
+    if len(values) not in count:
+        raise _Refusal(f"{option} takes {' or '.join(map(str, count))} numbers: {text!r}")
+    return values[0] if len(values) == 1 and 1 in count else values
+
+
+def _cts(args) -> list:
+    cts = list(args.cts)
+    for listing in args.list or []:
+        try:
+            lines = Path(listing).read_text().splitlines()
+        except OSError as error:
+            raise _Refusal(f"{listing}: {error.strerror or _one_line(error)}")
+        # Relative paths in a list are relative to the list's folder.
+        base = Path(listing).parent
+        cts += [str(base / line.strip()) for line in lines
+                if line.strip() and not line.lstrip().startswith("#")]
+    if not cts:
+        raise _Refusal("no CTs: give their paths or --list FILE")
+    return cts
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="shellrt-batch",
+        description="DRRs of many CTs on a Dask cluster: one file per view under OUTPUT, with "
+                    "a manifest; a re-run skips the views already done. Geometry options as "
+                    "shellrt drr's (plastimatch's names).")
+    p.add_argument("cts", nargs="*", metavar="CT", help="volumes (or .shell scenes)")
+    p.add_argument("--list", action="append", metavar="FILE",
+                   help="a file of CT paths, one a line (# comments)")
+    p.add_argument("-O", "--output", required=True, metavar="FOLDER")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", metavar="ADDRESS", help="a running scheduler, tcp://host:8786")
+    where.add_argument("--local-workers", type=int, metavar="N",
+                       help="start a local cluster of N worker processes (default 1)")
+    p.add_argument("--sad", type=float, default=1000.0)
+    p.add_argument("--sid", type=float, default=1500.0)
+    p.add_argument("-r", default="512 512", metavar='"W H"', help="detector pixels")
+    p.add_argument("-z", default="400 400", metavar='"Wmm Hmm"', help="detector size")
+    p.add_argument("-n", default="0 -1 0", metavar='"x y z"', help="isocenter to source")
+    p.add_argument("--vup", default="0 0 1", metavar='"x y z"')
+    p.add_argument("-c", metavar='"c r"', help="detector centre pixel")
+    p.add_argument("-o", metavar='"x y z"', help="isocenter (default the volume's centre)")
+    p.add_argument("-a", type=int, default=1, metavar="N", help="views")
+    p.add_argument("--start-angle", type=float, default=0.0)
+    p.add_argument("-N", type=float, metavar="DEG", help="angle step (default 360 / N)")
+    p.add_argument("--tolerance", type=float, default=0.0)
+    p.add_argument("--structure", default="auto", help="auto, shell or dda")
+    p.add_argument("--hu-conversion", default="auto", help="auto, linear or none")
+    p.add_argument("--mu-water", type=float, default=shellrt.MU_WATER)
+    p.add_argument("-e", action="store_true", help="exp(-integral)")
+    p.add_argument("--format", default="npy", choices=FORMATS)
+    p.add_argument("--views-per-task", type=int, default=1)
+    p.add_argument("--retries", type=int, default=2)
+    p.add_argument("--overwrite", action="store_true",
+                   help="retrace views done before with other parameters")
+    p.add_argument("--json", action="store_true", help="the summary as JSON")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        cts = _cts(args)
+        geometry = {"sad": args.sad, "sid": args.sid, "resolution": _numbers(args.r, (1, 2), "-r", int),
+                    "size": _numbers(args.z, (1, 2), "-z"), "normal": _numbers(args.n, (3,), "-n"),
+                    "vup": _numbers(args.vup, (3,), "--vup"), "angles": args.a,
+                    "start_angle": args.start_angle, "angle_step": args.N}
+        if args.c is not None:
+            geometry["center"] = _numbers(args.c, (1, 2), "-c")
+        if args.o is not None:
+            geometry["isocenter"] = _numbers(args.o, (3,), "-o")
+        summary = run(cts, geometry, args.output, scheduler=args.scheduler,
+                      local_workers=None if args.scheduler else (args.local_workers or 1),
+                      tolerance=args.tolerance, structure=args.structure,
+                      hu_conversion=args.hu_conversion, mu_water=args.mu_water,
+                      exponential=args.e, format=args.format,
+                      views_per_task=args.views_per_task, retries=args.retries,
+                      overwrite=args.overwrite)
+    except (_Refusal, ValueError, TypeError, OSError) as error:
+        print(f"shellrt-batch: {_one_line(error)}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(asdict(summary)))
+    else:
+        print("\n".join(summary.lines()))
+    return 0 if summary.ok else 1
+
+
+if __name__ == "__main__":
+    # Through the module's importable name: the workers unpickle shellrt.batch's task function
+    # by reference, where __main__'s would be pickled by value (with its cache and its locks).
+    from shellrt.batch import main as batch_main
+    sys.exit(batch_main())

@@ -55,12 +55,14 @@ void write_volume(const volume<float>& v, const fs::path& path) {
 
 /// The bytes of a saved scene of a 12x10x8 phantom (octree, std-dev 30 HU), written as
 /// STEM.shell beside its volume.
-std::vector<unsigned char> phantom_scene(const std::string& stem) {
+std::vector<unsigned char> phantom_scene(const std::string& stem,
+                                         const std::string& layout = "paper") {
     const fs::path path = scratch(stem + "-volume.mha"), scene = scratch(stem + ".shell");
     write_volume(thorax_phantom({12, 10, 8}), path);
     rt::scene_request b;
     b.volume = path.string();
     b.criterion = 30.0;
+    b.layout = layout;
     rt::run_build(b, scene.string(), true);
     std::ifstream in(scene, std::ios::binary);
     return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
@@ -451,6 +453,43 @@ TEST_CASE("shellrt: a scene altered behind a valid checksum is refused, not trac
     };
     CHECK_THROWS_WITH_AS(as_faces(), doctest::Contains("Shell units where its partition needs"),
                          io::io_error);
+}
+
+TEST_CASE("shellrt: a scene with any one unit replaced by another is refused, in every layout") {
+    // The loader checks the units in place instead of rebuilding them; the structure a partition
+    // builds is unique, so every unit that differs from it must be found.
+    for (const std::string layout : {"paper", "faces", "compressed"}) {
+        CAPTURE(layout);
+        const std::vector<unsigned char> good = phantom_scene("swapped-" + layout, layout);
+        std::uint64_t units;
+        std::memcpy(&units, good.data() + 96, 8);
+        const std::size_t units_at = good.size() - 4 - 16 * units;
+        auto unit = [&](std::size_t i) { return good.data() + units_at + 16 * i; };
+        auto parse = [&](const std::vector<unsigned char>& bytes) {
+            if (layout == "faces")
+                return io::parse_scene<density, faces_layout>(bytes, "swapped").shell.units.size();
+            if (layout == "compressed")
+                return io::parse_scene<density, compressed_layout>(bytes, "swapped")
+                    .shell.units.size();
+            return io::parse_scene<density, paper_layout>(bytes, "swapped").shell.units.size();
+        };
+        REQUIRE(parse(good) == units);
+        std::size_t tried = 0;
+        for (std::size_t i = 0; i < units; ++i) {
+            // The next unit that differs: one naming another region, or the outside.
+            std::size_t j = i + 1;
+            while (j < units && std::memcmp(unit(i), unit(j), 16) == 0) ++j;
+            if (j == units) continue;
+            std::vector<unsigned char> bytes = good;
+            std::memcpy(bytes.data() + units_at + 16 * i, unit(j), 16);
+            const auto crc = std::uint32_t(crc32(0L, bytes.data(), uInt(bytes.size() - 4)));
+            std::memcpy(bytes.data() + bytes.size() - 4, &crc, 4);
+            ++tried;
+            CAPTURE(i);
+            CHECK_THROWS_WITH_AS(parse(bytes), doctest::Contains("Shell"), io::io_error);
+        }
+        CHECK(tried > units / 2);
+    }
 }
 
 TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and refuses bad files") {

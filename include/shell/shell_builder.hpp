@@ -7,6 +7,8 @@
 #include "shell/partition.hpp"
 #include "shell/shell_structure.hpp"
 
+#include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -55,7 +57,8 @@ template <shell_layout Layout, attribute A, class RegionAt>
 void plan_regions(const partition<A>& p, const RegionAt& region_at, shell_plan<Layout>& plan) {
     plan.regions.resize(p.boxes.size());
     parallel_for(p.boxes.size(), [&](std::size_t id) {
-        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], region_at);
+        const RegionAt at = region_at; // one per region: a lookup may keep a hint
+        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], at);
     });
     plan.units = Layout::entry_units(p.grid.dims);
     for (const region_plan& r : plan.regions) plan.units += r.units;
@@ -87,6 +90,72 @@ shell_plan<Layout> plan_shell(const partition<A>& p, const RegionAt& region_at) 
     return plan;
 }
 
+namespace detail {
+
+/// visit(offset, v) for every unit of the entry table: every boundary voxel v of the grid, once
+/// per face it lies on, at its offset in the structure.
+template <class Visit>
+void for_each_entry_unit(const grid& g, Visit&& visit) {
+    const index3 n = g.dims;
+    for (int face = 0; face < 6; ++face) {
+        const int axis = face / 2;
+        box layer = grid_box(g);
+        layer.lo[axis] = layer.hi[axis] = (face % 2) ? n[axis] - 1 : 0;
+        for_each_voxel(layer, [&](const index3& v) {
+            visit(shell_entry_offset(face, v[0], v[1], v[2], n[0], n[1], n[2]), v);
+        });
+    }
+}
+
+/// visit(offset, v) for every unit of the SR of box b (planned with `flags`): the outside voxel v
+/// it stands for, at its offset from the SR's base.
+template <shell_layout Layout, class Visit>
+void for_each_sr_unit(const box& b, std::uint32_t flags, Visit&& visit) {
+    const index3 d = b.extent();
+    if constexpr (Layout::id == SHELL_LAYOUT_PAPER) {
+        // The layer around the box, skipping its interior rows.
+        for (int z = b.lo[2] - 1; z <= b.hi[2] + 1; ++z)
+            for (int y = b.lo[1] - 1; y <= b.hi[1] + 1; ++y) {
+                const bool interior_row =
+                    z >= b.lo[2] && z <= b.hi[2] && y >= b.lo[1] && y <= b.hi[1];
+                for (int x = b.lo[0] - 1; x <= b.hi[0] + 1;
+                     x = (interior_row && x == b.lo[0] - 1) ? b.hi[0] + 1 : x + 1)
+                    visit(shell_unit_offset(x - b.lo[0], y - b.lo[1], z - b.lo[2],
+                                            std::uint32_t(d[0]), std::uint32_t(d[1]),
+                                            std::uint32_t(d[2])),
+                          index3{x, y, z});
+            }
+    } else {
+        const shell_box sb = to_shell_box(b);
+        auto at = [&](int face, const index3& v) {
+            visit(shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
+                                  v[2] - b.lo[2]),
+                  v);
+        };
+        for (int face = 0; face < 6; ++face) {
+            const box layer = face_layer(b, face);
+            if ((flags >> face) & 1u)
+                at(face, layer.lo); // one unit stands for the whole layer
+            else
+                for_each_voxel(layer, [&](const index3& v) { at(face, v); });
+        }
+    }
+}
+
+/// The unit that names region `id` of a planned partition (an outside voxel's is outside_unit).
+template <attribute A, shell_layout Layout>
+shell_unit region_unit(const partition<A>& p, const shell_plan<Layout>& plan,
+                       std::span<const std::uint32_t> bases, std::uint32_t id) {
+    const auto [lo, hi] = Layout::pack(p.boxes[id], plan.regions[id].flags);
+    return shell_unit{lo, hi, bases[id], A::encode(p.values[id])};
+}
+
+inline bool same_unit(const shell_unit& a, const shell_unit& b) {
+    return a.lo == b.lo && a.hi == b.hi && a.base == b.base && a.attribute == b.attribute;
+}
+
+} // namespace detail
+
 /// Builds the Shell structure of a partition from its plan (plan_shell of the same partition) and
 /// the region lookup it was planned with.
 template <attribute A, shell_layout Layout, class RegionAt>
@@ -103,58 +172,145 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
         next += plan.regions[id].units;
     }
     s.units.resize(plan.units);
-
-    auto unit_at = [&](const index3& v) {
-        if (!g.contains(v)) return detail::outside_unit;
-        const std::uint32_t id = region_at(v);
-        const auto [lo, hi] = Layout::pack(p.boxes[id], plan.regions[id].flags);
-        return shell_unit{lo, hi, s.bases[id], A::encode(p.values[id])};
+    auto unit_at = [&](const RegionAt& at, const index3& v) {
+        return g.contains(v) ? detail::region_unit(p, plan, s.bases, at(v)) : detail::outside_unit;
     };
-
-    // Entry table: every boundary voxel of the grid, once per face it lies on.
-    const index3 n = g.dims;
-    for (int face = 0; face < 6; ++face) {
-        const int axis = face / 2;
-        box layer = grid_box(g);
-        layer.lo[axis] = layer.hi[axis] = (face % 2) ? n[axis] - 1 : 0;
-        for_each_voxel(layer, [&](const index3& v) {
-            s.units[shell_entry_offset(face, v[0], v[1], v[2], n[0], n[1], n[2])] = unit_at(v);
-        });
-    }
-
+    detail::for_each_entry_unit(
+        g, [&](std::uint32_t offset, const index3& v) { s.units[offset] = unit_at(region_at, v); });
     parallel_for(p.boxes.size(), [&](std::size_t id) {
-        const box& b = p.boxes[id];
-        const index3 d = b.extent();
+        const RegionAt at = region_at; // one per region: a lookup may keep a hint
         shell_unit* sr = s.units.data() + s.bases[id];
-        if constexpr (Layout::id == SHELL_LAYOUT_PAPER) {
-            // The layer around the box, skipping its interior rows.
-            for (int z = b.lo[2] - 1; z <= b.hi[2] + 1; ++z)
-                for (int y = b.lo[1] - 1; y <= b.hi[1] + 1; ++y) {
-                    const bool interior_row =
-                        z >= b.lo[2] && z <= b.hi[2] && y >= b.lo[1] && y <= b.hi[1];
-                    for (int x = b.lo[0] - 1; x <= b.hi[0] + 1;
-                         x = (interior_row && x == b.lo[0] - 1) ? b.hi[0] + 1 : x + 1)
-                        sr[shell_unit_offset(x - b.lo[0], y - b.lo[1], z - b.lo[2],
-                                             std::uint32_t(d[0]), std::uint32_t(d[1]),
-                                             std::uint32_t(d[2]))] = unit_at({x, y, z});
-                }
-        } else {
-            const shell_box sb = detail::to_shell_box(b);
-            const std::uint32_t flags = plan.regions[id].flags;
-            auto fill = [&](int face, const index3& v) {
-                sr[shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
-                                   v[2] - b.lo[2])] = unit_at(v);
-            };
-            for (int face = 0; face < 6; ++face) {
-                const box layer = detail::face_layer(b, face);
-                if ((flags >> face) & 1u)
-                    fill(face, layer.lo); // one unit stands for the whole layer
-                else
-                    for_each_voxel(layer, [&](const index3& v) { fill(face, v); });
-            }
-        }
+        detail::for_each_sr_unit<Layout>(
+            p.boxes[id], plan.regions[id].flags,
+            [&](std::uint32_t offset, const index3& v) { sr[offset] = unit_at(at, v); });
     });
     return s;
+}
+
+namespace detail {
+
+/// The region whose SR starts at a unit offset, in one read: bases increase by at least the
+/// smallest SR, so each block of 2^shift units (2^shift <= that SR) holds at most one base, and
+/// first_at[block] (the first region whose SR starts at or after the block) is the only region a
+/// base in that block can be.
+class base_index {
+  public:
+    base_index(std::span<const std::uint32_t> bases, std::uint64_t units) : bases_(bases) {
+        std::uint64_t gap = units;
+        for (std::size_t id = 0; id + 1 < bases.size(); ++id)
+            gap = std::min<std::uint64_t>(gap, bases[id + 1] - std::min(bases[id], bases[id + 1]));
+        while (shift_ < 31 && (std::uint64_t(2) << shift_) <= gap) ++shift_;
+        first_at_.resize((units >> shift_) + 1);
+        for (std::size_t block = 0, id = 0; block < first_at_.size(); ++block) {
+            while (id < bases.size() && (std::uint64_t(bases[id]) >> shift_) < block) ++id;
+            first_at_[block] = std::uint32_t(id);
+        }
+    }
+    /// The region whose SR starts at `base`, or no_region.
+    std::uint32_t region_of(std::uint32_t base) const {
+        if ((std::uint64_t(base) >> shift_) >= first_at_.size()) return no_region;
+        const std::uint32_t id = first_at_[base >> shift_];
+        return id < bases_.size() && bases_[id] == base ? id : no_region;
+    }
+
+  private:
+    std::span<const std::uint32_t> bases_;
+    int shift_ = 0;
+    std::vector<std::uint32_t> first_at_;
+};
+
+/// A stored structure as the evidence for one region's plan: a face is one region when the unit
+/// stored first for it names a region whose box holds the whole layer. shell_difference then
+/// checks that unit, so a plan read this way is the one the partition gives or the structure is
+/// refused.
+struct unit_witness {
+    std::span<const box> boxes;
+    std::span<const shell_unit> units;
+    const base_index* regions;
+    std::uint64_t base; ///< the region's stored SR base
+};
+
+inline bool in_one_region(const unit_witness& w, const box& layer, std::uint64_t first_unit) {
+    if (w.base + first_unit >= w.units.size()) return false;
+    const std::uint32_t id = w.regions->region_of(w.units[w.base + first_unit].base);
+    return id != no_region && w.boxes[id].contains(layer.lo) && w.boxes[id].contains(layer.hi);
+}
+
+} // namespace detail
+
+/// Plans the structure of a valid partition from a stored copy of it (`bases`, `units`, as
+/// build_shell wrote them), without a region lookup: what the layout asks of the neighbourhood it
+/// reads from the stored units. Check the copy with shell_difference against this plan.
+template <shell_layout Layout, attribute A>
+shell_plan<Layout> plan_shell_from_units(const partition<A>& p,
+                                         std::span<const std::uint32_t> bases,
+                                         std::span<const shell_unit> units) {
+    detail::check_plannable<Layout>(p);
+    if (bases.size() != p.boxes.size())
+        throw partition_error("the structure holds " + std::to_string(bases.size()) +
+                              " SR bases for " + std::to_string(p.boxes.size()) + " regions");
+    const detail::base_index regions(bases, units.size());
+    shell_plan<Layout> plan;
+    plan.regions.resize(p.boxes.size());
+    parallel_for(p.boxes.size(), [&](std::size_t id) {
+        const detail::unit_witness w{p.boxes, units, &regions, bases[id]};
+        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], w);
+    });
+    plan.units = Layout::entry_units(p.grid.dims);
+    for (const region_plan& r : plan.regions) plan.units += r.units;
+    return plan;
+}
+
+/// Checks that `bases` and `units` are exactly the structure build_shell(p, plan) builds, without
+/// a region lookup: a unit names its region by the SR base it holds, and it is right when that
+/// region's box holds the voxel the unit stands for (boxes that tile the grid, which plan_shell or
+/// a validated split tree ensures, hold every voxel once). Returns an empty string, or the first
+/// difference found.
+template <attribute A, shell_layout Layout>
+std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& plan,
+                             std::span<const std::uint32_t> bases,
+                             std::span<const shell_unit> units) {
+    const grid& g = p.grid;
+    if (bases.size() != p.boxes.size() || units.size() != plan.units)
+        return "it holds " + std::to_string(units.size()) + " units for " +
+               std::to_string(bases.size()) + " regions where its partition needs " +
+               std::to_string(plan.units) + " for " + std::to_string(p.boxes.size());
+    std::uint64_t next = Layout::entry_units(g.dims);
+    for (std::size_t id = 0; id < bases.size(); ++id) {
+        if (bases[id] != next) return "region " + std::to_string(id) + "'s SR starts elsewhere";
+        next += plan.regions[id].units;
+    }
+    const detail::base_index regions(bases, plan.units);
+    auto holds_right_unit = [&](std::uint32_t& hint, std::uint64_t at, const index3& v) {
+        const shell_unit& u = units[at];
+        if (!g.contains(v)) return detail::same_unit(u, detail::outside_unit);
+        if (bases[hint] != u.base) {
+            const std::uint32_t id = regions.region_of(u.base);
+            if (id == no_region) return false;
+            hint = id;
+        }
+        return p.boxes[hint].contains(v) &&
+               detail::same_unit(u, detail::region_unit(p, plan, bases, hint));
+    };
+    std::atomic<std::uint64_t> first_wrong{plan.units};
+    auto note_wrong = [&](std::uint64_t at) {
+        for (std::uint64_t seen = first_wrong; at < seen;)
+            if (first_wrong.compare_exchange_weak(seen, at)) break;
+    };
+    std::uint32_t hint = 0;
+    detail::for_each_entry_unit(g, [&](std::uint32_t offset, const index3& v) {
+        if (!holds_right_unit(hint, offset, v)) note_wrong(offset);
+    });
+    parallel_for(p.boxes.size(), [&](std::size_t id) {
+        std::uint32_t near = std::uint32_t(id);
+        detail::for_each_sr_unit<Layout>(p.boxes[id], plan.regions[id].flags,
+                                         [&](std::uint32_t offset, const index3& v) {
+                                             if (!holds_right_unit(near, bases[id] + offset, v))
+                                                 note_wrong(bases[id] + offset);
+                                         });
+    });
+    return first_wrong == plan.units ? std::string()
+                                     : "unit " + std::to_string(first_wrong.load()) + " differs";
 }
 
 /// Builds the Shell structure of a partition from its plan (plan_shell of the same partition).

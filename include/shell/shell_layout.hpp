@@ -101,6 +101,17 @@ inline std::uint64_t face_units(const index3& d) {
 
 } // namespace detail
 
+/// Whether every voxel of `layer` lies in the same region, looked up voxel by voxel. `first_unit`
+/// is where the layer's first unit lies in its SR: a lookup that reads a stored structure
+/// (detail::unit_witness) overloads this and answers from that unit.
+template <class RegionAt>
+bool in_one_region(const RegionAt& region_at, const box& layer, std::uint64_t /*first_unit*/) {
+    const std::uint32_t first = region_at(layer.lo);
+    bool one = true;
+    for_each_voxel(layer, [&](const index3& v) { one = one && region_at(v) == first; });
+    return one;
+}
+
 /// What every layout shares: the entry table (the grid's boundary layer as six faces), 32-bit
 /// offsets (one value of which is the OSU), and the refusal of a grid beyond L's packing.
 template <class L>
@@ -172,12 +183,7 @@ struct compressed_layout : layout_base<compressed_layout> {
         region_plan out;
         for (int face = 0; face < 6; ++face) {
             const box layer = detail::face_layer(b, face);
-            bool one = !g.contains(layer.lo);
-            if (!one) {
-                const std::uint32_t first = region_at(layer.lo);
-                one = true;
-                for_each_voxel(layer, [&](const index3& v) { one = one && region_at(v) == first; });
-            }
+            const bool one = !g.contains(layer.lo) || in_one_region(region_at, layer, out.units);
             out.flags |= one ? 1u << face : 0u;
             out.units += one ? 1 : layer.voxel_count();
         }

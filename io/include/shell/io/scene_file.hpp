@@ -22,6 +22,7 @@
 
 #include "shell/io/atomic_file.hpp"
 #include "shell/io/io_error.hpp"
+#include "shell/parallel.hpp"
 #include "shell/shell.hpp"
 #include "shell/split_tree.hpp"
 
@@ -112,15 +113,23 @@ struct reader {
     }
 };
 
-inline std::uint32_t crc(const unsigned char* data, std::size_t size) {
-    uLong value = crc32(0L, Z_NULL, 0);
-    while (size > 0) {
-        const uInt chunk = uInt(std::min<std::size_t>(size, 1u << 30));
-        value = crc32(value, data, chunk);
-        data += chunk;
-        size -= chunk;
-    }
-    return std::uint32_t(value);
+/// CRC-32 of `size` bytes following `data`, continuing `value` (a CRC of the bytes before them),
+/// over every core: chunks are checksummed apart and combined.
+inline std::uint32_t crc(const unsigned char* data, std::size_t size, std::uint32_t value = 0) {
+    constexpr std::size_t chunk = std::size_t(1) << 26;
+    const std::size_t chunks = (size + chunk - 1) / chunk;
+    std::vector<uLong> sums(chunks);
+    parallel_for(
+        chunks,
+        [&](std::size_t i) {
+            const std::size_t length = std::min(chunk, size - i * chunk);
+            sums[i] = crc32(crc32(0L, Z_NULL, 0), data + i * chunk, uInt(length));
+        },
+        1);
+    uLong out = value;
+    for (std::size_t i = 0; i < chunks; ++i)
+        out = crc32_combine(out, sums[i], z_off_t(std::min(chunk, size - i * chunk)));
+    return std::uint32_t(out);
 }
 
 } // namespace detail
@@ -193,47 +202,67 @@ inline std::uint32_t scene_layout(const std::string& path) {
     return detail::read_header(r, path).layout;
 }
 
-/// A scene from the bytes of a scene file (`name` names it in errors), with the same attribute
-/// policy and layout. Everything a walk will follow is checked before it is returned: the boxes
-/// tile the grid (through the split tree, whose leaves must be exactly the boxes), and the stored
-/// Shell is exactly the one its partition builds, so that a file altered behind a valid checksum
-/// is refused rather than traced. Nothing is allocated from a size before it is checked against
-/// the bytes there are; the checks allocate no voxel-sized map.
-template <attribute A, shell_layout L = paper_layout>
-saved_scene<A, L> parse_scene(const std::vector<unsigned char>& bytes, const std::string& name) {
-    if (bytes.size() < 8 + 4 || std::memcmp(bytes.data(), scene_magic, 8) != 0)
-        throw io_error(name + ": not a shell scene file");
-    std::uint32_t stored_crc;
-    std::memcpy(&stored_crc, bytes.data() + bytes.size() - 4, 4);
-    if (detail::crc(bytes.data(), bytes.size() - 4) != stored_crc)
-        throw io_error(name + ": scene file is corrupt (checksum mismatch) or truncated");
-    detail::reader r{bytes, 8, name};
-    const detail::scene_header header = detail::read_header(r, name);
-    if (header.attribute != detail::attribute_id<A>())
-        throw io_error(name + ": scene holds another attribute type");
-    if (header.layout != std::uint32_t(L::id))
-        throw io_error(name + ": scene holds the " + layout_name(header.layout) +
-                       " layout, not the " + L::name + " layout");
-    saved_scene<A, L> s;
+namespace detail {
+
+/// What the header says of the sections that follow it, checked against the file's length.
+struct scene_sizes {
+    scene_header header;
     grid g;
-    for (int a = 0; a < 3; ++a) g.dims[a] = r.get<std::int32_t>();
-    for (int a = 0; a < 3; ++a) g.spacing[a] = r.get<double>();
-    for (int a = 0; a < 3; ++a) g.origin[a] = r.get<double>();
+    std::uint64_t regions = 0, nodes = 0, units = 0;
+    std::size_t units_at = 0; ///< byte offset of the first Shell unit
+};
+
+/// Reads the header (r just past the magic) of a file of `file_size` bytes: nothing is sized
+/// from a count before the count is checked against the length.
+inline scene_sizes read_sizes(reader& r, std::uint64_t file_size, const std::string& name) {
+    scene_sizes z;
+    z.header = read_header(r, name);
+    for (int a = 0; a < 3; ++a) z.g.dims[a] = r.get<std::int32_t>();
+    for (int a = 0; a < 3; ++a) z.g.spacing[a] = r.get<double>();
+    for (int a = 0; a < 3; ++a) z.g.origin[a] = r.get<double>();
     try {
-        validate(g);
+        validate(z.g);
     } catch (const std::invalid_argument& e) {
         throw io_error(name + ": scene " + e.what());
     }
-    const auto regions = r.get<std::uint64_t>();
-    const auto nodes = r.get<std::uint64_t>();
-    const auto units = r.get<std::uint64_t>();
-    if (regions == 0 || regions > bytes.size() || nodes != 2 * regions - 1 || units > bytes.size())
+    z.regions = r.get<std::uint64_t>();
+    z.nodes = r.get<std::uint64_t>();
+    z.units = r.get<std::uint64_t>();
+    if (z.regions == 0 || z.regions > file_size || z.nodes != 2 * z.regions - 1 ||
+        z.units > file_size)
         throw io_error(name + ": scene file sizes are corrupt");
-    const auto raw_boxes = r.get_all<std::int32_t>(regions * 6);
-    const auto encoded = r.get_all<std::uint32_t>(regions);
+    z.units_at = r.at + std::size_t(z.regions) * (24 + 4 + 4) + std::size_t(z.nodes) * 20;
+    const std::uint64_t expected = z.units_at + z.units * sizeof(shell_unit) + 4;
+    if (file_size > expected) throw io_error(name + ": scene file has trailing bytes");
+    if (file_size < expected)
+        throw io_error(name + ": scene file is truncated or its sizes are corrupt");
+    return z;
+}
+
+/// The scene of a file whose checksum was verified: `head` holds its bytes up to the first unit
+/// (or more), `units` its Shell units. Everything a walk will follow is checked before it is
+/// returned: the boxes tile the grid (through the split tree, whose leaves must be exactly the
+/// boxes), and the stored Shell is exactly the one its partition builds (shell_difference, one
+/// pass over the units and no rebuild), so that a file altered behind a valid checksum is
+/// refused rather than traced. The checks allocate no voxel-sized map.
+template <attribute A, shell_layout L>
+saved_scene<A, L> parse_sections(const std::vector<unsigned char>& head, std::uint64_t file_size,
+                                 std::vector<shell_unit> units, const std::string& name) {
+    reader r{head, 8, name};
+    const scene_sizes z = read_sizes(r, file_size, name);
+    if (z.header.attribute != attribute_id<A>())
+        throw io_error(name + ": scene holds another attribute type");
+    if (z.header.layout != std::uint32_t(L::id))
+        throw io_error(name + ": scene holds the " + layout_name(z.header.layout) +
+                       " layout, not the " + L::name + " layout");
+    const grid& g = z.g;
+    saved_scene<A, L> s;
+    const auto raw_boxes = r.get_all<std::int32_t>(z.regions * 6);
+    const auto encoded = r.get_all<std::uint32_t>(z.regions);
     s.parts.grid = g;
-    s.parts.boxes.resize(regions);
-    for (std::size_t i = 0; i < regions; ++i) {
+    s.parts.boxes.resize(z.regions);
+    s.parts.values.reserve(z.regions);
+    for (std::size_t i = 0; i < z.regions; ++i) {
         box& b = s.parts.boxes[i];
         for (int a = 0; a < 3; ++a) {
             b.lo[a] = raw_boxes[6 * i + a];
@@ -249,44 +278,89 @@ saved_scene<A, L> parse_scene(const std::vector<unsigned char>& bytes, const std
                                " has a value that is not finite");
     }
     static_assert(sizeof(split_node) == 20, "split nodes are stored as five 32-bit words");
-    const auto raw_nodes = r.get_all<split_node>(nodes);
+    const auto raw_nodes = r.get_all<split_node>(z.nodes);
     s.tree.nodes.assign(raw_nodes.begin(), raw_nodes.end());
     try {
         validate_split_tree(g, s.tree, s.parts.boxes);
     } catch (const std::invalid_argument& e) {
         throw io_error(name + ": scene split tree is invalid: " + e.what());
     }
-    const auto bases = r.get_all<std::uint32_t>(regions);
-    const auto stored = r.get_all<shell_unit>(units);
-    if (r.at + 4 != bytes.size()) throw io_error(name + ": scene file has trailing bytes");
-    const auto region_at = [&](const index3& v) { return locate_region(s.tree, v); };
+    std::vector<std::uint32_t> bases = r.get_all<std::uint32_t>(z.regions);
     try {
-        const shell_plan<L> plan = plan_shell<L>(s.parts, region_at);
-        if (plan.units != units)
-            throw io_error(name + ": scene holds " + std::to_string(units) +
+        const shell_plan<L> plan = plan_shell_from_units<L>(s.parts, bases, units);
+        if (plan.units != z.units)
+            throw io_error(name + ": scene holds " + std::to_string(z.units) +
                            " Shell units where its partition needs " + std::to_string(plan.units));
-        s.shell = build_shell(s.parts, plan, region_at);
+        const std::string difference = shell_difference(s.parts, plan, bases, units);
+        if (!difference.empty())
+            throw io_error(name + ": scene's Shell differs from the one its partition builds (" +
+                           difference + "; altered after it was written?)");
     } catch (const std::logic_error& e) { // partition_error, layout_error
-        throw io_error(name + ": scene cannot be rebuilt: " + e.what());
+        throw io_error(name + ": scene cannot be planned: " + e.what());
     }
-    if (s.shell.bases != bases ||
-        std::memcmp(s.shell.units.data(), stored.data(), units * sizeof(shell_unit)) != 0)
-        throw io_error(name + ": scene's Shell differs from the one its partition builds "
-                              "(altered after it was written?)");
+    s.shell.grid = g;
+    s.shell.boxes = s.parts.boxes;
+    s.shell.bases = std::move(bases);
+    s.shell.units = std::move(units);
     return s;
 }
 
-/// Reads a scene saved by save_scene with the same attribute policy and layout (parse_scene).
+inline void check_magic(const std::vector<unsigned char>& bytes, const std::string& name) {
+    if (bytes.size() < 8 + 4 || std::memcmp(bytes.data(), scene_magic, 8) != 0)
+        throw io_error(name + ": not a shell scene file");
+}
+
+} // namespace detail
+
+/// A scene from the bytes of a scene file (`name` names it in errors), with the same attribute
+/// policy and layout, checked as load_scene checks a file.
+template <attribute A, shell_layout L = paper_layout>
+saved_scene<A, L> parse_scene(const std::vector<unsigned char>& bytes, const std::string& name) {
+    detail::check_magic(bytes, name);
+    std::uint32_t stored_crc;
+    std::memcpy(&stored_crc, bytes.data() + bytes.size() - 4, 4);
+    if (detail::crc(bytes.data(), bytes.size() - 4) != stored_crc)
+        throw io_error(name + ": scene file is corrupt (checksum mismatch) or truncated");
+    detail::reader r{bytes, 8, name};
+    const detail::scene_sizes z = detail::read_sizes(r, bytes.size(), name);
+    std::vector<shell_unit> units(z.units);
+    if (z.units > 0)
+        std::memcpy(units.data(), bytes.data() + z.units_at, z.units * sizeof(shell_unit));
+    return detail::parse_sections<A, L>(bytes, bytes.size(), std::move(units), name);
+}
+
+/// Reads a scene saved by save_scene with the same attribute policy and layout. The units, nearly
+/// all of the file, are read once, straight into the structure, and checked in place: a scene
+/// loads at about the disk's speed plus one pass over its units.
 template <attribute A, shell_layout L = paper_layout>
 saved_scene<A, L> load_scene(const std::string& path) {
     std::ifstream in(path, std::ios::binary | std::ios::ate);
     if (!in) throw io_error(path + ": cannot open the scene file");
-    // One read of the whole file, at the disk's speed.
-    std::vector<unsigned char> bytes(std::size_t(in.tellg()));
+    const auto file_size = std::uint64_t(in.tellg());
     in.seekg(0);
-    if (!in.read(reinterpret_cast<char*>(bytes.data()), std::streamsize(bytes.size())))
-        throw io_error(path + ": reading the scene file failed");
-    return parse_scene<A, L>(bytes, path);
+    auto read = [&](void* to, std::uint64_t size) {
+        if (size > 0 && !in.read(static_cast<char*>(to), std::streamsize(size)))
+            throw io_error(path + ": reading the scene file failed");
+    };
+    // The header's sizes first (a version-2 header is 104 bytes, version 1's shorter).
+    std::vector<unsigned char> head(std::size_t(std::min<std::uint64_t>(file_size, 104)));
+    read(head.data(), head.size());
+    detail::check_magic(head, path);
+    detail::reader r{head, 8, path};
+    const detail::scene_sizes z = detail::read_sizes(r, file_size, path);
+    const std::size_t have = head.size();
+    head.resize(z.units_at);
+    read(head.data() + have, z.units_at - have);
+    std::vector<shell_unit> units(z.units);
+    read(units.data(), z.units * sizeof(shell_unit));
+    std::uint32_t stored_crc;
+    read(&stored_crc, 4);
+    const std::uint32_t sum =
+        detail::crc(reinterpret_cast<const unsigned char*>(units.data()),
+                    units.size() * sizeof(shell_unit), detail::crc(head.data(), head.size()));
+    if (sum != stored_crc)
+        throw io_error(path + ": scene file is corrupt (checksum mismatch) or truncated");
+    return detail::parse_sections<A, L>(head, file_size, std::move(units), path);
 }
 
 } // namespace shell::io

@@ -337,17 +337,12 @@ def _remove_partials(root: Path, folders) -> None:
 
 def _connect(client, scheduler, local_workers):
     """The client to send work to, and what to close after the run (none for the caller's)."""
-    if sum(x is not None for x in (client, scheduler, local_workers)) != 1:
-        raise ValueError("pass one of client (a distributed.Client), scheduler (its address) "
-                         "and local_workers (a number of local worker processes)")
     if client is not None:
         return client, []
     from distributed import Client, LocalCluster
     if scheduler is not None:
         client = Client(scheduler, timeout="20s")
         return client, [client]
-    if int(local_workers) < 1:
-        raise ValueError("local_workers must be at least 1")
     # The scalar backend traces on every core already: one thread a worker.
     cluster = LocalCluster(n_workers=int(local_workers), threads_per_worker=1, processes=True,
                            dashboard_address=None)
@@ -405,6 +400,8 @@ def run(
     if sum(x is not None for x in (client, scheduler, local_workers)) != 1:
         raise ValueError("pass one of client (a distributed.Client), scheduler (its address) "
                          "and local_workers (a number of local worker processes)")
+    if local_workers is not None and int(local_workers) < 1:
+        raise ValueError("local_workers must be at least 1")
     if format not in FORMATS:
         raise ValueError(f"unknown format {format} ({' or '.join(FORMATS)})")
     if int(views_per_task) < 1:
@@ -606,6 +603,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--hu-conversion", default="auto", help="auto, linear or none")
     p.add_argument("--mu-water", type=float, default=shellrt.MU_WATER)
     p.add_argument("-e", action="store_true", help="exp(-integral)")
+    p.add_argument("--partitioner", help="build each CT's Scene once per worker with this "
+                   "partitioner (octree, kdtree, bsp, voxels) and trace its Shell")
+    p.add_argument("--max-deviation", type=float, help="the Scene's bound (default 0: lossless)")
+    p.add_argument("--threshold", type=float, help="the Scene's std-dev threshold instead")
+    p.add_argument("--layout", help="the Scene's Shell layout: paper, faces or compressed")
     p.add_argument("--format", default="npy", choices=FORMATS)
     p.add_argument("--views-per-task", type=int, default=1)
     p.add_argument("--retries", type=int, default=2)
@@ -627,13 +629,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             geometry["center"] = _numbers(args.c, (1, 2), "-c")
         if args.o is not None:
             geometry["isocenter"] = _numbers(args.o, (3,), "-o")
+        scene = {k: getattr(args, k) for k in ("partitioner", "max_deviation", "threshold",
+                                                "layout") if getattr(args, k) is not None}
         summary = run(cts, geometry, args.output, scheduler=args.scheduler,
                       local_workers=None if args.scheduler else (args.local_workers or 1),
                       tolerance=args.tolerance, structure=args.structure,
                       hu_conversion=args.hu_conversion, mu_water=args.mu_water,
                       exponential=args.e, format=args.format,
-                      views_per_task=args.views_per_task, retries=args.retries,
-                      overwrite=args.overwrite)
+                      scene=scene or None, views_per_task=args.views_per_task,
+                      retries=args.retries, overwrite=args.overwrite)
     except (_Refusal, ValueError, TypeError, OSError) as error:
         print(f"shellrt-batch: {_one_line(error)}", file=sys.stderr)
         return 1

@@ -142,7 +142,8 @@ def test_rerun_skips_done_views_and_retraces_the_rest(client, cts, tmp_path):
     for k in range(5):
         image = np.fromfile(out / "thorax" / f"view-{k:04d}.raw", dtype="<f4").reshape(h, w)
         assert same_bits(image, expected.images[k])
-    third = batch.run([good[0]], GEOMETRY, out, client=client, format="raw")
+    # By the scheduler's address, as a run on a real cluster connects.
+    third = batch.run([good[0]], GEOMETRY, out, scheduler=client.scheduler.address, format="raw")
     assert (third.done, third.skipped, third.failed) == (0, 5, 0)
 
     # Other parameters over done views are refused, unless asked; so are files not its own.
@@ -191,7 +192,7 @@ def test_a_worker_killed_mid_run_loses_nothing(client, cts, tmp_path):
     assert killed[0] not in client.scheduler_info()["workers"]
 
 
-def test_the_command_line(cts, tmp_path):
+def test_the_command_line(client, cts, tmp_path):
     good, corrupt = cts
 
     def cli(*args):
@@ -214,6 +215,18 @@ def test_the_command_line(cts, tmp_path):
     p = cli(good[0], "-O", tmp_path / "out", "--json", *flags)
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["skipped"] == 3
+
+    # The console script pip installs, on a running scheduler.
+    script = os.path.join(os.path.dirname(sys.executable), "shellrt-batch")
+    p = subprocess.run([script, good[0], "-O", tmp_path / "scheduled", "--scheduler",
+                        client.scheduler.address, "--json", *flags],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["done"] == 3
+    expected = shellrt.drr(shellrt.read_volume(good[0]), sad=400, sid=700, resolution=(40, 32),
+                           size=(300, 240), angles=3, start_angle=10)
+    for k, image in enumerate(outputs(tmp_path / "scheduled", "thorax", 3)):
+        assert same_bits(image, expected.images[k])
 
     for args, message in (
             (["-O", tmp_path / "o2"], "shellrt-batch: no CTs: give their paths or --list FILE"),

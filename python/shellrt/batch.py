@@ -100,7 +100,8 @@ def expand_views(views: Union[Mapping, Sequence[Mapping]]) -> list:
             raise TypeError("views takes a dict of drr's geometry keywords or a list of dicts")
         unknown = sorted(set(group) - set(GEOMETRY_KEYS))
         if unknown:
-            raise ValueError(f"unknown view keyword {unknown[0]} (one of {', '.join(GEOMETRY_KEYS)})")
+            raise ValueError(f"unknown view keyword {unknown[0]} "
+                             f"(one of {', '.join(GEOMETRY_KEYS)})")
         angles = int(group.get("angles", 1))
         if angles < 1:
             raise ValueError("angles must be at least 1")
@@ -381,8 +382,9 @@ def run(
     the same path (a shared file system). views: see expand_views. One of client (a
     distributed.Client), scheduler (its address) or local_workers (a LocalCluster of that many
     one-thread worker processes, started and closed here; call run under
-    ``if __name__ == "__main__":`` then, as the processes re-import the script). The trace keywords (tolerance, structure,
-    hu_conversion, ...) are shellrt.drr's, passed to every view. scene: Scene keywords
+    ``if __name__ == "__main__":`` then, as the processes re-import the script). The trace
+    keywords (tolerance, structure, hu_conversion, ...) are shellrt.drr's, passed to every
+    view. scene: Scene keywords
     (partitioner, max_deviation, threshold, layout) to build each CT's Scene once per worker
     and trace views through it instead of planning each from the volume.
 
@@ -418,7 +420,8 @@ def run(
     if scene is not None:
         unknown = sorted(set(scene) - set(SCENE_KEYS))
         if unknown:
-            raise ValueError(f"unknown scene keyword {unknown[0]} (one of {', '.join(SCENE_KEYS)})")
+            raise ValueError(f"unknown scene keyword {unknown[0]} "
+                             f"(one of {', '.join(SCENE_KEYS)})")
         scene = {k: _plain(v) for k, v in scene.items()}
     per_view = expand_views(views)
     trace = {"tolerance": float(tolerance), "structure": structure,
@@ -584,7 +587,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="a file of CT paths, one a line (# comments)")
     p.add_argument("-O", "--output", required=True, metavar="FOLDER")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="ADDRESS", help="a running scheduler, tcp://host:8786")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running scheduler, tcp://host:8786")
     where.add_argument("--local-workers", type=int, metavar="N",
                        help="start a local cluster of N worker processes (default 1)")
     p.add_argument("--sad", type=float, default=1000.0)
@@ -621,7 +625,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
         cts = _cts(args)
-        geometry = {"sad": args.sad, "sid": args.sid, "resolution": _numbers(args.r, (1, 2), "-r", int),
+        geometry = {"sad": args.sad, "sid": args.sid,
+                    "resolution": _numbers(args.r, (1, 2), "-r", int),
                     "size": _numbers(args.z, (1, 2), "-z"), "normal": _numbers(args.n, (3,), "-n"),
                     "vup": _numbers(args.vup, (3,), "--vup"), "angles": args.a,
                     "start_angle": args.start_angle, "angle_step": args.N}

@@ -192,6 +192,21 @@ def test_a_worker_killed_mid_run_loses_nothing(client, cts, tmp_path):
     assert killed[0] not in client.scheduler_info()["workers"]
 
 
+def test_the_worker_cache_keeps_the_latest_used_within_its_budget():
+    cache = batch._Cache()
+
+    def sized(n):
+        return lambda: (object(), n)
+
+    first = cache.get("a", sized(40), budget=100)
+    cache.get("b", sized(40), budget=100)
+    assert cache.get("a", sized(40), budget=100) is first and cache.loads == 2
+    cache.get("c", sized(40), budget=100)  # over the budget: b, the least recently used, goes
+    assert cache.keys() == ["a", "c"]
+    cache.get("huge", sized(101), budget=100)  # larger than the budget: used, not kept
+    assert cache.keys() == ["a", "c"] and cache.loads == 4
+
+
 def test_the_command_line(client, cts, tmp_path):
     good, corrupt = cts
 

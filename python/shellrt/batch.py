@@ -344,9 +344,10 @@ def _connect(client, scheduler, local_workers):
     if scheduler is not None:
         client = Client(scheduler, timeout="20s")
         return client, [client]
-    # The scalar backend traces on every core already: one thread a worker.
+    # The scalar backend traces on every core already: one thread a worker. The scheduler's
+    # HTTP server takes any free port on the loopback, not 8787 that another cluster may hold.
     cluster = LocalCluster(n_workers=int(local_workers), threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address="127.0.0.1:0")
     client = Client(cluster)
     return client, [client, cluster]
 
@@ -513,6 +514,8 @@ def run(
                 # A task that raised after its retries, or whose workers kept dying (KilledWorker).
                 records = [{"id": e["output"], "status": "failed", "error": _one_line(error)}
                            for e in futures[future]]
+            # Released at once: a result lost with its worker later is not computed again.
+            future.release()
             for record in records:
                 entry = entries[record.pop("id")]
                 entry.update(record)

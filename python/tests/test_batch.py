@@ -24,7 +24,7 @@ GEOMETRY = dict(sad=400.0, sid=700.0, resolution=(40, 32), size=(300.0, 240.0), 
 @pytest.fixture(scope="module")
 def client():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, \
+                                  dashboard_address="127.0.0.1:0") as cluster, \
             distributed.Client(cluster) as c:
         yield c
 

@@ -197,7 +197,10 @@ def _source(task: dict):
 
 
 def _one_line(error: BaseException) -> str:
-    text = " ".join(str(error).split())
+    if isinstance(error, OSError) and error.filename is not None and error.strerror:
+        text = f"{error.filename}: {error.strerror}"
+    else:
+        text = " ".join(str(error).split())
     return text or type(error).__name__
 
 
@@ -469,26 +472,28 @@ def run(
                     f"{root / rel}: made by an earlier run with other parameters; write to "
                     "another folder, or pass overwrite=True (--overwrite)")
             wanted.append(entry)
-    root.mkdir(parents=True, exist_ok=True)
-    for entry in wanted:
-        entry.update(status="pending", error=None)
-        entries[entry["output"]] = entry
-        (root / folders[entry["ct"]]).mkdir(exist_ok=True)
-    # Partial files of a run whose worker died while writing: never an output, so dropped.
-    _remove_partials(root, {".", *folders.values()})
-
     summary = BatchSummary(skipped=skipped, total=skipped + len(wanted),
                            manifest=str(manifest_path))
     manifest = {"format": MANIFEST_FORMAT, "views": list(entries.values())}
-    _write_manifest(manifest_path, manifest)
     if not wanted:
         _finish(summary, manifest, manifest_path, 0.0)
         return summary
 
+    # Connected before anything is written: a scheduler that cannot be reached leaves the
+    # folder as it was.
     client, to_close = _connect(client, scheduler, local_workers)
     started = time.perf_counter()
     futures = {}
     try:
+        root.mkdir(parents=True, exist_ok=True)
+        for entry in wanted:
+            entry.update(status="pending", error=None)
+            entries[entry["output"]] = entry
+            (root / folders[entry["ct"]]).mkdir(exist_ok=True)
+        manifest["views"] = list(entries.values())
+        # Partial files of a run whose worker died while writing: never an output, so dropped.
+        _remove_partials(root, {".", *folders.values()})
+        _write_manifest(manifest_path, manifest)
         from distributed import as_completed
         by_ct = collections.defaultdict(list)
         for entry in wanted:
@@ -544,7 +549,9 @@ def _finish(summary: BatchSummary, manifest: dict, path: Path, seconds: float) -
     summary.seconds = seconds
     summary.views_per_second = summary.done / seconds if seconds > 0 else 0.0
     manifest["summary"] = {k: v for k, v in asdict(summary).items() if k != "manifest"}
-    _write_manifest(path, manifest)
+    # A folder that could not be made has no manifest to write: its error is the one raised.
+    if path.parent.is_dir():
+        _write_manifest(path, manifest)
 
 
 # --- the command line -------------------------------------------------------------------------

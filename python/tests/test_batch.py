@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 
 import shellrt
+import shellrt.batch as batch
+from conftest import write_mha
 
 distributed = pytest.importorskip("distributed")
-import shellrt.batch as batch  # noqa: E402  (needs distributed, skipped above without it)
-
-from conftest import write_mha  # noqa: E402
 
 GEOMETRY = dict(sad=400.0, sid=700.0, resolution=(40, 32), size=(300.0, 240.0), angles=5,
                 start_angle=10.0, angle_step=360.0 / 7)

@@ -4,6 +4,7 @@
 // steps), and the planner's choices where the answer is known.
 #include "shell/hounsfield.hpp"
 #include "shell/oracle.hpp"
+#include "shell/partitioners/voxels.hpp"
 #include "shell/phantom.hpp"
 #include "shell/planner/drr_planner.hpp"
 
@@ -221,4 +222,27 @@ TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choi
     CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
     bad.tolerance = -0.1;
     CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
+}
+
+TEST_CASE("planner: the built Shell's measured crossings can turn a plan back to the DDA") {
+    const volume<float> steps =
+        with_bone([](int x, int, int z) { return x > 20 && (x < 40 || z > 25); });
+    const dda_structure<density> dda = build_dda(steps);
+    const auto samples = planner::sample_views(dda, views_of(steps), 1024);
+    const planner::plan chosen =
+        planner::choose(steps, dda, samples, std::size_t(1e9), {}, planner::scalar_costs());
+    REQUIRE(chosen.structure == "shell");
+    // The lossless partition: few regions per ray, so the plan stands.
+    const auto lossless = build_shell(make_partition<density>(
+        steps, partitioners::bsp(partitioners::max_deviation(0.0)).partition(steps)));
+    planner::plan kept = chosen;
+    planner::recheck(kept, lossless, samples, planner::scalar_costs());
+    CHECK(kept.structure == "shell");
+    CHECK(kept.why == chosen.why);
+    // A Shell of single voxels crosses as many regions as the DDA steps voxels, each dearer.
+    const auto voxels = build_shell(make_partition<density>(steps, partitioners::voxels{}));
+    planner::plan turned = chosen;
+    planner::recheck(turned, voxels, samples, planner::scalar_costs());
+    CHECK(turned.structure == "dda");
+    CHECK(turned.why.find("regions per ray") != std::string::npos);
 }

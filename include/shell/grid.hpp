@@ -8,6 +8,8 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <cstring>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -94,6 +96,15 @@ struct volume {
 
 /// Throws std::invalid_argument naming the first voxel whose value is NaN or infinite.
 inline void require_finite(const volume<float>& v) {
+    // A NaN or an infinity has every exponent bit set: one branch-free pass the compiler
+    // vectorises, and a second one only to name the voxel.
+    std::uint32_t any = 0;
+    for (const float value : v.values) {
+        std::uint32_t bits;
+        std::memcpy(&bits, &value, sizeof bits);
+        any |= std::uint32_t((bits & 0x7f800000u) == 0x7f800000u);
+    }
+    if (any == 0) return;
     for (std::size_t i = 0; i < v.values.size(); ++i)
         if (!std::isfinite(v.values[i])) {
             const std::size_t nx = std::size_t(v.grid.dims[0]), ny = std::size_t(v.grid.dims[1]);

@@ -8,7 +8,9 @@
 #include "shell/attributes.hpp"
 #include "shell/box.hpp"
 #include "shell/grid.hpp"
+#include "shell/parallel.hpp"
 
+#include <atomic>
 #include <concepts>
 #include <cstdint>
 #include <limits>
@@ -37,13 +39,10 @@ using region_map = std::vector<std::uint32_t>;
 
 inline constexpr std::uint32_t no_region = std::numeric_limits<std::uint32_t>::max();
 
-/// Checks that `boxes` are non-empty, inside the grid, pairwise disjoint and cover every voxel;
-/// returns the region id of every voxel. Throws partition_error naming the first problem.
-inline region_map validate_partition(const grid& g, std::span<const box> boxes) {
-    validate(g);
-    if (boxes.size() >= no_region)
-        throw partition_error("partition has " + std::to_string(boxes.size()) +
-                              " regions; at most 2^32 - 2 are supported");
+namespace detail {
+
+/// validate_partition box by box, on one thread: slower, but it names the first problem.
+inline region_map validate_partition_serially(const grid& g, std::span<const box> boxes) {
     region_map map(g.voxel_count(), no_region);
     for (std::size_t id = 0; id < boxes.size(); ++id) {
         const box& b = boxes[id];
@@ -79,6 +78,53 @@ inline region_map validate_partition(const grid& g, std::span<const box> boxes) 
     return map;
 }
 
+} // namespace detail
+
+/// Checks that `boxes` are non-empty, inside the grid, pairwise disjoint and cover every voxel;
+/// returns the region id of every voxel. Throws partition_error naming the first problem.
+///
+/// On every core: each box paints its voxels, then checks that it still owns them all. Boxes
+/// that each own all their voxels are disjoint, and disjoint boxes whose sizes add up to the
+/// grid's cover it. Any failure is looked at again box by box, for the message.
+inline region_map validate_partition(const grid& g, std::span<const box> boxes) {
+    validate(g);
+    if (boxes.size() >= no_region)
+        throw partition_error("partition has " + std::to_string(boxes.size()) +
+                              " regions; at most 2^32 - 2 are supported");
+    std::size_t voxels = 0;
+    for (const box& b : boxes) {
+        if (b.empty() || !g.contains(b.lo) || !g.contains(b.hi))
+            return detail::validate_partition_serially(g, boxes);
+        voxels += b.voxel_count();
+    }
+    if (voxels != g.voxel_count()) return detail::validate_partition_serially(g, boxes);
+    region_map map(g.voxel_count(), no_region);
+    // Boxes that overlap write the same slots from two threads: relaxed atomics make that defined.
+    auto each_slot = [&](const box& b, auto&& f) {
+        for (int z = b.lo[2]; z <= b.hi[2]; ++z)
+            for (int y = b.lo[1]; y <= b.hi[1]; ++y) {
+                std::uint32_t* row = &map[g.linear_index(b.lo[0], y, z)];
+                for (int x = 0; x <= b.hi[0] - b.lo[0]; ++x)
+                    f(std::atomic_ref<std::uint32_t>(row[x]));
+            }
+    };
+    parallel_for(boxes.size(), [&](std::size_t id) {
+        each_slot(boxes[id], [&](std::atomic_ref<std::uint32_t> slot) {
+            slot.store(std::uint32_t(id), std::memory_order_relaxed);
+        });
+    });
+    std::atomic<bool> owned{true};
+    parallel_for(boxes.size(), [&](std::size_t id) {
+        bool all = true;
+        each_slot(boxes[id], [&](std::atomic_ref<std::uint32_t> slot) {
+            all = all && slot.load(std::memory_order_relaxed) == id;
+        });
+        if (!all) owned = false;
+    });
+    if (!owned) return detail::validate_partition_serially(g, boxes);
+    return map;
+}
+
 /// The region of a voxel through a region map: a callable for the builder's lookups.
 inline auto region_lookup(const grid& g, const region_map& map) {
     return [&g, &map](const index3& v) { return map[g.linear_index(v[0], v[1], v[2])]; };
@@ -104,8 +150,8 @@ partition<A> make_partition(const volume<float>& v, std::vector<box> boxes) {
     require_finite(v);
     validate_partition(v.grid, boxes);
     partition<A> p{v.grid, std::move(boxes), {}};
-    p.values.reserve(p.boxes.size());
-    for (const box& b : p.boxes) p.values.push_back(A::form(v, b));
+    p.values.resize(p.boxes.size());
+    parallel_for(p.boxes.size(), [&](std::size_t id) { p.values[id] = A::form(v, p.boxes[id]); });
     return p;
 }
 

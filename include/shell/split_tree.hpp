@@ -12,10 +12,12 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <future>
 #include <numeric>
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace shell {
@@ -72,13 +74,12 @@ struct cell_cut {
     State upper;
 };
 
-/// Top-down refinement from the whole grid, shared by the hierarchical partitioners: a cell for
-/// which `is_region(cell)` holds becomes a leaf and a region; any other is cut where
-/// `choose(cell, state)` says (a cell_cut<State>), and both halves are refined in turn. Regions
-/// are numbered depth-first, lower half first.
+namespace detail {
+
+/// refine_top_down below `cell` on the calling thread, numbered as if `cell` were the grid.
 template <class State, class IsRegion, class Choose>
-hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_region,
-                                       Choose&& choose) {
+hierarchical_partition refine_serially(const box& cell, State root, const IsRegion& is_region,
+                                       const Choose& choose) {
     hierarchical_partition out;
     struct item {
         box cell;
@@ -86,7 +87,7 @@ hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_
         State state;
     };
     out.tree.nodes.emplace_back();
-    std::vector<item> todo{{grid_box(g), 0, root}};
+    std::vector<item> todo{{cell, 0, root}};
     while (!todo.empty()) {
         const item it = todo.back();
         todo.pop_back();
@@ -105,6 +106,77 @@ hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_
         todo.push_back({lower, children, cut.lower});
     }
     return out;
+}
+
+/// A cut cell's partition from its halves' (each numbered from its own root), numbered as the
+/// serial refinement numbers it: the root's two children at 1 and 2, then the lower half's other
+/// nodes, then the upper's; the lower half's regions first.
+inline hierarchical_partition join_halves(int axis, int position, hierarchical_partition lower,
+                                          hierarchical_partition upper) {
+    hierarchical_partition out;
+    const std::uint32_t lower_rest = std::uint32_t(lower.tree.nodes.size()) - 1;
+    out.tree.nodes.reserve(lower.tree.nodes.size() + upper.tree.nodes.size() + 1);
+    out.tree.nodes.push_back({axis, position, 1, 2, no_region});
+    out.tree.nodes.push_back(lower.tree.nodes[0]);
+    out.tree.nodes.push_back(upper.tree.nodes[0]);
+    auto renumbered = [](split_node n, std::uint32_t root, std::uint32_t rest,
+                         std::uint32_t regions) {
+        auto index = [&](std::uint32_t i) { return i == 0 ? root : rest + i - 1; };
+        if (n.is_leaf())
+            n.region += regions;
+        else
+            n.left = index(n.left), n.right = index(n.right);
+        return n;
+    };
+    const std::uint32_t upper_regions = std::uint32_t(lower.boxes.size());
+    out.tree.nodes[1] = renumbered(out.tree.nodes[1], 1, 3, 0);
+    out.tree.nodes[2] = renumbered(out.tree.nodes[2], 2, 3 + lower_rest, upper_regions);
+    for (std::size_t i = 1; i < lower.tree.nodes.size(); ++i)
+        out.tree.nodes.push_back(renumbered(lower.tree.nodes[i], 1, 3, 0));
+    for (std::size_t i = 1; i < upper.tree.nodes.size(); ++i)
+        out.tree.nodes.push_back(renumbered(upper.tree.nodes[i], 2, 3 + lower_rest, upper_regions));
+    out.boxes = std::move(lower.boxes);
+    out.boxes.insert(out.boxes.end(), upper.boxes.begin(), upper.boxes.end());
+    return out;
+}
+
+/// The top `levels` levels of cuts hand their halves to two threads; below, each thread refines
+/// serially. The result is the serial refinement's, node for node.
+template <class State, class IsRegion, class Choose>
+hierarchical_partition refine_in_parallel(const box& cell, State state, const IsRegion& is_region,
+                                          const Choose& choose, int levels) {
+    if (levels == 0 || cell.voxel_count() < (std::size_t(1) << 16))
+        return refine_serially(cell, state, is_region, choose);
+    if (is_region(cell)) {
+        hierarchical_partition leaf;
+        leaf.tree.nodes.push_back({-1, 0, 0, 0, 0});
+        leaf.boxes.push_back(cell);
+        return leaf;
+    }
+    const cell_cut<State> cut = choose(cell, state);
+    const auto [lower, upper] = split_box(cell, cut.axis, cut.position);
+    auto upper_half = std::async(std::launch::async, [&, upper = upper] {
+        return refine_in_parallel(upper, cut.upper, is_region, choose, levels - 1);
+    });
+    hierarchical_partition lower_half =
+        refine_in_parallel(lower, cut.lower, is_region, choose, levels - 1);
+    return join_halves(cut.axis, cut.position, std::move(lower_half), upper_half.get());
+}
+
+} // namespace detail
+
+/// Top-down refinement from the whole grid, shared by the hierarchical partitioners: a cell for
+/// which `is_region(cell)` holds becomes a leaf and a region; any other is cut where
+/// `choose(cell, state)` says (a cell_cut<State>), and both halves are refined in turn. Regions
+/// are numbered depth-first, lower half first. Halves are refined on every core, so is_region
+/// and choose are called from several threads at once (they must not change shared state).
+template <class State, class IsRegion, class Choose>
+hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_region,
+                                       Choose&& choose) {
+    // Four times as many subtrees as cores, so that uneven halves still keep every core busy.
+    int levels = 2;
+    while ((1u << (levels - 2)) < std::max(1u, std::thread::hardware_concurrency())) ++levels;
+    return detail::refine_in_parallel(grid_box(g), root, is_region, choose, levels);
 }
 
 /// Throws std::invalid_argument unless every leaf's cell is exactly its region's box and every

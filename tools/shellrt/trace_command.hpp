@@ -136,15 +136,16 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
         samples.push_back(std::move(s));
     }
     const bool planned = structure == "auto";
+    const planner::cost_model costs = costs_of(device);
+    std::optional<planner::plan> plan;
     if (planned) {
         planner::request r;
         r.tolerance = q.tolerance;
         r.max_memory = q.max_memory;
-        const planner::cost_model costs = costs_of(device);
-        const planner::plan p = planner::choose(v, *exact, samples, rays.size(), r, costs);
-        structure = p.structure;
-        summary.plan = p.why;
-        summary.explain = explained(p, costs.backend);
+        plan = planner::choose(v, *exact, samples, rays.size(), r, costs);
+        structure = plan->structure;
+        summary.plan = plan->why;
+        summary.explain = explained(*plan, costs.backend);
     }
     summary.structure = structure;
     summary.plan_s = seconds_since(phase);
@@ -163,11 +164,22 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
             auto [hp, parts] = partition_for(q, v, criterion, planned, samples, summary);
             built = planned_shell<L>(parts, q, device);
             summary.regions = parts.regions();
+            // The regions the built Shell makes the sampled rays cross, against the estimate.
+            if (plan) planner::recheck(*plan, *built, samples, costs);
         } else {
             summary.regions = scene->parts.regions();
         }
-        summary.build_s = seconds_since(phase);
-        out = trace_through(q, built ? *built : scene->shell, gpu, rays, summary);
+        if (plan && plan->structure == "dda") {
+            structure = summary.structure = "dda";
+            summary.plan = plan->why;
+            summary.regions = v.grid.voxel_count();
+            built.reset();
+            summary.build_s = seconds_since(phase);
+            out = trace_through(q, *exact, gpu, rays, summary);
+        } else {
+            summary.build_s = seconds_since(phase);
+            out = trace_through(q, built ? *built : scene->shell, gpu, rays, summary);
+        }
     }
     // A lossy partition's integrals are measured on the samples; region lists are what they are.
     summary.measured = structure != "dda" && sampled && q.query == "integrals";

@@ -10,6 +10,7 @@
 
 #include "shell/box.hpp"
 #include "shell/grid.hpp"
+#include "shell/parallel.hpp"
 #include "shell/partitioners/criteria.hpp"
 #include "shell/split_tree.hpp"
 
@@ -18,32 +19,90 @@
 #include <concepts>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
 namespace shell::partitioners {
 
 /// Sums of the values and of their squares over any box, in O(1): inclusive prefix sums over
-/// (nx+1)(ny+1)(nz+1) corners.
+/// (nx+1)(ny+1)(nz+1) corners, the two sums of a corner side by side (one cache line serves
+/// both). Built in two passes over every core: each z-slice's 2-D prefix sums, then the running
+/// sum across slices.
 class summed_volume {
   public:
+    struct sums {
+        double values = 0.0;
+        double squares = 0.0;
+    };
+
     explicit summed_volume(const volume<float>& v)
-        : n_(v.grid.dims), sum_(corners()), squares_(corners()) {
-        for (int z = 0; z < n_[2]; ++z)
-            for (int y = 0; y < n_[1]; ++y)
-                for (int x = 0; x < n_[0]; ++x) {
-                    const double value = v.at(x, y, z);
-                    accumulate(sum_, x, y, z, value);
-                    accumulate(squares_, x, y, z, value * value);
+        : n_(v.grid.dims), corners_(new sums[corners()]) { // every entry is written below
+        const std::size_t slice = std::size_t(n_[0] + 1) * std::size_t(n_[1] + 1);
+        std::fill(corners_.get(), corners_.get() + slice, sums{});
+        parallel_for(
+            std::size_t(n_[2]),
+            [&](std::size_t z) {
+                sums* t = corners_.get() + slice * (z + 1);
+                std::fill(t, t + n_[0] + 1, sums{});
+                for (int y = 0; y < n_[1]; ++y) {
+                    sums* row = t + std::size_t(n_[0] + 1) * std::size_t(y + 1);
+                    const sums* below = row - (n_[0] + 1);
+                    const float* in = &v.at(0, y, int(z));
+                    row[0] = sums{};
+                    sums running;
+                    for (int x = 0; x < n_[0]; ++x) {
+                        running.values += double(in[x]);
+                        running.squares += double(in[x]) * double(in[x]);
+                        row[x + 1] = {running.values + below[x + 1].values,
+                                      running.squares + below[x + 1].squares};
+                    }
                 }
+            },
+            1);
+        parallel_for(
+            std::size_t(n_[1] + 1),
+            [&](std::size_t y) {
+                for (int z = 1; z <= n_[2]; ++z) {
+                    sums* row = corners_.get() + slice * std::size_t(z) + (n_[0] + 1) * y;
+                    const sums* under = row - slice;
+                    for (int x = 0; x <= n_[0]; ++x) {
+                        row[x].values += under[x].values;
+                        row[x].squares += under[x].squares;
+                    }
+                }
+            },
+            1);
     }
 
-    /// Sum of squared deviations from the mean over b.
-    double squared_deviation(const box& b) const {
-        const double s = over(sum_, b);
-        return over(squares_, b) - s * s / double(b.voxel_count());
+    /// Both sums over b.
+    sums over(const box& b) const {
+        const int x0 = b.lo[0], y0 = b.lo[1], z0 = b.lo[2];
+        const int x1 = b.hi[0] + 1, y1 = b.hi[1] + 1, z1 = b.hi[2] + 1;
+        sums out;
+        auto add = [&](int x, int y, int z, double sign) {
+            const sums& c = corners_[at(x, y, z)];
+            out.values += sign * c.values;
+            out.squares += sign * c.squares;
+        };
+        add(x1, y1, z1, 1.0);
+        add(x0, y1, z1, -1.0);
+        add(x1, y0, z1, -1.0);
+        add(x1, y1, z0, -1.0);
+        add(x0, y0, z1, 1.0);
+        add(x0, y1, z0, 1.0);
+        add(x1, y0, z0, 1.0);
+        add(x0, y0, z0, -1.0);
+        return out;
     }
-    double mean(const box& b) const { return over(sum_, b) / double(b.voxel_count()); }
+    /// Sum of squared deviations from the mean of `count` voxels with these sums.
+    static double squared_deviation(const sums& s, double count) {
+        return s.squares - s.values * s.values / count;
+    }
+    double squared_deviation(const box& b) const {
+        return squared_deviation(over(b), double(b.voxel_count()));
+    }
+    double mean(const box& b) const { return over(b).values / double(b.voxel_count()); }
 
   private:
     std::size_t corners() const {
@@ -53,21 +112,9 @@ class summed_volume {
         return std::size_t(x) +
                std::size_t(n_[0] + 1) * (std::size_t(y) + std::size_t(n_[1] + 1) * z);
     }
-    void accumulate(std::vector<double>& t, int x, int y, int z, double value) {
-        t[at(x + 1, y + 1, z + 1)] = value + t[at(x, y + 1, z + 1)] + t[at(x + 1, y, z + 1)] +
-                                     t[at(x + 1, y + 1, z)] - t[at(x, y, z + 1)] -
-                                     t[at(x, y + 1, z)] - t[at(x + 1, y, z)] + t[at(x, y, z)];
-    }
-    double over(const std::vector<double>& t, const box& b) const {
-        const int x0 = b.lo[0], y0 = b.lo[1], z0 = b.lo[2];
-        const int x1 = b.hi[0] + 1, y1 = b.hi[1] + 1, z1 = b.hi[2] + 1;
-        return t[at(x1, y1, z1)] - t[at(x0, y1, z1)] - t[at(x1, y0, z1)] - t[at(x1, y1, z0)] +
-               t[at(x0, y0, z1)] + t[at(x0, y1, z0)] + t[at(x1, y0, z0)] - t[at(x0, y0, z0)];
-    }
 
     index3 n_;
-    std::vector<double> sum_;
-    std::vector<double> squares_;
+    std::unique_ptr<sums[]> corners_;
 };
 
 template <homogeneity_criterion Criterion>
@@ -95,11 +142,19 @@ class bsp {
             [&](const box& cell, none) {
                 cell_cut<none> best{-1, 0, {}, {}};
                 double best_cost = std::numeric_limits<double>::infinity();
+                // The upper half's sums are the cell's less the lower half's: one lookup per plane.
+                const summed_volume::sums whole = sums.over(cell);
+                const double voxels = double(cell.voxel_count());
                 for (int axis = 0; axis < 3; ++axis)
                     for (int p = cell.lo[axis] + 1; p <= cell.hi[axis]; ++p) {
-                        const auto [left, right] = split_box(cell, axis, p);
+                        box left = cell;
+                        left.hi[axis] = p - 1;
+                        const summed_volume::sums l = sums.over(left);
+                        const double n = double(left.voxel_count());
                         const double cost =
-                            sums.squared_deviation(left) + sums.squared_deviation(right);
+                            summed_volume::squared_deviation(l, n) +
+                            summed_volume::squared_deviation(
+                                {whole.values - l.values, whole.squares - l.squares}, voxels - n);
                         if (cost < best_cost) best = {axis, p, {}, {}}, best_cost = cost;
                     }
                 return best;

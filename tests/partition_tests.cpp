@@ -44,6 +44,12 @@ TEST_CASE("the validator names the boxes of an overlap, a gap, or a box outside 
                          "box 0 [0,0,0]..[4,2,1] lies outside the grid 4x3x2", partition_error);
     CHECK_THROWS_WITH_AS(validate_partition(g, std::vector<box>{{{2, 0, 0}, {1, 2, 1}}}),
                          "box 0 [2,0,0]..[1,2,1] is empty", partition_error);
+    // Sizes that add up to the grid's, one layer twice and the other not at all: the parallel
+    // check finds a box that lost voxels, and the message is the box-by-box pass's.
+    const box layer{{0, 0, 0}, {3, 2, 0}};
+    CHECK_THROWS_WITH_AS(validate_partition(g, std::vector<box>{layer, layer}),
+                         "boxes 0 [0,0,0]..[3,2,0] and 1 [0,0,0]..[3,2,0] overlap at voxel (0,0,0)",
+                         partition_error);
     const volume<float> v(g, 1.0f);
     CHECK_THROWS_AS(make_partition<density>(
                         v, partitioners::custom({{{0, 0, 0}, {3, 2, 0}}, {{0, 0, 0}, {0, 0, 1}}})),
@@ -211,4 +217,33 @@ TEST_CASE("kd-tree and BSP refuse NaN values") {
     CHECK_THROWS_WITH_AS(partitioners::bsp(max_deviation(0.0)).partition(v),
                          "volume value at voxel (1,2,3) is not finite", std::invalid_argument);
     CHECK_THROWS_AS(partitioners::kdtree(max_deviation(0.0)).partition(v), std::invalid_argument);
+}
+
+TEST_CASE("the top-down refinement on every core numbers nodes and regions as the serial one") {
+    // Large enough that the top cuts are refined on threads (cells of 2^16 voxels and more).
+    const volume<float> v = thorax_phantom({96, 80, 64});
+    const partitioners::summed_volume sums(v);
+    const auto is_region = [&](const box& cell) {
+        return cell.voxel_count() == 1 || sums.squared_deviation(cell) <= 1e-9 * cell.voxel_count();
+    };
+    const auto choose = [](const box& cell, int depth) {
+        const int axis = (longest_axis(cell) + depth) % 3; // uneven halves too
+        const int cut = cell.extent()[axis] > 1 ? axis : longest_axis(cell);
+        return cell_cut<int>{cut, cell.lo[cut] + std::max(1, cell.extent()[cut] / 3), depth + 1,
+                             depth + 1};
+    };
+    const hierarchical_partition parallel = refine_top_down(v.grid, 0, is_region, choose);
+    const hierarchical_partition serial =
+        shell::detail::refine_serially(grid_box(v.grid), 0, is_region, choose);
+    REQUIRE(parallel.boxes.size() > 1000);
+    CHECK(parallel.boxes == serial.boxes);
+    REQUIRE(parallel.tree.nodes.size() == serial.tree.nodes.size());
+    bool same = true;
+    for (std::size_t i = 0; i < serial.tree.nodes.size(); ++i) {
+        const split_node &a = parallel.tree.nodes[i], &b = serial.tree.nodes[i];
+        same = same && a.axis == b.axis && a.position == b.position && a.left == b.left &&
+               a.right == b.right && a.region == b.region;
+    }
+    CHECK(same);
+    validate_split_tree(v.grid, parallel.tree, parallel.boxes);
 }

@@ -243,10 +243,34 @@ def _worker_address() -> str:
     return ""
 
 
+def _runs(views: list) -> list:
+    """The task's views cut into runs that one shellrt.drr call traces at exactly their angles:
+    consecutive views of one geometry whose angles are a0 + j * step, computed in floating
+    point as drr computes view j's. Returns (views, a0, step) for each run."""
+    runs = []
+    for v in views:
+        p = v["params"]
+        if runs:
+            members, a0, step = runs[-1]
+            first = members[0]["params"]
+            same = all(p.get(k) == first.get(k) for k in set(p) | set(first)
+                       if k != "start_angle")
+            if same:
+                j = len(members)
+                step = p["start_angle"] - a0 if step is None else step
+                if a0 + j * step == p["start_angle"]:
+                    runs[-1] = (members + [v], a0, step)
+                    continue
+        runs.append(([v], p["start_angle"], None))
+    return runs
+
+
 def _trace_task(task: dict) -> list:
     """Traces and writes a group of one CT's views; returns one record per view.
 
-    A CT or a view that shellrt refuses is that view's failure (its message), not the task's: it
+    The views of a run (see _runs) are planned and traced together by one shellrt.drr call, so
+    that they share its plan and its build, as in a single-process drr call of those views. A
+    CT or a view that shellrt refuses is that view's failure (its message), not the task's: it
     would fail the same way anywhere. Writing errors are raised, so that Dask retries them."""
     where = _worker_address()
     try:
@@ -256,25 +280,34 @@ def _trace_task(task: dict) -> list:
         return [{"id": v["id"], "status": "failed", "error": message, "worker": where}
                 for v in task["views"]]
     records = []
-    for v in task["views"]:
+    pending = _runs(task["views"])
+    while pending:
+        members, a0, step = pending.pop(0)
+        geometry = {k: x for k, x in members[0]["params"].items() if k != "start_angle"}
         start = time.perf_counter()
         try:
-            r = shellrt.drr(source, angles=1, **v["params"], **task["trace"])
+            r = shellrt.drr(source, angles=len(members), start_angle=a0,
+                            angle_step=step if step is not None else 0.0, **geometry,
+                            **task["trace"])
         except Exception as error:
-            records.append({"id": v["id"], "status": "failed", "error": _one_line(error),
-                            "worker": where})
+            if len(members) > 1:
+                # One refused view (its source inside the volume, ...) fails alone: the run's
+                # views are traced one by one.
+                pending[:0] = [([v], v["params"]["start_angle"], None) for v in members]
+            else:
+                records.append({"id": members[0]["id"], "status": "failed",
+                                "error": _one_line(error), "worker": where})
             continue
-        image = r.images[0]
-        size = _write_atomic(v["output"], _image_writer(image, task["format"]))
-        records.append({
-            "id": v["id"], "status": "done", "error": None, "bytes": size,
-            "shape": list(image.shape), "worker": where,
-            "seconds": time.perf_counter() - start,
-            "plan": {"structure": r.structure, "plan": r.plan, "tolerance": r.tolerance,
-                     "measured": r.measured, "error_worst": r.error_worst,
-                     "error_mean": r.error_mean, "body_rays": r.body_rays,
-                     "regions": r.regions, "note": r.note},
-        })
+        seconds = (time.perf_counter() - start) / len(members)
+        plan = {"structure": r.structure, "plan": r.plan, "tolerance": r.tolerance,
+                "measured": r.measured, "error_worst": r.error_worst,
+                "error_mean": r.error_mean, "body_rays": r.body_rays, "regions": r.regions,
+                "note": r.note, "views_planned_together": len(members)}
+        for v, image in zip(members, r.images):
+            size = _write_atomic(v["output"], _image_writer(image, task["format"]))
+            records.append({"id": v["id"], "status": "done", "error": None, "bytes": size,
+                            "shape": list(image.shape), "worker": where, "seconds": seconds,
+                            "plan": plan})
     return records
 
 

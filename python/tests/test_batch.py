@@ -87,11 +87,15 @@ def test_planned_views_and_scenes_equal_shellrt_drr(client, cts, tmp_path):
     assert planned.done == 3
     volume = shellrt.read_volume(good[0])
     entries = {e["view"]: e for e in manifest(tmp_path / "planned")["views"]}
-    for k, params in enumerate(per_view):
-        expected = shellrt.drr(volume, angles=1, **params, tolerance=0.02, structure="shell")
+    # A task's two views of one geometry are planned together, as one drr call plans them;
+    # the third view, of another geometry, alone.
+    together = shellrt.drr(volume, **views[0], tolerance=0.02, structure="shell")
+    alone = shellrt.drr(volume, **views[1], tolerance=0.02, structure="shell")
+    for k, (expected, image) in enumerate([(together, 0), (together, 1), (alone, 0)]):
         assert same_bits(np.load(tmp_path / "planned" / "thorax" / f"view-{k:04d}.npy"),
-                         expected.images[0])
+                         expected.images[image])
         plan = entries[k]["plan"]
+        assert plan["views_planned_together"] == (2 if expected is together else 1)
         assert plan["measured"] and 0.0 < plan["error_worst"] <= 0.02
         assert plan["error_worst"] == expected.error_worst
 
@@ -120,6 +124,20 @@ def test_a_corrupt_ct_fails_only_its_own_views(client, cts, tmp_path):
         else:
             assert e["status"] == "done"
     assert any(line.startswith("failed (5 views): ") for line in summary.lines())
+
+
+def test_a_refused_view_fails_alone_in_its_task(client, cts, tmp_path):
+    good, _ = cts
+    # sad 100 mm: the source lies inside the phantom (80 mm from its centre along x and y) at
+    # 45 degrees, outside at 0 and 90; the three views go to one task, as one run.
+    views = dict(sad=100.0, sid=300.0, resolution=8, size=100.0, angles=3, angle_step=45.0)
+    with pytest.raises(ValueError) as refused:
+        shellrt.drr(shellrt.read_volume(good[0]), **dict(views, angles=1, start_angle=45.0))
+    summary = batch.run(good[:1], views, tmp_path / "out", client=client, views_per_task=3)
+    assert (summary.done, summary.failed) == (2, 1)
+    assert summary.errors == {str(refused.value): 1}
+    status = {e["view"]: e["status"] for e in manifest(tmp_path / "out")["views"]}
+    assert status == {0: "done", 1: "failed", 2: "done"}
 
 
 def test_rerun_skips_done_views_and_retraces_the_rest(client, cts, tmp_path):
@@ -175,7 +193,7 @@ def test_a_worker_killed_mid_run_loses_nothing(client, cts, tmp_path):
             client.run(die, workers=busy[:1], wait=False)
 
     summary = batch.run(good, geometry, tmp_path / "out", client=client, structure="dda",
-                        progress=kill_a_busy_worker)
+                        views_per_task=2, progress=kill_a_busy_worker)
     assert killed, "no worker was busy to kill"
     assert (summary.done, summary.failed) == (24, 0), summary.errors
     for path, name in zip(good, ("thorax", "coarse")):

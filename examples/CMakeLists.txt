@@ -18,6 +18,10 @@ endfunction()
 shell_example(drr_phantom drr_phantom.cpp shell::scalar shell::cgal_partitioners shell::images)
 # The structure table of docs/structure.md: regions, units and bytes of a CT at several thresholds.
 shell_example(structure_report structure_report.cpp shell::shell shell::cgal_partitioners)
+# Partition, build, save and load seconds per layout (docs/benchmarks.md).
+if(TARGET shell_io)
+    shell_example(build_bench build_bench.cpp shell::partitioners shell::io)
+endif()
 # Regions, time and peak memory per partitioner (docs/structure.md).
 shell_example(partitioner_report partitioner_report.cpp shell::shell shell::cgal_partitioners)
 # The paper's evaluation on the CPU: Shell vs Kd-rope vs 3D-DDA, the four ray sets (docs/benchmarks.md).

@@ -103,7 +103,7 @@ int main(int argc, char** argv) try {
     const shell::volume<float> ct = opt.volume.empty() ? shell::thorax_phantom(opt.phantom)
                                                        : shell::io::read_metaimage(opt.volume);
     const std::string scene = opt.volume.empty() ? "thorax phantom" : opt.volume;
-    const unsigned threads = std::max(1u, std::thread::hardware_concurrency());
+    const unsigned threads = shell::hardware_threads();
     std::printf("device: %s, scalar backend, %u threads\n", cpu_name().c_str(), threads);
     std::printf("scene: %s, %dx%dx%d voxels\n\n", scene.c_str(), ct.grid.dims[0], ct.grid.dims[1],
                 ct.grid.dims[2]);

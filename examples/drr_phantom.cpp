@@ -137,9 +137,8 @@ int main(int argc, char** argv) try {
         "against the exact oracle on %zu pixels: max relative error %.2e (pixels through the "
         "body), %zu outside the bound max-deviation x length\n",
         sampled, worst, outside_bound);
-    std::printf("scalar backend, %u threads: %.3g rays/s (%.3f s)\n",
-                std::max(1u, std::thread::hardware_concurrency()), double(rays.size()) / trace_s,
-                trace_s);
+    std::printf("scalar backend, %u threads: %.3g rays/s (%.3f s)\n", shell::hardware_threads(),
+                double(rays.size()) / trace_s, trace_s);
     return 0;
 } catch (const std::exception& e) {
     std::fprintf(stderr, "drr_phantom: %s\n", e.what());

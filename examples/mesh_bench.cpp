@@ -134,8 +134,7 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
     std::printf("%s: %zu primary rays, %zu shadow rays\n", name.c_str(), primary.size(),
                 shadow.size());
 
-    const std::string cpu =
-        std::to_string(std::max(1u, std::thread::hardware_concurrency())) + " CPU threads";
+    const std::string cpu = std::to_string(shell::hardware_threads()) + " CPU threads";
     auto add = [&](const std::string& peer, const std::string& where, auto&& closest, auto&& any) {
         row r{name, peer, where, primary.size(), shadow.size()};
         std::vector<hit> hits, shadow_hits;

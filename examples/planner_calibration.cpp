@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
         using namespace shell;
         volume<float> v = io::read_metaimage(path);
         to_attenuation(v);
-        const unsigned threads = std::max(1u, std::thread::hardware_concurrency());
+        const unsigned threads = shell::hardware_threads();
         std::vector<drr_view> all;
         for (int k = 0; k < views; ++k) {
             drr_geometry g;

@@ -8,6 +8,7 @@
 
 #include "shell/box.hpp"
 #include "shell/grid.hpp"
+#include "shell/parallel.hpp"
 #include "shell/partition.hpp"
 
 #include <algorithm>
@@ -17,7 +18,6 @@
 #include <span>
 #include <stdexcept>
 #include <string>
-#include <thread>
 #include <vector>
 
 namespace shell {
@@ -175,7 +175,7 @@ hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_
                                        Choose&& choose) {
     // Four times as many subtrees as cores, so that uneven halves still keep every core busy.
     int levels = 2;
-    while ((1u << (levels - 2)) < std::max(1u, std::thread::hardware_concurrency())) ++levels;
+    while ((1u << (levels - 2)) < hardware_threads()) ++levels;
     return detail::refine_in_parallel(grid_box(g), root, is_region, choose, levels);
 }
 

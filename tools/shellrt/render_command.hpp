@@ -75,8 +75,7 @@ void trace_render(const render_request& q, const Structure& structure, const mes
         summary.shadow_s = seconds();
         return;
     }
-    summary.device = "scalar backend, " +
-                     std::to_string(std::max(1u, std::thread::hardware_concurrency())) + " threads";
+    summary.device = "scalar backend, " + std::to_string(hardware_threads()) + " threads";
     auto start = std::chrono::steady_clock::now();
     hits = scalar::trace(structure, primary, closest_hit(scene));
     summary.primary_s = seconds_since(start);

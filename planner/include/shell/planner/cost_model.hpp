@@ -3,10 +3,11 @@
 /// (docs/results/planner-calibration.md, made by examples/planner_calibration.cpp).
 #pragma once
 
+#include "shell/parallel.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <string>
-#include <thread>
 
 namespace shell::planner {
 
@@ -22,9 +23,10 @@ struct cost_model {
 
 /// The scalar backend on `threads` cores. Per-core costs measured on a 2-core Intel Xeon (the CI
 /// machine) on the lung and the head CT (docs/results/planner-calibration.md): a Shell crossing
-/// 4.3-6.3x a DDA voxel step, here their mean; the partition and the build run on one core.
-inline cost_model scalar_costs(unsigned threads = std::max(1u,
-                                                           std::thread::hardware_concurrency())) {
+/// 4.3-6.3x a DDA voxel step, here their mean. The partition and build costs were measured when
+/// both ran on one core; they now run on every core, so these overstate them (the planner leans
+/// to the DDA).
+inline cost_model scalar_costs(unsigned threads = hardware_threads()) {
     const double cores = double(threads);
     return {"scalar backend, " + std::to_string(threads) + " threads",
             1.11e-8 / cores,

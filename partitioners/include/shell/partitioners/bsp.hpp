@@ -95,6 +95,24 @@ class summed_volume {
         add(x0, y0, z0, -1.0);
         return out;
     }
+    /// Both sums over the voxels of `cell`'s cross-section on `axis` whose coordinate there is
+    /// below q, counted from the grid's start (0 <= q <= the grid's size): four lookups. The
+    /// sums over the cell's part below a plane p are below(p) less below(cell.lo[axis]).
+    sums below(const box& cell, int axis, int q) const {
+        const int a = (axis + 1) % 3, b = (axis + 2) % 3;
+        sums out;
+        for (int corner = 0; corner < 4; ++corner) {
+            index3 c;
+            c[axis] = q;
+            c[a] = (corner & 1) ? cell.hi[a] + 1 : cell.lo[a];
+            c[b] = (corner & 2) ? cell.hi[b] + 1 : cell.lo[b];
+            const double sign = (corner == 0 || corner == 3) ? 1.0 : -1.0;
+            const sums& t = corners_[at(c[0], c[1], c[2])];
+            out.values += sign * t.values;
+            out.squares += sign * t.squares;
+        }
+        return out;
+    }
     /// Sum of squared deviations from the mean of `count` voxels with these sums.
     static double squared_deviation(const sums& s, double count) {
         return s.squares - s.values * s.values / count;
@@ -142,21 +160,25 @@ class bsp {
             [&](const box& cell, none) {
                 cell_cut<none> best{-1, 0, {}, {}};
                 double best_cost = std::numeric_limits<double>::infinity();
-                // The upper half's sums are the cell's less the lower half's: one lookup per plane.
+                // Per plane, four lookups: the lower half's sums are the cross-section's below
+                // the plane less below the cell, the upper half's the cell's less the lower's.
                 const summed_volume::sums whole = sums.over(cell);
                 const double voxels = double(cell.voxel_count());
-                for (int axis = 0; axis < 3; ++axis)
+                for (int axis = 0; axis < 3; ++axis) {
+                    const summed_volume::sums start = sums.below(cell, axis, cell.lo[axis]);
+                    const double per_plane = voxels / double(cell.extent()[axis]);
                     for (int p = cell.lo[axis] + 1; p <= cell.hi[axis]; ++p) {
-                        box left = cell;
-                        left.hi[axis] = p - 1;
-                        const summed_volume::sums l = sums.over(left);
-                        const double n = double(left.voxel_count());
+                        const summed_volume::sums under = sums.below(cell, axis, p);
+                        const summed_volume::sums l{under.values - start.values,
+                                                    under.squares - start.squares};
+                        const double n = per_plane * double(p - cell.lo[axis]);
                         const double cost =
                             summed_volume::squared_deviation(l, n) +
                             summed_volume::squared_deviation(
                                 {whole.values - l.values, whole.squares - l.squares}, voxels - n);
                         if (cost < best_cost) best = {axis, p, {}, {}}, best_cost = cost;
                     }
+                }
                 return best;
             });
     }

@@ -162,10 +162,16 @@ void save_scene(const std::string& path, const partition<A>& parts, const split_
         w.put(n.region);
     }
     w.put_all(shell.bases);
-    w.put_all(shell.units);
-    w.put(detail::crc(w.bytes.data(), w.bytes.size()));
-    write_atomically(path,
-                     [&](std::FILE* f) { std::fwrite(w.bytes.data(), 1, w.bytes.size(), f); });
+    // The units, nearly all of the file, go out from the structure itself, not through a copy.
+    const auto* units = reinterpret_cast<const unsigned char*>(shell.units.data());
+    const std::size_t unit_bytes = shell.units.size() * sizeof(shell_unit);
+    const std::uint32_t sum =
+        detail::crc(units, unit_bytes, detail::crc(w.bytes.data(), w.bytes.size()));
+    write_atomically(path, [&](std::FILE* f) {
+        std::fwrite(w.bytes.data(), 1, w.bytes.size(), f);
+        if (unit_bytes > 0) std::fwrite(units, 1, unit_bytes, f);
+        std::fwrite(&sum, sizeof sum, 1, f);
+    });
 }
 
 namespace detail {

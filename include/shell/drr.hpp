@@ -73,8 +73,6 @@ inline drr_view view_of(const drr_geometry& g, const grid& volume) {
     return view;
 }
 
-/// One ray per pixel, row 0 first, x (column) fastest, from the source (t = 0) to the pixel
-/// (t = 1).
 /// The ray of pixel `index` (row-major, x fastest) of a view, from the source (t = 0) to the
 /// pixel (t = 1).
 inline ray drr_ray(const drr_view& view, std::size_t index) {
@@ -94,6 +92,8 @@ inline ray drr_ray(const drr_view& view, std::size_t index) {
     return out;
 }
 
+/// One ray per pixel, row 0 first, x (column) fastest, from the source (t = 0) to the pixel
+/// (t = 1).
 inline std::vector<ray> drr_rays(const drr_view& view) {
     const int w = view.resolution[0], h = view.resolution[1];
     if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");

@@ -22,6 +22,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -68,8 +69,9 @@ std::string first_devices(const std::vector<opencl::device_info>& all, std::size
 }
 
 template <class Structure>
-void scale(const options& o, const Structure& s, const std::vector<opencl::device_info>& all,
-           const char* batch, const std::vector<ray>& rays) {
+void scale(const options& o, const std::shared_ptr<const Structure>& s,
+           const std::vector<opencl::device_info>& all, const char* batch,
+           const std::vector<ray>& rays) {
     std::printf("\n### %s: %zu rays\n\n| devices | wall s | rays/s | speed-up | efficiency | "
                 "largest difference from 1 device | rays per device |\n"
                 "|---:|---:|---:|---:|---:|---:|---|\n",
@@ -119,11 +121,11 @@ int main(int argc, char** argv) {
             o.volume.empty() ? thorax_phantom({256, 256, 128}) : io::read_metaimage(o.volume);
         const auto parts = make_partition<density>(
             v, partitioners::octree(partitioners::std_dev_threshold(o.threshold)));
-        const auto structure = build_shell(parts);
+        const auto structure = std::make_shared<const shell_structure<density>>(build_shell(parts));
         std::printf("%s: %dx%dx%d, octree std-dev %g: %zu regions, Shell %.1f MB\n",
                     o.volume.empty() ? "thorax phantom" : o.volume.c_str(), v.grid.dims[0],
                     v.grid.dims[1], v.grid.dims[2], o.threshold, parts.regions(),
-                    structure.bytes() / 1e6);
+                    structure->bytes() / 1e6);
         scale(o, structure, all, "RC-1", make_ray_set(ray_set::rc1, v.grid, o.rays));
         std::vector<ray> drr;
         for (int k = 0; k < o.views; ++k) {

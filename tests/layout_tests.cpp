@@ -401,6 +401,6 @@ TEST_CASE("the compressed layout refuses grids beyond its 9/10/10-bit packing") 
     const auto s = build_shell<density, compressed_layout>(p);
     // Every face on the boundary: one out-of-scene unit each.
     CHECK(s.units.size() == paper_layout::entry_units(largest.dims) + 6);
-    const shell_box b = shell_unit_box(SHELL_LAYOUT_COMPRESSED, s.units[0]);
+    const shell_box b = compressed_layout::unit_box(s.units[0]);
     CHECK((b.hi_x == 511 && b.hi_y == 1023 && b.hi_z == 0));
 }

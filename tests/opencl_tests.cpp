@@ -136,7 +136,7 @@ TEST_CASE("OpenCL: results do not depend on the work-group size or on batching")
     auto resident = c.upload(s.structure);
     const std::vector<ray> rays = testing::random_rays(s.original.grid, 5003, 11);
     const std::vector<float> chosen = resident.path_integrals(rays);
-    c.work_group_size = 64;
+    c.set_work_group_size(64);
     const std::vector<float> grouped = resident.path_integrals(rays);
     CHECK(chosen == grouped);
     CHECK(resident.last_timing().kernel_s > 0.0);

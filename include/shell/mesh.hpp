@@ -9,7 +9,7 @@
 #pragma once
 
 #include "shell/attributes.hpp"
-#include "shell/device/triangle_hit.h"
+#include "shell/device/queries.h"
 #include "shell/grid.hpp"
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
@@ -144,25 +144,19 @@ struct hit {
 template <bool Any>
 struct first_hit_query {
     const mesh_scene* scene = nullptr;
-    shell_hit_ray ray{};
-    shell_hit best{SHELL_INFINITY, 0, 0, SHELL_NO_TRIANGLE};
-    shell_real t_min = 0;
+    shell_hit_state state{{}, {SHELL_INFINITY, 0, 0, SHELL_NO_TRIANGLE}, 0};
 
     explicit first_hit_query(const mesh_scene& s) : scene(&s) {}
 
     void begin(const shell_index_ray& ir, const shell::ray& r) {
-        ray = shell_hit_setup(ir);
-        best = {r.t_max, 0, 0, SHELL_NO_TRIANGLE};
-        t_min = r.t_min;
+        state = shell_hit_begin(ir, r.t_min, r.t_max);
     }
     bool visit(const region_visit& v) {
-        const bool found =
-            shell_hit_list(&ray, scene->triangles.data(), scene->lists.offsets.data(),
-                           scene->lists.items.data(), v.attribute, t_min, Any, &best);
-        if (Any) return !found;
-        return !(best.triangle != SHELL_NO_TRIANGLE && best.t <= v.t_exit);
+        return shell_hit_visit(&state, scene->triangles.data(), scene->lists.offsets.data(),
+                               scene->lists.items.data(), Any, v);
     }
     hit result(const shell::ray&) const {
+        const shell_hit& best = state.best;
         if (best.triangle == SHELL_NO_TRIANGLE) return {};
         return {float(best.t), best.triangle, float(best.u), float(best.v)};
     }
@@ -178,7 +172,7 @@ inline hit brute_force_hit(const mesh_scene& s, const ray& r) {
     q.begin(to_index_space(s.grid, r), r);
     for (std::uint32_t id = 0; id < s.triangles.size(); ++id)
         if (id >= s.degenerate.size() || !s.degenerate[id])
-            shell_hit_triangle(&q.ray, &s.triangles[id], id, q.t_min, &q.best);
+            shell_hit_triangle(&q.state.ray, &s.triangles[id], id, q.state.t_min, &q.state.best);
     return q.result(r);
 }
 

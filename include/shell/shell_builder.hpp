@@ -128,9 +128,9 @@ void for_each_sr_unit(const box& b, std::uint32_t flags, Visit&& visit) {
     } else {
         const shell_box sb = to_shell_box(b);
         auto at = [&](int face, const index3& v) {
-            visit(shell_face_unit(Layout::id, sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1],
-                                  v[2] - b.lo[2]),
-                  v);
+            visit(
+                Layout::face_unit(sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1], v[2] - b.lo[2]),
+                v);
         };
         for (int face = 0; face < 6; ++face) {
             const box layer = face_layer(b, face);

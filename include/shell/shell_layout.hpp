@@ -61,6 +61,7 @@
 #include "shell/grid.hpp"
 
 #include <array>
+#include <concepts>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -153,6 +154,18 @@ struct paper_layout : sized_by_extent<paper_layout> {
         return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
                 shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2])};
     }
+
+    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
+    static shell_box unit_box(shell_unit u) { return shell_unit_box_paper(u); }
+    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_paper(u); }
+    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
+                               shell_i32 ry, shell_i32 rz) {
+        return shell_face_unit_paper(b, flags, face, rx, ry, rz);
+    }
+    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
+        return shell_next_offset_paper(u, b, x);
+    }
+    static constexpr int one_face() { return 0; }
 };
 
 /// Faces only: edge and corner exits resolved through zero-length passes. Units pack as the
@@ -166,6 +179,18 @@ struct faces_layout : sized_by_extent<faces_layout> {
     static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t flags) {
         return paper_layout::pack(b, flags);
     }
+
+    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
+    static shell_box unit_box(shell_unit u) { return shell_unit_box_faces(u); }
+    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_faces(u); }
+    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
+                               shell_i32 ry, shell_i32 rz) {
+        return shell_face_unit_faces(b, flags, face, rx, ry, rz);
+    }
+    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
+        return shell_next_offset_faces(u, b, x);
+    }
+    static constexpr int one_face() { return 1; }
 };
 
 /// Faces only, a face with one region (or the outside) beyond it stored as one unit.
@@ -193,18 +218,39 @@ struct compressed_layout : layout_base<compressed_layout> {
         return {shell_pack_compressed(b.lo[0], b.lo[1], b.lo[2], flags & 7u),
                 shell_pack_compressed(b.hi[0], b.hi[1], b.hi[2], flags >> 3)};
     }
+
+    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
+    static shell_box unit_box(shell_unit u) { return shell_unit_box_compressed(u); }
+    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_compressed(u); }
+    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
+                               shell_i32 ry, shell_i32 rz) {
+        return shell_face_unit_compressed(b, flags, face, rx, ry, rz);
+    }
+    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
+        return shell_next_offset_compressed(u, b, x);
+    }
+    static constexpr int one_face() { return 1; }
 };
 
-/// What the builder and the walker need of a layout policy.
+/// What the builder, the walker and a scene file need of a layout policy. `id` is the tag a
+/// scene file records (SHELL_LAYOUT_*), never a walk's branch.
 template <class L>
-concept shell_layout = requires(const grid& g, const box& b) {
+concept shell_layout = requires(const grid& g, const box& b,
+                                std::uint32_t (*region_at)(const index3&), shell_unit u,
+                                shell_box sb, shell_exit x) {
     { L::id } -> std::convertible_to<int>;
     { L::name } -> std::convertible_to<const char*>;
     { L::entry_units(b.extent()) } -> std::convertible_to<std::uint64_t>;
     { L::max_units } -> std::convertible_to<std::uint64_t>;
     { L::least_units(b) } -> std::convertible_to<std::uint64_t>;
+    { L::plan(g, b, region_at) } -> std::same_as<region_plan>;
     { L::pack(b, 0u) } -> std::convertible_to<std::array<std::uint32_t, 2>>;
     L::check_grid(g);
+    { L::unit_box(u) } -> std::same_as<shell_box>;
+    { L::unit_flags(u) } -> std::convertible_to<std::uint32_t>;
+    { L::face_unit(sb, 0u, 0, 0, 0, 0) } -> std::convertible_to<std::uint32_t>;
+    { L::next_offset(u, sb, x) } -> std::convertible_to<std::uint32_t>;
+    { L::one_face() } -> std::convertible_to<int>;
 };
 
 } // namespace shell

@@ -4,9 +4,12 @@
 /// starts inside), then per region: compute the exit face and point from the box and the ray,
 /// address the outside voxel's unit in the region's SR by a closed formula, read it — one 16-byte
 /// load — and continue in the region it names until the ray leaves the grid, reaches t_max, or
-/// the query stops it. The per-step arithmetic lives in shell/device/shell_step.h.
+/// the query stops it. The loop is shell/device/walks.h's, which the OpenCL kernels compile too;
+/// this header validates the ray, takes it to index space in double and reports what the walk
+/// counted.
 #pragma once
 
+#include "shell/device/walks.h"
 #include "shell/ray.hpp"
 #include "shell/shell_structure.hpp"
 
@@ -16,14 +19,9 @@
 
 namespace shell {
 
-/// One region on a ray: its SR base (the region's handle during a walk), where the ray is inside
-/// it, and its encoded attribute.
-struct region_visit {
-    std::uint32_t base;
-    shell_real t_enter;
-    shell_real t_exit;
-    std::uint32_t attribute;
-};
+/// One region on a ray: its handle during a walk (a Shell SR base, a Kd-rope leaf, a voxel),
+/// where the ray is inside it, and its encoded attribute.
+using region_visit = shell_region_visit;
 
 /// A walk query sees every region in order and may stop the walk by returning false; its
 /// `result(ray)` is what a backend hands back per ray.
@@ -61,7 +59,14 @@ struct walk_totals {
 
 /// Longest possible walk: every step raises sum(sign(d) * voxel) by at least one.
 inline std::uint32_t step_bound(const grid& g) {
-    return std::uint32_t(g.dims[0] + g.dims[1] + g.dims[2] + 3);
+    return shell_step_bound(g.dims[0], g.dims[1], g.dims[2]);
+}
+
+/// What a walk counted, with `bytes` as the structure's records weigh: `record` bytes per
+/// per-region read, `extra` per other read (point location, tree nodes).
+inline walk_stats stats_of(const shell_walk_counts& c, std::size_t record, std::size_t extra) {
+    return {c.regions, c.reads, c.passes, c.extra_reads,
+            std::uint64_t(c.reads) * record + std::uint64_t(c.extra_reads) * extra};
 }
 
 /// What every walk starts from: the validated ray in index space and how it meets the grid.
@@ -80,49 +85,22 @@ walk_start start_walk(const grid& g, const ray& r, Q& q) {
     return {ir, shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max)};
 }
 
+/// Walks a valid ray through s, feeding q, and returns what the walk counted (as a device walk
+/// counts it). Throws invalid_ray for an invalid ray.
+template <walk_query Q, attribute A, class L>
+shell_walk_counts count_walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
+    const auto [ir, e] = start_walk(s.grid, r, q);
+    const index3 n = s.grid.dims;
+    shell_walk_counts c{};
+    if (shell_walk<L>(s.units.data(), ir, e, n[0], n[1], n[2], &q, &c) & SHELL_FLAG_STEP_BOUND)
+        throw std::logic_error("Shell walk exceeded its step bound");
+    return c;
+}
+
 /// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.
 template <walk_query Q, attribute A, class L>
 walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r, q);
-    const index3 n = s.grid.dims;
-    const shell_unit* units = s.units.data();
-    walk_stats stats;
-    if (e.status == SHELL_ENTRY_MISS) return stats;
-    shell_unit u;
-    if (e.status == SHELL_ENTRY_FACE) {
-        u = units[shell_entry_offset(e.face, e.x, e.y, e.z, n[0], n[1], n[2])];
-        stats.reads = 1;
-    } else {
-        u = shell_locate(L::id, units, e.x, e.y, e.z, n[0], n[1], n[2], &stats.locate_reads);
-    }
-
-    const std::uint32_t bound = step_bound(s.grid);
-    constexpr bool one_face = L::id != SHELL_LAYOUT_PAPER;
-    shell_real t = e.t;
-    shell_i32 vx = e.x, vy = e.y, vz = e.z;
-    bool tied = false; // the last exit crossed one of several tied axes
-    for (std::uint32_t steps = 1;; ++steps) {
-        const shell_box b = shell_unit_box(L::id, u);
-        const shell_exit x = shell_exit_through(ir, b, vx, vy, vz, one_face);
-        const shell_real t_out = fmin(fmax(x.t, t), e.t_end);
-        if (steps > bound) throw std::logic_error("Shell walk exceeded its step bound");
-        if (tied && t_out == t) {
-            ++stats.passes;
-        } else {
-            ++stats.regions;
-            if (!q.visit(region_visit{u.base, t, t_out, u.attribute})) break;
-        }
-        if (x.t >= e.t_end) break;
-        const shell_unit next = units[u.base + shell_next_offset(L::id, u, b, x)];
-        ++stats.reads;
-        if (next.base == SHELL_OUTSIDE) break;
-        u = next;
-        t = t_out;
-        vx = x.x, vy = x.y, vz = x.z;
-        tied = one_face && x.ties > 1;
-    }
-    stats.bytes = std::uint64_t(stats.reads + stats.locate_reads) * sizeof(shell_unit);
-    return stats;
+    return stats_of(count_walk(s, r, q), sizeof(shell_unit), sizeof(shell_unit));
 }
 
 } // namespace shell

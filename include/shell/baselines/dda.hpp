@@ -4,7 +4,6 @@
 #pragma once
 
 #include "shell/attributes.hpp"
-#include "shell/device/dda_step.h"
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
 
@@ -36,26 +35,17 @@ dda_structure<A> build_dda(const volume<float>& v) {
 }
 
 template <walk_query Q, attribute A>
-walk_stats walk(const dda_structure<A>& s, const ray& r, Q& q) {
+shell_walk_counts count_walk(const dda_structure<A>& s, const ray& r, Q& q) {
     const auto [ir, e] = start_walk(s.grid, r, q);
-    walk_stats stats;
-    if (e.status == SHELL_ENTRY_MISS) return stats;
-    dda_state state = dda_start(ir, e.x, e.y, e.z);
-    shell_real t = e.t;
-    for (;;) {
-        const std::uint32_t index = std::uint32_t(s.grid.linear_index(state.x, state.y, state.z));
-        const std::uint32_t value = s.values[index];
-        ++stats.reads;
-        ++stats.regions;
-        const shell_real t_exit = dda_exit_t(state);
-        const shell_real t_out = fmin(fmax(t_exit, t), e.t_end);
-        if (!q.visit(region_visit{index, t, t_out, value}) || t_exit >= e.t_end) break;
-        dda_advance(ir, &state);
-        if (!s.grid.contains({state.x, state.y, state.z})) break;
-        t = t_out;
-    }
-    stats.bytes = std::uint64_t(stats.reads) * sizeof(std::uint32_t);
-    return stats;
+    const index3 n = s.grid.dims;
+    shell_walk_counts c{};
+    dda_walk(s.values.data(), ir, e, n[0], n[1], n[2], &q, &c);
+    return c;
+}
+
+template <walk_query Q, attribute A>
+walk_stats walk(const dda_structure<A>& s, const ray& r, Q& q) {
+    return stats_of(count_walk(s, r, q), sizeof(std::uint32_t), 0);
 }
 
 } // namespace shell

@@ -116,40 +116,24 @@ kdrope_structure<A> build_kdrope(const partition<A>& p, const split_tree& tree) 
 }
 
 template <walk_query Q, attribute A>
-walk_stats walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
+shell_walk_counts count_walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
     const auto [ir, e] = start_walk(s.grid, r, q);
-    walk_stats stats;
-    std::uint32_t node_reads = 0;
-    if (e.status == SHELL_ENTRY_MISS) return stats;
+    const index3 n = s.grid.dims;
+    shell_walk_counts c{};
+    if (kdrope_walk(s.nodes.data(), s.leaves.data(), ir, e, n[0], n[1], n[2], &q, &c) &
+        SHELL_FLAG_STEP_BOUND)
+        throw std::logic_error("Kd-rope walk exceeded its step bound");
+    return c;
+}
 
-    const std::uint32_t bound = step_bound(s.grid);
-    shell_i32 vx = e.x, vy = e.y, vz = e.z;
-    std::uint32_t leaf = kdrope_descend(s.nodes.data(), 0, vx, vy, vz, &node_reads);
-    shell_real t = e.t;
-    for (;;) {
-        const kdrope_leaf& l = s.leaves[leaf];
-        ++stats.reads;
-        const shell_box b = shell_unpack_box(l.lo, l.hi);
-        if (!shell_box_contains(b, vx, vy, vz)) {
-            // An edge or corner exit: the rope's subtree holds the face neighbour; one more rope
-            // from there reaches the voxel.
-            const std::uint32_t rope = l.rope[kdrope_face_towards(b, vx, vy, vz)];
-            leaf = kdrope_descend(s.nodes.data(), rope, vx, vy, vz, &node_reads);
-            continue;
-        }
-        const shell_exit x = shell_exit_box(ir, b, vx, vy, vz);
-        const shell_real t_out = fmin(fmax(x.t, t), e.t_end);
-        if (++stats.regions > bound) throw std::logic_error("Kd-rope walk exceeded its step bound");
-        if (!q.visit(region_visit{leaf, t, t_out, l.attribute}) || x.t >= e.t_end) break;
-        if (!s.grid.contains({x.x, x.y, x.z})) break;
-        const std::uint32_t rope = l.rope[kdrope_face_towards(b, x.x, x.y, x.z)];
-        vx = x.x, vy = x.y, vz = x.z;
-        t = t_out;
-        leaf = kdrope_descend(s.nodes.data(), rope, vx, vy, vz, &node_reads);
-    }
-    stats.reads += node_reads;
-    stats.bytes = std::uint64_t(node_reads) * sizeof(kdrope_node) +
-                  std::uint64_t(stats.reads - node_reads) * sizeof(kdrope_leaf);
+/// Walks a valid ray through s, feeding q. Reads count leaves and nodes; bytes weigh a leaf
+/// read as the whole 48-byte leaf.
+template <walk_query Q, attribute A>
+walk_stats walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
+    const shell_walk_counts c = count_walk(s, r, q);
+    walk_stats stats = stats_of(c, sizeof(kdrope_leaf), sizeof(kdrope_node));
+    stats.reads += c.extra_reads;
+    stats.locate_reads = 0;
     return stats;
 }
 

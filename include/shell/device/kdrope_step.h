@@ -30,6 +30,32 @@ typedef struct SHELL_ALIGN(16) {
     shell_u32 padding[2];
 } kdrope_leaf;
 
+/// The first 16 bytes of a leaf: its box and attribute, what every leaf read needs; a rope is
+/// read on its own, only the one a walk leaves by.
+typedef struct {
+    shell_u32 lo, hi, attribute;
+} kdrope_head;
+
+/// A walk reads at most this many leaves per region it visits: the region's own, and one more
+/// per axis of an edge or corner exit (the face neighbour's rope leads on to the voxel).
+#define KDROPE_READS_PER_REGION 4u
+
+SHELL_FN kdrope_head kdrope_read_head(SHELL_GLOBAL const kdrope_leaf* leaves, shell_u32 leaf) {
+    kdrope_head h;
+#ifdef __OPENCL_C_VERSION__
+    // One 16-byte load on a device.
+    uint4 w = ((SHELL_GLOBAL const uint4*)leaves)[3 * leaf];
+    h.lo = w.x;
+    h.hi = w.y;
+    h.attribute = w.z;
+#else
+    h.lo = leaves[leaf].lo;
+    h.hi = leaves[leaf].hi;
+    h.attribute = leaves[leaf].attribute;
+#endif
+    return h;
+}
+
 /// Descends from `node` to the leaf whose cell holds voxel (x,y,z); adds the nodes read to *reads.
 SHELL_FN shell_u32 kdrope_descend(SHELL_GLOBAL const kdrope_node* nodes, shell_u32 node,
                                   shell_i32 x, shell_i32 y, shell_i32 z, shell_u32* reads) {

@@ -94,7 +94,9 @@ typedef struct {
     shell_i32 x, y, z;
 } shell_entry;
 
-/// The unit layouts of shell/shell_layout.hpp, as a walk names them.
+/// The unit layouts of shell/shell_layout.hpp, as a scene file records them. A walk never
+/// branches on these: each layout has its own functions below (NAME_paper, NAME_faces,
+/// NAME_compressed), and shell/device/walks.h instantiates the walk once per layout.
 #define SHELL_LAYOUT_PAPER 0
 #define SHELL_LAYOUT_FACES 1
 #define SHELL_LAYOUT_COMPRESSED 2
@@ -131,9 +133,17 @@ SHELL_FN shell_u32 shell_pack_compressed(shell_i32 x, shell_i32 y, shell_i32 z, 
            ((shell_u32)z << (SHELL_CBITS_X + SHELL_CBITS_Y)) | (flags << SHELL_CFLAG_SHIFT);
 }
 
-/// The box a unit of the given layout names.
-SHELL_FN shell_box shell_unit_box(shell_i32 layout, shell_unit u) {
-    if (layout != SHELL_LAYOUT_COMPRESSED) return shell_unpack_box(u.lo, u.hi);
+/// The box a unit names, per layout: the paper and faces layouts pack 10/11/11 bits, the
+/// compressed one 9/10/10 under its face flags.
+SHELL_FN shell_box shell_unit_box_paper(shell_unit u) {
+    return shell_unpack_box(u.lo, u.hi);
+}
+
+SHELL_FN shell_box shell_unit_box_faces(shell_unit u) {
+    return shell_unpack_box(u.lo, u.hi);
+}
+
+SHELL_FN shell_box shell_unit_box_compressed(shell_unit u) {
     shell_box b;
     b.lo_x = (shell_i32)(u.lo & (SHELL_CMAX_NX - 1));
     b.lo_y = (shell_i32)((u.lo >> SHELL_CBITS_X) & (SHELL_CMAX_NY - 1));
@@ -144,9 +154,19 @@ SHELL_FN shell_box shell_unit_box(shell_i32 layout, shell_unit u) {
     return b;
 }
 
-/// The six face flags of a compressed unit (bit f: face f stores one unit); 0 for other layouts.
-SHELL_FN shell_u32 shell_unit_flags(shell_i32 layout, shell_unit u) {
-    if (layout != SHELL_LAYOUT_COMPRESSED) return 0;
+/// The six face flags of a unit, per layout: in the compressed layout bit f set means face f of
+/// the region stores one unit; the other layouts have none.
+SHELL_FN shell_u32 shell_unit_flags_paper(shell_unit u) {
+    (void)u;
+    return 0;
+}
+
+SHELL_FN shell_u32 shell_unit_flags_faces(shell_unit u) {
+    (void)u;
+    return 0;
+}
+
+SHELL_FN shell_u32 shell_unit_flags_compressed(shell_unit u) {
     return (u.lo >> SHELL_CFLAG_SHIFT) | ((u.hi >> SHELL_CFLAG_SHIFT) << 3);
 }
 
@@ -196,14 +216,26 @@ SHELL_FN shell_u32 shell_compressed_face_start(shell_u32 ax, shell_u32 ay, shell
            (face > 3 ? s3 : 0u) + (face > 4 ? s4 : 0u);
 }
 
-/// Offset from the SR base of the unit beyond face `face` at relative (rx,ry,rz), in any layout
-/// (every layout opens its SR with the faces, in the same order).
-SHELL_FN shell_u32 shell_face_unit(shell_i32 layout, shell_box b, shell_u32 flags, shell_i32 face,
-                                   shell_i32 rx, shell_i32 ry, shell_i32 rz) {
+/// Offset from the SR base of the unit beyond face `face` at relative (rx,ry,rz), per layout
+/// (every layout opens its SR with the faces, in the same order; `flags` are the compressed
+/// layout's face flags, unused by the others).
+SHELL_FN shell_u32 shell_face_unit_paper(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
+                                         shell_i32 ry, shell_i32 rz) {
+    (void)flags;
+    return shell_face_offset(face, rx, ry, rz, (shell_u32)(b.hi_x - b.lo_x + 1),
+                             (shell_u32)(b.hi_y - b.lo_y + 1), (shell_u32)(b.hi_z - b.lo_z + 1));
+}
+
+SHELL_FN shell_u32 shell_face_unit_faces(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
+                                         shell_i32 ry, shell_i32 rz) {
+    return shell_face_unit_paper(b, flags, face, rx, ry, rz);
+}
+
+SHELL_FN shell_u32 shell_face_unit_compressed(shell_box b, shell_u32 flags, shell_i32 face,
+                                              shell_i32 rx, shell_i32 ry, shell_i32 rz) {
     shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
     shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
     shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
-    if (layout != SHELL_LAYOUT_COMPRESSED) return shell_face_offset(face, rx, ry, rz, dx, dy, dz);
     shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
     return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
 }
@@ -317,21 +349,45 @@ SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex,
 }
 
 /// Offset from the SR base of the unit a walk reads after exit x from the region of unit u (box
-/// b), in the given layout. It works from the exit voxel alone (which face it lies beyond follows
-/// from its coordinates), as the paper's formula does: carrying the exit face through the step
-/// costs the NVIDIA compiler some 20 registers per thread.
-SHELL_FN shell_u32 shell_next_offset(shell_i32 layout, shell_unit u, shell_box b, shell_exit x) {
+/// b), per layout. It works from the exit voxel alone (which face it lies beyond follows from its
+/// coordinates), as the paper's formula does: carrying the exit face through the step costs the
+/// NVIDIA compiler some 20 registers per thread.
+SHELL_FN shell_u32 shell_next_offset_paper(shell_unit u, shell_box b, shell_exit x) {
+    (void)u;
+    return shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
+                             (shell_u32)(b.hi_x - b.lo_x + 1), (shell_u32)(b.hi_y - b.lo_y + 1),
+                             (shell_u32)(b.hi_z - b.lo_z + 1));
+}
+
+/// The faces layout is the paper's SR cut after the faces; a one-face exit addresses a face.
+SHELL_FN shell_u32 shell_next_offset_faces(shell_unit u, shell_box b, shell_exit x) {
+    return shell_next_offset_paper(u, b, x);
+}
+
+SHELL_FN shell_u32 shell_next_offset_compressed(shell_unit u, shell_box b, shell_exit x) {
     shell_i32 rx = x.x - b.lo_x, ry = x.y - b.lo_y, rz = x.z - b.lo_z;
     shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
     shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
     shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
-    // The faces layout is the paper's SR cut after the faces; a one-face exit addresses a face.
-    if (layout != SHELL_LAYOUT_COMPRESSED) return shell_unit_offset(rx, ry, rz, dx, dy, dz);
     shell_i32 sx = shell_side(rx, dx), sy = shell_side(ry, dy), sz = shell_side(rz, dz);
     shell_i32 face = sx != 2 ? sx : (sy != 2 ? 2 + sy : 4 + sz);
-    shell_u32 flags = shell_unit_flags(layout, u);
+    shell_u32 flags = shell_unit_flags_compressed(u);
     shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
     return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
+}
+
+/// Whether a layout leaves through one face only (it has no edge or corner units): the faces
+/// layouts, whose edge exits become zero-length passes.
+SHELL_FN int shell_one_face_paper(void) {
+    return 0;
+}
+
+SHELL_FN int shell_one_face_faces(void) {
+    return 1;
+}
+
+SHELL_FN int shell_one_face_compressed(void) {
+    return 1;
 }
 
 /// Parameter where the ray enters the slab [0, n] on one axis; -inf if parallel.
@@ -393,50 +449,9 @@ SHELL_FN shell_u32 shell_entry_offset(shell_i32 face, shell_i32 x, shell_i32 y, 
     return shell_face_offset(face, x, y, z, (shell_u32)nx, (shell_u32)ny, (shell_u32)nz);
 }
 
-/// Point location for a ray that starts inside the grid: walk a line parallel to one axis from the
-/// nearest grid face to voxel (x,y,z), one unit per region on the way. Only integer arithmetic,
-/// so it is exact; at most n reads along the chosen axis, added to *reads. Returns the unit naming
-/// the region.
-SHELL_FN shell_unit shell_locate(shell_i32 layout, SHELL_GLOBAL const shell_unit* units,
-                                 shell_i32 x, shell_i32 y, shell_i32 z, shell_i32 nx, shell_i32 ny,
-                                 shell_i32 nz, shell_u32* reads) {
-    shell_i32 dist[6];
-    dist[0] = x;
-    dist[1] = nx - 1 - x;
-    dist[2] = y;
-    dist[3] = ny - 1 - y;
-    dist[4] = z;
-    dist[5] = nz - 1 - z;
-    shell_i32 face = 0;
-    for (shell_i32 f = 1; f < 6; ++f)
-        if (dist[f] < dist[face]) face = f;
-    shell_i32 axis = face >> 1;
-    shell_i32 high = face & 1;
-    shell_i32 v[3];
-    v[0] = x;
-    v[1] = y;
-    v[2] = z;
-    shell_i32 target = v[axis];
-    v[axis] = high ? (axis == 0 ? nx : (axis == 1 ? ny : nz)) - 1 : 0;
-    shell_unit u = units[shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz)];
-    *reads += 1;
-    for (;;) {
-        shell_box b = shell_unit_box(layout, u);
-        shell_i32 lo[3];
-        shell_i32 hi[3];
-        lo[0] = b.lo_x;
-        lo[1] = b.lo_y;
-        lo[2] = b.lo_z;
-        hi[0] = b.hi_x;
-        hi[1] = b.hi_y;
-        hi[2] = b.hi_z;
-        if (target >= lo[axis] && target <= hi[axis]) return u;
-        v[axis] = high ? lo[axis] - 1 : hi[axis] + 1;
-        *reads += 1;
-        u = units[u.base + shell_face_unit(layout, b, shell_unit_flags(layout, u),
-                                           2 * axis + (high ? 0 : 1), v[0] - b.lo_x, v[1] - b.lo_y,
-                                           v[2] - b.lo_z)];
-    }
+/// Longest possible walk: every step raises sum(sign(d) * voxel) by at least one.
+SHELL_FN shell_u32 shell_step_bound(shell_i32 nx, shell_i32 ny, shell_i32 nz) {
+    return (shell_u32)(nx + ny + nz + 3);
 }
 
 #endif

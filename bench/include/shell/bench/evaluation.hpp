@@ -103,11 +103,11 @@ struct candidate {
     std::function<std::vector<float>(std::span<const shell::ray>)> reference;
 };
 
-/// A structure uploaded to the device; the candidate keeps it alive for its scalar reference.
+/// A structure uploaded to the device, shared by its resident copy and its scalar reference.
 template <class Structure>
 candidate make_candidate(shell::opencl::context& gpu, std::string name, std::string criterion,
                          double voxels_per_region, std::shared_ptr<const Structure> s) {
-    auto resident = std::make_shared<shell::opencl::resident<Structure>>(gpu.upload(*s));
+    auto resident = std::make_shared<shell::opencl::resident<Structure>>(gpu.upload(s));
     candidate c;
     c.name = std::move(name);
     c.criterion = std::move(criterion);
@@ -236,7 +236,7 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
     const shell::grid& g = mu.grid;
 
     shell::opencl::context gpu(opt.device);
-    gpu.work_group_size = opt.work_group;
+    gpu.set_work_group_size(opt.work_group);
     say(out,
         "device: %s\nscene: %s, %dx%dx%d voxels, mu = %.4f (1 + HU/1000) /mm\n"
         "work-group size: %s\nbuild options: %s\n\n",

@@ -27,6 +27,7 @@
 #include <string>
 #include <string_view>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 namespace shell::opencl {
@@ -97,56 +98,83 @@ class device_pool {
     std::size_t min_chunk = std::size_t(1) << 16;
     std::size_t max_chunk = std::size_t(1) << 22;
 
-    /// Uploads the structure to every device; `s` must outlive the result.
+    /// Uploads the structure to every device. The result shares `s` and the devices, so it
+    /// outlives neither.
+    template <class Structure>
+    pooled<std::remove_const_t<Structure>> upload(std::shared_ptr<Structure> s) {
+        return pooled<std::remove_const_t<Structure>>(*this, std::move(s));
+    }
+    /// Uploads a copy of a structure (pass a shared_ptr to share it instead).
     template <class Structure>
     pooled<Structure> upload(const Structure& s) {
-        return pooled<Structure>(*this, s);
+        return upload(std::make_shared<const Structure>(s));
     }
 
   private:
     std::vector<std::unique_ptr<context>> contexts_;
 };
 
-/// A structure on every device of a pool.
+/// A structure on every device of a pool: a model of shell::backend, every result in ray order
+/// as resident gives it. It holds its residents (each holding the structure and its device) and
+/// the pool's chunk sizes at upload.
 template <class Structure>
 class pooled {
   public:
-    pooled(device_pool& pool, const Structure& s) : pool_(&pool) {
-        for (std::size_t d = 0; d < pool.size(); ++d)
+    pooled(device_pool& pool, std::shared_ptr<const Structure> s)
+        : min_chunk_(pool.min_chunk), max_chunk_(pool.max_chunk) {
+        for (std::size_t d = 0; d < pool.size(); ++d) {
             residents_.push_back(std::make_unique<resident<Structure>>(pool[d], s));
-    }
-
-    /// Path integrals, in ray order, as resident::path_integrals gives them.
-    std::vector<float> path_integrals(std::span<const ray> rays) {
-        std::vector<float> out(rays.size());
-        spread(rays, [&](std::size_t d, std::span<const ray> chunk, std::size_t first) {
-            const std::vector<float> part = residents_[d]->path_integrals(chunk);
-            std::copy(part.begin(), part.end(), out.begin() + std::ptrdiff_t(first));
-        });
-        return out;
-    }
-
-    /// First hits on a mesh scene (see resident::first_hits); its lists are uploaded to each
-    /// device on first use.
-    std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
-        if (meshes_.empty() || mesh_scene_ != &scene) {
-            meshes_.clear();
-            for (std::size_t d = 0; d < pool_->size(); ++d)
-                meshes_.push_back((*pool_)[d].upload_mesh(scene));
-            mesh_scene_ = &scene;
+            names_.push_back(pool[d].device().name);
         }
-        std::vector<hit> out(rays.size());
-        spread(rays, [&](std::size_t d, std::span<const ray> chunk, std::size_t first) {
-            const std::vector<hit> part = residents_[d]->first_hits(chunk, meshes_[d], any);
-            std::copy(part.begin(), part.end(), out.begin() + std::ptrdiff_t(first));
+    }
+
+    std::vector<float> path_integrals(std::span<const ray> rays) {
+        return gather<float>(rays, [](resident<Structure>& r, std::span<const ray> chunk) {
+            return r.path_integrals(chunk);
         });
-        return out;
+    }
+
+    std::vector<std::vector<region_segment>> region_lists(std::span<const ray> rays) {
+        return gather<std::vector<region_segment>>(
+            rays, [](resident<Structure>& r, std::span<const ray> chunk) {
+                return r.region_lists(chunk);
+            });
+    }
+
+    std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) {
+        return gather<shell_walk_counts>(rays,
+                                         [](resident<Structure>& r, std::span<const ray> chunk) {
+                                             return r.walk_counts(chunk);
+                                         });
+    }
+
+    walk_totals count_walks(std::span<const ray> rays) {
+        return resident<Structure>::totals(walk_counts(rays));
+    }
+
+    /// First hits on a mesh scene (see resident::first_hits); its triangles and lists go to each
+    /// device with its chunks.
+    std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
+        return gather<hit>(rays, [&](resident<Structure>& r, std::span<const ray> chunk) {
+            return r.first_hits(chunk, scene, any);
+        });
     }
 
     const std::vector<device_share>& last_shares() const { return shares_; }
     double last_wall_seconds() const { return wall_s_; }
 
   private:
+    /// Each ray's result of trace(resident, chunk), in ray order.
+    template <class T, class Trace>
+    std::vector<T> gather(std::span<const ray> rays, Trace&& trace) {
+        std::vector<T> out(rays.size());
+        spread(rays, [&](std::size_t d, std::span<const ray> chunk, std::size_t first) {
+            std::vector<T> part = trace(*residents_[d], chunk);
+            std::move(part.begin(), part.end(), out.begin() + std::ptrdiff_t(first));
+        });
+        return out;
+    }
+
     /// Runs trace(device, chunk, first ray) on every device's thread until the rays run out.
     /// Invalid rays are refused first (naming the first one), so no device starts on a batch
     /// another would refuse; the first failure on any device stops the others' grabs and is
@@ -166,16 +194,15 @@ class pooled {
             if (stop || next >= rays.size()) return false;
             const std::size_t left = rays.size() - next;
             const std::size_t guided = left / (4 * devices);
-            count = devices == 1
-                        ? left
-                        : std::min(left, std::clamp(guided, pool_->min_chunk, pool_->max_chunk));
+            count =
+                devices == 1 ? left : std::min(left, std::clamp(guided, min_chunk_, max_chunk_));
             first = next;
             next += count;
             return true;
         };
         auto work = [&](std::size_t d) {
             device_share& share = shares_[d];
-            share.device = (*pool_)[d].device().name;
+            share.device = names_[d];
             const auto begin = std::chrono::steady_clock::now();
             try {
                 for (std::size_t first = 0, count = 0; grab(first, count);) {
@@ -200,12 +227,13 @@ class pooled {
         if (failure) std::rethrow_exception(failure);
     }
 
-    device_pool* pool_;
+    std::size_t min_chunk_, max_chunk_;
     std::vector<std::unique_ptr<resident<Structure>>> residents_;
-    std::vector<device_mesh> meshes_;
-    const mesh_scene* mesh_scene_ = nullptr;
+    std::vector<std::string> names_;
     std::vector<device_share> shares_;
     double wall_s_ = 0.0;
 };
+
+static_assert(backend<pooled<shell_structure<density>>>);
 
 } // namespace shell::opencl

@@ -2,7 +2,7 @@
 /// driver on GPUs, PoCL on CPUs — with the scalar backend's per-step code compiled in float.
 ///
 ///     shell::opencl::context gpu;             // $SHELL_OPENCL_DEVICE, else the first GPU
-///     auto resident = gpu.upload(structure);  // the structure, once; it must outlive `resident`
+///     auto resident = gpu.upload(structure);  // a copy, once (or pass a shared_ptr to share it)
 ///     std::vector<float> drr = resident.path_integrals(rays);
 ///     double kernel_s = resident.last_timing().kernel_s;  // from profiling events
 ///
@@ -15,6 +15,7 @@
 /// walk that broke its step bound. Nothing falls back silently to another device.
 #pragma once
 
+#include "shell/backend.hpp"
 #include "shell/backends/opencl/walks_source.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
@@ -54,6 +55,7 @@
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <vector>
 
 namespace shell::opencl {
@@ -210,14 +212,15 @@ template <>
 struct device_attribute<object_list> : device_attribute<label> {};
 
 /// What a structure puts on the device: its kernels' name prefix, the Shell unit layout its
-/// program is built for, its buffers, and the bytes a walk's counted reads load.
+/// program is built for (SHELL_WALK_LAYOUT: a layout policy's name), its buffers (one or two),
+/// and the bytes a walk's counted reads load.
 template <class Structure>
 struct device_traits;
 
 template <attribute A, class Layout>
 struct device_traits<shell_structure<A, Layout>> {
     static constexpr const char* kernels = "shell";
-    static constexpr int layout = Layout::id;
+    static constexpr const char* layout = Layout::name;
     static std::vector<std::span<const std::byte>> buffers(const shell_structure<A, Layout>& s) {
         return {std::as_bytes(std::span(s.units))};
     }
@@ -229,7 +232,7 @@ struct device_traits<shell_structure<A, Layout>> {
 template <attribute A>
 struct device_traits<kdrope_structure<A>> {
     static constexpr const char* kernels = "kdrope";
-    static constexpr int layout = SHELL_LAYOUT_PAPER;
+    static constexpr const char* layout = paper_layout::name;
     static std::vector<std::span<const std::byte>> buffers(const kdrope_structure<A>& s) {
         return {std::as_bytes(std::span(s.nodes)), std::as_bytes(std::span(s.leaves))};
     }
@@ -242,7 +245,7 @@ struct device_traits<kdrope_structure<A>> {
 template <attribute A>
 struct device_traits<dda_structure<A>> {
     static constexpr const char* kernels = "dda";
-    static constexpr int layout = SHELL_LAYOUT_PAPER;
+    static constexpr const char* layout = paper_layout::name;
     static std::vector<std::span<const std::byte>> buffers(const dda_structure<A>& s) {
         return {std::as_bytes(std::span(s.values))};
     }
@@ -250,6 +253,30 @@ struct device_traits<dda_structure<A>> {
         return std::uint64_t(c.reads) * sizeof(std::uint32_t);
     }
 };
+
+/// Every walk kernel's arguments by position, as walks.cl's SHELL_WALK_KERNELS lays them out: the
+/// structure's two buffers (a placeholder where it has one), the rays, their count, the grid's
+/// size and spacing, the flag word, the output, then the mode's own inputs.
+enum class kernel_arg : cl_uint {
+    structure = 0, ///< and structure + 1
+    rays = 2,
+    ray_count = 3,
+    grid_dims = 4,
+    grid_spacing = 5,
+    flags = 6,
+    output = 7,
+    visit_offsets = 8, ///< NAME_visits: where each ray's visits start
+    triangles = 8,     ///< NAME_hits: the mesh's triangles, its object lists, any or closest
+    list_offsets = 9,
+    list_items = 10,
+    any_hit = 11,
+};
+
+/// Binds one kernel argument by name.
+template <class T>
+void bind(cl::Kernel& k, kernel_arg at, const T& value) {
+    k.setArg(static_cast<cl_uint>(at), value);
+}
 
 /// Seconds spent on the device by the last call, from profiling events.
 struct timing {
@@ -296,6 +323,10 @@ inline shell_ray_record device_record(const grid& g, const ray& r) {
     return out;
 }
 
+namespace detail {
+struct session;
+} // namespace detail
+
 /// Rays on the device for one grid, in batches that respect the device's largest allocation.
 class device_rays {
   public:
@@ -307,7 +338,7 @@ class device_rays {
     double prepare_seconds() const { return prepare_s_; }
 
   private:
-    friend class context;
+    friend struct detail::session;
     template <class>
     friend class resident;
     struct batch {
@@ -322,66 +353,75 @@ class device_rays {
     double prepare_s_ = 0.0;
 };
 
-template <class Structure>
-class resident;
-
-/// A mesh scene's triangles and object lists on one device, for first-hit walks.
+/// A mesh scene's triangles and object lists on one device, for first-hit walks. It holds its
+/// buffers and the grid they lie on, not the scene.
 class device_mesh {
   public:
-    const mesh_scene& scene() const { return *scene_; }
+    const shell::grid& grid() const { return grid_; }
     std::size_t bytes() const { return bytes_; }
 
   private:
-    friend class context;
+    friend struct detail::session;
     template <class>
     friend class resident;
-    const mesh_scene* scene_ = nullptr;
+    shell::grid grid_;
     cl::Buffer triangles_, offsets_, items_;
     std::size_t bytes_ = 0;
 };
 
-/// One device, its queue (with profiling) and its compiled programs.
-class context {
-  public:
-    /// Opens the device `request` names (see select_device) and reports it on `log`, if given.
-    explicit context(std::string_view request = {}, std::ostream* log = nullptr)
-        : context(select_device(request), log, 0) {}
+namespace detail {
 
-    /// Opens one device of devices().
-    static std::unique_ptr<context> open(device_info device, std::ostream* log = nullptr) {
-        return std::unique_ptr<context>(new context(std::move(device), log, 0));
+/// What a context shares with the structures uploaded through it: the device, its OpenCL context
+/// and queue, the launch shape. Each holds it by shared_ptr, so that a resident structure keeps
+/// its device's queue whatever the order of destruction.
+struct session {
+    device_info device;
+    cl::Context context;
+    cl::CommandQueue queue;
+    std::size_t work_group_size = 0;
+
+    /// A buffer of `bytes`, refused with the numbers when the device cannot hold it.
+    cl::Buffer allocate(std::size_t bytes, const std::string& what) {
+        if (bytes > device.max_allocation || bytes > device.global_memory)
+            throw error("OpenCL: " + what + " needs " + std::to_string(bytes >> 20) + " MiB; " +
+                        device.name + " allocates at most " +
+                        std::to_string(device.max_allocation >> 20) + " MiB at once");
+        return checked("allocating " + std::to_string(bytes) + " bytes for " + what, [&] {
+            return cl::Buffer(context, CL_MEM_READ_WRITE, std::max<std::size_t>(bytes, 1));
+        });
     }
 
-    const device_info& device() const { return device_; }
-    /// Work-group size of every launch; 0 lets the driver choose.
-    std::size_t work_group_size = 0;
-    /// Wall-clock seconds spent compiling programs so far.
-    double compile_seconds() const { return compile_s_; }
+    /// A buffer holding `bytes`, with the device seconds the copy took added to *seconds.
+    cl::Buffer put(std::span<const std::byte> bytes, const std::string& what,
+                   double* seconds = nullptr) {
+        cl::Buffer buffer = allocate(bytes.size(), what);
+        checked("uploading " + what, [&] {
+            if (bytes.empty()) return;
+            cl::Event done;
+            queue.enqueueWriteBuffer(buffer, CL_TRUE, 0, bytes.size(), bytes.data(), nullptr,
+                                     &done);
+            if (seconds) *seconds += event_seconds(done);
+        });
+        return buffer;
+    }
 
-    /// Uploads a structure; `s` must outlive the result, which maps walks back to its regions.
-    template <class Structure>
-    resident<Structure> upload(const Structure& s);
-
-    /// Uploads a mesh scene's triangles and object lists; `s` must outlive the result.
     device_mesh upload_mesh(const mesh_scene& s) {
         device_mesh out;
-        out.scene_ = &s;
-        auto put = [&](cl::Buffer& buffer, std::span<const std::byte> bytes, const char* what) {
-            buffer = allocate(bytes.size(), what);
-            checked(std::string("uploading ") + what, [&] {
-                if (!bytes.empty())
-                    queue_.enqueueWriteBuffer(buffer, CL_TRUE, 0, bytes.size(), bytes.data());
-            });
+        out.grid_ = s.grid;
+        auto put_part = [&](cl::Buffer& buffer, std::span<const std::byte> bytes,
+                            const char* what) {
+            buffer = put(bytes, what);
             out.bytes_ += bytes.size();
         };
-        put(out.triangles_, std::as_bytes(std::span(s.triangles)), "the mesh's triangles");
-        put(out.offsets_, std::as_bytes(std::span(s.lists.offsets)), "the object list offsets");
-        put(out.items_, std::as_bytes(std::span(s.lists.items)), "the object lists");
+        put_part(out.triangles_, std::as_bytes(std::span(s.triangles)), "the mesh's triangles");
+        put_part(out.offsets_, std::as_bytes(std::span(s.lists.offsets)),
+                 "the object list offsets");
+        put_part(out.items_, std::as_bytes(std::span(s.lists.items)), "the object lists");
         return out;
     }
 
     /// Validates the rays, takes them to the grid's index space and copies them to the device.
-    device_rays upload(std::span<const ray> rays, const grid& g) {
+    device_rays upload_rays(std::span<const ray> rays, const grid& g) {
         const auto start = std::chrono::steady_clock::now();
         require_valid(rays);
         std::vector<shell_ray_record> records(rays.size());
@@ -407,20 +447,57 @@ class context {
         out.prepare_s_ =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         const std::size_t per_batch = std::size_t(std::min<std::uint64_t>(
-            device_.max_allocation / sizeof(shell_ray_record), std::uint64_t(1) << 24));
+            device.max_allocation / sizeof(shell_ray_record), std::uint64_t(1) << 24));
         for (std::size_t first = 0; first < rays.size(); first += per_batch) {
             const std::size_t count = std::min(per_batch, rays.size() - first);
-            const std::size_t bytes = count * sizeof(shell_ray_record);
-            cl::Event done;
-            cl::Buffer buffer = allocate(bytes, "a batch of rays");
-            checked("uploading rays", [&] {
-                queue_.enqueueWriteBuffer(buffer, CL_TRUE, 0, bytes, records.data() + first,
-                                          nullptr, &done);
-            });
-            out.upload_s_ += event_seconds(done);
+            const cl::Buffer buffer = put(std::as_bytes(std::span(records).subspan(first, count)),
+                                          "a batch of rays", &out.upload_s_);
             out.batches_.push_back({buffer, first, count});
         }
         return out;
+    }
+};
+
+} // namespace detail
+
+template <class Structure>
+class resident;
+
+/// One device, its queue (with profiling) and its compiled programs.
+class context {
+  public:
+    /// Opens the device `request` names (see select_device) and reports it on `log`, if given.
+    explicit context(std::string_view request = {}, std::ostream* log = nullptr)
+        : context(select_device(request), log, 0) {}
+
+    /// Opens one device of devices().
+    static std::unique_ptr<context> open(device_info device, std::ostream* log = nullptr) {
+        return std::unique_ptr<context>(new context(std::move(device), log, 0));
+    }
+
+    const device_info& device() const { return session_->device; }
+    /// Work-group size of every launch from now on, by this context's uploads too; 0 lets the
+    /// driver choose.
+    void set_work_group_size(std::size_t size) { session_->work_group_size = size; }
+    std::size_t work_group_size() const { return session_->work_group_size; }
+    /// Wall-clock seconds spent compiling programs so far.
+    double compile_seconds() const { return compile_s_; }
+
+    /// Uploads a structure. The result shares `s` (and this device), so either may go first.
+    template <class Structure>
+    resident<std::remove_const_t<Structure>> upload(std::shared_ptr<Structure> s);
+    /// Uploads a copy of a structure (pass a shared_ptr to share it instead).
+    template <class Structure>
+    resident<Structure> upload(const Structure& s) {
+        return upload(std::make_shared<const Structure>(s));
+    }
+
+    /// Uploads a mesh scene's triangles and object lists.
+    device_mesh upload_mesh(const mesh_scene& s) { return session_->upload_mesh(s); }
+
+    /// Validates the rays, takes them to the grid's index space and copies them to the device.
+    device_rays upload(std::span<const ray> rays, const grid& g) {
+        return session_->upload_rays(rays, g);
     }
 
     /// Options every program is built with: OpenCL C 1.2, then $SHELL_OPENCL_OPTIONS (a vendor's
@@ -435,29 +512,30 @@ class context {
     /// Appended to the build options of programs compiled from now on.
     std::string extra_build_options;
 
-    /// The walks' program for an attribute decoding and a Shell unit layout (SHELL_LAYOUT_*),
-    /// compiled on first use; its record layouts are checked against the host's before it is
-    /// returned.
-    const cl::Program& program(const std::string& decode, int layout = SHELL_LAYOUT_PAPER) {
+    /// The walks' program for an attribute decoding and a Shell unit layout (a layout policy's
+    /// name), compiled on first use; its record layouts are checked against the host's before it
+    /// is returned.
+    const cl::Program& program(const std::string& decode,
+                               const std::string& layout = paper_layout::name) {
         const std::string defines = "#define SHELL_DECODE(bits) (" + decode + ")\n" +
-                                    "#define SHELL_LAYOUT " + std::to_string(layout) + "\n";
+                                    "#define SHELL_WALK_LAYOUT " + layout + "\n";
         const std::string key = build_options() + "\n" + defines;
         auto found = programs_.find(key);
         if (found != programs_.end()) return found->second;
         const std::string source = defines + kernels::walks;
         const auto start = std::chrono::steady_clock::now();
         cl::Program program =
-            checked("creating the program", [&] { return cl::Program(context_, source); });
+            checked("creating the program", [&] { return cl::Program(session_->context, source); });
         try {
-            program.build(std::vector<cl::Device>{device_.handle}, build_options().c_str());
+            program.build(std::vector<cl::Device>{device().handle}, build_options().c_str());
         } catch (const cl::Error& e) {
             std::string log;
             try {
-                log = program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_.handle).c_str();
+                log = program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device().handle).c_str();
             } catch (const cl::Error&) {
                 log = "(no build log)";
             }
-            throw error("OpenCL: kernel build failed on " + device_.name + " (" +
+            throw error("OpenCL: kernel build failed on " + device().name + " (" +
                         status_name(e.err()) + "):\n" + log);
         }
         compile_s_ +=
@@ -468,16 +546,10 @@ class context {
 
     /// A buffer of `bytes`, refused with the numbers when the device cannot hold it.
     cl::Buffer allocate(std::size_t bytes, const std::string& what) {
-        if (bytes > device_.max_allocation || bytes > device_.global_memory)
-            throw error("OpenCL: " + what + " needs " + std::to_string(bytes >> 20) + " MiB; " +
-                        device_.name + " allocates at most " +
-                        std::to_string(device_.max_allocation >> 20) + " MiB at once");
-        return checked("allocating " + std::to_string(bytes) + " bytes for " + what, [&] {
-            return cl::Buffer(context_, CL_MEM_READ_WRITE, std::max<std::size_t>(bytes, 1));
-        });
+        return session_->allocate(bytes, what);
     }
 
-    cl::CommandQueue& queue() { return queue_; }
+    cl::CommandQueue& queue() { return session_->queue; }
 
     /// The device's sizes and offsets of the shared records, in SHELL_DEVICE_LAYOUT's order, as
     /// the program's probe kernel reads them.
@@ -487,20 +559,27 @@ class context {
             cl::Buffer buffer = allocate(out.size() * sizeof(cl_uint), "the layout probe");
             cl::Kernel probe(program, "shell_layout_probe");
             probe.setArg(0, buffer);
-            queue_.enqueueNDRangeKernel(probe, cl::NullRange, cl::NDRange(1));
-            queue_.enqueueReadBuffer(buffer, CL_TRUE, 0, out.size() * sizeof(cl_uint), out.data());
+            queue().enqueueNDRangeKernel(probe, cl::NullRange, cl::NDRange(1));
+            queue().enqueueReadBuffer(buffer, CL_TRUE, 0, out.size() * sizeof(cl_uint), out.data());
         });
         return out;
     }
 
   private:
-    context(device_info device, std::ostream* log, int) : device_(std::move(device)) {
-        checked("creating a context on " + device_.name, [&] {
-            context_ = cl::Context(device_.handle);
-            queue_ = cl::CommandQueue(context_, device_.handle, CL_QUEUE_PROFILING_ENABLE);
+    template <class>
+    friend class resident;
+
+    context(device_info device, std::ostream* log, int)
+        : session_(std::make_shared<detail::session>()) {
+        session_->device = std::move(device);
+        checked("creating a context on " + session_->device.name, [&] {
+            session_->context = cl::Context(session_->device.handle);
+            session_->queue = cl::CommandQueue(session_->context, session_->device.handle,
+                                               CL_QUEUE_PROFILING_ENABLE);
         });
         if (log)
-            *log << "OpenCL device [" << device_.index << "]: " << device_.description() << "\n";
+            *log << "OpenCL device [" << session_->device.index
+                 << "]: " << session_->device.description() << "\n";
     }
 
     /// Throws unless the device's sizes and offsets of the shared records equal the host's.
@@ -508,48 +587,46 @@ class context {
         const std::vector<cl_uint> host = host_layout(), device = device_layout(program);
         for (std::size_t i = 0; i < host.size(); ++i)
             if (host[i] != device[i])
-                throw error("OpenCL: " + device_.name +
+                throw error("OpenCL: " + this->device().name +
                             " lays out the shared records differently from the host (entry " +
                             std::to_string(i) + " of SHELL_DEVICE_LAYOUT: host " +
                             std::to_string(host[i]) + ", device " + std::to_string(device[i]) +
                             ")");
     }
 
-    device_info device_;
-    cl::Context context_;
-    cl::CommandQueue queue_;
+    std::shared_ptr<detail::session> session_;
     std::map<std::string, cl::Program> programs_;
     double compile_s_ = 0.0;
 };
 
-/// A structure on one device, ready to walk rays.
+/// A structure on one device, ready to walk rays: a model of shell::backend. It holds the
+/// structure it maps walks back to and the device session, so it outlives neither.
 template <class Structure>
 class resident {
     using traits = device_traits<Structure>;
     using A = typename Structure::attribute_type;
 
   public:
-    resident(context& c, const Structure& s) : context_(&c), structure_(&s) {
+    resident(context& c, std::shared_ptr<const Structure> s)
+        : session_(c.session_), structure_(std::move(s)) {
         program_ = c.program(device_attribute<A>::decode, traits::layout);
-        for (std::span<const std::byte> bytes : traits::buffers(s)) {
-            cl::Buffer b = c.allocate(bytes.size(), std::string(traits::kernels) + " structure");
-            cl::Event done;
-            checked("uploading the structure", [&] {
-                c.queue().enqueueWriteBuffer(b, CL_TRUE, 0, bytes.size(), bytes.data(), nullptr,
-                                             &done);
-            });
-            upload_s_ += event_seconds(done);
+        for (std::span<const std::byte> bytes : traits::buffers(*structure_)) {
+            buffers_.push_back(
+                session_->put(bytes, std::string(traits::kernels) + " structure", &upload_s_));
             bytes_ += bytes.size();
-            buffers_.push_back(b);
         }
+        // Kernels take two structure buffers; a one-buffer structure's second is a placeholder.
+        if (buffers_.size() < 2) buffers_.push_back(session_->allocate(4, "a placeholder"));
+        flags_ = session_->allocate(sizeof(cl_uint), "the flag word");
         for (int a = 0; a < 3; ++a) {
-            dims_.s[a] = s.grid.dims[a];
-            spacing_.s[a] = cl_float(s.grid.spacing[a]);
+            dims_.s[a] = structure_->grid.dims[a];
+            spacing_.s[a] = cl_float(structure_->grid.spacing[a]);
         }
         dims_.s[3] = 0;
         spacing_.s[3] = 0.0f;
     }
 
+    const Structure& structure() const { return *structure_; }
     std::size_t bytes() const { return bytes_; }
     double upload_seconds() const { return upload_s_; }
     const timing& last_timing() const { return last_; }
@@ -560,7 +637,7 @@ class resident {
         return out;
     }
     std::vector<float> path_integrals(std::span<const ray> rays) {
-        return path_integrals(context_->upload(rays, structure_->grid));
+        return path_integrals(upload(rays));
     }
 
     /// Per ray: regions visited, per-region reads and other reads (an instrumented run).
@@ -569,23 +646,30 @@ class resident {
         run<shell_walk_counts>(rays, "_counts", out.data());
         return out;
     }
+    std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) {
+        return walk_counts(upload(rays));
+    }
 
     /// What the paper counts, summed over the rays; bytes as the device's loads fetch them.
-    walk_totals count_walks(const device_rays& rays) {
-        walk_totals totals;
-        totals.rays = rays.size();
-        for (const shell_walk_counts& c : walk_counts(rays)) {
-            totals.regions += c.regions;
-            totals.reads += c.reads + c.extra_reads;
-            totals.passes += c.passes;
-            totals.bytes += traits::bytes(c);
+    walk_totals count_walks(const device_rays& rays) { return totals(walk_counts(rays)); }
+    walk_totals count_walks(std::span<const ray> rays) { return count_walks(upload(rays)); }
+
+    /// walk_counts summed as count_walks sums them.
+    static walk_totals totals(std::span<const shell_walk_counts> counts) {
+        walk_totals out;
+        out.rays = counts.size();
+        for (const shell_walk_counts& c : counts) {
+            out.regions += c.regions;
+            out.reads += c.reads + c.extra_reads;
+            out.passes += c.passes;
+            out.bytes += traits::bytes(c);
         }
-        return totals;
+        return out;
     }
 
     /// The regions each ray crosses with positive length, in region ids (as scalar::region_lists).
     std::vector<std::vector<region_segment>> region_lists(std::span<const ray> rays) {
-        const device_rays uploaded = context_->upload(rays, structure_->grid);
+        const device_rays uploaded = upload(rays);
         const std::vector<shell_walk_counts> counts = walk_counts(uploaded);
         std::vector<std::vector<region_segment>> lists(rays.size());
         for (const auto& b : uploaded.batches_) {
@@ -597,21 +681,18 @@ class resident {
                 offsets[i + 1] = cl_uint(next);
             }
             std::vector<shell_visit_record> visits(std::max<std::size_t>(offsets.back(), 1));
-            cl::Buffer offset_buffer =
-                context_->allocate(offsets.size() * sizeof(cl_uint), "region list offsets");
-            cl::Buffer visit_buffer =
-                context_->allocate(visits.size() * sizeof(shell_visit_record), "region lists");
+            const cl::Buffer offset_buffer =
+                session_->put(std::as_bytes(std::span(offsets)), "region list offsets");
+            const cl::Buffer visit_buffer =
+                session_->allocate(visits.size() * sizeof(shell_visit_record), "region lists");
             checked("listing regions", [&] {
-                context_->queue().enqueueWriteBuffer(
-                    offset_buffer, CL_TRUE, 0, offsets.size() * sizeof(cl_uint), offsets.data());
                 cl::Kernel k = kernel("_visits", b);
-                k.setArg(arg_ + 4, offset_buffer);
-                k.setArg(arg_ + 5, visit_buffer);
-                k.setArg(arg_ + 6, flags_);
+                bind(k, kernel_arg::output, visit_buffer);
+                bind(k, kernel_arg::visit_offsets, offset_buffer);
                 launch(k, b.count);
-                context_->queue().enqueueReadBuffer(visit_buffer, CL_TRUE, 0,
-                                                    visits.size() * sizeof(shell_visit_record),
-                                                    visits.data());
+                session_->queue.enqueueReadBuffer(visit_buffer, CL_TRUE, 0,
+                                                  visits.size() * sizeof(shell_visit_record),
+                                                  visits.data());
             });
             check_flags();
             for (std::size_t i = 0; i < b.count; ++i) {
@@ -631,17 +712,16 @@ class resident {
     /// closest hit of each ray in [t_min, t_max], or with `any` whether it hits at all there
     /// (the triangle of some hit, t and barycentrics of that hit).
     std::vector<hit> first_hits(const device_rays& rays, const device_mesh& mesh, bool any) {
-        const grid& g = mesh.scene().grid;
+        const grid& g = mesh.grid();
         if (g.dims != structure_->grid.dims || g.spacing != structure_->grid.spacing ||
             g.origin != structure_->grid.origin)
             throw error("OpenCL: the mesh scene lies on another grid than the structure");
         std::vector<shell_hit_record> records(rays.size());
         run<shell_hit_record>(rays, "_hits", records.data(), [&](cl::Kernel& k) {
-            k.setArg(arg_ + 4, mesh.triangles_);
-            k.setArg(arg_ + 5, mesh.offsets_);
-            k.setArg(arg_ + 6, mesh.items_);
-            k.setArg(arg_ + 7, cl_int(any ? 1 : 0));
-            return arg_ + 8;
+            bind(k, kernel_arg::triangles, mesh.triangles_);
+            bind(k, kernel_arg::list_offsets, mesh.offsets_);
+            bind(k, kernel_arg::list_items, mesh.items_);
+            bind(k, kernel_arg::any_hit, cl_int(any ? 1 : 0));
         });
         std::vector<hit> out(rays.size());
         for (std::size_t i = 0; i < out.size(); ++i) {
@@ -651,40 +731,47 @@ class resident {
         return out;
     }
     std::vector<hit> first_hits(std::span<const ray> rays, const device_mesh& mesh, bool any) {
-        return first_hits(context_->upload(rays, structure_->grid), mesh, any);
+        return first_hits(upload(rays), mesh, any);
+    }
+    /// The same, uploading the scene's triangles and lists for this call.
+    std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
+        return first_hits(rays, session_->upload_mesh(scene), any);
     }
 
   private:
-    /// The kernel `suffix` with the structure, the batch's rays and the grid's size; its outputs
-    /// go at arg_ + 4 onwards.
+    device_rays upload(std::span<const ray> rays) {
+        return session_->upload_rays(rays, structure_->grid);
+    }
+
+    /// The kernel `suffix` with every argument but its output and its mode's inputs bound, and
+    /// the flag word cleared.
     cl::Kernel kernel(const char* suffix, const device_rays::batch& b) {
         cl::Kernel k(program_, (std::string(traits::kernels) + suffix).c_str());
-        cl_uint arg = 0;
-        for (const cl::Buffer& buffer : buffers_) k.setArg(arg++, buffer);
-        arg_ = arg;
-        k.setArg(arg++, b.buffer);
-        k.setArg(arg++, cl_uint(b.count));
-        k.setArg(arg++, dims_);
-        k.setArg(arg++, spacing_);
-        if (!flags_()) flags_ = context_->allocate(sizeof(cl_uint), "the flag word");
+        k.setArg(static_cast<cl_uint>(kernel_arg::structure), buffers_[0]);
+        k.setArg(static_cast<cl_uint>(kernel_arg::structure) + 1, buffers_[1]);
+        bind(k, kernel_arg::rays, b.buffer);
+        bind(k, kernel_arg::ray_count, cl_uint(b.count));
+        bind(k, kernel_arg::grid_dims, dims_);
+        bind(k, kernel_arg::grid_spacing, spacing_);
+        bind(k, kernel_arg::flags, flags_);
         const cl_uint zero = 0;
-        context_->queue().enqueueWriteBuffer(flags_, CL_TRUE, 0, sizeof zero, &zero);
+        session_->queue.enqueueWriteBuffer(flags_, CL_TRUE, 0, sizeof zero, &zero);
         return k;
     }
 
     void launch(cl::Kernel& k, std::size_t count) {
-        const std::size_t local = context_->work_group_size;
+        const std::size_t local = session_->work_group_size;
         const std::size_t global = local ? (count + local - 1) / local * local : count;
         cl::Event done;
-        context_->queue().enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(global),
-                                               local ? cl::NDRange(local) : cl::NullRange, nullptr,
-                                               &done);
+        session_->queue.enqueueNDRangeKernel(k, cl::NullRange, cl::NDRange(global),
+                                             local ? cl::NDRange(local) : cl::NullRange, nullptr,
+                                             &done);
         done.wait();
         last_.kernel_s += event_seconds(done);
     }
 
-    /// Runs the kernel `suffix` over every batch, each writing one T per ray into out. `inputs`
-    /// sets the kernel's further inputs from arg_ + 4 and returns the argument after them.
+    /// Runs the kernel `suffix` over every batch, each writing one T per ray into out; `inputs`
+    /// binds the mode's own inputs.
     template <class T, class Inputs>
     void run(const device_rays& rays, const char* suffix, T* out, Inputs&& inputs) {
         const grid& g = structure_->grid;
@@ -694,15 +781,14 @@ class resident {
         last_ = timing{rays.upload_seconds(), 0.0, 0.0};
         for (const auto& b : rays.batches_) {
             checked(std::string("running ") + traits::kernels + suffix, [&] {
-                cl::Buffer results = context_->allocate(b.count * sizeof(T), "results");
+                cl::Buffer results = session_->allocate(b.count * sizeof(T), "results");
                 cl::Kernel k = kernel(suffix, b);
-                const cl_uint at = inputs(k);
-                k.setArg(at, results);
-                k.setArg(at + 1, flags_);
+                bind(k, kernel_arg::output, results);
+                inputs(k);
                 launch(k, b.count);
                 cl::Event done;
-                context_->queue().enqueueReadBuffer(results, CL_TRUE, 0, b.count * sizeof(T),
-                                                    out + b.first, nullptr, &done);
+                session_->queue.enqueueReadBuffer(results, CL_TRUE, 0, b.count * sizeof(T),
+                                                  out + b.first, nullptr, &done);
                 last_.download_s += event_seconds(done);
             });
             check_flags();
@@ -711,13 +797,13 @@ class resident {
 
     template <class T>
     void run(const device_rays& rays, const char* suffix, T* out) {
-        run<T>(rays, suffix, out, [&](cl::Kernel&) { return arg_ + 4; });
+        run<T>(rays, suffix, out, [](cl::Kernel&) {});
     }
 
     void check_flags() {
         cl_uint flags = 0;
         checked("reading the flag word", [&] {
-            context_->queue().enqueueReadBuffer(flags_, CL_TRUE, 0, sizeof flags, &flags);
+            session_->queue.enqueueReadBuffer(flags_, CL_TRUE, 0, sizeof flags, &flags);
         });
         if (flags & SHELL_FLAG_STEP_BOUND)
             throw std::logic_error(std::string(traits::kernels) +
@@ -726,12 +812,11 @@ class resident {
             throw invalid_ray("invalid ray: a direction vanishes at the device's float precision");
     }
 
-    context* context_;
-    const Structure* structure_;
+    std::shared_ptr<detail::session> session_;
+    std::shared_ptr<const Structure> structure_;
     cl::Program program_;
     std::vector<cl::Buffer> buffers_;
     cl::Buffer flags_;
-    cl_uint arg_ = 0;
     cl_int4 dims_{};
     cl_float4 spacing_{};
     std::size_t bytes_ = 0;
@@ -739,9 +824,11 @@ class resident {
     timing last_;
 };
 
+static_assert(backend<resident<shell_structure<density>>>);
+
 template <class Structure>
-resident<Structure> context::upload(const Structure& s) {
-    return resident<Structure>(*this, s);
+resident<std::remove_const_t<Structure>> context::upload(std::shared_ptr<Structure> s) {
+    return resident<std::remove_const_t<Structure>>(*this, std::move(s));
 }
 
 /// Path integrals of rays through a structure on the device `request` names (one-shot use; keep a

@@ -1,11 +1,19 @@
-/// The scalar backend: the reference traversal, one ray per task on every CPU core.
+/// The scalar backend: the reference traversal, one ray per task on every CPU core, in double.
+///
+///     auto cpu = shell::scalar::resident(structure);   // a copy (or a shared_ptr to share it)
+///     std::vector<float> drr = cpu.path_integrals(rays);
+///
+/// The free functions below do the same for a structure the caller keeps.
 #pragma once
 
+#include "shell/backend.hpp"
+#include "shell/mesh.hpp"
 #include "shell/parallel.hpp"
 #include "shell/queries.hpp"
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
 
+#include <memory>
 #include <span>
 #include <type_traits>
 #include <vector>
@@ -40,6 +48,25 @@ std::vector<std::vector<region_segment>> region_lists(const Structure& s,
     return trace(s, rays, region_list<Structure>{s});
 }
 
+/// The closest hit (any = false) or some hit (any = true) of every ray on a mesh scene.
+template <class Structure>
+std::vector<hit> first_hits(const Structure& s, std::span<const ray> rays, const mesh_scene& scene,
+                            bool any) {
+    return any ? trace(s, rays, any_hit(scene)) : trace(s, rays, closest_hit(scene));
+}
+
+/// Per ray: what its walk counted, as a device walk counts it.
+template <class Structure>
+std::vector<shell_walk_counts> walk_counts(const Structure& s, std::span<const ray> rays) {
+    require_valid(rays);
+    std::vector<shell_walk_counts> counts(rays.size());
+    parallel_for(rays.size(), [&](std::size_t i) {
+        path_integral<typename Structure::attribute_type> q;
+        counts[i] = count_walk(s, rays[i], q);
+    });
+    return counts;
+}
+
 /// Walks every ray once, counting regions visited, reads and bytes read.
 template <class Structure>
 walk_totals count_walks(const Structure& s, std::span<const ray> rays) {
@@ -59,5 +86,41 @@ walk_totals count_walks(const Structure& s, std::span<const ray> rays) {
     }
     return totals;
 }
+
+/// A structure held for the scalar backend: a model of shell::backend.
+template <class Structure>
+class resident {
+  public:
+    explicit resident(std::shared_ptr<const Structure> s) : structure_(std::move(s)) {}
+    /// Holds a copy of `s`.
+    explicit resident(const Structure& s) : structure_(std::make_shared<const Structure>(s)) {}
+
+    const Structure& structure() const { return *structure_; }
+
+    std::vector<float> path_integrals(std::span<const ray> rays) const {
+        return scalar::path_integrals(*structure_, rays);
+    }
+    std::vector<std::vector<region_segment>> region_lists(std::span<const ray> rays) const {
+        return scalar::region_lists(*structure_, rays);
+    }
+    std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene,
+                                bool any) const {
+        return scalar::first_hits(*structure_, rays, scene, any);
+    }
+    std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) const {
+        return scalar::walk_counts(*structure_, rays);
+    }
+    walk_totals count_walks(std::span<const ray> rays) const {
+        return scalar::count_walks(*structure_, rays);
+    }
+
+  private:
+    std::shared_ptr<const Structure> structure_;
+};
+
+template <class Structure>
+resident(std::shared_ptr<Structure>) -> resident<std::remove_const_t<Structure>>;
+
+static_assert(backend<resident<shell_structure<density>>>);
 
 } // namespace shell::scalar

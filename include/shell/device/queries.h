@@ -1,0 +1,58 @@
+/// The visit steps of the built-in walk queries, in the C subset of shell_step.h: what a path
+/// integral adds per region and how a first-hit query tests a region and decides to stop. The
+/// scalar backend's queries (shell/queries.hpp, shell/mesh.hpp) and the OpenCL kernels' sink
+/// (backends/opencl/kernels/walks.cl) both call these.
+#ifndef SHELL_DEVICE_QUERIES_H
+#define SHELL_DEVICE_QUERIES_H
+
+#include "shell/device/shell_step.h"
+#include "shell/device/triangle_hit.h"
+
+/// One region on a ray, as a walk hands it to its query: the region's handle (a Shell SR base,
+/// a Kd-rope leaf, a DDA voxel), where the ray is inside it, and its encoded attribute.
+typedef struct {
+    shell_u32 base;
+    shell_real t_enter;
+    shell_real t_exit;
+    shell_u32 attribute;
+} shell_region_visit;
+
+/// A path integral's sum after one more region, whose attribute decodes to `value`: value x
+/// length in the ray's parameter (the caller scales the sum to world units once). One
+/// expression, so that a device may fuse the multiply and the add as it always has.
+SHELL_FN shell_real shell_path_add(shell_real sum, shell_real value, shell_region_visit v) {
+    return sum + value * (v.t_exit - v.t_enter);
+}
+
+/// A first-hit query's state: the ray prepared for the triangle test, the best hit so far and
+/// the start of the ray's interval.
+typedef struct {
+    shell_hit_ray ray;
+    shell_hit best;
+    shell_real t_min;
+} shell_hit_state;
+
+/// The state before the first region: no hit, the best t at the ray's t_max.
+SHELL_FN shell_hit_state shell_hit_begin(shell_index_ray r, shell_real t_min, shell_real t_max) {
+    shell_hit_state h;
+    h.ray = shell_hit_setup(r);
+    h.best.t = t_max;
+    h.best.u = 0;
+    h.best.v = 0;
+    h.best.triangle = SHELL_NO_TRIANGLE;
+    h.t_min = t_min;
+    return h;
+}
+
+/// Tests the object list a region's attribute names; returns 0 where the walk stops: at the
+/// first hit (any), or once the best hit lies within the regions walked so far (closest).
+SHELL_FN int shell_hit_visit(shell_hit_state* h, SHELL_GLOBAL const shell_triangle* triangles,
+                             SHELL_GLOBAL const shell_u32* offsets,
+                             SHELL_GLOBAL const shell_u32* items, int any, shell_region_visit v) {
+    int found =
+        shell_hit_list(&h->ray, triangles, offsets, items, v.attribute, h->t_min, any, &h->best);
+    if (any) return !found;
+    return !(h->best.triangle != SHELL_NO_TRIANGLE && h->best.t <= v.t_exit);
+}
+
+#endif

@@ -11,16 +11,19 @@
 // every backend must refuse. The judgement is tests/fuzz/judge.hpp's, the fuzz harnesses' own.
 #include "fuzz/judge.hpp"
 
-#include "shell/backends/opencl.hpp"
+#include "shell/backends/choice.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
 
 #include <chrono>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <optional>
 #include <random>
+#include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 using namespace shell;
@@ -184,8 +187,15 @@ int main(int argc, char** argv) {
     const auto kdrope = build_kdrope(s.parts, *s.tree);
     const auto dda = build_dda<density>(s.piecewise);
 
-    std::optional<opencl::context> gpu;
-    if (backend == "opencl" || backend == "all") gpu.emplace(device);
+    std::vector<backend_kind> kinds{backend_kind::scalar, backend_kind::opencl};
+    if (backend != "all") {
+        try {
+            kinds = {parse_backend(backend)};
+        } catch (const std::invalid_argument& e) {
+            std::fprintf(stderr, "shell_hostile_rays: %s\n", e.what());
+            return 2;
+        }
+    }
     const char* names[] = {"shell", "shell (faces)", "shell (compressed)", "kd-rope", "3d-dda"};
     std::vector<std::pair<std::string, tally>> rows;
     auto run = [&](const std::string& where, auto&& trace_with) {
@@ -197,32 +207,35 @@ int main(int argc, char** argv) {
         }
         for (int k = 0; k < 5; ++k) rows.push_back({where + " " + names[k], t[k]});
     };
-    // Every structure on one backend, each through `trace(structure, rays)`.
-    auto every_structure = [&](auto&& trace, auto&& held, auto&&... structures) {
-        return [&, trace, held](const std::vector<ray>& rays, tally* t) {
-            int k = 0;
-            (judge_batch(
-                 s, rays, [&](auto r) { return trace(structures, r); }, held, t[k++]),
-             ...);
+    // Every structure placed on one backend, each traced through shell::backend.
+    std::string devices;
+    for (const backend_kind kind : kinds) {
+        const backend_choice chosen(kind, device);
+        if (chosen.devices()) devices = "; OpenCL: " + chosen.description();
+        auto place = [&](const auto& st) {
+            return chosen.place(std::make_shared<const std::decay_t<decltype(st)>>(st));
         };
-    };
-    if (backend == "scalar" || backend == "all")
-        run("scalar", every_structure(
-                          [](const auto& st, auto r) { return scalar::path_integrals(st, r); },
-                          fuzz::detail::held_by_walk, s.structure, faces, compressed, kdrope, dda));
-    if (gpu) {
-        auto on_device = [](auto& resident, auto r) { return resident.path_integrals(r); };
-        auto paper_r = gpu->upload(s.structure);
-        auto faces_r = gpu->upload(faces);
-        auto compressed_r = gpu->upload(compressed);
-        auto kdrope_r = gpu->upload(kdrope);
-        auto dda_r = gpu->upload(dda);
-        run("opencl", every_structure(on_device, held_by_device, paper_r, faces_r, compressed_r,
-                                      kdrope_r, dda_r));
+        auto paper = place(s.structure);
+        auto faces_on = place(faces);
+        auto compressed_on = place(compressed);
+        auto kdrope_on = place(kdrope);
+        auto dda_on = place(dda);
+        const auto held = chosen.devices() ? held_by_device : fuzz::detail::held_by_walk;
+        run(chosen.devices() ? "opencl" : "scalar", [&](const std::vector<ray>& rays, tally* t) {
+            int k = 0;
+            auto judge = [&](auto& on) {
+                judge_batch(
+                    s, rays, [&](auto r) { return on.path_integrals(r); }, held, t[k++]);
+            };
+            judge(paper);
+            judge(faces_on);
+            judge(compressed_on);
+            judge(kdrope_on);
+            judge(dda_on);
+        });
     }
-    std::printf("%zu hostile rays per structure, 48x40x32 phantom, %zu regions%s%s\n", total,
-                s.parts.regions(), gpu ? "; OpenCL device: " : "",
-                gpu ? gpu->device().name.c_str() : "");
+    std::printf("%zu hostile rays per structure, 48x40x32 phantom, %zu regions%s\n", total,
+                s.parts.regions(), devices.c_str());
     std::printf("%-28s %10s %10s %10s %10s\n", "backend structure", "traced", "invalid",
                 "precision", "mismatches");
     std::size_t mismatches = 0;

@@ -254,7 +254,7 @@ nb::dict drr_result(std::vector<float>&& pixels, const rt::drr_request& q, std::
 nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponential) {
     if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
         throw std::invalid_argument("unknown structure " + q.structure + " (auto, shell or dda)");
-    if (q.backend != "scalar")
+    if (shell::parse_backend(q.backend) != shell::backend_kind::scalar)
         throw std::invalid_argument("a volume's DRRs are planned and traced on the scalar "
                                     "backend; build a Scene to trace on " +
                                     q.backend);
@@ -301,16 +301,10 @@ template <class Structure>
 std::vector<std::vector<float>> trace_views(const Structure& s,
                                             const std::vector<shell::drr_view>& views,
                                             const std::string& backend, const std::string& device) {
+    const shell::backend_choice chosen(shell::parse_backend(backend), device);
+    auto on = chosen.place(std::make_shared<const Structure>(s));
     std::vector<std::vector<float>> images;
-    if (backend == "opencl") {
-        shell::opencl::device_pool pool(device);
-        auto spread = pool.upload(s);
-        for (const shell::drr_view& v : views)
-            images.push_back(spread.path_integrals(shell::drr_rays(v)));
-    } else {
-        for (const shell::drr_view& v : views)
-            images.push_back(shell::scalar::path_integrals(s, shell::drr_rays(v)));
-    }
+    for (const shell::drr_view& v : views) images.push_back(on.path_integrals(shell::drr_rays(v)));
     return images;
 }
 
@@ -321,8 +315,7 @@ nb::dict drr_scene(const py_scene& in, const rt::drr_request& q, bool exponentia
         q.structure != "dda")
         throw std::invalid_argument("unknown structure " + q.structure +
                                     " (auto, shell, kdrope or dda)");
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    shell::parse_backend(q.backend);
     rt::detail::check_tolerance(q, true);
     if (q.hu_conversion == "linear")
         throw std::invalid_argument("a scene's values were converted when it was built: drop "
@@ -403,20 +396,17 @@ template <class Structure>
 nb::dict trace_through(const Structure& s, std::span<const shell::ray> rays,
                        const std::string& query, const std::string& backend,
                        const std::string& device) {
-    std::optional<shell::opencl::context> gpu;
     std::vector<float> integrals;
     std::vector<std::vector<shell::region_segment>> lists;
     {
         nb::gil_scoped_release unlocked;
         shell::require_valid(rays);
-        if (backend == "opencl") gpu.emplace(device);
-        std::optional<shell::opencl::resident<Structure>> resident;
-        if (gpu) resident.emplace(gpu->upload(s));
+        const shell::backend_choice chosen(shell::parse_backend(backend), device);
+        auto on = chosen.place(std::make_shared<const Structure>(s));
         if (query == "integrals")
-            integrals =
-                resident ? resident->path_integrals(rays) : shell::scalar::path_integrals(s, rays);
+            integrals = on.path_integrals(rays);
         else
-            lists = resident ? resident->region_lists(rays) : shell::scalar::region_lists(s, rays);
+            lists = on.region_lists(rays);
     }
     nb::dict d;
     if (query == "integrals") {
@@ -450,8 +440,7 @@ nb::dict trace_through(const Structure& s, std::span<const shell::ray> rays,
 void check_trace(const std::string& query, const std::string& backend) {
     if (query != "integrals" && query != "regions")
         throw std::invalid_argument("--query must be integrals or regions");
-    if (backend != "scalar" && backend != "opencl")
-        throw std::invalid_argument("unknown backend " + backend + " (scalar or opencl)");
+    shell::parse_backend(backend);
 }
 
 nb::dict trace_scene(const py_scene& in, const ray_array& a, const std::string& query,
@@ -560,8 +549,7 @@ nb::ndarray<nb::numpy, std::uint8_t> render(const std::string& mesh, std::array<
     q.device = device;
     if (q.structure != "shell" && q.structure != "kdrope")
         throw std::invalid_argument("unknown structure " + q.structure + " (shell or kdrope)");
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    shell::parse_backend(q.backend);
     if (q.width < 1 || q.height < 1 || q.resolution < 1)
         throw std::invalid_argument("the image size and the resolution must be at least 1");
     std::vector<std::uint8_t> pixels;

@@ -3,9 +3,7 @@
 /// Kept apart from main.cpp so that the tests run the commands themselves.
 #pragma once
 
-#include "shell/backends/multi_device.hpp"
-#include "shell/backends/opencl.hpp"
-#include "shell/backends/scalar.hpp"
+#include "shell/backends/choice.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/drr.hpp"
@@ -548,18 +546,9 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
 
     // One device or several (--device all, all:TEXT, or a list): each view's rays are spread
     // over them. The structure must fit the smallest.
-    std::optional<opencl::device_pool> gpu;
-    const opencl::device_info* device = nullptr;
-    if (q.backend == "opencl") {
-        gpu.emplace(q.device);
-        summary.device = gpu->description();
-        for (std::size_t d = 0; d < gpu->size(); ++d) {
-            const opencl::device_info& info = (*gpu)[d].device();
-            if (!device || std::min(info.max_allocation, info.global_memory) <
-                               std::min(device->max_allocation, device->global_memory))
-                device = &info;
-        }
-    }
+    const backend_choice chosen(parse_backend(q.backend), q.device);
+    if (chosen.devices()) summary.device = chosen.description();
+    const opencl::device_info* device = chosen.smallest_device();
 
     // The structure, asked for or planned. The planner, and any lossy partition, need each
     // view's lattice of pixels traced exactly.
@@ -601,17 +590,13 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
 
     phase = clock::now();
     std::function<std::vector<float>(const std::vector<ray>&)> trace;
-    // `trace` owns the structure (and, on a device, its resident copy).
+    // `trace` owns the structure on its backend.
     auto serve = [&](auto built) {
         using S = decltype(built);
-        auto held = std::make_shared<S>(std::move(built));
-        summary.structure_bytes = held->bytes();
-        if (gpu) {
-            auto spread = std::make_shared<opencl::pooled<S>>(gpu->upload(*held));
-            trace = [spread, held](const std::vector<ray>& r) { return spread->path_integrals(r); };
-        } else {
-            trace = [held](const std::vector<ray>& r) { return scalar::path_integrals(*held, r); };
-        }
+        summary.structure_bytes = built.bytes();
+        auto on =
+            std::make_shared<placed<S>>(chosen.place(std::make_shared<const S>(std::move(built))));
+        trace = [on](const std::vector<ray>& r) { return on->path_integrals(r); };
     };
     report(progress, "building the " + structure + " structure");
     if (structure == "shell") summary.layout = L::name;
@@ -691,8 +676,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         q.structure != "dda")
         throw std::invalid_argument("unknown structure " + q.structure +
                                     " (auto, shell, kdrope or dda)");
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    parse_backend(q.backend);
     detail::require_input(q.volume);
     const bool scene_input = detail::is_scene(q.volume);
     detail::check_tolerance(q, scene_input);

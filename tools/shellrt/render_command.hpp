@@ -4,8 +4,7 @@
 /// tests run the command itself.
 #pragma once
 
-#include "shell/backends/multi_device.hpp"
-#include "shell/backends/scalar.hpp"
+#include "shell/backends/choice.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/io/image_output.hpp"
 #include "shell/io/mesh.hpp"
@@ -57,32 +56,25 @@ namespace detail {
 
 /// Primary and shadow hits through one structure, timed.
 template <class Structure>
-void trace_render(const render_request& q, const Structure& structure, const mesh_scene& scene,
+void trace_render(const render_request& q, Structure&& structure, const mesh_scene& scene,
                   std::span<const ray> primary, std::vector<hit>& hits, std::vector<ray>& shadow,
                   std::vector<hit>& shadow_hits, double offset, render_summary& summary) {
-    if (q.backend == "opencl") {
-        // One device (its kernel time) or several (the batch's wall-clock time, transfers in).
-        opencl::device_pool pool(q.device);
-        summary.device = pool.description();
-        auto spread = pool.upload(structure);
-        auto seconds = [&] {
-            return pool.size() == 1 ? spread.last_shares()[0].kernel_s : spread.last_wall_seconds();
-        };
-        hits = spread.first_hits(primary, scene, false);
-        summary.primary_s = seconds();
-        shadow = shadow_rays(primary, hits, q.light, offset);
-        shadow_hits = spread.first_hits(shadow, scene, true);
-        summary.shadow_s = seconds();
-        return;
-    }
-    summary.device = "scalar backend, " + std::to_string(hardware_threads()) + " threads";
-    auto start = std::chrono::steady_clock::now();
-    hits = scalar::trace(structure, primary, closest_hit(scene));
-    summary.primary_s = seconds_since(start);
+    const backend_choice chosen(parse_backend(q.backend), q.device);
+    summary.device = chosen.description();
+    auto on = chosen.place(std::make_shared<const std::decay_t<Structure>>(std::move(structure)));
+    // One device: its kernel time; several: the batch's wall-clock time, transfers in; the
+    // scalar backend: wall clock.
+    auto traced = [&](std::span<const ray> rays, bool any, std::vector<hit>& out) {
+        const auto start = std::chrono::steady_clock::now();
+        out = on.first_hits(rays, scene, any);
+        const auto* devices = on.on_devices();
+        if (!devices) return seconds_since(start);
+        return devices->last_shares().size() == 1 ? devices->last_shares()[0].kernel_s
+                                                  : devices->last_wall_seconds();
+    };
+    summary.primary_s = traced(primary, false, hits);
     shadow = shadow_rays(primary, hits, q.light, offset);
-    start = std::chrono::steady_clock::now();
-    shadow_hits = scalar::trace(structure, shadow, any_hit(scene));
-    summary.shadow_s = seconds_since(start);
+    summary.shadow_s = traced(shadow, true, shadow_hits);
 }
 
 } // namespace detail
@@ -90,8 +82,7 @@ void trace_render(const render_request& q, const Structure& structure, const mes
 inline render_summary run_render(const render_request& q) {
     if (q.structure != "shell" && q.structure != "kdrope")
         throw std::invalid_argument("unknown structure " + q.structure + " (shell or kdrope)");
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    parse_backend(q.backend);
     shell::detail::unit(q.light); // a zero light is refused before any work
     if (std::filesystem::path(q.output).extension() != ".png")
         throw std::invalid_argument(q.output + ": render writes PNG; name the image .png");
@@ -117,13 +108,15 @@ inline render_summary run_render(const render_request& q) {
     std::vector<hit> hits, shadow_hits;
     std::vector<ray> shadow;
     if (q.structure == "shell") {
-        const auto s = build_shell(vm.parts);
+        auto s = build_shell(vm.parts);
         summary.build_s = detail::seconds_since(start);
-        detail::trace_render(q, s, vm.scene, primary, hits, shadow, shadow_hits, offset, summary);
+        detail::trace_render(q, std::move(s), vm.scene, primary, hits, shadow, shadow_hits, offset,
+                             summary);
     } else {
-        const auto s = build_kdrope(vm.parts, vm.tree);
+        auto s = build_kdrope(vm.parts, vm.tree);
         summary.build_s = detail::seconds_since(start);
-        detail::trace_render(q, s, vm.scene, primary, hits, shadow, shadow_hits, offset, summary);
+        detail::trace_render(q, std::move(s), vm.scene, primary, hits, shadow, shadow_hits, offset,
+                             summary);
     }
     summary.primary_rays = primary.size();
     summary.shadow_rays = shadow.size();

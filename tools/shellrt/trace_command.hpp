@@ -71,19 +71,17 @@ inline void write_regions(const std::string& output,
 /// Traces the rays through one structure on the request's backend and writes the query's output;
 /// returns the integrals (empty for region lists) for the accuracy check.
 template <class Structure>
-std::vector<float> trace_through(const trace_request& q, const Structure& s,
-                                 std::optional<opencl::context>& gpu, const std::vector<ray>& rays,
+std::vector<float> trace_through(const trace_request& q, Structure&& s,
+                                 const backend_choice& chosen, const std::vector<ray>& rays,
                                  trace_summary& summary) {
     const auto start = clock::now();
-    std::optional<opencl::resident<Structure>> resident;
-    if (gpu) resident.emplace(gpu->upload(s));
+    auto on = chosen.place(std::make_shared<const std::decay_t<Structure>>(std::move(s)));
     if (q.query == "integrals") {
-        std::vector<float> out =
-            resident ? resident->path_integrals(rays) : scalar::path_integrals(s, rays);
+        std::vector<float> out = on.path_integrals(rays);
         summary.trace_s = seconds_since(start);
         return out;
     }
-    const auto lists = resident ? resident->region_lists(rays) : scalar::region_lists(s, rays);
+    const auto lists = on.region_lists(rays);
     summary.trace_s = seconds_since(start);
     write_regions(q.output, lists);
     return {};
@@ -92,9 +90,8 @@ std::vector<float> trace_through(const trace_request& q, const Structure& s,
 /// run_trace's work once the Shell layout is fixed.
 template <shell_layout L>
 trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, bool scene_input) {
-    std::optional<opencl::context> gpu;
-    if (q.backend == "opencl") gpu.emplace(q.device);
-    const opencl::device_info* device = gpu ? &gpu->device() : nullptr;
+    const backend_choice chosen(parse_backend(q.backend), q.device);
+    const opencl::device_info* device = chosen.smallest_device();
     trace_summary summary;
     summary.rays = rays.size();
     summary.tolerance = q.tolerance;
@@ -154,10 +151,10 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
     std::vector<float> out;
     if (structure == "dda") {
         check_fits("the 3D-DDA grid", v.grid.voxel_count() * sizeof(std::uint32_t), q, device);
-        const dda_structure<density> dda = exact ? std::move(*exact) : build_dda(v);
+        dda_structure<density> dda = exact ? std::move(*exact) : build_dda(v);
         summary.regions = v.grid.voxel_count();
         summary.build_s = seconds_since(phase);
-        out = trace_through(q, dda, gpu, rays, summary);
+        out = trace_through(q, std::move(dda), chosen, rays, summary);
     } else {
         std::optional<shell_structure<density, L>> built;
         if (!scene) {
@@ -175,10 +172,11 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
             summary.regions = v.grid.voxel_count();
             built.reset();
             summary.build_s = seconds_since(phase);
-            out = trace_through(q, *exact, gpu, rays, summary);
+            out = trace_through(q, std::move(*exact), chosen, rays, summary);
         } else {
             summary.build_s = seconds_since(phase);
-            out = trace_through(q, built ? *built : scene->shell, gpu, rays, summary);
+            out = trace_through(q, built ? std::move(*built) : std::move(scene->shell), chosen,
+                                rays, summary);
         }
     }
     // A lossy partition's integrals are measured on the samples; region lists are what they are.
@@ -202,8 +200,7 @@ inline trace_summary run_trace(const trace_request& q) {
     detail::require_input(q.rays);
     const bool scene_input = detail::is_scene(q.volume);
     detail::check_tolerance(q, scene_input);
-    if (q.backend != "scalar" && q.backend != "opencl")
-        throw std::invalid_argument("unknown backend " + q.backend + " (scalar or opencl)");
+    parse_backend(q.backend);
     io::check_writable(q.output, q.force);
     const std::vector<ray> rays = io::read_rays(q.rays);
     require_valid(rays);

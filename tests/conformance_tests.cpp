@@ -1,5 +1,5 @@
 // The conformance suite (testing/include/shell/testing/conformance.hpp) over the library's own
-// partitioners on the scalar and the OpenCL backends.
+// partitioners on every backend: scalar, one OpenCL device, a pool of them.
 #include "support/custom_partitions.hpp"
 
 #include "shell/partitioners/bsp.hpp"
@@ -77,7 +77,8 @@ using partitioner_policies =
                 hana::type<bsp_lossless>, hana::type<bsp_paper>, hana::type<voxel_regions>,
                 hana::type<guillotine_boxes>>;
 using backends = hana::tuple<hana::type<shell::testing::scalar_backend>,
-                             hana::type<shell::testing::opencl_backend>>;
+                             hana::type<shell::testing::opencl_backend>,
+                             hana::type<shell::testing::pooled_backend>>;
 
 TEST_CASE_TEMPLATE_APPLY(
     shell::testing::shell_conformance,

@@ -172,7 +172,7 @@ void check_combination() {
     check_path_integrals<B>(s, *structure, rays, P::epsilon);
     check_region_lists<B>(s, *structure, rays);
     check_walk_counts(s, *structure, rays);
-    if constexpr (requires { B::walk_counts(*structure, std::span<const ray>(rays)); })
+    if constexpr (requires { B::as_walked(*structure, std::span<const ray>(rays)); })
         check_device_counts<B>(s, *structure, rays);
 
     // The same rays agree with Shell's on the same partition and backend, and with the scalar

@@ -1,8 +1,10 @@
-/// The OpenCL backend as a policy of the oracle checks and the conformance suite: every check runs
-/// on the device $SHELL_OPENCL_DEVICE names (else the first GPU, else the first device), opened
-/// once per process.
+/// The OpenCL backends as policies of the oracle checks and the conformance suite: opencl_backend
+/// runs every check on the device $SHELL_OPENCL_DEVICE names (else the first GPU, else the first
+/// device), pooled_backend on the devices $SHELL_OPENCL_DEVICES names (else that one device), each
+/// opened once per process.
 #pragma once
 
+#include "shell/backends/multi_device.hpp"
 #include "shell/backends/opencl.hpp"
 #include "shell/testing/oracle_checks.hpp"
 
@@ -13,8 +15,8 @@
 
 namespace shell::testing {
 
-struct opencl_backend {
-    static constexpr const char* name = "opencl";
+/// What a device walks: float rays in index space, judged as such.
+struct device_walks {
     /// Float walks: each boundary parameter carries a float rounding of the index-space ray.
     static constexpr double tolerance = 1e-4;
     static constexpr double t_tolerance = 1e-5;
@@ -71,25 +73,30 @@ struct opencl_backend {
         }
         return w;
     }
+};
 
+struct opencl_backend : device_walks, through_backend<opencl_backend> {
+    static constexpr const char* name = "opencl";
     static opencl::context& device() {
         static opencl::context c({}, &std::cout);
         return c;
     }
     template <class Structure>
-    static std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays) {
-        return device().upload(s).path_integrals(rays);
+    static opencl::resident<Structure> place(const Structure& s) {
+        return device().upload(s);
+    }
+};
+
+/// The batch spread over a pool of devices (shell/backends/multi_device.hpp).
+struct pooled_backend : device_walks, through_backend<pooled_backend> {
+    static constexpr const char* name = "opencl (pooled)";
+    static opencl::device_pool& devices() {
+        static opencl::device_pool pool({}, &std::cout);
+        return pool;
     }
     template <class Structure>
-    static std::vector<std::vector<region_segment>> region_lists(const Structure& s,
-                                                                 std::span<const ray> rays) {
-        return device().upload(s).region_lists(rays);
-    }
-    template <class Structure>
-    static std::vector<shell_walk_counts> walk_counts(const Structure& s,
-                                                      std::span<const ray> rays) {
-        auto resident = device().upload(s);
-        return resident.walk_counts(device().upload(rays, s.grid));
+    static opencl::pooled<Structure> place(const Structure& s) {
+        return devices().upload(s);
     }
 };
 

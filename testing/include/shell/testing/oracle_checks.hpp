@@ -28,12 +28,32 @@ struct judged_ray {
     double scale = 1.0;
 };
 
+/// What every backend policy shares: a check places the structure on the backend
+/// (`Policy::place`, a model of shell::backend) and asks it through that interface only.
+template <class Policy>
+struct through_backend {
+    template <class Structure>
+    static std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays) {
+        return Policy::place(s).path_integrals(rays);
+    }
+    template <class Structure>
+    static std::vector<std::vector<region_segment>> region_lists(const Structure& s,
+                                                                 std::span<const ray> rays) {
+        return Policy::place(s).region_lists(rays);
+    }
+    template <class Structure>
+    static std::vector<shell_walk_counts> walk_counts(const Structure& s,
+                                                      std::span<const ray> rays) {
+        return Policy::place(s).walk_counts(rays);
+    }
+};
+
 /// The scalar backend as a policy of the checks; other backends provide the same members.
 /// `tolerance` bounds a path integral's error relative to the integral of magnitudes,
 /// `t_tolerance` a region list's parameters relative to 1 + |t|, `sliver` the shortest segment (in
 /// voxels) a region list must agree on. `oracle_grid` and `judged` say
 /// which ray the backend really walks: the scalar backend walks the world ray as given.
-struct scalar_backend {
+struct scalar_backend : through_backend<scalar_backend> {
     static constexpr const char* name = "scalar";
     static constexpr double tolerance = lossless_tolerance;
     static constexpr double t_tolerance = 1e-9;
@@ -41,13 +61,8 @@ struct scalar_backend {
     static oracle::raw_grid oracle_grid(const volume<float>& v) { return raw(v); }
     static judged_ray judged(const grid&, const ray& r) { return {to_oracle(r), 1.0}; }
     template <class Structure>
-    static std::vector<float> path_integrals(const Structure& s, std::span<const ray> rays) {
-        return scalar::path_integrals(s, rays);
-    }
-    template <class Structure>
-    static std::vector<std::vector<region_segment>> region_lists(const Structure& s,
-                                                                 std::span<const ray> rays) {
-        return scalar::region_lists(s, rays);
+    static scalar::resident<Structure> place(const Structure& s) {
+        return scalar::resident<Structure>(s);
     }
 };
 
@@ -205,7 +220,7 @@ struct visit_recorder {
 template <class L>
 bool one_read_per_region(std::uint32_t regions, std::uint32_t reads, std::uint32_t located,
                          std::uint32_t passes) {
-    if (L::id == SHELL_LAYOUT_PAPER && passes) return false;
+    if (!L::one_face() && passes) return false;
     reads += located ? 1 : 0;
     return regions == 0 || (reads >= regions + passes && reads <= regions + passes + 1);
 }

@@ -98,8 +98,8 @@ class device_pool {
     std::size_t min_chunk = std::size_t(1) << 16;
     std::size_t max_chunk = std::size_t(1) << 22;
 
-    /// Uploads the structure to every device. The result shares `s` and the devices, so it
-    /// outlives neither.
+    /// Uploads the structure to every device. The result shares `s` and the devices' sessions,
+    /// so neither the structure nor this pool needs to outlive it.
     template <class Structure>
     pooled<std::remove_const_t<Structure>> upload(std::shared_ptr<Structure> s) {
         return pooled<std::remove_const_t<Structure>>(*this, std::move(s));

@@ -600,7 +600,8 @@ class context {
 };
 
 /// A structure on one device, ready to walk rays: a model of shell::backend. It holds the
-/// structure it maps walks back to and the device session, so it outlives neither.
+/// structure it maps walks back to and the device session, so neither the structure nor the
+/// context needs to outlive it.
 template <class Structure>
 class resident {
     using traits = device_traits<Structure>;

@@ -297,12 +297,19 @@ nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponent
 
 /// The path integrals of `rays` through `s` on the request's backend (the whole pool of devices
 /// `device` names, as shellrt drr spreads a view).
+/// The structure, lent to a backend for one call: the placed backend lives only inside the call
+/// that places it, so it need not own what it traces (a copy would double a scene's memory).
+template <class Structure>
+std::shared_ptr<const Structure> borrowed(const Structure& s) {
+    return std::shared_ptr<const Structure>(std::shared_ptr<const Structure>(), &s);
+}
+
 template <class Structure>
 std::vector<std::vector<float>> trace_views(const Structure& s,
                                             const std::vector<shell::drr_view>& views,
                                             const std::string& backend, const std::string& device) {
     const shell::backend_choice chosen(shell::parse_backend(backend), device);
-    auto on = chosen.place(std::make_shared<const Structure>(s));
+    auto on = chosen.place(borrowed(s));
     std::vector<std::vector<float>> images;
     for (const shell::drr_view& v : views) images.push_back(on.path_integrals(shell::drr_rays(v)));
     return images;
@@ -402,7 +409,7 @@ nb::dict trace_through(const Structure& s, std::span<const shell::ray> rays,
         nb::gil_scoped_release unlocked;
         shell::require_valid(rays);
         const shell::backend_choice chosen(shell::parse_backend(backend), device);
-        auto on = chosen.place(std::make_shared<const Structure>(s));
+        auto on = chosen.place(borrowed(s));
         if (query == "integrals")
             integrals = on.path_integrals(rays);
         else

@@ -20,7 +20,8 @@ namespace shell::io {
 namespace detail {
 
 /// Refuses what CGAL's readers would act on unchecked (they take the header's word): a PLY
-/// property before any element (CGAL 5.5 reads elements_.back() of an empty vector), and element
+/// property before any element (CGAL 5.5 reads elements_.back() of an empty vector), a vertex
+/// coordinate that is not a float or a double, and element
 /// or OFF counts beyond what the file's bytes could hold (CGAL reserves them).
 inline void check_mesh_header(const std::string& path, const std::string& ext) {
     std::ifstream in(path, std::ios::binary);
@@ -43,6 +44,7 @@ inline void check_mesh_header(const std::string& path, const std::string& ext) {
     std::string line;
     if (ext == ".ply") {
         bool element = false;
+        std::string current; // the element whose properties follow
         for (int k = 0; k < 10000 && std::getline(in, line); ++k) {
             std::istringstream words(line);
             std::string word, name, count;
@@ -53,8 +55,19 @@ inline void check_mesh_header(const std::string& path, const std::string& ext) {
                     throw io_error(path + ": a PLY element line lacks its name or count");
                 too_many(count, "PLY element");
                 element = true;
+                current = name;
             } else if (word == "property" && !element) {
                 throw io_error(path + ": a PLY property comes before any element");
+            } else if (word == "property" && current == "vertex") {
+                // CGAL reads a coordinate of another type through a null pointer (an assertion
+                // where CGAL's checks are on).
+                std::string type, property;
+                words >> type >> property;
+                const bool real =
+                    type == "float" || type == "float32" || type == "double" || type == "float64";
+                if ((property == "x" || property == "y" || property == "z") && !real)
+                    throw io_error(path + ": PLY vertex coordinate " + property + " is of type " +
+                                   type + "; shellrt reads float or double coordinates");
             }
         }
         throw io_error(path + ": the PLY header does not end (no end_header)");

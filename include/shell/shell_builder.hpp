@@ -52,13 +52,13 @@ void check_plannable(const partition<A>& p) {
     refuse_beyond_offsets<Layout>(least, "at least ");
 }
 
-/// Every SR's size and flags; region_at(v) names the region of voxel v.
-template <shell_layout Layout, attribute A, class RegionAt>
-void plan_regions(const partition<A>& p, const RegionAt& region_at, shell_plan<Layout>& plan) {
+/// Every SR's size and flags; lookup_for(id) gives what region id's plan asks its neighbourhood
+/// of (a region lookup, one per region so that it may keep a hint, or a stored structure).
+template <shell_layout Layout, attribute A, class LookupFor>
+void plan_regions(const partition<A>& p, const LookupFor& lookup_for, shell_plan<Layout>& plan) {
     plan.regions.resize(p.boxes.size());
     parallel_for(p.boxes.size(), [&](std::size_t id) {
-        const RegionAt at = region_at; // one per region: a lookup may keep a hint
-        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], at);
+        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], lookup_for(id));
     });
     plan.units = Layout::entry_units(p.grid.dims);
     for (const region_plan& r : plan.regions) plan.units += r.units;
@@ -75,7 +75,9 @@ shell_plan<Layout> plan_shell(const partition<A>& p) {
     detail::check_plannable<Layout>(p);
     shell_plan<Layout> plan;
     plan.map = validate_partition(p.grid, p.boxes);
-    detail::plan_regions(p, region_lookup(p.grid, plan.map), plan);
+    const auto lookup = region_lookup(p.grid, plan.map);
+    detail::plan_regions(
+        p, [&](std::size_t) { return lookup; }, plan);
     return plan;
 }
 
@@ -86,7 +88,8 @@ template <shell_layout Layout, attribute A, class RegionAt>
 shell_plan<Layout> plan_shell(const partition<A>& p, const RegionAt& region_at) {
     detail::check_plannable<Layout>(p);
     shell_plan<Layout> plan;
-    detail::plan_regions(p, region_at, plan);
+    detail::plan_regions(
+        p, [&](std::size_t) { return region_at; }, plan);
     return plan;
 }
 
@@ -251,13 +254,12 @@ shell_plan<Layout> plan_shell_from_units(const partition<A>& p,
                               " SR bases for " + std::to_string(p.boxes.size()) + " regions");
     const detail::base_index regions(bases, units.size());
     shell_plan<Layout> plan;
-    plan.regions.resize(p.boxes.size());
-    parallel_for(p.boxes.size(), [&](std::size_t id) {
-        const detail::unit_witness w{p.boxes, units, &regions, bases[id]};
-        plan.regions[id] = Layout::plan(p.grid, p.boxes[id], w);
-    });
-    plan.units = Layout::entry_units(p.grid.dims);
-    for (const region_plan& r : plan.regions) plan.units += r.units;
+    detail::plan_regions(
+        p,
+        [&](std::size_t id) {
+            return detail::unit_witness{p.boxes, units, &regions, bases[id]};
+        },
+        plan);
     return plan;
 }
 

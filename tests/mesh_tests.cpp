@@ -294,9 +294,21 @@ TEST_CASE("mesh files: CGAL's formats read, bad ones refused with the file's nam
     std::ofstream(file("out_of_range.off")) << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n";
     std::ofstream(file("no_faces.off")) << "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n";
     std::ofstream(file("mesh.txt")) << "nothing";
+    // CGAL converts these corner entries from double to an index unchecked (undefined behaviour).
+    std::ofstream(file("huge_index.off")) << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 4.4e57\n";
+    std::ofstream(file("negative_index.off")) << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -2 1\n";
+    std::ofstream(file("huge_count.off")) << "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n-1e30 0 1 2\n";
+    std::ofstream(file("split_counts.off")) << "OFF\n3 1\n0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+    std::ofstream(file("dimensional.off")) << "nOFF\n3\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
     CHECK(io::read_mesh(file("quad.obj")).triangles.size() == 2);
-    for (const char* name :
-         {"garbage.off", "out_of_range.off", "no_faces.off", "mesh.txt", "missing.off"}) {
+    // Comments, blank lines, counts after the keyword, negative coordinates and a face colour.
+    std::ofstream(file("commented.off"))
+        << "# a triangle\nOFF 3 1 0 # counts\n\n-1 0 0\n  # between\n1 0 0\n0 -1 0\n"
+        << "3 0 1 2 255 0 0 # red\n";
+    CHECK(io::read_mesh(file("commented.off")).triangles.size() == 1);
+    for (const char* name : {"garbage.off", "out_of_range.off", "no_faces.off", "mesh.txt",
+                             "missing.off", "huge_index.off", "negative_index.off",
+                             "huge_count.off", "split_counts.off", "dimensional.off"}) {
         CAPTURE(name);
         try {
             io::read_mesh(file(name));

@@ -19,6 +19,55 @@ namespace shell::io {
 
 namespace detail {
 
+/// CGAL's ASCII OFF reader converts each face's corner count and corner indices from double to
+/// std::size_t unchecked (undefined for a negative, huge or NaN entry), so they are checked here
+/// first, read as CGAL reads them: after the counts line, one vertex or face per line that is not
+/// blank and does not start with '#', anything after a '#' ignored, the counts `V F E` on one line.
+template <class count_check>
+void check_off_faces(const std::string& path, std::istream& in, const count_check& too_many) {
+    std::string line, word;
+    std::vector<std::string> counts;
+    while (std::getline(in, line)) {
+        std::istringstream words(line);
+        if (!(words >> word) || word[0] == '#') continue;
+        if (word.find("OFF") != std::string::npos) {
+            if (word.find("nOFF") != std::string::npos)
+                throw io_error(path + ": an " + word + " file is not 3-D; shellrt reads 3-D OFF");
+            if (!(words >> word) || word[0] == '#') continue;
+        }
+        if (word == "BINARY") return; // the counts and indices follow as 32-bit integers
+        for (counts = {word}; words >> word && word[0] != '#';) counts.push_back(word);
+        break;
+    }
+    if (counts.empty()) return; // CGAL finds no header
+    if (counts.size() != 3)
+        throw io_error(path + ": the OFF counts line must hold the vertex, face and edge counts");
+    too_many(counts[0], "OFF vertex");
+    too_many(counts[1], "OFF face");
+    const unsigned long long vertices = std::stoull(counts[0]), faces = std::stoull(counts[1]);
+    unsigned long long record = 0;
+    while (record < vertices + faces && std::getline(in, line)) {
+        const std::size_t first = line.find_first_not_of(" \t\r\v\f");
+        if (first == std::string::npos || line[first] == '#') continue;
+        if (record++ < vertices) continue;
+        std::istringstream numbers(line.substr(0, line.find('#')));
+        std::vector<double> entries;
+        for (double d; numbers >> d;) entries.push_back(d);
+        auto refuse = [&](const char* what, double entry) {
+            std::ostringstream message;
+            message << path << ": OFF face " << record - vertices << ": corner " << what << " "
+                    << entry << " is not a 32-bit count or index";
+            throw io_error(message.str());
+        };
+        auto is_index = [](double entry) { return entry >= 0 && entry < 4294967296.0; };
+        if (entries.empty()) continue; // CGAL refuses the face
+        if (!is_index(entries[0])) refuse("count", entries[0]);
+        const std::size_t corners = std::min(entries.size() - 1, std::size_t(entries[0]));
+        for (std::size_t k = 1; k <= corners; ++k)
+            if (!is_index(entries[k])) refuse("index", entries[k]);
+    }
+}
+
 /// Refuses what CGAL's readers would act on unchecked (they take the header's word): a PLY
 /// property before any element (CGAL 5.5 reads elements_.back() of an empty vector), a vertex
 /// coordinate that is not a float or a double, and element
@@ -72,21 +121,7 @@ inline void check_mesh_header(const std::string& path, const std::string& ext) {
         }
         throw io_error(path + ": the PLY header does not end (no end_header)");
     }
-    if (ext == ".off") {
-        // OFF, then the three counts on the first line that is not blank or a comment.
-        while (std::getline(in, line)) {
-            std::istringstream words(line);
-            std::string word;
-            if (!(words >> word) || word[0] == '#') continue;
-            if (word.find("OFF") != std::string::npos && !(words >> word)) continue;
-            if (word == "BINARY") return; // the counts follow as binary integers
-            std::string faces;
-            words >> faces;
-            too_many(word, "OFF vertex");
-            if (!faces.empty()) too_many(faces, "OFF face");
-            return;
-        }
-    }
+    if (ext == ".off") check_off_faces(path, in, too_many);
 }
 
 } // namespace detail

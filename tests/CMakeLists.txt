@@ -31,7 +31,8 @@ add_executable(shell_tests
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shell_tests PRIVATE shell::testing shell::cgal_partitioners shell::opencl
                       shell::planner doctest::doctest)
-target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                           SHELL_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
 doctest_discover_tests(shell_tests)
 # One batch on three PoCL devices of unequal speed (two pthread devices, one single-core basic).

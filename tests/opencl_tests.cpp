@@ -6,9 +6,13 @@
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
 
+#include "support/scratch.hpp"
+
 #include <doctest/doctest.h>
 
 #include <cstdlib>
+#include <filesystem>
+#include <iterator>
 #include <limits>
 #include <string>
 
@@ -106,6 +110,26 @@ TEST_CASE("OpenCL: build options from $SHELL_OPENCL_OPTIONS reach the compiler, 
     c.extra_build_options = "-no-such-compiler-option";
     CHECK_THROWS_WITH_AS(c.program("as_float(bits)"), doctest::Contains("kernel build failed"),
                          opencl::error);
+}
+
+TEST_CASE("OpenCL: $SHELL_OPENCL_DUMP receives each program built, named by its layout") {
+    const std::filesystem::path folder = test::scratch_file("shell-opencl-tests", "dump");
+    std::filesystem::remove_all(folder);
+    std::filesystem::create_directories(folder);
+    opencl::context c;
+    {
+        const scoped_env env("SHELL_OPENCL_DUMP", folder.string());
+        c.program("as_float(bits)", compressed_layout::name);
+    }
+    std::vector<std::filesystem::path> files;
+    for (const auto& entry : std::filesystem::directory_iterator(folder))
+        files.push_back(entry.path());
+    REQUIRE(files.size() == 1);
+    CHECK(files[0].filename().string().starts_with(std::string(compressed_layout::name) + "-"));
+    CHECK(std::filesystem::file_size(files[0]) > 0);
+    c.program("as_float(bits)"); // built without the variable: nothing more is written
+    CHECK(std::distance(std::filesystem::directory_iterator(folder),
+                        std::filesystem::directory_iterator()) == 1);
 }
 
 TEST_CASE("OpenCL: more memory than the device allocates is refused before allocating") {

@@ -46,7 +46,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -541,7 +543,28 @@ class context {
         compile_s_ +=
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         check_layout(program);
+        dump_binary(program, layout, decode);
         return programs_.emplace(key, std::move(program)).first->second;
+    }
+
+    /// Where $SHELL_OPENCL_DUMP names a folder, each program built is written there as the device
+    /// returns it (PTX on NVIDIA's driver, for ptxas and nvdisasm to report registers and
+    /// instructions), named by layout and an FNV-1a hash of its decoding and build options.
+    void dump_binary(const cl::Program& program, const std::string& layout,
+                     const std::string& decode) const {
+        const char* folder = std::getenv("SHELL_OPENCL_DUMP");
+        if (!folder || !*folder) return;
+        std::uint32_t hash = 2166136261u;
+        for (char c : decode + build_options()) hash = (hash ^ std::uint8_t(c)) * 16777619u;
+        const auto binaries = checked("reading the program binary",
+                                      [&] { return program.getInfo<CL_PROGRAM_BINARIES>(); });
+        char name[32];
+        std::snprintf(name, sizeof name, "-%08x.bin", hash);
+        const std::string path = std::string(folder) + "/" + layout + name;
+        std::ofstream out(path, std::ios::binary);
+        for (const auto& binary : binaries)
+            out.write(reinterpret_cast<const char*>(binary.data()), std::streamsize(binary.size()));
+        if (!out) throw error("OpenCL: could not write the program binary to " + path);
     }
 
     /// A buffer of `bytes`, refused with the numbers when the device cannot hold it.

@@ -21,6 +21,7 @@
 #include <exception>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <ostream>
 #include <set>
 #include <span>
@@ -129,23 +130,22 @@ class pooled {
     }
 
     std::vector<float> path_integrals(std::span<const ray> rays) {
-        return gather<float>(rays, [](resident<Structure>& r, std::span<const ray> chunk) {
-            return r.path_integrals(chunk);
+        return gather<float>(rays, [this](std::size_t d, std::span<const ray> chunk) {
+            return residents_[d]->path_integrals(chunk);
         });
     }
 
     std::vector<std::vector<region_segment>> region_lists(std::span<const ray> rays) {
         return gather<std::vector<region_segment>>(
-            rays, [](resident<Structure>& r, std::span<const ray> chunk) {
-                return r.region_lists(chunk);
+            rays, [this](std::size_t d, std::span<const ray> chunk) {
+                return residents_[d]->region_lists(chunk);
             });
     }
 
     std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) {
-        return gather<shell_walk_counts>(rays,
-                                         [](resident<Structure>& r, std::span<const ray> chunk) {
-                                             return r.walk_counts(chunk);
-                                         });
+        return gather<shell_walk_counts>(rays, [this](std::size_t d, std::span<const ray> chunk) {
+            return residents_[d]->walk_counts(chunk);
+        });
     }
 
     walk_totals count_walks(std::span<const ray> rays) {
@@ -153,10 +153,12 @@ class pooled {
     }
 
     /// First hits on a mesh scene (see resident::first_hits); its triangles and lists go to each
-    /// device with its chunks.
+    /// device once per call, by that device's thread before its first chunk.
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
-        return gather<hit>(rays, [&](resident<Structure>& r, std::span<const ray> chunk) {
-            return r.first_hits(chunk, scene, any);
+        std::vector<std::optional<device_mesh>> meshes(residents_.size());
+        return gather<hit>(rays, [&](std::size_t d, std::span<const ray> chunk) {
+            if (!meshes[d]) meshes[d] = residents_[d]->upload_mesh(scene);
+            return residents_[d]->first_hits(chunk, *meshes[d], any);
         });
     }
 
@@ -164,12 +166,12 @@ class pooled {
     double last_wall_seconds() const { return wall_s_; }
 
   private:
-    /// Each ray's result of trace(resident, chunk), in ray order.
+    /// Each ray's result of trace(device, chunk), in ray order.
     template <class T, class Trace>
     std::vector<T> gather(std::span<const ray> rays, Trace&& trace) {
         std::vector<T> out(rays.size());
         spread(rays, [&](std::size_t d, std::span<const ray> chunk, std::size_t first) {
-            std::vector<T> part = trace(*residents_[d], chunk);
+            std::vector<T> part = trace(d, chunk);
             std::move(part.begin(), part.end(), out.begin() + std::ptrdiff_t(first));
         });
         return out;

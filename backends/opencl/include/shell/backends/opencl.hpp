@@ -759,8 +759,10 @@ class resident {
     }
     /// The same, uploading the scene's triangles and lists for this call.
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
-        return first_hits(rays, session_->upload_mesh(scene), any);
+        return first_hits(rays, upload_mesh(scene), any);
     }
+    /// A mesh scene's triangles and lists on this structure's device, for several calls.
+    device_mesh upload_mesh(const mesh_scene& scene) { return session_->upload_mesh(scene); }
 
   private:
     device_rays upload(std::span<const ray> rays) {

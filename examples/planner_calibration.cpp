@@ -127,9 +127,11 @@ int main(int argc, char** argv) {
             unit_s += build / (s.bytes() / 16.0);
             ++measured;
         }
-        std::printf("\nper thread: DDA step %.3g s, Shell crossing %.3g s (%.2fx); one core: DDA "
-                    "build %.3g s per voxel, BSP partition %.3g s per voxel, Shell build %.3g s "
-                    "per unit\n",
+        // The DDA's encoding runs on one thread; the partition and the build on all, which on
+        // two cores gains them 0-30 % (bound by memory, docs/benchmarks.md).
+        std::printf("\nper thread: DDA step %.3g s, Shell crossing %.3g s (%.2fx); DDA build "
+                    "%.3g s per voxel (one thread); all threads: BSP partition %.3g s per voxel, "
+                    "Shell build %.3g s per unit\n",
                     dda_trace * threads / (n * steps), crossing_s / measured,
                     crossing_s / measured / (dda_trace * threads / (n * steps)), dda_build / voxels,
                     partition_s / measured, unit_s / measured);

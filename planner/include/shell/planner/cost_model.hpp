@@ -24,8 +24,9 @@ struct cost_model {
 /// The scalar backend on `threads` cores. Per-core costs measured on a 2-core Intel Xeon (the CI
 /// machine) on the lung and the head CT (docs/results/planner-calibration.md): a Shell crossing
 /// 4.3-6.3x a DDA voxel step, here their mean. The partition and build costs were measured when
-/// both ran on one core; they now run on every core, so these overstate them (the planner leans
-/// to the DDA).
+/// both ran on one core; on both cores of that machine the partition runs 0-30 % faster and the
+/// build no faster, bound by memory (docs/benchmarks.md, "Building and loading"), so they are
+/// kept whole rather than divided by the cores.
 inline cost_model scalar_costs(unsigned threads = hardware_threads()) {
     const double cores = double(threads);
     return {"scalar backend, " + std::to_string(threads) + " threads",

@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <numbers>
 #include <set>
 #include <vector>
 
@@ -45,6 +46,15 @@ volume<float> with_bone(F inside) {
 
 /// Views from the four sides about z and one from above, whose central rays graze axis-aligned
 /// features: 64 x 64 pixels over 160 mm.
+/// `v` with uniform noise of standard deviation `sd` added inside the body.
+volume<float> noise(volume<float> v, double sd) {
+    for (int z = 4; z < 36; ++z)
+        for (int y = 6; y < 42; ++y)
+            for (int x = 5; x < 59; ++x)
+                v.at(x, y, z) += float(sd * (detail::voxel_hash(x, y, z, 7) - 0.5) * 3.46);
+    return v;
+}
+
 std::vector<drr_view> views_of(const volume<float>& v) {
     std::vector<drr_view> out;
     for (const vec3& n : {vec3{0, -1, 0}, vec3{1, 0, 0}, vec3{0, 1, 0}, vec3{-1, 0, 0}}) {
@@ -120,13 +130,6 @@ TEST_CASE("accuracy: the sampling lattice covers a view evenly, inside it, once 
 }
 
 TEST_CASE("tolerance: a calibrated partition keeps every body pixel within it, by the oracle") {
-    auto noise = [](volume<float> v, double sd) {
-        for (int z = 4; z < 36; ++z)
-            for (int y = 6; y < 42; ++y)
-                for (int x = 5; x < 59; ++x)
-                    v.at(x, y, z) += float(sd * (detail::voxel_hash(x, y, z, 7) - 0.5) * 3.46);
-        return v;
-    };
     struct scene {
         const char* name;
         volume<float> v;
@@ -222,6 +225,49 @@ TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choi
     CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
     bad.tolerance = -0.1;
     CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
+}
+
+TEST_CASE("planner: a projector planned once traces other poses, each measured on its own") {
+    // Noise over a thin plate: a lossy Shell; the poses traced are not those it was planned on.
+    const volume<float> v =
+        noise(with_bone([](int x, int, int) { return x == 30; }), 0.02 * mu_water);
+    const std::vector<drr_view> planned = views_of(v);
+    std::vector<drr_view> poses;
+    for (const double degrees : {17.0, 100.0, 222.0}) {
+        drr_geometry g;
+        const double a = degrees * std::numbers::pi / 180.0;
+        g.normal = {std::sin(a), -std::cos(a), 0.1};
+        g.resolution = {48, 40};
+        g.size_mm = {160.0, 140.0};
+        poses.push_back(view_of(g, v.grid));
+    }
+    planner::request q;
+    q.structure = "shell";
+    q.tolerance = 0.005;
+    q.samples_per_view = 640; // every third row and column
+    const planner::projector p(v, planned, q, 64 * 64 * 100);
+    CHECK(p.chosen().structure == "shell");
+    CHECK(p.regions() < v.grid.voxel_count());
+    CHECK(p.bytes() > build_dda(v).bytes());
+    const planner::drr_result r = p.drrs(poses);
+    REQUIRE(r.images.size() == poses.size());
+    CHECK(r.error.body_rays > 0);
+    CHECK(r.error.worst <= q.tolerance);
+    CHECK(worst_against_oracle(v, poses, r.images) <= q.tolerance);
+    // Its planning views come out as the one call's, bit for bit.
+    const planner::drr_result once = planner::drrs(v, planned, q);
+    CHECK(p.planning_drrs().images == once.images);
+
+    // Exact: the DDA, the same images as the one call's, nothing to measure.
+    const planner::projector exact(v, planned, {}, 64 * 64 * 5);
+    CHECK(exact.chosen().structure == "dda");
+    const planner::drr_result e = exact.drrs(poses);
+    CHECK(e.error.body_rays == 0);
+    CHECK(e.images == planner::drrs(v, poses, {}).images);
+    CHECK(worst_against_oracle(v, poses, e.images) < 1e-5);
+    planner::request unknown;
+    unknown.structure = "octree";
+    CHECK_THROWS_AS(planner::projector(v, planned, unknown, 1), std::invalid_argument);
 }
 
 TEST_CASE("planner: the built Shell's measured crossings can turn a plan back to the DDA") {

@@ -25,6 +25,7 @@ __all__ = [
     "DRRResult",
     "InputError",
     "OutputError",
+    "Projector",
     "Scene",
     "Volume",
     "backends",
@@ -85,6 +86,18 @@ def _pair(value, name: str) -> tuple:
     return values
 
 
+def _request(sad, sid, resolution, size, normal, vup, center, isocenter, angles, start_angle,
+             angle_step, tolerance, structure, hu_conversion, mu_water, backend, device,
+             max_memory, samples_per_view):
+    w, h = (int(v) for v in _pair(resolution, "resolution"))
+    return _core._drr_request(
+        float(sad), float(sid), tuple(normal), tuple(vup), (w, h), _pair(size, "size"),
+        None if center is None else _pair(center, "center"),
+        None if isocenter is None else tuple(isocenter), int(angles), float(start_angle),
+        None if angle_step is None else float(angle_step), float(tolerance), structure,
+        hu_conversion, float(mu_water), backend, device, int(max_memory), int(samples_per_view))
+
+
 def drr(
     source: Union[Volume, Scene],
     *,
@@ -126,13 +139,9 @@ def drr(
     mu = mu_water (1 + HU/1000); 'linear' forces it, 'none' integrates the values as they are.
     exponential=True returns exp(-integral). The GIL is released while tracing.
     """
-    w, h = (int(v) for v in _pair(resolution, "resolution"))
-    request = _core._drr_request(
-        float(sad), float(sid), tuple(normal), tuple(vup), (w, h), _pair(size, "size"),
-        None if center is None else _pair(center, "center"),
-        None if isocenter is None else tuple(isocenter), int(angles), float(start_angle),
-        None if angle_step is None else float(angle_step), float(tolerance), structure,
-        hu_conversion, float(mu_water), backend, device, int(max_memory), int(samples_per_view))
+    request = _request(sad, sid, resolution, size, normal, vup, center, isocenter, angles,
+                       start_angle, angle_step, tolerance, structure, hu_conversion, mu_water,
+                       backend, device, max_memory, samples_per_view)
     if isinstance(source, Scene):
         out = _core._drr_scene(source, request, bool(exponential))
     elif isinstance(source, Volume):
@@ -141,6 +150,68 @@ def drr(
         raise TypeError("drr takes a shellrt.Volume or a shellrt.Scene "
                         "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
     return DRRResult(**out)
+
+
+class Projector:
+    """A volume planned and built once, then traced for many poses: a registration loop's DRRs.
+
+    ``drr(volume, ...)`` plans and builds on every call; a Projector does it once, on planning
+    views (the geometry keywords of :func:`drr`: by default 8 views of 512x512 about the
+    volume's centre), weighing the build against ``expected_drrs`` images of that size. Then
+    ``projector.drr(...)`` traces any views through what it built: the same geometry keywords,
+    each defaulting to the planning geometry's (one view, at start_angle 0).
+    With a tolerance, each call's images are measured on a lattice of their own pixels traced
+    exactly and refused (RuntimeError) beyond it, as drr's are. Scalar backend, as drr of a
+    Volume.
+    """
+
+    def __init__(self, volume: Volume, *, tolerance: float = 0.0, structure: str = "auto",
+                 hu_conversion: str = "auto", mu_water: float = MU_WATER, max_memory: int = 0,
+                 samples_per_view: int = 16384, expected_drrs: int = 100, **planning_views):
+        if not isinstance(volume, Volume):
+            raise TypeError("Projector takes a shellrt.Volume "
+                            "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
+        geometry = {**_GEOMETRY, "angles": 8, **_views(planning_views)}
+        # A call's views: the planning geometry, one view, unless the call says otherwise.
+        self._defaults = {**geometry, "angles": 1, "start_angle": 0.0, "angle_step": None}
+        request = _request(**geometry, tolerance=tolerance, structure=structure,
+                           hu_conversion=hu_conversion, mu_water=mu_water, backend="scalar",
+                           device="", max_memory=max_memory, samples_per_view=samples_per_view)
+        self._core = _core._projector(volume, request, int(expected_drrs))
+
+    structure = property(lambda self: self._core.structure, doc="'dda' or 'shell'.")
+    plan = property(lambda self: self._core.plan, doc="Why the planner chose it.")
+    explain = property(lambda self: self._core.explain, doc="The planner's estimates.")
+    regions = property(lambda self: self._core.regions, doc="Regions (voxels for the DDA).")
+    nbytes = property(lambda self: self._core.bytes,
+                      doc="Bytes held: the structure, and the exact DDA that measures it.")
+    build_s = property(lambda self: self._core.build_s,
+                       doc="Seconds spent sampling, planning, partitioning and building.")
+    tolerance = property(lambda self: self._core.tolerance)
+    note = property(lambda self: self._core.note)
+
+    def drr(self, *, exponential: bool = False, **views) -> DRRResult:
+        """DRRs of the views the geometry keywords of :func:`drr` describe: by default one view
+        of the planning geometry (its detector, distances, isocenter) at start_angle 0."""
+        request = _request(**{**self._defaults, **_views(views)}, tolerance=self.tolerance,
+                           structure="auto", hu_conversion="none", mu_water=MU_WATER,
+                           backend="scalar", device="", max_memory=0, samples_per_view=1)
+        return DRRResult(**_core._projector_drr(self._core, request, bool(exponential)))
+
+
+_GEOMETRY = {
+    "sad": 1000.0, "sid": 1500.0, "resolution": (512, 512), "size": (400.0, 400.0),
+    "normal": (0.0, -1.0, 0.0), "vup": (0.0, 0.0, 1.0), "center": None, "isocenter": None,
+    "angles": 1, "start_angle": 0.0, "angle_step": None,
+}
+
+
+def _views(given: dict) -> dict:
+    unknown = sorted(set(given) - set(_GEOMETRY))
+    if unknown:
+        raise TypeError(f"unknown view keyword {unknown[0]!r} (the geometry keywords of drr: "
+                        f"{', '.join(_GEOMETRY)})")
+    return given
 
 
 def _rays(rays) -> np.ndarray:

@@ -250,6 +250,17 @@ nb::dict drr_result(std::vector<float>&& pixels, const rt::drr_request& q, std::
     return d;
 }
 
+/// Refuses images whose sampled body rays are beyond a tolerance (0: none).
+void check_within(const shell::ray_error& e, double tolerance) {
+    if (tolerance > 0.0 && e.worst > tolerance) {
+        char text[200];
+        std::snprintf(text, sizeof text,
+                      "the views: sampled body rays up to %.3g%% off, beyond the tolerance %.3g%%",
+                      100.0 * e.worst, 100.0 * tolerance);
+        throw std::runtime_error(text);
+    }
+}
+
 /// DRRs of a volume: the planner's one call (shell::planner::drrs) on the scalar backend.
 nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponential) {
     if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
@@ -282,17 +293,70 @@ nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponent
         report.tolerance = q.tolerance;
         report.measured = r.chosen.structure != "dda";
         report.error = r.error;
-        if (q.tolerance > 0.0 && r.error.worst > q.tolerance) {
-            char text[200];
-            std::snprintf(text, sizeof text,
-                          "the views: sampled body rays up to %.3g%% off, beyond the tolerance "
-                          "%.3g%%",
-                          100.0 * r.error.worst, 100.0 * q.tolerance);
-            throw std::runtime_error(text);
-        }
+        check_within(r.error, q.tolerance);
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, r.build_s, r.trace_s, note);
+}
+
+/// A volume planned and built once for DRRs of many poses (shell::planner::projector).
+struct py_projector {
+    std::shared_ptr<const shell::planner::projector> planned;
+    shell::grid grid;
+    double tolerance = 0.0;
+    std::string note;
+};
+
+/// The projector of a volume, planned on the request's views for `expected_drrs` images of
+/// their size; checked as drr_volume checks a request.
+py_projector make_projector(const py_volume& in, const rt::drr_request& q,
+                            std::size_t expected_drrs) {
+    if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
+        throw std::invalid_argument("unknown structure " + q.structure + " (auto, shell or dda)");
+    if (shell::parse_backend(q.backend) != shell::backend_kind::scalar)
+        throw std::invalid_argument("a Projector plans and traces on the scalar backend");
+    if (expected_drrs == 0) throw std::invalid_argument("expected_drrs must be at least 1");
+    rt::detail::check_tolerance(q, false);
+    py_projector out;
+    out.tolerance = q.tolerance;
+    nb::gil_scoped_release unlocked;
+    const converted c = convert(in, q);
+    out.note = c.note;
+    out.grid = c.voxels->grid;
+    const std::vector<shell::drr_view> views = checked_views(q, out.grid);
+    shell::planner::request p;
+    p.structure = q.structure;
+    p.tolerance = q.tolerance;
+    p.max_memory = q.max_memory;
+    p.samples_per_view = q.samples_per_view;
+    const auto [w, h] = q.geometry.resolution;
+    out.planned = std::make_shared<const shell::planner::projector>(
+        *c.voxels, views, p, expected_drrs * std::size_t(w) * std::size_t(h));
+    return out;
+}
+
+/// The DRRs of the request's views (its geometry only) through a projector, refused beyond
+/// its tolerance as shellrt drr refuses a view.
+nb::dict projector_drr(const py_projector& in, const rt::drr_request& q, bool exponential) {
+    std::vector<float> pixels;
+    std::size_t count = 0;
+    rt::accuracy_report report;
+    shell::planner::drr_result r;
+    {
+        nb::gil_scoped_release unlocked;
+        const std::vector<shell::drr_view> views = checked_views(q, in.grid);
+        count = views.size();
+        r = in.planned->drrs(views);
+        report.structure = r.chosen.structure;
+        report.plan = r.chosen.why;
+        report.explain = rt::detail::explained(r.chosen, shell::planner::scalar_costs().backend);
+        report.tolerance = in.tolerance;
+        report.measured = r.chosen.structure != "dda";
+        report.error = r.error;
+        check_within(report.error, in.tolerance);
+        pixels = stacked(r.images, exponential);
+    }
+    return drr_result(std::move(pixels), q, count, report, r.regions, 0.0, r.trace_s, in.note);
 }
 
 /// The path integrals of `rays` through `s` on the request's backend (the whole pool of devices
@@ -783,6 +847,22 @@ NB_MODULE(_core, m) {
           "backend"_a, "device"_a, "max_memory"_a, "samples_per_view"_a);
     m.def("_drr_volume", &drr_volume, "volume"_a, "request"_a, "exponential"_a);
     m.def("_drr_scene", &drr_scene, "scene"_a, "request"_a, "exponential"_a);
+    nb::class_<py_projector>(m, "_Projector")
+        .def_prop_ro("structure",
+                     [](const py_projector& p) { return p.planned->chosen().structure; })
+        .def_prop_ro("plan", [](const py_projector& p) { return p.planned->chosen().why; })
+        .def_prop_ro("explain",
+                     [](const py_projector& p) {
+                         return rt::detail::explained(p.planned->chosen(),
+                                                      shell::planner::scalar_costs().backend);
+                     })
+        .def_prop_ro("regions", [](const py_projector& p) { return p.planned->regions(); })
+        .def_prop_ro("bytes", [](const py_projector& p) { return p.planned->bytes(); })
+        .def_prop_ro("build_s", [](const py_projector& p) { return p.planned->build_seconds(); })
+        .def_prop_ro("tolerance", [](const py_projector& p) { return p.tolerance; })
+        .def_prop_ro("note", [](const py_projector& p) { return p.note; });
+    m.def("_projector", &make_projector, "volume"_a, "request"_a, "expected_drrs"_a);
+    m.def("_projector_drr", &projector_drr, "projector"_a, "request"_a, "exponential"_a);
     m.def("_trace_volume", &trace_volume, "volume"_a, "rays"_a, "query"_a, "structure"_a,
           "backend"_a, "device"_a, "hu_conversion"_a, "mu_water"_a);
     m.def("_trace_scene", &trace_scene, "scene"_a, "rays"_a, "query"_a, "structure"_a, "backend"_a,

@@ -393,63 +393,110 @@ struct drr_result {
     double trace_s = 0.0;
 };
 
-/// The views of `v` (in attenuation, or any non-negative quantity) within relative tolerance
-/// `q.tolerance` on every body ray (0: exact), through the structure the planner picks for the
-/// scalar backend.
-inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, const request& q,
-                       const cost_model& costs = scalar_costs()) {
-    const auto start = std::chrono::steady_clock::now();
-    auto seconds = [](auto from) {
-        return std::chrono::duration<double>(std::chrono::steady_clock::now() - from).count();
-    };
-    const dda_structure<density> dda = build_dda(v);
-    // The planner needs a few rays of each view; a lossy partition is calibrated and measured on
-    // many.
-    std::vector<ray_sample> samples = sample_views(dda, views, 256);
-    std::size_t rays = 0;
-    for (const drr_view& view : views) rays += std::size_t(view.resolution[0]) * view.resolution[1];
-    drr_result out;
-    out.chosen = choose(v, dda, samples, rays, q, costs);
-    if (q.structure != "auto") {
-        if (q.structure != "shell" && q.structure != "dda")
+/// A volume planned and built once, then traced for any views within the tolerance: the
+/// projector of a registration loop, which asks for many poses of one CT. The plan weighs the
+/// build against `expected_rays` to trace and is calibrated on `planning_views`; each call's
+/// images through a lossy structure are measured on a lattice of their own pixels traced exactly
+/// (the structure is not trusted off the views it was calibrated on).
+class projector {
+  public:
+    projector(const volume<float>& v, std::span<const drr_view> planning_views, const request& q,
+              std::size_t expected_rays, const cost_model& costs = scalar_costs())
+        : q_(q), planning_views_(planning_views.begin(), planning_views.end()) {
+        const auto start = std::chrono::steady_clock::now();
+        if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
             throw std::invalid_argument("unknown structure " + q.structure +
                                         " (auto, shell or dda)");
-        out.chosen.structure = q.structure;
-        out.chosen.why = "asked for";
+        dda_ = build_dda(v);
+        // The planner needs a few rays of each view; a lossy partition is calibrated on many.
+        samples_ = sample_views(dda_, planning_views, 256);
+        chosen_ = choose(v, dda_, samples_, expected_rays, q, costs);
+        if (q.structure != "auto") {
+            chosen_.structure = q.structure;
+            chosen_.why = "asked for";
+        }
+        regions_ = v.grid.voxel_count();
+        if (chosen_.structure == "shell") {
+            if (q.tolerance > 0.0)
+                samples_ = sample_views(dda_, planning_views, q.samples_per_view);
+            const shell::partition<density> parts =
+                q.tolerance == 0.0
+                    ? make_partition<density>(v, partitioners::bsp(partitioners::max_deviation(0.0))
+                                                     .partition_tree(v)
+                                                     .boxes)
+                    : calibrate(v, samples_, q, starting_deviation(v, q.tolerance)).parts;
+            shell_ = build_shell(parts);
+            regions_ = parts.regions();
+            if (q.structure == "auto") recheck(chosen_, *shell_, samples_, costs);
+            if (chosen_.structure == "dda") {
+                shell_.reset();
+                regions_ = v.grid.voxel_count();
+            }
+        }
+        build_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }
-    if (out.chosen.structure == "shell" && q.tolerance > 0.0)
-        samples = sample_views(dda, views, q.samples_per_view);
-    std::optional<shell_structure<density>> shell;
-    if (out.chosen.structure == "shell") {
-        const shell::partition<density> parts =
-            q.tolerance == 0.0
-                ? make_partition<density>(
-                      v,
-                      partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(v).boxes)
-                : calibrate(v, samples, q, starting_deviation(v, q.tolerance)).parts;
-        out.regions = parts.regions();
-        shell = build_shell(parts);
-        if (q.structure == "auto") recheck(out.chosen, *shell, samples, costs);
+
+    /// The views' images, each lossy one measured on its own exact lattice of pixels.
+    drr_result drrs(std::span<const drr_view> views) const {
+        return traced(views, shell_ ? sample_views(dda_, views, sample_count())
+                                    : std::vector<ray_sample>{});
     }
-    if (out.chosen.structure == "dda") {
-        shell.reset();
-        out.regions = v.grid.voxel_count();
+
+    const plan& chosen() const { return chosen_; }
+    std::size_t regions() const { return regions_; }
+    /// Bytes of what it traces with, and of the exact DDA it keeps to measure lossy images.
+    std::size_t bytes() const { return dda_.bytes() + (shell_ ? shell_->bytes() : 0); }
+    double build_seconds() const { return build_s_; }
+
+    /// The planning views' images, measured on the lattices the plan was made with.
+    drr_result planning_drrs() const { return traced(planning_views_, samples_); }
+
+  private:
+    /// Rays per view measured: the request's for a tolerance, a few for a lossless Shell.
+    std::size_t sample_count() const { return q_.tolerance > 0.0 ? q_.samples_per_view : 256; }
+
+    /// Traces the views and measures the images on `samples` (one per view, or none: exact).
+    drr_result traced(std::span<const drr_view> views,
+                      const std::vector<ray_sample>& samples) const {
+        drr_result out;
+        out.chosen = chosen_;
+        out.regions = regions_;
+        out.build_s = build_s_;
+        const auto start = std::chrono::steady_clock::now();
+        for (const drr_view& view : views) {
+            const std::vector<ray> r = drr_rays(view);
+            out.images.push_back(shell_ ? scalar::path_integrals(*shell_, r)
+                                        : scalar::path_integrals(dda_, r));
+        }
+        out.trace_s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        // Without a tolerance, a view whose exact integrals are nowhere positive (raw HU through
+        // air) counts no body rays, as shellrt drr's; with one, relative_error refuses it.
+        for (std::size_t k = 0; k < samples.size(); ++k)
+            if (q_.tolerance > 0.0 || std::any_of(samples[k].exact.begin(), samples[k].exact.end(),
+                                                  [](float x) { return x > 0.0f; }))
+                out.error.add(image_error(out.images[k], samples[k]));
+        return out;
     }
-    out.build_s = seconds(start);
-    const auto traced = std::chrono::steady_clock::now();
-    for (const drr_view& view : views) {
-        const std::vector<ray> r = drr_rays(view);
-        out.images.push_back(shell ? scalar::path_integrals(*shell, r)
-                                   : scalar::path_integrals(dda, r));
-    }
-    out.trace_s = seconds(traced);
-    // Without a tolerance, a view whose exact integrals are nowhere positive (raw HU through
-    // air) counts no body rays, as shellrt drr's; with one, relative_error refuses it.
-    for (std::size_t k = 0; k < views.size(); ++k)
-        if (q.tolerance > 0.0 || std::any_of(samples[k].exact.begin(), samples[k].exact.end(),
-                                             [](float x) { return x > 0.0f; }))
-            out.error.add(image_error(out.images[k], samples[k]));
-    return out;
+
+    request q_;
+    dda_structure<density> dda_;
+    std::vector<drr_view> planning_views_;
+    std::optional<shell_structure<density>> shell_;
+    std::vector<ray_sample> samples_; ///< the planning views' exact lattices
+    plan chosen_;
+    std::size_t regions_ = 0;
+    double build_s_ = 0.0;
+};
+
+/// The views of `v` (in attenuation, or any non-negative quantity) within relative tolerance
+/// `q.tolerance` on every body ray (0: exact), through the structure the planner picks for the
+/// scalar backend: a projector planned on these views, measured on the lattices it planned with.
+inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, const request& q,
+                       const cost_model& costs = scalar_costs()) {
+    std::size_t rays = 0;
+    for (const drr_view& view : views) rays += std::size_t(view.resolution[0]) * view.resolution[1];
+    return projector(v, views, q, rays, costs).planning_drrs();
 }
 
 } // namespace shell::planner

@@ -250,15 +250,34 @@ nb::dict drr_result(std::vector<float>&& pixels, const rt::drr_request& q, std::
     return d;
 }
 
-/// Refuses images whose sampled body rays are beyond a tolerance (0: none).
-void check_within(const shell::ray_error& e, double tolerance) {
-    if (tolerance > 0.0 && e.worst > tolerance) {
+/// What the planner is asked for a volume's DRRs.
+shell::planner::request planner_request(const rt::drr_request& q) {
+    shell::planner::request p;
+    p.structure = q.structure;
+    p.tolerance = q.tolerance;
+    p.max_memory = q.max_memory;
+    p.samples_per_view = q.samples_per_view;
+    return p;
+}
+
+/// What planned DRRs chose and measured; refuses images whose sampled body rays are beyond the
+/// tolerance (0: none), as shellrt drr refuses a view.
+rt::accuracy_report planned_report(const shell::planner::drr_result& r, double tolerance) {
+    if (tolerance > 0.0 && r.error.worst > tolerance) {
         char text[200];
         std::snprintf(text, sizeof text,
                       "the views: sampled body rays up to %.3g%% off, beyond the tolerance %.3g%%",
-                      100.0 * e.worst, 100.0 * tolerance);
+                      100.0 * r.error.worst, 100.0 * tolerance);
         throw std::runtime_error(text);
     }
+    rt::accuracy_report report;
+    report.structure = r.chosen.structure;
+    report.plan = r.chosen.why;
+    report.explain = rt::detail::explained(r.chosen, shell::planner::scalar_costs().backend);
+    report.tolerance = tolerance;
+    report.measured = r.chosen.structure != "dda";
+    report.error = r.error;
+    return report;
 }
 
 /// DRRs of a volume: the planner's one call (shell::planner::drrs) on the scalar backend.
@@ -281,19 +300,8 @@ nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponent
         note = c.note;
         const std::vector<shell::drr_view> views = checked_views(q, c.voxels->grid);
         count = views.size();
-        shell::planner::request p;
-        p.structure = q.structure;
-        p.tolerance = q.tolerance;
-        p.max_memory = q.max_memory;
-        p.samples_per_view = q.samples_per_view;
-        r = shell::planner::drrs(*c.voxels, views, p);
-        report.structure = r.chosen.structure;
-        report.plan = r.chosen.why;
-        report.explain = rt::detail::explained(r.chosen, shell::planner::scalar_costs().backend);
-        report.tolerance = q.tolerance;
-        report.measured = r.chosen.structure != "dda";
-        report.error = r.error;
-        check_within(r.error, q.tolerance);
+        r = shell::planner::drrs(*c.voxels, views, planner_request(q));
+        report = planned_report(r, q.tolerance);
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, r.build_s, r.trace_s, note);
@@ -324,14 +332,9 @@ py_projector make_projector(const py_volume& in, const rt::drr_request& q,
     out.note = c.note;
     out.grid = c.voxels->grid;
     const std::vector<shell::drr_view> views = checked_views(q, out.grid);
-    shell::planner::request p;
-    p.structure = q.structure;
-    p.tolerance = q.tolerance;
-    p.max_memory = q.max_memory;
-    p.samples_per_view = q.samples_per_view;
     const auto [w, h] = q.geometry.resolution;
     out.planned = std::make_shared<const shell::planner::projector>(
-        *c.voxels, views, p, expected_drrs * std::size_t(w) * std::size_t(h));
+        *c.voxels, views, planner_request(q), expected_drrs * std::size_t(w) * std::size_t(h));
     return out;
 }
 
@@ -347,13 +350,7 @@ nb::dict projector_drr(const py_projector& in, const rt::drr_request& q, bool ex
         const std::vector<shell::drr_view> views = checked_views(q, in.grid);
         count = views.size();
         r = in.planned->drrs(views);
-        report.structure = r.chosen.structure;
-        report.plan = r.chosen.why;
-        report.explain = rt::detail::explained(r.chosen, shell::planner::scalar_costs().backend);
-        report.tolerance = in.tolerance;
-        report.measured = r.chosen.structure != "dda";
-        report.error = r.error;
-        check_within(report.error, in.tolerance);
+        report = planned_report(r, in.tolerance);
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, 0.0, r.trace_s, in.note);

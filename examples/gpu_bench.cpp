@@ -5,9 +5,9 @@
 //                   | --tolerance E]...
 //                   [--rays N ...] [--drr-size N] [--views N] [--repeat R] [--sample N]
 //                   [--device D] [--csv FILE] [--work-group N] [--upsample K]
-//                   [--layout paper|faces|compressed ...]
+//                   [--layout paper|faces|compressed|narrow ...]
 // --upsample K repeats every voxel K times in x and y (512x512x128 from the lung CT); --layout
-// (repeatable, default paper) picks Shell's unit layouts.
+// (repeatable, default paper and narrow) picks Shell's unit layouts.
 #include "upsample.hpp"
 
 #include "shell/bench/evaluation.hpp"
@@ -24,6 +24,9 @@ using shell::bench::options;
 
 options parse(int argc, char** argv) {
     options o;
+    // The narrow layout beside the paper's by default: its target is a speed relative to the
+    // paper layout's on the same rays in the same run.
+    o.layouts = {"paper", "narrow"};
     std::string partitioner = "octree";
     bool layouts_given = false;
     for (int i = 1; i < argc; ++i) {

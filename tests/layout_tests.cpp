@@ -9,6 +9,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cstring>
 #include <span>
 #include <vector>
 
@@ -353,6 +354,7 @@ TEST_CASE("every layout visits the same regions over the same intervals as the p
         CAPTURE(s.parts.boxes.size());
         const auto faces = build_shell<density, faces_layout>(s.parts);
         const auto compressed = build_shell<density, compressed_layout>(s.parts);
+        const auto narrow = build_shell<density, narrow_layout>(s.parts);
         std::vector<ray> rays = testing::adversarial_rays(g);
         for (const ray& r : testing::random_rays(g, 300, 3)) rays.push_back(r);
         for (const ray& r : testing::inside_rays(g, 200, 4)) rays.push_back(r);
@@ -360,7 +362,7 @@ TEST_CASE("every layout visits the same regions over the same intervals as the p
         for (const ray& r : rays) {
             const walked_regions paper = walk_regions(s.structure, r);
             for (const walked_regions& other :
-                 {walk_regions(faces, r), walk_regions(compressed, r)}) {
+                 {walk_regions(faces, r), walk_regions(compressed, r), walk_regions(narrow, r)}) {
                 differ += other.ids != paper.ids || other.t != paper.t;
                 passes += other.stats.passes;
                 CHECK(other.stats.passes <= 2 * paper.stats.regions);
@@ -382,9 +384,43 @@ TEST_CASE("the compressed layout saves what it claims on a real partition") {
     CHECK(faces.units < paper.units);
     CHECK(compressed.units < faces.units);
     CHECK(build_shell<density, compressed_layout>(parts).units.size() == compressed.units);
+    // The narrow layout: the compressed cells at 4 bytes, and a 16-byte record per region.
+    const auto narrow = plan_shell<narrow_layout>(parts);
+    CHECK(narrow.cells == compressed.cells);
+    CHECK(narrow.units == (compressed.cells + 3) / 4 + parts.boxes.size() + 1);
+    CHECK(narrow.bytes() < compressed.bytes());
+    CHECK(build_shell<density, narrow_layout>(parts).units.size() == narrow.units);
     MESSAGE("units per region: paper ", double(paper.units) / double(parts.boxes.size()),
             ", faces ", double(faces.units) / double(parts.boxes.size()), ", compressed ",
-            double(compressed.units) / double(parts.boxes.size()));
+            double(compressed.units) / double(parts.boxes.size()), "; narrow bytes per region ",
+            double(narrow.bytes()) / double(parts.boxes.size()));
+}
+
+TEST_CASE("the narrow layout: each word names the record that equals the compressed unit there") {
+    for (const testing::scene<>& s : layout_scenes()) {
+        CAPTURE(s.parts.boxes.size());
+        const auto compressed = build_shell<density, compressed_layout>(s.parts);
+        const auto narrow = build_shell<density, narrow_layout>(s.parts);
+        const std::size_t regions = s.parts.boxes.size();
+        // The same SR positions, counted in words; the records after them, the OSU first.
+        CHECK(std::equal(narrow.bases.begin(), narrow.bases.end(), compressed.bases.begin(),
+                         compressed.bases.end()));
+        const std::size_t cells = compressed.units.size();
+        const std::size_t table = (cells + 3) / 4;
+        REQUIRE(narrow.units.size() == table + 1 + regions);
+        CHECK(same(narrow.units[table], shell_unit{0, 0, SHELL_OUTSIDE, 0}));
+        std::size_t wrong = 0;
+        for (std::size_t c = 0; c < cells; ++c) {
+            std::uint32_t word;
+            std::memcpy(&word, reinterpret_cast<const char*>(narrow.units.data()) + 4 * c, 4);
+            wrong += word < table || word > table + regions;
+            wrong += !same(narrow_layout::read_unit(narrow.units.data(), std::uint32_t(c)),
+                           compressed.units[c]);
+        }
+        CHECK(wrong == 0);
+        // The planner's view of it, with no structure built.
+        CHECK(plan_shell<narrow_layout>(s.parts).bytes() == narrow.bytes());
+    }
 }
 
 TEST_CASE("the compressed layout refuses grids beyond its 9/10/10-bit packing") {
@@ -393,6 +429,9 @@ TEST_CASE("the compressed layout refuses grids beyond its 9/10/10-bit packing") 
         partition<density> p{g, {{{0, 0, 0}, {dims[0] - 1, dims[1] - 1, dims[2] - 1}}}, {1.0f}};
         CHECK_THROWS_WITH_AS((build_shell<density, compressed_layout>(p)),
                              doctest::Contains("compressed layout's packing limit 512x1024x1024"),
+                             layout_error);
+        CHECK_THROWS_WITH_AS((build_shell<density, narrow_layout>(p)),
+                             doctest::Contains("narrow layout's packing limit 512x1024x1024"),
                              layout_error);
         CHECK(build_shell<density, faces_layout>(p).regions() == 1);
     }

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstring>
 #include <cstdint>
 #include <span>
 #include <string>
@@ -21,7 +22,8 @@ template <shell_layout Layout>
 struct shell_plan {
     region_map map;                   ///< region id of every voxel (empty if planned by a lookup)
     std::vector<region_plan> regions; ///< by region id
-    std::uint64_t units = 0;          ///< entry table and every SR
+    std::uint64_t cells = 0;          ///< entry table and every SR, in the layout's cells
+    std::uint64_t units = 0;          ///< 16-byte units of the whole array (cells, then records)
 
     std::uint64_t bytes() const { return units * sizeof(shell_unit); }
 };
@@ -38,6 +40,26 @@ void refuse_beyond_offsets(std::uint64_t units, const char* what) {
 
 inline constexpr shell_unit outside_unit{0, 0, SHELL_OUTSIDE, 0};
 
+/// Units of a structure of `cells` cells and `regions` regions: the cells, packed into whole
+/// units, and the layout's records after them.
+template <shell_layout Layout>
+std::uint64_t structure_units(std::uint64_t cells, std::uint64_t regions) {
+    constexpr std::uint64_t per_unit = sizeof(shell_unit) / Layout::cell_bytes;
+    return (cells + per_unit - 1) / per_unit + Layout::records(regions);
+}
+
+/// Where a layout's records start in an array of `units` units for `regions` regions.
+template <shell_layout Layout>
+std::uint64_t records_at(std::uint64_t units, std::uint64_t regions) {
+    return units - Layout::records(regions);
+}
+
+/// Refuses a structure whose cells or units 32-bit offsets cannot address.
+template <shell_layout Layout>
+void refuse_beyond_offsets(std::uint64_t cells, std::uint64_t regions, const char* what) {
+    refuse_beyond_offsets<Layout>(std::max(cells, structure_units<Layout>(cells, regions)), what);
+}
+
 /// Checks the grid, the values and the fewest units the layout could need: a structure beyond
 /// 32-bit offsets even at its fewest units is refused before anything voxel-sized is allocated.
 template <shell_layout Layout, attribute A>
@@ -49,7 +71,7 @@ void check_plannable(const partition<A>& p) {
                               std::to_string(p.values.size()) + " values");
     std::uint64_t least = Layout::entry_units(p.grid.dims);
     for (const box& b : p.boxes) least += Layout::least_units(b);
-    refuse_beyond_offsets<Layout>(least, "at least ");
+    refuse_beyond_offsets<Layout>(least, p.boxes.size(), "at least ");
 }
 
 /// Every SR's size and flags; lookup_for(id) gives what region id's plan asks its neighbourhood
@@ -60,9 +82,10 @@ void plan_regions(const partition<A>& p, const LookupFor& lookup_for, shell_plan
     parallel_for(p.boxes.size(), [&](std::size_t id) {
         plan.regions[id] = Layout::plan(p.grid, p.boxes[id], lookup_for(id));
     });
-    plan.units = Layout::entry_units(p.grid.dims);
-    for (const region_plan& r : plan.regions) plan.units += r.units;
-    refuse_beyond_offsets<Layout>(plan.units, "");
+    plan.cells = Layout::entry_units(p.grid.dims);
+    for (const region_plan& r : plan.regions) plan.cells += r.units;
+    refuse_beyond_offsets<Layout>(plan.cells, p.boxes.size(), "");
+    plan.units = structure_units<Layout>(plan.cells, p.boxes.size());
 }
 
 } // namespace detail
@@ -175,17 +198,30 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
         next += plan.regions[id].units;
     }
     s.units.resize(plan.units);
-    auto unit_at = [&](const RegionAt& at, const index3& v) {
-        return g.contains(v) ? detail::region_unit(p, plan, s.bases, at(v)) : detail::outside_unit;
+    // A cell is the unit naming the voxel's region, or (narrow) a word with that unit's index in
+    // the region table, which then holds the OSU and every region's unit in region order.
+    const auto table = std::uint32_t(detail::records_at<Layout>(plan.units, p.boxes.size()));
+    if constexpr (Layout::records(1) > 0) {
+        s.units[table] = detail::outside_unit;
+        parallel_for(p.boxes.size(), [&](std::size_t id) {
+            s.units[table + 1 + id] = detail::region_unit(p, plan, s.bases, std::uint32_t(id));
+        });
+    }
+    auto put = [&](std::uint64_t cell, const RegionAt& at, const index3& v) {
+        if constexpr (Layout::cell_bytes == sizeof(shell_unit))
+            s.units[cell] =
+                g.contains(v) ? detail::region_unit(p, plan, s.bases, at(v)) : detail::outside_unit;
+        else
+            reinterpret_cast<std::uint32_t*>(s.units.data())[cell] =
+                g.contains(v) ? table + 1 + at(v) : table;
     };
     detail::for_each_entry_unit(
-        g, [&](std::uint32_t offset, const index3& v) { s.units[offset] = unit_at(region_at, v); });
+        g, [&](std::uint32_t offset, const index3& v) { put(offset, region_at, v); });
     parallel_for(p.boxes.size(), [&](std::size_t id) {
         const RegionAt at = region_at; // one per region: a lookup may keep a hint
-        shell_unit* sr = s.units.data() + s.bases[id];
         detail::for_each_sr_unit<Layout>(
             p.boxes[id], plan.regions[id].flags,
-            [&](std::uint32_t offset, const index3& v) { sr[offset] = unit_at(at, v); });
+            [&](std::uint32_t offset, const index3& v) { put(s.bases[id] + offset, at, v); });
     });
     return s;
 }
@@ -222,20 +258,41 @@ class base_index {
     std::vector<std::uint32_t> first_at_;
 };
 
+/// The unit a walk finds at `cell` of a stored array whose records start at `table`
+/// (Layout::read_unit, bounded: a stored word may name anything), or nullptr where the cell lies
+/// beyond the cells or its word names no record.
+template <shell_layout Layout>
+const shell_unit* stored_unit(std::span<const shell_unit> units, std::uint64_t table,
+                              std::uint64_t cell) {
+    constexpr std::uint64_t per_unit = sizeof(shell_unit) / Layout::cell_bytes;
+    if (cell >= table * per_unit) return nullptr;
+    if constexpr (per_unit == 1) {
+        return &units[cell];
+    } else {
+        std::uint32_t word;
+        std::memcpy(&word, reinterpret_cast<const unsigned char*>(units.data()) + cell * 4, 4);
+        return word >= table && word < units.size() ? &units[word] : nullptr;
+    }
+}
+
 /// A stored structure as the evidence for one region's plan: a face is one region when the unit
 /// stored first for it names a region whose box holds the whole layer. shell_difference then
 /// checks that unit, so a plan read this way is the one the partition gives or the structure is
 /// refused.
+template <shell_layout Layout>
 struct unit_witness {
     std::span<const box> boxes;
     std::span<const shell_unit> units;
+    std::uint64_t table; ///< where the stored records start
     const base_index* regions;
     std::uint64_t base; ///< the region's stored SR base
 };
 
-inline bool in_one_region(const unit_witness& w, const box& layer, std::uint64_t first_unit) {
-    if (w.base + first_unit >= w.units.size()) return false;
-    const std::uint32_t id = w.regions->region_of(w.units[w.base + first_unit].base);
+template <shell_layout Layout>
+bool in_one_region(const unit_witness<Layout>& w, const box& layer, std::uint64_t first_unit) {
+    const shell_unit* u = stored_unit<Layout>(w.units, w.table, w.base + first_unit);
+    if (u == nullptr) return false;
+    const std::uint32_t id = w.regions->region_of(u->base);
     return id != no_region && w.boxes[id].contains(layer.lo) && w.boxes[id].contains(layer.hi);
 }
 
@@ -252,12 +309,14 @@ shell_plan<Layout> plan_shell_from_units(const partition<A>& p,
     if (bases.size() != p.boxes.size())
         throw partition_error("the structure holds " + std::to_string(bases.size()) +
                               " SR bases for " + std::to_string(p.boxes.size()) + " regions");
-    const detail::base_index regions(bases, units.size());
+    const std::uint64_t records = Layout::records(p.boxes.size());
+    const std::uint64_t table = units.size() >= records ? units.size() - records : 0;
+    const detail::base_index regions(bases, table * (sizeof(shell_unit) / Layout::cell_bytes));
     shell_plan<Layout> plan;
     detail::plan_regions(
         p,
         [&](std::size_t id) {
-            return detail::unit_witness{p.boxes, units, &regions, bases[id]};
+            return detail::unit_witness<Layout>{p.boxes, units, table, &regions, bases[id]};
         },
         plan);
     return plan;
@@ -282,9 +341,27 @@ std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& pl
         if (bases[id] != next) return "region " + std::to_string(id) + "'s SR starts elsewhere";
         next += plan.regions[id].units;
     }
-    const detail::base_index regions(bases, plan.units);
+    const std::uint64_t table = detail::records_at<Layout>(plan.units, p.boxes.size());
+    if constexpr (Layout::records(1) > 0) {
+        // The region table, and the words that pad the cells to whole units.
+        if (!detail::same_unit(units[table], detail::outside_unit))
+            return "the region table's OSU differs";
+        for (std::size_t id = 0; id < bases.size(); ++id)
+            if (!detail::same_unit(units[table + 1 + id],
+                                   detail::region_unit(p, plan, bases, std::uint32_t(id))))
+                return "region " + std::to_string(id) + "'s record differs";
+        const auto* words = reinterpret_cast<const unsigned char*>(units.data());
+        for (std::uint64_t cell = plan.cells; cell < table * 4; ++cell)
+            if (std::any_of(words + 4 * cell, words + 4 * cell + 4, [](unsigned char c) {
+                    return c != 0;
+                }))
+                return "padding word " + std::to_string(cell) + " is not zero";
+    }
+    const detail::base_index regions(bases, plan.cells);
     auto holds_right_unit = [&](std::uint32_t& hint, std::uint64_t at, const index3& v) {
-        const shell_unit& u = units[at];
+        const shell_unit* stored = detail::stored_unit<Layout>(units, table, at);
+        if (stored == nullptr) return false;
+        const shell_unit& u = *stored;
         if (!g.contains(v)) return detail::same_unit(u, detail::outside_unit);
         if (bases[hint] != u.base) {
             const std::uint32_t id = regions.region_of(u.base);
@@ -294,7 +371,7 @@ std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& pl
         return p.boxes[hint].contains(v) &&
                detail::same_unit(u, detail::region_unit(p, plan, bases, hint));
     };
-    std::atomic<std::uint64_t> first_wrong{plan.units};
+    std::atomic<std::uint64_t> first_wrong{plan.cells};
     auto note_wrong = [&](std::uint64_t at) {
         for (std::uint64_t seen = first_wrong; at < seen;)
             if (first_wrong.compare_exchange_weak(seen, at)) break;
@@ -311,7 +388,7 @@ std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& pl
                                                  note_wrong(bases[id] + offset);
                                          });
     });
-    return first_wrong == plan.units ? std::string()
+    return first_wrong == plan.cells ? std::string()
                                      : "unit " + std::to_string(first_wrong.load()) + " differs";
 }
 

@@ -38,7 +38,7 @@
 /// grid (an OSU) carries base = SHELL_OUTSIDE: the ray has left the scene. The closed-form offsets
 /// are shell_unit_offset and shell_entry_offset in shell/device/shell_step.h.
 ///
-/// Two more layouts trade the edges and corners for memory, chosen at compile time beside the
+/// Three more layouts trade the edges and corners for memory, chosen at compile time beside the
 /// paper's (a shell_structure's second parameter):
 ///
 ///   faces_layout       the six faces only, 2(DxDy + DyDz + DzDx) units. A ray that leaves
@@ -54,6 +54,16 @@
 ///
 ///   compressed SR:  | x- | x+ | y- | y+ | z- | z+ |   each 1 unit (flag set) or the face's DaDb
 ///                                                     units, lower axis fastest
+///
+///   narrow_layout      the compressed SRs and entry table with 4-byte *words* for units: a word
+///                      is the index, in the same array, of a 16-byte *region record* (lo|flags,
+///                      hi|flags, base, attribute: what a compressed unit holds), and the records
+///                      follow the words as a table, one per region after one OSU. A crossing
+///                      reads a word, then the record it names: two dependent reads, the second
+///                      into a table of 16 B per region (15 MB at 1M regions, within a GPU's L2).
+///
+///   narrow array:   | entry table and SRs, 4-byte words, 4 to a unit | OSU | region 0 | region 1 |...
+///                    base(r) counts words; a word holds the unit index of a record
 #pragma once
 
 #include "shell/box.hpp"
@@ -75,7 +85,8 @@ struct layout_error : std::length_error {
     using std::length_error::length_error;
 };
 
-/// One region's SR as a layout plans it: how many units, and the flags its own units carry.
+/// One region's SR as a layout plans it: how many cells (units, or a narrow layout's words), and
+/// the flags its own units carry.
 struct region_plan {
     std::uint64_t units = 0;
     std::uint32_t flags = 0;
@@ -114,9 +125,13 @@ bool in_one_region(const RegionAt& region_at, const box& layer, std::uint64_t /*
 }
 
 /// What every layout shares: the entry table (the grid's boundary layer as six faces), 32-bit
-/// offsets (one value of which is the OSU), and the refusal of a grid beyond L's packing.
+/// offsets (one value of which is the OSU), and the refusal of a grid beyond L's packing. The
+/// entry table and the SRs are counted in *cells*, each a whole unit here; records(regions) is
+/// what the array holds after them (a region table: none here).
 template <class L>
 struct layout_base {
+    static constexpr std::uint64_t cell_bytes = sizeof(shell_unit);
+    static constexpr std::uint64_t records(std::uint64_t /*regions*/) { return 0; }
     static std::uint64_t entry_units(const index3& n) { return detail::face_units(n); }
     /// Largest number of units one structure may hold.
     static constexpr std::uint64_t max_units = SHELL_OUTSIDE;
@@ -165,6 +180,9 @@ struct paper_layout : sized_by_extent<paper_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_paper(u, b, x);
     }
+    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
+        return shell_read_unit_paper(units, index);
+    }
     static constexpr int one_face() { return 0; }
 };
 
@@ -189,6 +207,9 @@ struct faces_layout : sized_by_extent<faces_layout> {
     }
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_faces(u, b, x);
+    }
+    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
+        return shell_read_unit_faces(units, index);
     }
     static constexpr int one_face() { return 1; }
 };
@@ -229,6 +250,43 @@ struct compressed_layout : layout_base<compressed_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_compressed(u, b, x);
     }
+    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
+        return shell_read_unit_compressed(units, index);
+    }
+    static constexpr int one_face() { return 1; }
+};
+
+/// The compressed layout's SRs in 4-byte words naming region records (the table after them).
+struct narrow_layout : layout_base<narrow_layout> {
+    static constexpr int id = SHELL_LAYOUT_NARROW;
+    static constexpr const char* name = "narrow";
+    static constexpr index3 max_dims = compressed_layout::max_dims;
+    static constexpr std::uint64_t cell_bytes = sizeof(shell_u32);
+    /// The OSU, then one record per region.
+    static constexpr std::uint64_t records(std::uint64_t regions) { return regions + 1; }
+
+    static std::uint64_t least_units(const box& b) { return compressed_layout::least_units(b); }
+    template <class RegionAt>
+    static region_plan plan(const grid& g, const box& b, RegionAt&& region_at) {
+        return compressed_layout::plan(g, b, region_at);
+    }
+    static std::array<std::uint32_t, 2> pack(const box& b, std::uint32_t flags) {
+        return compressed_layout::pack(b, flags);
+    }
+
+    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
+    static shell_box unit_box(shell_unit u) { return shell_unit_box_narrow(u); }
+    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_narrow(u); }
+    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
+                               shell_i32 ry, shell_i32 rz) {
+        return shell_face_unit_narrow(b, flags, face, rx, ry, rz);
+    }
+    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
+        return shell_next_offset_narrow(u, b, x);
+    }
+    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
+        return shell_read_unit_narrow(units, index);
+    }
     static constexpr int one_face() { return 1; }
 };
 
@@ -242,6 +300,8 @@ concept shell_layout = requires(const grid& g, const box& b,
     { L::name } -> std::convertible_to<const char*>;
     { L::entry_units(b.extent()) } -> std::convertible_to<std::uint64_t>;
     { L::max_units } -> std::convertible_to<std::uint64_t>;
+    { L::cell_bytes } -> std::convertible_to<std::uint64_t>;
+    { L::records(std::uint64_t(1)) } -> std::convertible_to<std::uint64_t>;
     { L::least_units(b) } -> std::convertible_to<std::uint64_t>;
     { L::plan(g, b, region_at) } -> std::same_as<region_plan>;
     { L::pack(b, 0u) } -> std::convertible_to<std::array<std::uint32_t, 2>>;
@@ -250,6 +310,7 @@ concept shell_layout = requires(const grid& g, const box& b,
     { L::unit_flags(u) } -> std::convertible_to<std::uint32_t>;
     { L::face_unit(sb, 0u, 0, 0, 0, 0) } -> std::convertible_to<std::uint32_t>;
     { L::next_offset(u, sb, x) } -> std::convertible_to<std::uint32_t>;
+    { L::read_unit(&u, 0u) } -> std::same_as<shell_unit>;
     { L::one_face() } -> std::convertible_to<int>;
 };
 

@@ -157,10 +157,10 @@ converted convert(const py_volume& in, const rt::scene_request& q) {
 template <shell::shell_layout L>
 using scene_of = shell::io::saved_scene<density, L>;
 
-/// A partitioned volume with its split tree and its Shell, in one of the three unit layouts.
+/// A partitioned volume with its split tree and its Shell, in one of the four unit layouts.
 struct py_scene {
     std::variant<scene_of<shell::paper_layout>, scene_of<shell::faces_layout>,
-                 scene_of<shell::compressed_layout>>
+                 scene_of<shell::compressed_layout>, scene_of<shell::narrow_layout>>
         held;
     std::string note; ///< what was recognised in the volume it was built from
 };
@@ -749,8 +749,8 @@ NB_MODULE(_core, m) {
             "mu_water"_a = shell::mu_water, "max_memory"_a = 0, "device"_a = "",
             "Partitions `volume` (octree, kdtree, bsp or voxels) with a max-deviation bound "
             "(default 0: lossless) or a std-dev threshold, in the volume's units (HU for a "
-            "CT), converts HU as drr does, and builds its Shell in the paper, faces or "
-            "compressed layout. max_memory (bytes) or an OpenCL device refuses a Shell that "
+            "CT), converts HU as drr does, and builds its Shell in the paper, faces, "
+            "compressed or narrow layout. max_memory (bytes) or an OpenCL device refuses a Shell that "
             "would not fit, before it is built.")
         .def_static("load", &load_scene, "path"_a,
                     "Reads a scene file (shellrt build's, or Scene.save's), checking its CRC.")
@@ -771,7 +771,7 @@ NB_MODULE(_core, m) {
                     return std::string(std::decay_t<decltype(held.shell)>::layout_type::name);
                 });
             },
-            "The Shell's unit layout: 'paper', 'faces' or 'compressed'.")
+            "The Shell's unit layout: 'paper', 'faces', 'compressed' or 'narrow'.")
         .def_prop_ro(
             "regions",
             [](const py_scene& s) {

@@ -144,6 +144,8 @@ inline outcome scene_file(bytes data) {
             judge_loaded(io::parse_scene<density, faces_layout>(file, "input"));
         else if (layout == SHELL_LAYOUT_COMPRESSED)
             judge_loaded(io::parse_scene<density, compressed_layout>(file, "input"));
+        else if (layout == SHELL_LAYOUT_NARROW)
+            judge_loaded(io::parse_scene<density, narrow_layout>(file, "input"));
         else
             judge_loaded(io::parse_scene<density, paper_layout>(file, "input"));
     } catch (const io::io_error&) {

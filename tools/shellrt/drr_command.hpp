@@ -221,7 +221,8 @@ decltype(auto) with_layout(const std::string& name, F&& f) {
     if (name == "paper") return f(std::type_identity<paper_layout>{});
     if (name == "faces") return f(std::type_identity<faces_layout>{});
     if (name == "compressed") return f(std::type_identity<compressed_layout>{});
-    throw std::invalid_argument("unknown layout " + name + " (paper, faces or compressed)");
+    if (name == "narrow") return f(std::type_identity<narrow_layout>{});
+    throw std::invalid_argument("unknown layout " + name + " (paper, faces, compressed or narrow)");
 }
 
 /// The layout a command uses: a scene's own, which an explicit --layout must match; else the

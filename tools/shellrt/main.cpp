@@ -32,10 +32,11 @@ namespace {
 void add_memory_options(CLI::App* command, shell::rt::scene_request& q) {
     command
         ->add_option("--layout", q.layout,
-                     "Shell unit layout: paper (faces, edges, corners), faces (faces only) or "
-                     "compressed (a face with one region beyond it in one unit); a scene keeps "
+                     "Shell unit layout: paper (faces, edges, corners), faces (faces only), "
+                     "compressed (a face with one region beyond it in one unit) or narrow "
+                     "(compressed, in 4-byte words naming a table of regions); a scene keeps "
                      "its own (default paper)")
-        ->check(CLI::IsMember({"paper", "faces", "compressed"}));
+        ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}));
     command
         ->add_option("--max-memory", q.max_memory,
                      "refuse, before building, a structure larger than this (bytes, or with a "
@@ -205,8 +206,9 @@ int main(int argc, char** argv) {
     std::vector<double> bench_tolerances;
     bench->add_option("--tolerance", bench_tolerances,
                       "tolerances on the DRR views' body rays, calibrated (repeatable)");
-    bench->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed")
-        ->check(CLI::IsMember({"paper", "faces", "compressed"}))
+    bench->add_option("--layout", bo.layouts,
+                      "Shell unit layouts: paper, faces, compressed, narrow")
+        ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}))
         ->capture_default_str();
     bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)");
     bench->add_option("--drr-size", bo.drr_size, "DRR pixels per side")->capture_default_str();

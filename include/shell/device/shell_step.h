@@ -96,10 +96,11 @@ typedef struct {
 
 /// The unit layouts of shell/shell_layout.hpp, as a scene file records them. A walk never
 /// branches on these: each layout has its own functions below (NAME_paper, NAME_faces,
-/// NAME_compressed), and shell/device/walks.h instantiates the walk once per layout.
+/// NAME_compressed, NAME_narrow), and shell/device/walks.h instantiates the walk once per layout.
 #define SHELL_LAYOUT_PAPER 0
 #define SHELL_LAYOUT_FACES 1
 #define SHELL_LAYOUT_COMPRESSED 2
+#define SHELL_LAYOUT_NARROW 3
 
 /// The compressed layout packs coordinates into 9/10/10 bits and keeps the top 3 bits of lo and hi
 /// for its face flags: bit f set means face f of the region stores one unit.
@@ -170,6 +171,35 @@ SHELL_FN shell_u32 shell_unit_flags_compressed(shell_unit u) {
     return (u.lo >> SHELL_CFLAG_SHIFT) | ((u.hi >> SHELL_CFLAG_SHIFT) << 3);
 }
 
+/// The narrow layout's region records pack boxes and face flags as the compressed layout's units.
+SHELL_FN shell_box shell_unit_box_narrow(shell_unit u) {
+    return shell_unit_box_compressed(u);
+}
+
+SHELL_FN shell_u32 shell_unit_flags_narrow(shell_unit u) {
+    return shell_unit_flags_compressed(u);
+}
+
+/// The unit a walk finds at position `index` of an SR or the entry table, per layout: the 16-byte
+/// unit stored there, or in the narrow layout the region record (16 bytes, in the table at the
+/// array's end) that the 4-byte word there names: a second read, dependent on the first.
+SHELL_FN shell_unit shell_read_unit_paper(SHELL_GLOBAL const shell_unit* units, shell_u32 index) {
+    return units[index];
+}
+
+SHELL_FN shell_unit shell_read_unit_faces(SHELL_GLOBAL const shell_unit* units, shell_u32 index) {
+    return units[index];
+}
+
+SHELL_FN shell_unit shell_read_unit_compressed(SHELL_GLOBAL const shell_unit* units,
+                                               shell_u32 index) {
+    return units[index];
+}
+
+SHELL_FN shell_unit shell_read_unit_narrow(SHELL_GLOBAL const shell_unit* units, shell_u32 index) {
+    return units[((SHELL_GLOBAL const shell_u32*)units)[index]];
+}
+
 SHELL_FN int shell_box_contains(shell_box b, shell_i32 x, shell_i32 y, shell_i32 z) {
     return x >= b.lo_x && x <= b.hi_x && y >= b.lo_y && y <= b.hi_y && z >= b.lo_z && z <= b.hi_z;
 }
@@ -238,6 +268,12 @@ SHELL_FN shell_u32 shell_face_unit_compressed(shell_box b, shell_u32 flags, shel
     shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
     shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
     return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
+}
+
+/// A narrow SR is a compressed SR of 4-byte words: the same positions, in words.
+SHELL_FN shell_u32 shell_face_unit_narrow(shell_box b, shell_u32 flags, shell_i32 face,
+                                          shell_i32 rx, shell_i32 ry, shell_i32 rz) {
+    return shell_face_unit_compressed(b, flags, face, rx, ry, rz);
 }
 
 /// Side of one relative coordinate r in [-1, d]: 0 below the box, 1 above it, 2 within it.
@@ -376,6 +412,10 @@ SHELL_FN shell_u32 shell_next_offset_compressed(shell_unit u, shell_box b, shell
     return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
 }
 
+SHELL_FN shell_u32 shell_next_offset_narrow(shell_unit u, shell_box b, shell_exit x) {
+    return shell_next_offset_compressed(u, b, x);
+}
+
 /// Whether a layout leaves through one face only (it has no edge or corner units): the faces
 /// layouts, whose edge exits become zero-length passes.
 SHELL_FN int shell_one_face_paper(void) {
@@ -387,6 +427,10 @@ SHELL_FN int shell_one_face_faces(void) {
 }
 
 SHELL_FN int shell_one_face_compressed(void) {
+    return 1;
+}
+
+SHELL_FN int shell_one_face_narrow(void) {
     return 1;
 }
 

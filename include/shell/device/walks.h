@@ -15,7 +15,7 @@
 ///   `shell_sink_visit` before including this header.
 /// - The Shell unit layout: in C++ the template parameter L (shell/shell_layout.hpp's policies,
 ///   whose static functions wrap the per-layout ones of shell_step.h); in OpenCL C the program
-///   defines SHELL_WALK_LAYOUT (paper, faces or compressed) and SHELL_L picks that layout's
+///   defines SHELL_WALK_LAYOUT (paper, faces, compressed or narrow) and SHELL_L picks that layout's
 ///   functions by name. Either way no walk branches on a layout at run time.
 /// - The precision: shell_real, double in C++ (the scalar backend is the exact reference) and
 ///   float on a device unless SHELL_REAL_DOUBLE. Both sides run the same caps (the step bound,
@@ -96,7 +96,7 @@ SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32
     v[2] = z;
     shell_i32 target = v[axis];
     v[axis] = high ? (axis == 0 ? nx : (axis == 1 ? ny : nz)) - 1 : 0;
-    shell_unit u = units[shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz)];
+    shell_unit u = SHELL_L(read_unit)(units, shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz));
     *reads += 1;
     for (;;) {
         shell_box b = SHELL_L(unit_box)(u);
@@ -111,8 +111,10 @@ SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32
         if (target >= lo[axis] && target <= hi[axis]) return u;
         v[axis] = high ? lo[axis] - 1 : hi[axis] + 1;
         *reads += 1;
-        u = units[u.base + SHELL_L(face_unit)(b, SHELL_L(unit_flags)(u), 2 * axis + (high ? 0 : 1),
-                                              v[0] - b.lo_x, v[1] - b.lo_y, v[2] - b.lo_z)];
+        u = SHELL_L(read_unit)(units, u.base + SHELL_L(face_unit)(b, SHELL_L(unit_flags)(u),
+                                                                  2 * axis + (high ? 0 : 1),
+                                                                  v[0] - b.lo_x, v[1] - b.lo_y,
+                                                                  v[2] - b.lo_z));
     }
 }
 
@@ -127,7 +129,7 @@ SHELL_FN shell_u32 shell_walk(SHELL_GLOBAL const shell_unit* units, shell_index_
     if (e.status == SHELL_ENTRY_MISS) return 0;
     shell_unit u;
     if (e.status == SHELL_ENTRY_FACE) {
-        u = units[shell_entry_offset(e.face, e.x, e.y, e.z, nx, ny, nz)];
+        u = SHELL_L(read_unit)(units, shell_entry_offset(e.face, e.x, e.y, e.z, nx, ny, nz));
         c->reads = 1;
     } else {
         u = SHELL_LOCATE(units, e.x, e.y, e.z, nx, ny, nz, &c->extra_reads);
@@ -149,7 +151,7 @@ SHELL_FN shell_u32 shell_walk(SHELL_GLOBAL const shell_unit* units, shell_index_
             if (!shell_sink_visit(sink, shell_visit_of(u.base, t, t_out, u.attribute))) return 0;
         }
         if (x.t >= e.t_end) return 0;
-        shell_unit next = units[u.base + SHELL_L(next_offset)(u, b, x)];
+        shell_unit next = SHELL_L(read_unit)(units, u.base + SHELL_L(next_offset)(u, b, x));
         ++c->reads;
         if (next.base == SHELL_OUTSIDE) return 0;
         u = next;

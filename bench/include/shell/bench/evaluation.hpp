@@ -59,7 +59,7 @@ struct options {
         }
     };
     std::vector<criterion> criteria;
-    /// Shell unit layouts: paper, faces, compressed (shell/shell_layout.hpp).
+    /// Shell unit layouts: paper, faces, compressed, narrow (shell/shell_layout.hpp).
     std::vector<std::string> layouts{"paper"};
     std::vector<std::size_t> rays;
     int drr_size = 1024;
@@ -229,9 +229,9 @@ struct evaluation {
 inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, const options& opt,
                            std::FILE* out) {
     for (const std::string& layout : opt.layouts)
-        if (layout != "paper" && layout != "faces" && layout != "compressed")
+        if (layout != "paper" && layout != "faces" && layout != "compressed" && layout != "narrow")
             throw std::invalid_argument("unknown layout \"" + layout +
-                                        "\" (paper, faces or compressed)");
+                                        "\" (paper, faces, compressed or narrow)");
     shell::to_attenuation(mu);
     const shell::grid& g = mu.grid;
 
@@ -271,9 +271,13 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
             else if (layout == "faces")
                 add("Shell faces", layout,
                     [&] { return shell::build_shell<shell::density, shell::faces_layout>(parts); });
-            else
+            else if (layout == "compressed")
                 add("Shell compressed", layout, [&] {
                     return shell::build_shell<shell::density, shell::compressed_layout>(parts);
+                });
+            else
+                add("Shell narrow", layout, [&] {
+                    return shell::build_shell<shell::density, shell::narrow_layout>(parts);
                 });
         }
         add("Kd-rope", "", [&] { return shell::build_kdrope(parts, hp.tree); });

@@ -5,14 +5,15 @@
 /// without the layout word, and holds the paper layout):
 ///
 ///     "SHELLSCN"  u32 version  u32 attribute (0 density, 1 label)
-///     u32 layout (SHELL_LAYOUT_*: 0 paper, 1 faces, 2 compressed)
+///     u32 layout (SHELL_LAYOUT_*: 0 paper, 1 faces, 2 compressed, 3 narrow)
 ///     i32 dims[3]  f64 spacing[3]  f64 origin[3]
 ///     u64 regions  u64 tree_nodes  u64 units
 ///     regions x {i32 lo[3], i32 hi[3]}        the boxes
 ///     regions x u32                           encoded region values
 ///     tree_nodes x {i32 axis, i32 position, u32 left, u32 right, u32 region}
 ///     regions x u32                           each region's first shell unit
-///     units x {u32 lo, hi, base, attribute}   the Shell units
+///     units x {u32 lo, hi, base, attribute}   the Shell units (narrow: its words, 4 to a unit,
+///                                             then its region records)
 ///     u32 CRC-32 (zlib) of every byte before it
 ///
 /// A file whose sizes do not add up, whose checksum differs, or whose version is unknown is
@@ -57,6 +58,8 @@ inline std::string layout_name(std::uint32_t id) {
         return faces_layout::name;
     case SHELL_LAYOUT_COMPRESSED:
         return compressed_layout::name;
+    case SHELL_LAYOUT_NARROW:
+        return narrow_layout::name;
     default:
         return "unknown layout " + std::to_string(id);
     }

@@ -124,6 +124,7 @@ using all_structures =
     boost::hana::tuple<boost::hana::type<shell_policy>,
                        boost::hana::type<shell_layout_policy<faces_layout>>,
                        boost::hana::type<shell_layout_policy<compressed_layout>>,
+                       boost::hana::type<shell_layout_policy<narrow_layout>>,
                        boost::hana::type<kdrope_policy>, boost::hana::type<dda_policy>>;
 using scalar_only = boost::hana::tuple<boost::hana::type<scalar_backend>>;
 

@@ -4,6 +4,8 @@
 //   shell_bench [--volume CT.mha | --phantom NX NY NZ] [--threshold HU ...] [--rays N ...]
 //               [--repeat R]
 // Thresholds are the octree's standard-deviation criterion; every ray set is timed best-of-R.
+// "Shell narrow" is the same partition in the narrow layout; its "Shell speedup" is the paper
+// layout's over it (below 1: the narrow layout is faster).
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
@@ -119,20 +121,25 @@ int main(int argc, char** argv) try {
                 .partition_tree(ct);
         const auto parts = shell::make_partition<shell::density>(ct, hp.boxes);
         const auto sh = shell::build_shell(parts);
+        const auto narrow = shell::build_shell<shell::density, shell::narrow_layout>(parts);
         const auto kd = shell::build_kdrope(parts, hp.tree);
         for (const shell::ray_set set :
              {shell::ray_set::rc1, shell::ray_set::rc2, shell::ray_set::rc3, shell::ray_set::rc4}) {
             for (const std::size_t count : opt.rays) {
                 const std::vector<shell::ray> rays = shell::make_ray_set(set, ct.grid, count);
-                std::vector<float> via_shell, via_kd, via_dda;
+                std::vector<float> via_shell, via_narrow, via_kd, via_dda;
                 const double t_shell = best_of(
                     opt.repeat, [&] { via_shell = shell::scalar::path_integrals(sh, rays); });
+                const double t_narrow = best_of(
+                    opt.repeat, [&] { via_narrow = shell::scalar::path_integrals(narrow, rays); });
                 const double t_kd =
                     best_of(opt.repeat, [&] { via_kd = shell::scalar::path_integrals(kd, rays); });
                 const double t_dda = best_of(
                     opt.repeat, [&] { via_dda = shell::scalar::path_integrals(dda, rays); });
-                if (max_relative_difference(via_shell, via_kd) > 1e-5)
-                    throw std::runtime_error("Shell and Kd-rope disagree on the same partition");
+                if (max_relative_difference(via_shell, via_kd) > 1e-5 ||
+                    max_relative_difference(via_shell, via_narrow) > 1e-5)
+                    throw std::runtime_error("Shell, its narrow layout and Kd-rope disagree on "
+                                             "the same partition");
                 auto row = [&](const char* structure, double mb, double seconds,
                                const shell::walk_totals& w, double speedup) {
                     std::printf(
@@ -142,6 +149,8 @@ int main(int argc, char** argv) try {
                         w.reads_per_ray(), w.bytes_per_ray(), speedup_text(speedup).c_str());
                 };
                 row("Shell", sh.bytes() / 1e6, t_shell, shell::scalar::count_walks(sh, rays), 0.0);
+                row("Shell narrow", narrow.bytes() / 1e6, t_narrow,
+                    shell::scalar::count_walks(narrow, rays), t_narrow / t_shell);
                 row("Kd-rope", kd.bytes() / 1e6, t_kd, shell::scalar::count_walks(kd, rays),
                     t_kd / t_shell);
                 row("3D-DDA", dda.bytes() / 1e6, t_dda, shell::scalar::count_walks(dda, rays),

@@ -58,9 +58,9 @@ int main(int argc, char** argv) try {
     std::printf("%s: %dx%dx%d voxels, raw int16 volume %.1f MB, %s\n\n", argv[1], ct.grid.dims[0],
                 ct.grid.dims[1], ct.grid.dims[2], raw_bytes / 1e6, bsp ? "BSP" : "octree");
     std::printf("| std-dev (HU) | regions | voxels / region | paper MB | × raw | faces MB | × raw "
-                "| compressed MB | × raw | compressed units / region | partition s | build s "
-                "(paper / faces / compressed) |\n");
-    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+                "| compressed MB | × raw | compressed units / region | narrow MB | × raw | narrow "
+                "table MB | partition s | build s (paper / faces / compressed / narrow) |\n");
+    std::printf("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (double t : thresholds) {
         const auto start = clock_type::now();
         const auto criterion = shell::partitioners::std_dev_threshold(t);
@@ -71,13 +71,17 @@ int main(int argc, char** argv) try {
         const auto paper = measure<shell::paper_layout>(parts);
         const auto faces = measure<shell::faces_layout>(parts);
         const auto compressed = measure<shell::compressed_layout>(parts);
-        std::printf("| %g | %zu | %.2f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.2f | %.2f | "
-                    "%.2f / %.2f / %.2f |\n",
+        const auto narrow = measure<shell::narrow_layout>(parts);
+        // The narrow layout's region table: a 16-byte record per region and the OSU's.
+        const double table = 16.0 * double(shell::narrow_layout::records(parts.regions()));
+        std::printf("| %g | %zu | %.2f | %.1f | %.1f | %.1f | %.1f | %.1f | %.1f | %.2f | %.1f | "
+                    "%.2f | %.1f | %.2f | %.2f / %.2f / %.2f / %.2f |\n",
                     t, parts.regions(), parts.mean_voxels_per_region(), paper.first / 1e6,
                     paper.first / raw_bytes, faces.first / 1e6, faces.first / raw_bytes,
                     compressed.first / 1e6, compressed.first / raw_bytes,
-                    compressed.first / 16.0 / double(parts.regions()), partition_s, paper.second,
-                    faces.second, compressed.second);
+                    compressed.first / 16.0 / double(parts.regions()), narrow.first / 1e6,
+                    narrow.first / raw_bytes, table / 1e6, partition_s, paper.second, faces.second,
+                    compressed.second, narrow.second);
     }
     return 0;
 } catch (const std::exception& e) {

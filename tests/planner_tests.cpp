@@ -205,20 +205,35 @@ TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choi
     CHECK(p.structure == "shell");
     REQUIRE(p.compared.size() == 2);
     CHECK(p.compared[1].total_s() < p.compared[0].total_s());
-    // The same with a memory limit below Shell's estimate but above the DDA's: the DDA.
+    CHECK(p.layout == "paper");
+    // A memory limit below the paper layout's estimate: the narrow layout's, explained.
     planner::request limited;
+    limited.max_memory = std::uint64_t(p.compared[1].bytes * 0.99);
+    const planner::plan narrow =
+        planner::choose(steps, dda, samples, std::size_t(1e9), limited, planner::scalar_costs());
+    CHECK(narrow.layout == "narrow");
+    CHECK(narrow.compared[1].layout == "narrow");
+    CHECK(narrow.compared[1].bytes < double(limited.max_memory));
+    CHECK(narrow.compared[1].note.find("beyond --max-memory: the narrow layout's") !=
+          std::string::npos);
+    // Below that too but above the DDA's: the DDA.
     limited.max_memory = std::uint64_t(p.compared[0].bytes * 1.01);
-    if (p.compared[1].bytes > double(limited.max_memory)) {
+    if (narrow.compared[1].bytes > double(limited.max_memory)) {
         const planner::plan m = planner::choose(steps, dda, samples, std::size_t(1e9), limited,
                                                 planner::scalar_costs());
         CHECK(m.structure == "dda");
     }
-    // Exact through Shell: the lossless partition's images equal the oracle.
+    // Exact through Shell: the lossless partition's images equal the oracle, in the paper layout
+    // and in the narrow one a memory limit asks for.
     planner::request exact;
     exact.structure = "shell";
     const planner::drr_result r = planner::drrs(steps, views, exact);
     CHECK(r.regions < steps.grid.voxel_count() / 100);
     CHECK(worst_against_oracle(steps, views, r.images) < 1e-5);
+    exact.max_memory = std::uint64_t(p.compared[1].bytes * 0.99);
+    const planner::drr_result in_narrow = planner::drrs(steps, views, exact);
+    CHECK(in_narrow.chosen.layout == "narrow");
+    CHECK(worst_against_oracle(steps, views, in_narrow.images) < 1e-5);
     // Out-of-range tolerances are refused.
     planner::request bad;
     bad.tolerance = 1.5;

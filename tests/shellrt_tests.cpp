@@ -323,7 +323,8 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
     q.prefix = scratch("layout-paper-").string();
     const std::vector<float> paper = read_raw(rt::run_drr(q).files[0], 40 * 32);
     std::size_t paper_bytes = 0;
-    for (const char* layout : {"paper", "faces", "compressed"}) {
+    std::size_t narrow_bytes = 0;
+    for (const char* layout : {"paper", "faces", "compressed", "narrow"}) {
         CAPTURE(layout);
         rt::scene_request b = q;
         b.layout = layout;
@@ -332,6 +333,7 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
         CHECK(built.layout == layout);
         if (built.layout == "paper") paper_bytes = built.structure_bytes;
         if (built.layout != "paper") CHECK(built.structure_bytes < paper_bytes);
+        if (built.layout == "narrow") narrow_bytes = built.structure_bytes;
         CHECK(io::layout_name(io::scene_layout(scene.string())) == layout);
         for (const std::string& input : {path.string(), scene.string()}) {
             rt::drr_request d = q;
@@ -378,6 +380,29 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
     limited.max_memory = std::uint64_t(paper_bytes) - 1;
     CHECK_THROWS_WITH(rt::run_build(limited, refused.string(), true),
                       doctest::Contains((std::to_string(paper_bytes) + " bytes").c_str()));
+
+    // Without --layout, drr takes the fastest layout whose plan fits --max-memory, and says so.
+    rt::drr_request fitting = q;
+    fitting.prefix = scratch("fitting-").string();
+    fitting.max_memory = narrow_bytes;
+    const rt::drr_summary fitted = rt::run_drr(fitting);
+    CHECK(fitted.layout == "narrow");
+    CHECK(fitted.structure_bytes == narrow_bytes);
+    std::vector<std::string> planned;
+    for (const std::string& line : fitted.explain)
+        if (line.rfind("layout ", 0) == 0) planned.push_back(line);
+    REQUIRE(planned.size() == 4);
+    CHECK(planned[0].find("layout paper: planned") == 0);
+    CHECK(planned[0].find("does not fit") != std::string::npos);
+    CHECK(planned[3].find("layout narrow: planned") == 0);
+    CHECK(planned[3].find("fits: chosen") != std::string::npos);
+    const std::vector<float> image = read_raw(fitted.files[0], 40 * 32);
+    for (std::size_t i = 0; i < image.size(); ++i)
+        CHECK(image[i] == doctest::Approx(paper[i]).epsilon(1e-6));
+    fitting.max_memory = paper_bytes;
+    CHECK(rt::run_drr(fitting).layout == "paper");
+    fitting.max_memory = narrow_bytes - 1;
+    CHECK_THROWS_WITH(rt::run_drr(fitting), doctest::Contains("(the smallest layout)"));
 }
 
 TEST_CASE("shellrt: a version-1 scene (before the layouts) still loads, as the paper layout") {
@@ -458,7 +483,7 @@ TEST_CASE("shellrt: a scene altered behind a valid checksum is refused, not trac
 TEST_CASE("shellrt: a scene with any one unit replaced by another is refused, in every layout") {
     // The loader checks the units in place instead of rebuilding them; the structure a partition
     // builds is unique, so every unit that differs from it must be found.
-    for (const std::string layout : {"paper", "faces", "compressed"}) {
+    for (const std::string layout : {"paper", "faces", "compressed", "narrow"}) {
         CAPTURE(layout);
         const std::vector<unsigned char> good = phantom_scene("swapped-" + layout, layout);
         std::uint64_t units;
@@ -471,6 +496,8 @@ TEST_CASE("shellrt: a scene with any one unit replaced by another is refused, in
             if (layout == "compressed")
                 return io::parse_scene<density, compressed_layout>(bytes, "swapped")
                     .shell.units.size();
+            if (layout == "narrow")
+                return io::parse_scene<density, narrow_layout>(bytes, "swapped").shell.units.size();
             return io::parse_scene<density, paper_layout>(bytes, "swapped").shell.units.size();
         };
         REQUIRE(parse(good) == units);

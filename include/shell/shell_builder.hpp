@@ -9,8 +9,8 @@
 
 #include <algorithm>
 #include <atomic>
-#include <cstring>
 #include <cstdint>
+#include <cstring>
 #include <span>
 #include <string>
 #include <vector>
@@ -352,9 +352,8 @@ std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& pl
                 return "region " + std::to_string(id) + "'s record differs";
         const auto* words = reinterpret_cast<const unsigned char*>(units.data());
         for (std::uint64_t cell = plan.cells; cell < table * 4; ++cell)
-            if (std::any_of(words + 4 * cell, words + 4 * cell + 4, [](unsigned char c) {
-                    return c != 0;
-                }))
+            if (std::any_of(words + 4 * cell, words + 4 * cell + 4,
+                            [](unsigned char c) { return c != 0; }))
                 return "padding word " + std::to_string(cell) + " is not zero";
     }
     const detail::base_index regions(bases, plan.cells);

@@ -132,6 +132,10 @@ template <class L>
 struct layout_base {
     static constexpr std::uint64_t cell_bytes = sizeof(shell_unit);
     static constexpr std::uint64_t records(std::uint64_t /*regions*/) { return 0; }
+    /// Bytes a walk reads per unit it reads: a unit, or a cell and the record it names.
+    static constexpr std::uint64_t read_bytes() {
+        return L::records(1) > 0 ? L::cell_bytes + sizeof(shell_unit) : sizeof(shell_unit);
+    }
     static std::uint64_t entry_units(const index3& n) { return detail::face_units(n); }
     /// Largest number of units one structure may hold.
     static constexpr std::uint64_t max_units = SHELL_OUTSIDE;

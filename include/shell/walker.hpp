@@ -100,7 +100,7 @@ shell_walk_counts count_walk(const shell_structure<A, L>& s, const ray& r, Q& q)
 /// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.
 template <walk_query Q, attribute A, class L>
 walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
-    return stats_of(count_walk(s, r, q), sizeof(shell_unit), sizeof(shell_unit));
+    return stats_of(count_walk(s, r, q), L::read_bytes(), L::read_bytes());
 }
 
 } // namespace shell

@@ -750,7 +750,8 @@ NB_MODULE(_core, m) {
             "Partitions `volume` (octree, kdtree, bsp or voxels) with a max-deviation bound "
             "(default 0: lossless) or a std-dev threshold, in the volume's units (HU for a "
             "CT), converts HU as drr does, and builds its Shell in the paper, faces, "
-            "compressed or narrow layout. max_memory (bytes) or an OpenCL device refuses a Shell that "
+            "compressed or narrow layout. max_memory (bytes) or an OpenCL device refuses a Shell "
+            "that "
             "would not fit, before it is built.")
         .def_static("load", &load_scene, "path"_a,
                     "Reads a scene file (shellrt build's, or Scene.save's), checking its CRC.")

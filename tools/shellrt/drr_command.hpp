@@ -269,7 +269,54 @@ shell_structure<density, L> planned_shell(const shell::partition<density>& parts
     return build_shell<density, L>(parts, plan);
 }
 
-/// A volume's partition with its split tree and its Shell: what a scene file holds.
+/// The layouts a volume's Shell may take when --layout does not name one, fastest first: the
+/// paper layout, then each smaller one, the narrow layout (the smallest) last.
+inline constexpr const char* layouts_by_speed[] = {"paper", "faces", "compressed", "narrow"};
+
+/// Calls f(tag, plan) with the layout --layout names, or without one the first of
+/// layouts_by_speed whose plan of `parts` fits --max-memory and the device (planned one by one,
+/// nothing built), adding a line to `explain` for each layout planned. Throws, with the numbers,
+/// if none fits.
+template <class F>
+void with_fitting_layout(const shell::partition<density>& parts, const scene_request& q,
+                         const opencl::device_info* device, std::vector<std::string>& explain,
+                         F&& f) {
+    if (!q.layout.empty() || (!q.max_memory && !device)) {
+        with_layout(q.layout.empty() ? "paper" : q.layout, [&](auto tag) {
+            using L = typename decltype(tag)::type;
+            const shell_plan<L> plan = plan_shell<L>(parts);
+            check_fits("the " + std::string(L::name) + "-layout Shell of " +
+                           std::to_string(parts.regions()) + " regions",
+                       plan.bytes(), q, device);
+            f(tag, plan);
+        });
+        return;
+    }
+    std::string refused;
+    for (const char* name : layouts_by_speed) {
+        const bool fits = with_layout(name, [&](auto tag) {
+            using L = typename decltype(tag)::type;
+            const shell_plan<L> plan = plan_shell<L>(parts);
+            try {
+                check_fits("the " + std::string(L::name) + "-layout Shell of " +
+                               std::to_string(parts.regions()) + " regions",
+                           plan.bytes(), q, device);
+            } catch (const std::invalid_argument& e) {
+                explain.push_back(std::string("layout ") + name + ": planned " +
+                                  megabytes(plan.bytes()) + ", does not fit");
+                refused = e.what();
+                return false;
+            }
+            explain.push_back(std::string("layout ") + name + ": planned " +
+                              megabytes(plan.bytes()) + ", fits: chosen");
+            f(tag, plan);
+            return true;
+        });
+        if (fits) return;
+    }
+    throw std::invalid_argument(refused + " (the smallest layout)");
+}
+
 template <shell_layout L>
 io::saved_scene<density, L> build_scene(const scene_request& q, const volume<float>& v,
                                         double criterion, const progress_report& progress,
@@ -402,8 +449,10 @@ inline std::vector<std::string> explained(const planner::plan& p, const std::str
         std::snprintf(line, sizeof line, "%s", backend.c_str());
     lines.push_back(line);
     for (const planner::estimate& e : p.compared) {
-        std::snprintf(line, sizeof line, "%s (%s): %s%.2f s build + %.2f s trace = %.2f s, %s; %s",
-                      e.structure.c_str(), e.criterion.c_str(),
+        const std::string in = e.layout.empty() ? "" : ", " + e.layout + " layout";
+        std::snprintf(line, sizeof line,
+                      "%s (%s%s): %s%.2f s build + %.2f s trace = %.2f s, %s; %s",
+                      e.structure.c_str(), e.criterion.c_str(), in.c_str(),
                       e.feasible ? "" : "not possible: ", e.build_s, e.trace_s, e.total_s(),
                       megabytes(std::uint64_t(e.bytes)).c_str(), e.note.c_str());
         lines.push_back(line);
@@ -600,7 +649,6 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         trace = [on](const std::vector<ray>& r) { return on->path_integrals(r); };
     };
     report(progress, "building the " + structure + " structure");
-    if (structure == "shell") summary.layout = L::name;
     if (structure == "dda") {
         summary.regions = v.grid.voxel_count();
         check_fits("the 3D-DDA grid", v.grid.voxel_count() * sizeof(std::uint32_t), q, device);
@@ -610,6 +658,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         summary.voxels_per_region = scene->parts.mean_voxels_per_region();
         if (structure == "shell") {
             check_fits("the scene's Shell", scene->shell.bytes(), q, device);
+            summary.layout = L::name;
             serve(std::move(scene->shell));
         } else {
             serve(build_kdrope(scene->parts, scene->tree));
@@ -619,18 +668,21 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         summary.regions = parts.regions();
         summary.voxels_per_region = parts.mean_voxels_per_region();
         if (structure == "shell") {
-            shell_structure<density, L> built = planned_shell<L>(parts, q, device);
-            if (plan) planner::recheck(*plan, built, samples, costs);
-            if (plan && plan->structure == "dda") {
-                structure = summary.structure = "dda";
-                summary.plan = plan->why;
-                summary.layout.clear();
-                summary.regions = v.grid.voxel_count();
-                summary.voxels_per_region = 1.0;
-                serve(std::move(*exact));
-            } else {
-                serve(std::move(built));
-            }
+            with_fitting_layout(parts, q, device, summary.explain, [&](auto tag, const auto& p) {
+                using M = typename decltype(tag)::type;
+                shell_structure<density, M> built = build_shell<density, M>(parts, p);
+                if (plan) planner::recheck(*plan, built, samples, costs);
+                if (plan && plan->structure == "dda") {
+                    structure = summary.structure = "dda";
+                    summary.plan = plan->why;
+                    summary.regions = v.grid.voxel_count();
+                    summary.voxels_per_region = 1.0;
+                    serve(std::move(*exact));
+                } else {
+                    summary.layout = M::name;
+                    serve(std::move(built));
+                }
+            });
         } else {
             serve(build_kdrope(parts, hp.tree));
         }
@@ -689,7 +741,10 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         summary.files.push_back(output_name(q, k));
         io::check_writable(summary.files.back(), q.force);
     }
-    detail::with_layout(detail::layout_for(q, scene_input), [&](auto tag) {
+    // A scene's layout is its own; a volume's is chosen once it is partitioned
+    // (with_fitting_layout), so its walk is instantiated once, not per layout.
+    const std::string layout = detail::layout_for(q, scene_input);
+    detail::with_layout(scene_input ? layout : std::string(paper_layout::name), [&](auto tag) {
         detail::trace_views<typename decltype(tag)::type>(q, scene_input, summary, progress);
     });
     return summary;

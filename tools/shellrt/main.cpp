@@ -206,8 +206,8 @@ int main(int argc, char** argv) {
     std::vector<double> bench_tolerances;
     bench->add_option("--tolerance", bench_tolerances,
                       "tolerances on the DRR views' body rays, calibrated (repeatable)");
-    bench->add_option("--layout", bo.layouts,
-                      "Shell unit layouts: paper, faces, compressed, narrow")
+    bench
+        ->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed, narrow")
         ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}))
         ->capture_default_str();
     bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)");

@@ -5,8 +5,8 @@
 // kernels around them. Rays arrive in index space (shell_ray_record); a path integral is scaled
 // to world units at the end. The host prepends `#define SHELL_DECODE(bits) ...`, how the
 // attribute policy's 32 bits become the value a path integral sums, and `#define
-// SHELL_WALK_LAYOUT paper` (or faces, compressed, narrow), the Shell unit layout the program walks. CMake
-// embeds this file, its includes inlined, into shell/backends/opencl/walks_source.hpp.
+// SHELL_WALK_LAYOUT paper` (or faces, compressed, narrow), the Shell unit layout the program
+// walks. CMake embeds this file, its includes inlined, into shell/backends/opencl/walks_source.hpp.
 #include "shell/device/queries.h"
 #include "shell/device/records.h"
 #include "shell/device/shell_step.h"

@@ -96,7 +96,8 @@ SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32
     v[2] = z;
     shell_i32 target = v[axis];
     v[axis] = high ? (axis == 0 ? nx : (axis == 1 ? ny : nz)) - 1 : 0;
-    shell_unit u = SHELL_L(read_unit)(units, shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz));
+    shell_unit u =
+        SHELL_L(read_unit)(units, shell_entry_offset(face, v[0], v[1], v[2], nx, ny, nz));
     *reads += 1;
     for (;;) {
         shell_box b = SHELL_L(unit_box)(u);
@@ -111,10 +112,9 @@ SHELL_FN shell_unit shell_locate(SHELL_GLOBAL const shell_unit* units, shell_i32
         if (target >= lo[axis] && target <= hi[axis]) return u;
         v[axis] = high ? lo[axis] - 1 : hi[axis] + 1;
         *reads += 1;
-        u = SHELL_L(read_unit)(units, u.base + SHELL_L(face_unit)(b, SHELL_L(unit_flags)(u),
-                                                                  2 * axis + (high ? 0 : 1),
-                                                                  v[0] - b.lo_x, v[1] - b.lo_y,
-                                                                  v[2] - b.lo_z));
+        u = SHELL_L(read_unit)(
+            units, u.base + SHELL_L(face_unit)(b, SHELL_L(unit_flags)(u), 2 * axis + (high ? 0 : 1),
+                                               v[0] - b.lo_x, v[1] - b.lo_y, v[2] - b.lo_z));
     }
 }
 

@@ -27,6 +27,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <variant>
 #include <vector>
 
 namespace shell::planner {
@@ -91,6 +92,7 @@ inline float body_value(const volume<float>& v) {
 struct estimate {
     std::string structure; ///< dda | shell
     std::string criterion; ///< what it is built with
+    std::string layout;    ///< Shell's unit layout (shell/shell_layout.hpp); empty for the DDA
     double build_s = 0.0;
     double trace_s = 0.0;
     double bytes = 0.0;
@@ -103,6 +105,7 @@ struct estimate {
 /// The planner's choice and what it compared.
 struct plan {
     std::string structure = "dda"; ///< dda | shell
+    std::string layout = "paper";  ///< Shell's: the fastest whose estimate fits --max-memory
     double tolerance = 0.0;
     double dda_steps_per_ray = 0.0;
     double noise_sigma = 0.0; ///< per voxel, in the volume's units
@@ -175,10 +178,35 @@ inline double units_per_region(double voxels) {
     return std::pow(d + 2.0, 3.0) - voxels;
 }
 
+/// Bytes per region of a narrow-layout Shell whose regions hold `voxels`: its compressed cells
+/// at 4 bytes and a 16-byte record. The cells, one per face and more where a face has several
+/// regions beyond it, were measured at 6.1 per region (1.3 voxels a region) to 9.9 (26) on the
+/// lung CT (docs/structure.md): about 6 + 0.6 log2(voxels).
+inline double narrow_bytes_per_region(double voxels) {
+    return 4.0 * (6.0 + 0.6 * std::log2(std::max(1.0, voxels))) + 16.0;
+}
+
 inline std::string format(const char* f, double a, double b = 0.0, double c = 0.0) {
     char text[160];
     std::snprintf(text, sizeof text, f, a, b, c);
     return text;
+}
+
+/// Sizes a Shell of `regions` regions of `voxels` voxels each in the fastest layout that fits
+/// --max-memory: the paper layout, else the narrow one (the smallest), saying so in the note.
+inline void size_shell(estimate& shell, double regions, double voxels, std::uint64_t max_memory,
+                       const cost_model& costs) {
+    shell.layout = "paper";
+    shell.bytes = regions * units_per_region(voxels) * 16.0;
+    if (max_memory && shell.bytes > double(max_memory)) {
+        const double paper = shell.bytes;
+        shell.layout = "narrow";
+        shell.bytes = regions * narrow_bytes_per_region(voxels);
+        shell.note += format("; the paper layout's %.0f MB beyond --max-memory: the narrow "
+                             "layout's %.0f MB",
+                             paper / 1e6, shell.bytes / 1e6);
+    }
+    shell.build_s += shell.bytes / 16.0 * costs.shell_build_unit_s;
 }
 
 } // namespace detail
@@ -200,6 +228,7 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
 
     estimate exact{"dda",
                    "exact",
+                   "",
                    voxels * costs.dda_build_voxel_s,
                    double(rays) * p.dda_steps_per_ray * costs.dda_step_s,
                    voxels * 4.0,
@@ -212,7 +241,7 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
     }
     p.compared.push_back(exact);
 
-    estimate shell{"shell", "", 0.0, 0.0, 0.0, true, ""};
+    estimate shell{"shell", "", "", 0.0, 0.0, 0.0, true, ""};
     if (q.tolerance == 0.0) {
         // Lossless: a ray crosses at least one region per change of value along it, and the
         // BSP's cuts about double that; regions number about the voxels that differ from their
@@ -231,9 +260,8 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
         shell.note = detail::format("%.0f changes of value per ray, %.0f%% of x-neighbours "
                                     "differ: about %.0f regions per ray",
                                     changes, 100.0 * differ, per_ray);
-        shell.bytes = regions * detail::units_per_region(voxels / regions) * 16.0;
-        shell.build_s =
-            voxels * costs.partition_voxel_s + shell.bytes / 16.0 * costs.shell_build_unit_s;
+        shell.build_s = voxels * costs.partition_voxel_s;
+        detail::size_shell(shell, regions, voxels / regions, q.max_memory, costs);
         shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
     } else {
         const float body = body_value(v);
@@ -252,10 +280,9 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
             shell.note = detail::format("tolerance %.1fx the noise floor: about %.0f regions per "
                                         "ray, %.1f voxels per region",
                                         x, per_ray, per_region);
-            shell.bytes = voxels / per_region * detail::units_per_region(per_region) * 16.0;
             // A calibration partitions about twice; the Shell is built once.
-            shell.build_s = 2.0 * voxels * costs.partition_voxel_s +
-                            shell.bytes / 16.0 * costs.shell_build_unit_s;
+            shell.build_s = 2.0 * voxels * costs.partition_voxel_s;
+            detail::size_shell(shell, voxels / per_region, per_region, q.max_memory, costs);
             shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
         }
     }
@@ -264,6 +291,7 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
         shell.note += "; beyond --max-memory";
     }
     p.compared.push_back(shell);
+    if (!shell.layout.empty()) p.layout = shell.layout;
 
     const bool use_shell = shell.feasible && (!exact.feasible || shell.total_s() < exact.total_s());
     p.structure = use_shell ? "shell" : "dda";
@@ -271,9 +299,9 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
         throw std::invalid_argument("no structure fits --max-memory: the exact DDA needs " +
                                     detail::format("%.0f bytes", exact.bytes));
     if (use_shell) {
-        p.why = detail::format("shell (max-deviation, calibrated): estimated %.2f s against the "
-                               "exact DDA's %.2f s",
-                               shell.total_s(), exact.total_s());
+        p.why = "shell (" + shell.criterion + ", " + shell.layout + " layout)" +
+                detail::format(": estimated %.2f s against the exact DDA's %.2f s", shell.total_s(),
+                               exact.total_s());
     } else if (!shell.feasible) {
         p.why = "the exact 3D-DDA: " + shell.note;
     } else {
@@ -425,9 +453,14 @@ class projector {
                                                      .partition_tree(v)
                                                      .boxes)
                     : calibrate(v, samples_, q, starting_deviation(v, q.tolerance)).parts;
-            shell_ = build_shell(parts);
+            // In the layout the plan sized: the paper's, or the narrow one under a memory limit.
+            if (chosen_.layout == narrow_layout::name)
+                shell_ = build_shell<density, narrow_layout>(parts);
+            else
+                shell_ = build_shell(parts);
             regions_ = parts.regions();
-            if (q.structure == "auto") recheck(chosen_, *shell_, samples_, costs);
+            if (q.structure == "auto")
+                std::visit([&](const auto& s) { recheck(chosen_, s, samples_, costs); }, *shell_);
             if (chosen_.structure == "dda") {
                 shell_.reset();
                 regions_ = v.grid.voxel_count();
@@ -445,7 +478,10 @@ class projector {
     const plan& chosen() const { return chosen_; }
     std::size_t regions() const { return regions_; }
     /// Bytes of what it traces with, and of the exact DDA it keeps to measure lossy images.
-    std::size_t bytes() const { return dda_.bytes() + (shell_ ? shell_->bytes() : 0); }
+    std::size_t bytes() const {
+        return dda_.bytes() +
+               (shell_ ? std::visit([](const auto& s) { return s.bytes(); }, *shell_) : 0);
+    }
     double build_seconds() const { return build_s_; }
 
     /// The planning views' images, measured on the lattices the plan was made with.
@@ -465,8 +501,10 @@ class projector {
         const auto start = std::chrono::steady_clock::now();
         for (const drr_view& view : views) {
             const std::vector<ray> r = drr_rays(view);
-            out.images.push_back(shell_ ? scalar::path_integrals(*shell_, r)
-                                        : scalar::path_integrals(dda_, r));
+            out.images.push_back(
+                shell_ ? std::visit([&](const auto& s) { return scalar::path_integrals(s, r); },
+                                    *shell_)
+                       : scalar::path_integrals(dda_, r));
         }
         out.trace_s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -482,7 +520,9 @@ class projector {
     request q_;
     dda_structure<density> dda_;
     std::vector<drr_view> planning_views_;
-    std::optional<shell_structure<density>> shell_;
+    std::optional<std::variant<shell_structure<density, paper_layout>,
+                               shell_structure<density, narrow_layout>>>
+        shell_;
     std::vector<ray_sample> samples_; ///< the planning views' exact lattices
     plan chosen_;
     std::size_t regions_ = 0;

@@ -227,7 +227,7 @@ struct device_traits<shell_structure<A, Layout>> {
         return {std::as_bytes(std::span(s.units))};
     }
     static std::uint64_t bytes(const shell_walk_counts& c) {
-        return std::uint64_t(c.reads + c.extra_reads) * sizeof(shell_unit);
+        return std::uint64_t(c.reads + c.extra_reads) * Layout::read_bytes();
     }
 };
 

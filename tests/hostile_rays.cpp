@@ -184,6 +184,7 @@ int main(int argc, char** argv) {
     }();
     const auto faces = build_shell<density, faces_layout>(s.parts);
     const auto compressed = build_shell<density, compressed_layout>(s.parts);
+    const auto narrow = build_shell<density, narrow_layout>(s.parts);
     const auto kdrope = build_kdrope(s.parts, *s.tree);
     const auto dda = build_dda<density>(s.piecewise);
 
@@ -196,16 +197,17 @@ int main(int argc, char** argv) {
             return 2;
         }
     }
-    const char* names[] = {"shell", "shell (faces)", "shell (compressed)", "kd-rope", "3d-dda"};
+    const char* names[] = {"shell",          "shell (faces)", "shell (compressed)",
+                           "shell (narrow)", "kd-rope",       "3d-dda"};
     std::vector<std::pair<std::string, tally>> rows;
     auto run = [&](const std::string& where, auto&& trace_with) {
-        tally t[5];
+        tally t[6];
         for (std::size_t done = 0; done < total; done += 100'000) {
             const std::vector<ray> rays =
                 hostile_batch(s, std::min<std::size_t>(100'000, total - done), std::uint32_t(done));
             trace_with(rays, t);
         }
-        for (int k = 0; k < 5; ++k) rows.push_back({where + " " + names[k], t[k]});
+        for (int k = 0; k < 6; ++k) rows.push_back({where + " " + names[k], t[k]});
     };
     // Every structure placed on one backend, each traced through shell::backend.
     std::string devices;
@@ -218,6 +220,7 @@ int main(int argc, char** argv) {
         auto paper = place(s.structure);
         auto faces_on = place(faces);
         auto compressed_on = place(compressed);
+        auto narrow_on = place(narrow);
         auto kdrope_on = place(kdrope);
         auto dda_on = place(dda);
         const auto held = chosen.devices() ? held_by_device : fuzz::detail::held_by_walk;
@@ -230,6 +233,7 @@ int main(int argc, char** argv) {
             judge(paper);
             judge(faces_on);
             judge(compressed_on);
+            judge(narrow_on);
             judge(kdrope_on);
             judge(dda_on);
         });

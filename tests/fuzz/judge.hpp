@@ -199,6 +199,7 @@ inline void judge_all(const testing::scene<density>& s, std::span<const ray> ray
     judge("shell", s.structure, s, rays);
     judge("shell (faces)", build_shell<density, faces_layout>(s.parts), s, rays);
     judge("shell (compressed)", build_shell<density, compressed_layout>(s.parts), s, rays);
+    judge("shell (narrow)", build_shell<density, narrow_layout>(s.parts), s, rays);
     if (s.tree) judge("kd-rope", build_kdrope(s.parts, *s.tree), s, rays);
     judge("3d-dda", build_dda<density>(s.piecewise), s, rays);
 }

@@ -101,6 +101,7 @@ inline std::vector<seed> scene_file_seeds() {
     add("paper", build_shell<density, paper_layout>(parts));
     add("faces", build_shell<density, faces_layout>(parts));
     add("compressed", build_shell<density, compressed_layout>(parts));
+    add("narrow", build_shell<density, narrow_layout>(parts));
     std::filesystem::remove(path);
     return out;
 }

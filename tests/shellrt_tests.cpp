@@ -519,6 +519,39 @@ TEST_CASE("shellrt: a scene with any one unit replaced by another is refused, in
     }
 }
 
+TEST_CASE(
+    "shellrt: a narrow scene whose words name no record, or whose padding is set, is refused") {
+    const std::vector<unsigned char> good = phantom_scene("narrow-words", "narrow");
+    std::uint64_t regions, units;
+    std::memcpy(&regions, good.data() + 80, 8);
+    std::memcpy(&units, good.data() + 96, 8);
+    const std::size_t units_at = good.size() - 4 - 16 * units;
+    const std::size_t table = units - regions - 1; // the first record: the OSU's
+    auto parse_with = [&](std::size_t at, std::uint32_t word) {
+        std::vector<unsigned char> bytes = good;
+        std::memcpy(bytes.data() + units_at + at, &word, 4);
+        const auto crc = std::uint32_t(crc32(0L, bytes.data(), uInt(bytes.size() - 4)));
+        std::memcpy(bytes.data() + bytes.size() - 4, &crc, 4);
+        return io::parse_scene<density, narrow_layout>(bytes, "narrow-words");
+    };
+    std::uint32_t first;
+    std::memcpy(&first, good.data() + units_at, 4);
+    CHECK(parse_with(0, first).shell.units.size() == units);
+    // A word naming a unit of the words, one beyond the array, another region's record.
+    for (const std::uint32_t word :
+         {std::uint32_t(0), std::uint32_t(table - 1), std::uint32_t(units), std::uint32_t(-1),
+          std::uint32_t(first == table + 1 ? table + 2 : table + 1)}) {
+        CAPTURE(word);
+        CHECK_THROWS_WITH_AS(parse_with(0, word), doctest::Contains("Shell"), io::io_error);
+    }
+    // The last word before the table: a padding word where the cells do not fill their units.
+    std::uint32_t last;
+    std::memcpy(&last, good.data() + units_at + 16 * table - 4, 4);
+    if (last == 0)
+        CHECK_THROWS_WITH_AS(parse_with(16 * table - 4, 1), doctest::Contains("padding"),
+                             io::io_error);
+}
+
 TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and refuses bad files") {
     const volume<float> v = thorax_phantom({24, 20, 16});
     const fs::path path = scratch("trace-volume.mha");

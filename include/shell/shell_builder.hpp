@@ -270,7 +270,9 @@ const shell_unit* stored_unit(std::span<const shell_unit> units, std::uint64_t t
         return &units[cell];
     } else {
         std::uint32_t word;
-        std::memcpy(&word, reinterpret_cast<const unsigned char*>(units.data()) + cell * 4, 4);
+        std::memcpy(&word,
+                    reinterpret_cast<const unsigned char*>(units.data()) + cell * sizeof word,
+                    sizeof word);
         return word >= table && word < units.size() ? &units[word] : nullptr;
     }
 }
@@ -350,11 +352,10 @@ std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& pl
             if (!detail::same_unit(units[table + 1 + id],
                                    detail::region_unit(p, plan, bases, std::uint32_t(id))))
                 return "region " + std::to_string(id) + "'s record differs";
-        const auto* words = reinterpret_cast<const unsigned char*>(units.data());
-        for (std::uint64_t cell = plan.cells; cell < table * 4; ++cell)
-            if (std::any_of(words + 4 * cell, words + 4 * cell + 4,
-                            [](unsigned char c) { return c != 0; }))
-                return "padding word " + std::to_string(cell) + " is not zero";
+        const auto* bytes = reinterpret_cast<const unsigned char*>(units.data());
+        if (std::any_of(bytes + plan.cells * Layout::cell_bytes, bytes + table * sizeof(shell_unit),
+                        [](unsigned char c) { return c != 0; }))
+            return "the words padding the cells to whole units are not zero";
     }
     const detail::base_index regions(bases, plan.cells);
     auto holds_right_unit = [&](std::uint32_t& hint, std::uint64_t at, const index3& v) {

@@ -19,9 +19,11 @@ struct shell_structure {
     using layout_type = Layout;
 
     shell::grid grid;
-    std::vector<shell_unit> units;    ///< entry table at 0, then one SR per region
+    /// Entry table at 0, then one SR per region; in the narrow layout their 4-byte words, then
+    /// the region records.
+    std::vector<shell_unit> units;
     std::vector<box> boxes;           ///< region boxes by region id
-    std::vector<std::uint32_t> bases; ///< first unit of each region's SR, increasing with the id
+    std::vector<std::uint32_t> bases; ///< first cell of each region's SR, increasing with the id
 
     std::size_t regions() const { return boxes.size(); }
     std::size_t bytes() const { return units.size() * sizeof(shell_unit); }

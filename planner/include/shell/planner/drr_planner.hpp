@@ -180,10 +180,10 @@ inline double units_per_region(double voxels) {
 
 /// Bytes per region of a narrow-layout Shell whose regions hold `voxels`: its compressed cells
 /// at 4 bytes and a 16-byte record. The cells, one per face and more where a face has several
-/// regions beyond it, were measured at 6.1 per region (1.3 voxels a region) to 9.9 (26) on the
-/// lung CT (docs/structure.md): about 6 + 0.6 log2(voxels).
+/// regions beyond it, were measured at 6.1 per region (1.3 voxels a region), 7.9 (8.8), 9.9 (26)
+/// and 15.6 (88) on the lung CT (docs/structure.md): about 6 + 0.9 (sqrt(voxels) - 1).
 inline double narrow_bytes_per_region(double voxels) {
-    return 4.0 * (6.0 + 0.6 * std::log2(std::max(1.0, voxels))) + 16.0;
+    return 4.0 * (6.0 + 0.9 * (std::sqrt(std::max(1.0, voxels)) - 1.0)) + 16.0;
 }
 
 inline std::string format(const char* f, double a, double b = 0.0, double c = 0.0) {

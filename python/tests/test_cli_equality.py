@@ -40,16 +40,16 @@ def test_drr_of_a_volume_equals_the_cli(cli, tmp_path, phantom_file, options):
         assert got.measured and 0.0 < got.error_worst <= options["tolerance"]
 
 
-def test_scene_equals_the_cli(cli, tmp_path, phantom_file):
+@pytest.mark.parametrize("layout", ["compressed", "narrow"])
+def test_scene_equals_the_cli(cli, tmp_path, phantom_file, layout):
     cli("build", phantom_file, "-o", tmp_path / "cli.shell", "--max-deviation", "40",
-        "--layout", "compressed")
-    scene = shellrt.Scene(shellrt.read_volume(phantom_file), max_deviation=40.0,
-                          layout="compressed")
+        "--layout", layout)
+    scene = shellrt.Scene(shellrt.read_volume(phantom_file), max_deviation=40.0, layout=layout)
     scene.save(str(tmp_path / "py.shell"))
     assert (tmp_path / "py.shell").read_bytes() == (tmp_path / "cli.shell").read_bytes()
 
     loaded = shellrt.Scene.load(str(tmp_path / "cli.shell"))
-    assert loaded.layout == "compressed" and loaded.regions == scene.regions
+    assert loaded.layout == layout and loaded.regions == scene.regions
     expected = cli_images(cli, tmp_path, tmp_path / "cli.shell")
     for s in (scene, loaded):
         got = shellrt.drr(s, **GEOMETRY)

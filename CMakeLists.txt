@@ -16,6 +16,7 @@ set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 find_package(Threads REQUIRED)
 find_package(CGAL QUIET COMPONENTS ImageIO)
 find_package(OpenCL QUIET)
+find_package(xsimd QUIET)
 include(cmake/shellFindITK.cmake)
 find_path(SHELL_OPENCL_CPP_INCLUDE_DIR CL/opencl.hpp HINTS ${OpenCL_INCLUDE_DIRS})
 # Embree 3, the CPU peer of the mesh benchmark (examples/mesh_bench.cpp); optional.
@@ -39,6 +40,19 @@ target_include_directories(shell_scalar INTERFACE
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/backends/scalar/include>
     $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(shell_scalar INTERFACE shell Threads::Threads)
+
+# The SIMD backend: float walks over packets of rays through xsimd (header-only), on every CPU core.
+if(TARGET xsimd)
+    add_library(shell_simd INTERFACE)
+    add_library(shell::simd ALIAS shell_simd)
+    set_target_properties(shell_simd PROPERTIES EXPORT_NAME simd)
+    target_include_directories(shell_simd INTERFACE
+        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/backends/simd/include>
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+    target_link_libraries(shell_simd INTERFACE shell_scalar xsimd)
+    install(DIRECTORY backends/simd/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+    install(TARGETS shell_simd EXPORT shellTargets)
+endif()
 
 # The partitioners without CGAL: BSP, single voxels, user box lists, the homogeneity criteria.
 add_library(shell_partitioners INTERFACE)
@@ -68,7 +82,8 @@ target_link_libraries(shell_planner INTERFACE shell_partitioners shell_scalar)
 
 # The OpenCL backend: the same walks on any OpenCL 1.2 device. Its kernels are backends/opencl/
 # kernels/*.cl, embedded with their includes into a generated header.
-if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
+# Its backend choice (shell/backends/choice.hpp) offers the CPU backends too.
+if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR AND TARGET shell_simd)
     include(cmake/EmbedOpenCL.cmake)
     set(shell_generated ${PROJECT_BINARY_DIR}/generated)
     shell_embed_opencl(SOURCE ${PROJECT_SOURCE_DIR}/backends/opencl/kernels/walks.cl
@@ -84,7 +99,7 @@ if(OpenCL_FOUND AND SHELL_OPENCL_CPP_INCLUDE_DIR)
         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
     target_compile_definitions(shell_opencl INTERFACE
         CL_HPP_TARGET_OPENCL_VERSION=120 CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS)
-    target_link_libraries(shell_opencl INTERFACE shell OpenCL::OpenCL)
+    target_link_libraries(shell_opencl INTERFACE shell shell_simd OpenCL::OpenCL)
     install(DIRECTORY backends/opencl/include/ ${shell_generated}/
             DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
     install(TARGETS shell_opencl EXPORT shellTargets)

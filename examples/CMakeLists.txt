@@ -26,6 +26,18 @@ endif()
 shell_example(partitioner_report partitioner_report.cpp shell::shell shell::cgal_partitioners)
 # The paper's evaluation on the CPU: Shell vs Kd-rope vs 3D-DDA, the four ray sets (docs/benchmarks.md).
 shell_example(shell_bench bench.cpp shell::scalar shell::cgal_partitioners)
+# The SIMD backend against the scalar one per structure on DRR rays (docs/benchmarks.md), once per
+# instruction set: the library is a template over it, so each build's packets are as wide as its
+# flags allow; scripts/cpu-drr-bench runs the widest the CPU has. GCC 12's AVX-512 intrinsics
+# headers raise a false -Wmaybe-uninitialized in xsimd's gathers.
+if(TARGET shell_io AND TARGET shell_simd)
+    shell_example(simd_bench simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
+    shell_example(simd_bench_avx2 simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
+    target_compile_options(simd_bench_avx2 PRIVATE -mavx2 -mfma)
+    shell_example(simd_bench_avx512 simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
+    target_compile_options(simd_bench_avx512 PRIVATE -mavx512f -mavx512cd -mavx512dq -mavx512bw
+                           -mavx512vl -mfma -Wno-maybe-uninitialized)
+endif()
 # The planner's costs and the tolerance frontier on a CT (docs/results/planner-calibration.md).
 shell_example(planner_calibration planner_calibration.cpp shell::planner CLI11::CLI11)
 # A user's own decomposition run through the conformance suite (also run by ctest).

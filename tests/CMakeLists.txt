@@ -70,6 +70,7 @@ file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/include/shell/*.hpp ${PROJECT_SOURCE_DIR}/include/shell/*.h
     ${PROJECT_SOURCE_DIR}/partitioners/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/scalar/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/backends/simd/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/testing/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/io/include/shell/*.hpp

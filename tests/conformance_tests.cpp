@@ -1,5 +1,5 @@
 // The conformance suite (testing/include/shell/testing/conformance.hpp) over the library's own
-// partitioners on every backend: scalar, one OpenCL device, a pool of them.
+// partitioners on every backend: scalar, simd, one OpenCL device, a pool of them.
 #include "support/custom_partitions.hpp"
 
 #include "shell/partitioners/bsp.hpp"
@@ -9,6 +9,7 @@
 #include "shell/partitioners/voxels.hpp"
 #include "shell/testing/conformance.hpp"
 #include "shell/testing/opencl_backend.hpp"
+#include "shell/testing/simd_backend.hpp"
 
 #include <limits>
 
@@ -76,9 +77,9 @@ using partitioner_policies =
                 hana::type<kdtree_midpoint_lossless>, hana::type<kdtree_median_bounded>,
                 hana::type<bsp_lossless>, hana::type<bsp_paper>, hana::type<voxel_regions>,
                 hana::type<guillotine_boxes>>;
-using backends = hana::tuple<hana::type<shell::testing::scalar_backend>,
-                             hana::type<shell::testing::opencl_backend>,
-                             hana::type<shell::testing::pooled_backend>>;
+using backends = hana::tuple<
+    hana::type<shell::testing::scalar_backend>, hana::type<shell::testing::simd_backend>,
+    hana::type<shell::testing::opencl_backend>, hana::type<shell::testing::pooled_backend>>;
 
 TEST_CASE_TEMPLATE_APPLY(
     shell::testing::shell_conformance,

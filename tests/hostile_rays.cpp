@@ -99,7 +99,7 @@ struct tally {
 /// Judges one structure on one backend: valid rays traced in one batch, each invalid one refused.
 /// The ray as the OpenCL backend holds it: its float record.
 fuzz::detail::held_ray held_by_device(const grid& g, const ray& r) {
-    const shell_ray_record d = opencl::device_record(g, r);
+    const shell_ray_record d = float_record(g, r);
     return {{d.origin[0], d.origin[1], d.origin[2]},
             {d.direction[0], d.direction[1], d.direction[2]}};
 }

@@ -15,7 +15,7 @@ struct path_integral {
     double sum = 0.0; ///< in attribute x ray-parameter units
 
     bool visit(const region_visit& v) {
-        sum = shell_path_add(sum, shell_real(A::decode(v.attribute)), v);
+        sum = shell_path_add(sum, shell_real(A::decode(v.attribute)), v.t_enter, v.t_exit);
         return true;
     }
     float result(const ray& r) const { return float(sum * world_length(r)); }

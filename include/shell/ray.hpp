@@ -1,6 +1,7 @@
 /// Rays in world space, their validation, and their image in the grid's index space.
 #pragma once
 
+#include "shell/device/records.h"
 #include "shell/device/shell_step.h"
 #include "shell/grid.hpp"
 
@@ -78,6 +79,28 @@ inline shell_index_ray to_index_space(const grid& g, const ray& r) {
     }
     if (zero) throw invalid_ray("invalid ray: direction is zero at the walk's precision");
     return {o[0], o[1], o[2], d[0], d[1], d[2], inv[0], inv[1], inv[2]};
+}
+
+/// A valid ray as a float walk takes it (the OpenCL kernels, the SIMD backend): in index space,
+/// computed in double and rounded once, so that a ray on an integer lattice plane, or with a
+/// direction of whole voxels, stays exactly so in float. Throws invalid_ray where float cannot
+/// carry it: a direction whose every component underflows, an origin beyond float's range.
+inline shell_ray_record float_record(const grid& g, const ray& r) {
+    shell_ray_record out;
+    bool moves = false;
+    for (int a = 0; a < 3; ++a) {
+        const double o = (double(r.origin[a]) - g.origin[a]) / g.spacing[a] + 0.5;
+        out.origin[a] = float(o);
+        out.direction[a] = float(double(r.direction[a]) / g.spacing[a]);
+        if (!std::isfinite(out.origin[a]))
+            throw invalid_ray("invalid ray: origin is beyond the device's float range");
+        moves = moves || std::isfinite(1.0f / out.direction[a]);
+    }
+    if (!moves)
+        throw invalid_ray("invalid ray: direction vanishes at the device's float precision");
+    out.t_min = r.t_min;
+    out.t_max = r.t_max;
+    return out;
 }
 
 } // namespace shell

@@ -85,16 +85,23 @@ walk_start start_walk(const grid& g, const ray& r, Q& q) {
     return {ir, shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max)};
 }
 
-/// Walks a valid ray through s, feeding q, and returns what the walk counted (as a device walk
-/// counts it). Throws invalid_ray for an invalid ray.
+/// Walks a ray from its start in index space through s, feeding q (which has begun), and returns
+/// what the walk counted (as a device walk counts it).
 template <walk_query Q, attribute A, class L>
-shell_walk_counts count_walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r, q);
+shell_walk_counts count_walk(const shell_structure<A, L>& s, const walk_start& start, Q& q) {
+    const auto& [ir, e] = start;
     const index3 n = s.grid.dims;
     shell_walk_counts c{};
     if (shell_walk<L>(s.units.data(), ir, e, n[0], n[1], n[2], &q, &c) & SHELL_FLAG_STEP_BOUND)
         throw std::logic_error("Shell walk exceeded its step bound");
     return c;
+}
+
+/// Walks a valid ray through s, feeding q, and returns what the walk counted (as a device walk
+/// counts it). Throws invalid_ray for an invalid ray.
+template <walk_query Q, attribute A, class L>
+shell_walk_counts count_walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
+    return count_walk(s, start_walk(s.grid, r, q), q);
 }
 
 /// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.

@@ -10,7 +10,7 @@ typedef struct {
 } shell_sink_t;
 
 SHELL_FN int shell_sink_visit(shell_sink_t* s, shell_region_visit v) {
-    s->sum = shell_path_add(s->sum, 1, v);
+    s->sum = shell_path_add(s->sum, 1, v.t_enter, v.t_exit);
     return 1;
 }
 

@@ -50,7 +50,7 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
 SHELL_FN int shell_sink_visit(shell_sink* s, shell_region_visit v) {
     if (s->mode == SHELL_MODE_INTEGRALS) {
         shell_u32 bits = v.attribute;
-        s->sum = shell_path_add(s->sum, (shell_real)(SHELL_DECODE(bits)), v);
+        s->sum = shell_path_add(s->sum, (shell_real)(SHELL_DECODE(bits)), v.t_enter, v.t_exit);
     }
     if (s->mode == SHELL_MODE_VISITS && s->visit_at < s->visit_end) {
         shell_visit_record r;

@@ -35,12 +35,17 @@ dda_structure<A> build_dda(const volume<float>& v) {
 }
 
 template <walk_query Q, attribute A>
-shell_walk_counts count_walk(const dda_structure<A>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r, q);
+shell_walk_counts count_walk(const dda_structure<A>& s, const walk_start& start, Q& q) {
+    const auto& [ir, e] = start;
     const index3 n = s.grid.dims;
     shell_walk_counts c{};
     dda_walk(s.values.data(), ir, e, n[0], n[1], n[2], &q, &c);
     return c;
+}
+
+template <walk_query Q, attribute A>
+shell_walk_counts count_walk(const dda_structure<A>& s, const ray& r, Q& q) {
+    return count_walk(s, start_walk(s.grid, r, q), q);
 }
 
 template <walk_query Q, attribute A>

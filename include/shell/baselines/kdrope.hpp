@@ -116,14 +116,19 @@ kdrope_structure<A> build_kdrope(const partition<A>& p, const split_tree& tree) 
 }
 
 template <walk_query Q, attribute A>
-shell_walk_counts count_walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
-    const auto [ir, e] = start_walk(s.grid, r, q);
+shell_walk_counts count_walk(const kdrope_structure<A>& s, const walk_start& start, Q& q) {
+    const auto& [ir, e] = start;
     const index3 n = s.grid.dims;
     shell_walk_counts c{};
     if (kdrope_walk(s.nodes.data(), s.leaves.data(), ir, e, n[0], n[1], n[2], &q, &c) &
         SHELL_FLAG_STEP_BOUND)
         throw std::logic_error("Kd-rope walk exceeded its step bound");
     return c;
+}
+
+template <walk_query Q, attribute A>
+shell_walk_counts count_walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
+    return count_walk(s, start_walk(s.grid, r, q), q);
 }
 
 /// Walks a valid ray through s, feeding q. Reads count leaves and nodes; bytes weigh a leaf

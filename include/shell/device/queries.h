@@ -17,11 +17,14 @@ typedef struct {
     shell_u32 attribute;
 } shell_region_visit;
 
-/// A path integral's sum after one more region, whose attribute decodes to `value`: value x
-/// length in the ray's parameter (the caller scales the sum to world units once). One
-/// expression, so that a device may fuse the multiply and the add as it always has.
-SHELL_FN shell_real shell_path_add(shell_real sum, shell_real value, shell_region_visit v) {
-    return sum + value * (v.t_exit - v.t_enter);
+/// A path integral's sum after one more region [t_enter, t_exit], whose attribute decodes to
+/// `value`: value x length in the ray's parameter (the caller scales the sum to world units
+/// once). One expression, so that a device may fuse the multiply and the add as it always has;
+/// over lanes too (shell/backends/simd.hpp).
+SHELL_LANES_TEMPLATE
+SHELL_FN shell_real shell_path_add(shell_real sum, shell_real value, shell_real t_enter,
+                                   shell_real t_exit) {
+    return sum + value * (t_exit - t_enter);
 }
 
 /// A first-hit query's state: the ray prepared for the triangle test, the best hit so far and

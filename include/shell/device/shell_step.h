@@ -23,10 +23,13 @@ typedef double shell_real;
 typedef float shell_real;
 #endif
 #define SHELL_INFINITY ((shell_real)INFINITY)
+#define SHELL_LANES_TEMPLATE
+#define shell_select(c, a, b) ((c) ? (a) : (b))
 #else
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <type_traits>
 #define SHELL_FN inline
 #define SHELL_GLOBAL
 #define SHELL_ALIGN(n) alignas(n)
@@ -38,7 +41,28 @@ using std::floor;
 using std::fmax;
 using std::fmin;
 using std::rint;
+
+/// The step functions marked SHELL_LANES_TEMPLATE serve a walk of one ray and a walk of a packet
+/// of rays (shell/backends/simd.hpp) with the same text: in C++ they are templates whose
+/// parameters shadow shell_real and shell_i32, so that a packet walk instantiates them with SIMD
+/// batches of floats (voxel coordinates as whole floats, exact up to 2^24). Their text therefore
+/// never branches on a value: a choice is shell_select(condition, if_true, if_false), a conversion
+/// a cast to the parameter type, and their infinity is SHELL_LANES_INFINITY.
+#define SHELL_LANES_TEMPLATE template <class shell_real, class shell_i32 = shell_real>
+
+/// `c ? a : b` for a scalar condition; for a batch's mask, the lane-wise select its library finds
+/// by argument-dependent lookup (xsimd::select).
+template <class C, class T>
+inline T shell_select(C c, T a, T b) {
+    if constexpr (std::is_same_v<C, bool>)
+        return c ? a : b;
+    else
+        return select(c, a, b);
+}
 #endif
+
+/// +inf in any real type of a SHELL_LANES_TEMPLATE function (numeric_limits knows no batch).
+#define SHELL_LANES_INFINITY ((shell_real)HUGE_VALF)
 
 /// Bits of a packed voxel coordinate: x in bits 0-9, y in 10-20, z in 21-31 (docs/design.md §3.2).
 #define SHELL_BITS_X 10
@@ -335,11 +359,12 @@ SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real inv,
 }
 
 /// Parameter where the ray crosses the far plane of [lo, hi+1] on one axis; +inf if parallel.
+SHELL_LANES_TEMPLATE
 SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, shell_i32 lo,
                                     shell_i32 hi) {
-    if (d > 0) return ((shell_real)(hi + 1) - o) * inv;
-    if (d < 0) return ((shell_real)lo - o) * inv;
-    return SHELL_INFINITY;
+    shell_real plane =
+        shell_select(d > (shell_real)0.0f, (shell_real)(hi + (shell_i32)1), (shell_real)lo);
+    return shell_select(d != (shell_real)0.0f, (plane - o) * inv, SHELL_LANES_INFINITY);
 }
 
 /// Next voxel on one axis. On an exit axis it is the outside neighbour; on another axis it is the

@@ -10,6 +10,7 @@
 #include "shell/backend.hpp"
 #include "shell/backends/multi_device.hpp"
 #include "shell/backends/scalar.hpp"
+#include "shell/backends/simd.hpp"
 #include "shell/parallel.hpp"
 
 #include <algorithm>
@@ -28,15 +29,18 @@ namespace shell {
 /// The backends a user may name.
 enum class backend_kind {
     scalar, ///< every CPU core, in double: the reference
+    simd,   ///< every CPU core, float packets of rays (the instruction set this program targets)
     opencl, ///< one or several OpenCL devices, in float
 };
 
-/// The backend `name` means: "scalar" or "opencl". Throws std::invalid_argument naming both for
-/// anything else.
+/// The backend `name` means: "scalar", "simd" or "opencl". Throws std::invalid_argument naming
+/// them for anything else.
 inline backend_kind parse_backend(std::string_view name) {
     if (name == "scalar") return backend_kind::scalar;
+    if (name == "simd") return backend_kind::simd;
     if (name == "opencl") return backend_kind::opencl;
-    throw std::invalid_argument("unknown backend " + std::string(name) + " (scalar or opencl)");
+    throw std::invalid_argument("unknown backend " + std::string(name) +
+                                " (scalar, simd or opencl)");
 }
 
 /// A structure on the backend a user chose: a model of shell::backend.
@@ -44,6 +48,7 @@ template <class Structure>
 class placed {
   public:
     explicit placed(scalar::resident<Structure> on) : on_(std::move(on)) {}
+    explicit placed(simd::resident<Structure> on) : on_(std::move(on)) {}
     explicit placed(opencl::pooled<Structure> on) : on_(std::move(on)) {}
 
     std::vector<float> path_integrals(std::span<const ray> rays) {
@@ -62,14 +67,15 @@ class placed {
         return std::visit([&](auto& on) { return on.count_walks(rays); }, on_);
     }
 
-    /// The structure on its devices (their shares and timings), or null on the scalar backend.
+    /// The structure on its devices (their shares and timings), or null on a CPU backend.
     opencl::pooled<Structure>* on_devices() { return std::get_if<opencl::pooled<Structure>>(&on_); }
 
   private:
-    std::variant<scalar::resident<Structure>, opencl::pooled<Structure>> on_;
+    std::variant<scalar::resident<Structure>, simd::resident<Structure>, opencl::pooled<Structure>>
+        on_;
 };
 
-/// A backend opened: the scalar backend, or the OpenCL devices a request names (one, a list,
+/// A backend opened: a CPU backend (scalar, simd), or the OpenCL devices a request names (one, a list,
 /// all, all:TEXT: opencl::select_devices).
 class backend_choice {
   public:
@@ -82,17 +88,21 @@ class backend_choice {
     }
 
     backend_kind kind() const { return kind_; }
-    /// The devices, or null on the scalar backend.
+    /// The devices, or null on a CPU backend.
     opencl::device_pool* devices() const { return pool_.get(); }
 
-    /// The devices' descriptions, or the scalar backend and its threads.
+    /// The devices' descriptions, or the CPU backend, its instruction set and its threads.
     std::string description() const {
         if (pool_) return pool_->description();
-        return "scalar backend, " + std::to_string(hardware_threads()) + " threads";
+        const std::string threads = std::to_string(hardware_threads()) + " threads";
+        if (kind_ == backend_kind::simd)
+            return std::string("simd backend (") + xsimd::default_arch::name() + ", " +
+                   std::to_string(xsimd::batch<float>::size) + " lanes), " + threads;
+        return "scalar backend, " + threads;
     }
 
     /// The device that can hold least at once (what a structure must fit), or null on the
-    /// scalar backend.
+    /// CPU backend.
     const opencl::device_info* smallest_device() const {
         if (!pool_) return nullptr;
         const opencl::device_info* out = nullptr;
@@ -110,6 +120,8 @@ class backend_choice {
     placed<std::remove_const_t<Structure>> place(std::shared_ptr<Structure> s) const {
         using S = std::remove_const_t<Structure>;
         if (pool_) return placed<S>(pool_->upload(std::move(s)));
+        if (kind_ == backend_kind::simd)
+            return placed<S>(simd::resident<S>(std::shared_ptr<const S>(std::move(s))));
         return placed<S>(scalar::resident<S>(std::shared_ptr<const S>(std::move(s))));
     }
 

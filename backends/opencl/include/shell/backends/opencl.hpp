@@ -304,27 +304,6 @@ inline std::vector<cl_uint> host_layout() {
     return out;
 }
 
-/// A valid ray as a device walks it (shell_ray_record), computed in double. Throws invalid_ray
-/// where float cannot carry it: a direction whose every component underflows, an origin beyond
-/// float's range.
-inline shell_ray_record device_record(const grid& g, const ray& r) {
-    shell_ray_record out;
-    bool moves = false;
-    for (int a = 0; a < 3; ++a) {
-        const double o = (double(r.origin[a]) - g.origin[a]) / g.spacing[a] + 0.5;
-        out.origin[a] = float(o);
-        out.direction[a] = float(double(r.direction[a]) / g.spacing[a]);
-        if (!std::isfinite(out.origin[a]))
-            throw invalid_ray("invalid ray: origin is beyond the device's float range");
-        moves = moves || std::isfinite(1.0f / out.direction[a]);
-    }
-    if (!moves)
-        throw invalid_ray("invalid ray: direction vanishes at the device's float precision");
-    out.t_min = r.t_min;
-    out.t_max = r.t_max;
-    return out;
-}
-
 namespace detail {
 struct session;
 } // namespace detail
@@ -432,7 +411,7 @@ struct session {
         std::mutex problem_mutex;
         parallel_for(rays.size(), [&](std::size_t i) {
             try {
-                records[i] = device_record(g, rays[i]);
+                records[i] = float_record(g, rays[i]);
             } catch (const invalid_ray& e) {
                 const std::lock_guard lock(problem_mutex);
                 if (i < first_bad) {

@@ -1,0 +1,99 @@
+// The SIMD backend against the scalar one on the same DRR rays, per structure, in one run: the
+// exact 3D-DDA, Shell and the Kd-rope over octree std-dev partitions of the CT (docs/benchmarks.md).
+// CMake builds it once per instruction set (simd_bench, simd_bench_avx2, simd_bench_avx512);
+// scripts/cpu-drr-bench runs the widest the CPU has.
+//
+//   simd_bench CT.mha [PIXELS] [THRESHOLD...]     a PIXELS^2 view (default 512), std-devs in HU
+#include "shell/backends/scalar.hpp"
+#include "shell/backends/simd.hpp"
+#include "shell/baselines/dda.hpp"
+#include "shell/baselines/kdrope.hpp"
+#include "shell/drr.hpp"
+#include "shell/io/metaimage.hpp"
+#include "shell/partitioners/octree.hpp"
+#include "shell/shell.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+namespace {
+
+/// Best wall seconds of three runs of f (the machine is shared: the best is the least disturbed).
+template <class F>
+double best_of_three(F&& f) {
+    double best = 1e300;
+    for (int i = 0; i < 3; ++i) {
+        const auto start = std::chrono::steady_clock::now();
+        f();
+        best = std::min(
+            best, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    }
+    return best;
+}
+
+double worst_relative(const std::vector<float>& a, const std::vector<float>& b) {
+    float top = 0.0f;
+    for (float x : b) top = std::max(top, std::fabs(x));
+    double worst = 0.0;
+    for (std::size_t i = 0; i < a.size(); ++i)
+        worst = std::max(worst, std::fabs(double(a[i]) - b[i]) / (top > 0 ? top : 1.0f));
+    return worst;
+}
+
+/// One table row: scalar and simd on the same rays, rays/s per core, the speedup and the largest
+/// difference relative to the view's brightest pixel.
+template <class Structure>
+void compare(const char* name, const Structure& s, const std::vector<shell::ray>& rays) {
+    const shell::simd::resident<Structure> packets(s);
+    std::vector<float> scalar, simd;
+    const double t_scalar = best_of_three([&] { scalar = shell::scalar::path_integrals(s, rays); });
+    const double t_simd = best_of_three([&] { simd = packets.path_integrals(rays); });
+    const double cores = double(shell::hardware_threads());
+    std::printf("| %s | %.3g | %.3g | %.3g | %.3g | %.2f | %.1e |\n", name,
+                double(rays.size()) / t_scalar, double(rays.size()) / t_scalar / cores,
+                double(rays.size()) / t_simd, double(rays.size()) / t_simd / cores,
+                t_scalar / t_simd, worst_relative(simd, scalar));
+}
+
+} // namespace
+
+int main(int argc, char** argv) try {
+    if (argc < 2) {
+        std::fprintf(stderr, "usage: simd_bench CT.mha [PIXELS] [THRESHOLD...]\n");
+        return 2;
+    }
+    const shell::volume<float> ct = shell::io::read_metaimage(argv[1]);
+    const int pixels = argc > 2 ? std::atoi(argv[2]) : 512;
+    std::vector<double> thresholds;
+    for (int i = 3; i < argc; ++i) thresholds.push_back(std::atof(argv[i]));
+    if (thresholds.empty()) thresholds = {20.0, 60.0};
+
+    shell::drr_geometry g;
+    g.resolution = {pixels, pixels};
+    const std::vector<shell::ray> rays = shell::drr_rays(g, ct.grid);
+    std::printf("%s: %dx%dx%d voxels, one %dx%d view; simd on %s (%zu lanes), %u threads\n\n",
+                argv[1], ct.grid.dims[0], ct.grid.dims[1], ct.grid.dims[2], pixels, pixels,
+                xsimd::default_arch::name(), xsimd::batch<float>::size, shell::hardware_threads());
+    std::printf("| structure | scalar rays/s | per core | simd rays/s | per core | simd/scalar | "
+                "largest difference |\n|---|---:|---:|---:|---:|---:|---:|\n");
+    compare("3D-DDA (exact)", shell::build_dda(ct), rays);
+    for (double threshold : thresholds) {
+        const auto hp =
+            shell::partitioners::octree(shell::partitioners::std_dev_threshold(threshold))
+                .partition_tree(ct);
+        const auto parts = shell::make_partition<shell::density>(ct, hp.boxes);
+        const std::string shell_name = "Shell, std-dev " + std::to_string(int(threshold)) + " HU";
+        const std::string kd_name = "Kd-rope, std-dev " + std::to_string(int(threshold)) + " HU";
+        compare(shell_name.c_str(), shell::build_shell(parts), rays);
+        compare(kd_name.c_str(), shell::build_kdrope(parts, hp.tree), rays);
+    }
+    return 0;
+} catch (const std::exception& e) {
+    std::fprintf(stderr, "simd_bench: %s\n", e.what());
+    return 1;
+}

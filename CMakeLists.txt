@@ -16,7 +16,9 @@ set(SHELL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/shell)
 find_package(Threads REQUIRED)
 find_package(CGAL QUIET COMPONENTS ImageIO)
 find_package(OpenCL QUIET)
-find_package(xsimd QUIET)
+# xsimd, the SIMD backend's only dependency: its headers alone (Debian's package target would
+# link xtl, which it does not ship).
+find_path(SHELL_XSIMD_INCLUDE_DIR xsimd/xsimd.hpp)
 include(cmake/shellFindITK.cmake)
 find_path(SHELL_OPENCL_CPP_INCLUDE_DIR CL/opencl.hpp HINTS ${OpenCL_INCLUDE_DIRS})
 # Embree 3, the CPU peer of the mesh benchmark (examples/mesh_bench.cpp); optional.
@@ -42,14 +44,15 @@ target_include_directories(shell_scalar INTERFACE
 target_link_libraries(shell_scalar INTERFACE shell Threads::Threads)
 
 # The SIMD backend: float walks over packets of rays through xsimd (header-only), on every CPU core.
-if(TARGET xsimd)
+if(SHELL_XSIMD_INCLUDE_DIR)
     add_library(shell_simd INTERFACE)
     add_library(shell::simd ALIAS shell_simd)
     set_target_properties(shell_simd PROPERTIES EXPORT_NAME simd)
     target_include_directories(shell_simd INTERFACE
         $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/backends/simd/include>
+        $<BUILD_INTERFACE:${SHELL_XSIMD_INCLUDE_DIR}>
         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-    target_link_libraries(shell_simd INTERFACE shell_scalar xsimd)
+    target_link_libraries(shell_simd INTERFACE shell_scalar)
     install(DIRECTORY backends/simd/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
     install(TARGETS shell_simd EXPORT shellTargets)
 endif()

@@ -54,7 +54,13 @@ if(EXISTS ${SHELL_MESH_DIR}/bunny00.off)
 endif()
 
 if(TARGET shellrt)
-    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp)
+    # The shellrt commands' per-instruction-set packet walks (tools/CMakeLists.txt), last.
+    set_source_files_properties(${shellrt_simd_avx2} PROPERTIES COMPILE_OPTIONS
+                                "${shellrt_avx2_flags}")
+    set_source_files_properties(${shellrt_simd_avx512} PROPERTIES COMPILE_OPTIONS
+                                "${shellrt_avx512_flags}")
+    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp
+                   ${shellrt_simd_avx2} ${shellrt_simd_avx512})
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
                                ${PROJECT_SOURCE_DIR}/tools/shellrt)
     target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

@@ -17,6 +17,7 @@
 #include "shell/partitioners/voxels.hpp"
 #include "shell/planner/drr_planner.hpp"
 #include "shell/shell.hpp"
+#include "simd_dispatch.hpp"
 #include "timing.hpp"
 
 #include <chrono>
@@ -596,7 +597,8 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
 
     // One device or several (--device all, all:TEXT, or a list): each view's rays are spread
     // over them. The structure must fit the smallest.
-    const backend_choice chosen(parse_backend(q.backend), q.device);
+    const backend_choice chosen(parse_backend(q.backend), q.device, nullptr,
+                                shellrt::widest_packet_walks());
     if (chosen.devices()) summary.device = chosen.description();
     const opencl::device_info* device = chosen.smallest_device();
 

@@ -177,7 +177,7 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     bool trace_explain = false;
     trace->add_flag("--explain", trace_explain, "print the planner's estimates");
-    trace->add_option("--backend", tr.backend, "scalar or opencl")->capture_default_str();
+    trace->add_option("--backend", tr.backend, "scalar, simd or opencl")->capture_default_str();
     trace->add_option("--device", tr.device, "OpenCL device: index or name");
     trace->add_flag("--force", tr.force, "overwrite an existing output");
     auto* tp = trace
@@ -280,7 +280,7 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     bool explain = false;
     drr->add_flag("--explain", explain, "print the planner's estimates");
-    drr->add_option("--backend", q.backend, "scalar or opencl")->capture_default_str();
+    drr->add_option("--backend", q.backend, "scalar, simd or opencl")->capture_default_str();
     drr->add_option("--device", q.device,
                     "OpenCL device(s): index or name, a comma-separated list, all, or all:TEXT "
                     "(every device whose name holds TEXT); default $SHELL_OPENCL_DEVICES, "
@@ -308,7 +308,7 @@ int main(int argc, char** argv) {
     render->add_option("--light", render_light, "direction towards the light")
         ->capture_default_str();
     render->add_option("--structure", rq.structure, "shell or kdrope")->capture_default_str();
-    render->add_option("--backend", rq.backend, "scalar or opencl")->capture_default_str();
+    render->add_option("--backend", rq.backend, "scalar, simd or opencl")->capture_default_str();
     render->add_option("--device", rq.device,
                        "OpenCL device(s): index or name, a comma-separated list, all, or "
                        "all:TEXT");

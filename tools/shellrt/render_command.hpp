@@ -12,6 +12,7 @@
 #include "shell/partitioners/mesh_voxels.hpp"
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
+#include "simd_dispatch.hpp"
 #include "timing.hpp"
 
 #include <algorithm>
@@ -59,7 +60,8 @@ template <class Structure>
 void trace_render(const render_request& q, Structure&& structure, const mesh_scene& scene,
                   std::span<const ray> primary, std::vector<hit>& hits, std::vector<ray>& shadow,
                   std::vector<hit>& shadow_hits, double offset, render_summary& summary) {
-    const backend_choice chosen(parse_backend(q.backend), q.device);
+    const backend_choice chosen(parse_backend(q.backend), q.device, nullptr,
+                                shellrt::widest_packet_walks());
     summary.device = chosen.description();
     auto on = chosen.place(std::make_shared<const std::decay_t<Structure>>(std::move(structure)));
     // One device: its kernel time; several: the batch's wall-clock time, transfers in; the

@@ -10,6 +10,7 @@
 #include "drr_command.hpp"
 
 #include "shell/io/ray_file.hpp"
+#include "simd_dispatch.hpp"
 
 #include <cstddef>
 #include <cstdio>
@@ -90,7 +91,8 @@ std::vector<float> trace_through(const trace_request& q, Structure&& s,
 /// run_trace's work once the Shell layout is fixed.
 template <shell_layout L>
 trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, bool scene_input) {
-    const backend_choice chosen(parse_backend(q.backend), q.device);
+    const backend_choice chosen(parse_backend(q.backend), q.device, nullptr,
+                                shellrt::widest_packet_walks());
     const opencl::device_info* device = chosen.smallest_device();
     trace_summary summary;
     summary.rays = rays.size();

@@ -79,10 +79,11 @@ class placed {
 /// all, all:TEXT: opencl::select_devices).
 class backend_choice {
   public:
-    /// Opens the devices of an OpenCL choice, reporting each on `log` if given.
+    /// Opens the devices of an OpenCL choice, reporting each on `log` if given. The simd backend
+    /// runs its packets on `walks` (by default the instruction set the caller is compiled for).
     explicit backend_choice(backend_kind kind, std::string_view devices = {},
-                            std::ostream* log = nullptr)
-        : kind_(kind) {
+                            std::ostream* log = nullptr, simd::packet_walks walks = {})
+        : kind_(kind), walks_(walks) {
         if (kind == backend_kind::opencl)
             pool_ = std::make_shared<opencl::device_pool>(devices, log);
     }
@@ -96,8 +97,8 @@ class backend_choice {
         if (pool_) return pool_->description();
         const std::string threads = std::to_string(hardware_threads()) + " threads";
         if (kind_ == backend_kind::simd)
-            return std::string("simd backend (") + xsimd::default_arch::name() + ", " +
-                   std::to_string(xsimd::batch<float>::size) + " lanes), " + threads;
+            return std::string("simd backend (") + walks_.instruction_set + ", " +
+                   std::to_string(walks_.lanes) + " lanes), " + threads;
         return "scalar backend, " + threads;
     }
 
@@ -121,12 +122,14 @@ class backend_choice {
         using S = std::remove_const_t<Structure>;
         if (pool_) return placed<S>(pool_->upload(std::move(s)));
         if (kind_ == backend_kind::simd)
-            return placed<S>(simd::resident<S>(std::shared_ptr<const S>(std::move(s))));
+            return placed<S>(
+                simd::resident<S>(std::shared_ptr<const S>(std::move(s)), walks_.of<S>()));
         return placed<S>(scalar::resident<S>(std::shared_ptr<const S>(std::move(s))));
     }
 
   private:
     backend_kind kind_;
+    simd::packet_walks walks_;
     std::shared_ptr<opencl::device_pool> pool_;
 };
 

@@ -1,7 +1,7 @@
 /// The SIMD backend: float walks over packets of rays (8 lanes on AVX2, 16 on AVX-512), packets
 /// handed out to every CPU core in chunks (shell/parallel.hpp).
 ///
-///     auto cpu = shell::simd::resident(structure);   // xsimd::default_arch: what the TU targets
+///     auto cpu = shell::simd::resident(structure);   // on the ISA this translation unit targets
 ///     std::vector<float> drr = cpu.path_integrals(rays);
 ///
 /// Each ray is taken to index space in double and rounded once to float (float_record), as the
@@ -12,9 +12,10 @@
 /// Kd-rope, region lists, first hits) walks each ray with the shared scalar walk, in double, over
 /// the same float record, so that every query agrees with the float conformance tolerances.
 ///
-/// The header is a template over the xsimd architecture; a program built for a baseline ISA picks
-/// a wider one at run time by instantiating resident<S, xsimd::avx2> (or avx512bw) in a
-/// translation unit compiled for it (tools/shellrt/simd_dispatch.hpp does).
+/// The packet walks are templates over the xsimd architecture: by default a resident's run on the
+/// instruction set its translation unit is compiled for; a program built for a baseline ISA picks
+/// a wider one at run time from a translation unit compiled for it (packet_walks::on<Arch>;
+/// tools/shellrt/simd_dispatch.hpp does), which links nothing.
 #pragma once
 
 #include "shell/backend.hpp"
@@ -93,6 +94,26 @@ struct packet_out {
     shell_walk_counts* counts = nullptr;
 };
 
+/// values[index] per lane. xsimd 8.1's own gather never reaches the gather instruction (its
+/// explicit template arguments miss the per-ISA overloads), so the ISAs that have one call it
+/// here; the instruction reads memory as bytes, so a float view of uint32 values aliases nothing.
+template <class Arch>
+xsimd::batch<float, Arch> gather(const float* values, xsimd::batch<std::int32_t, Arch> index) {
+#if XSIMD_WITH_AVX512F
+    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+        return _mm512_i32gather_ps(index, values, sizeof(float));
+    } else
+#endif
+#if XSIMD_WITH_AVX2
+        if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
+        return _mm256_i32gather_ps(values, index, sizeof(float));
+    } else
+#endif
+    {
+        return xsimd::batch<float, Arch>::gather(values, index);
+    }
+}
+
 /// Walks rays [first, first + lanes) of `records` through a DDA grid as one packet.
 template <class Arch, attribute A>
 void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std::size_t first,
@@ -137,8 +158,8 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
     real sum(0.0f);
     real steps(0.0f); // exact in float up to 2^24
     const real nx = real(float(n[0])), ny = real(float(n[1])), nz = real(float(n[2]));
-    // int32 may alias the uint32 values; the lanes take their bits as floats.
-    const auto* values = reinterpret_cast<const std::int32_t*>(s.values.data());
+    // The lanes take the values' bits as floats (see gather).
+    const auto* values = reinterpret_cast<const float*>(s.values.data());
     while (xsimd::any(active)) {
         // A finished lane reads voxel 0, whatever its coordinates have become.
         const real zero(0.0f);
@@ -146,7 +167,7 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
             xsimd::to_int(xsimd::select(active, x, zero)) +
             index(n[0]) * (xsimd::to_int(xsimd::select(active, y, zero)) +
                            index(n[1]) * xsimd::to_int(xsimd::select(active, z, zero)));
-        const real bits = xsimd::bitwise_cast<real>(index::gather(values, voxel));
+        const real bits = gather<Arch>(values, voxel);
         const real t_exit = dda_exit_of(tx, ty, tz);
         const real t_out = xsimd::fmin(xsimd::fmax(t_exit, t), t_end);
         sum = xsimd::select(active, shell_path_add(sum, lane_attribute<A>::decode(bits), t, t_out),
@@ -181,26 +202,79 @@ concept packet_walked = requires(const Structure& s, const shell_ray_record* r, 
     dda_packet<Arch>(s, r, std::size_t(0), std::size_t(0), o);
 };
 
-/// A structure held for the SIMD backend on instruction set Arch: a model of shell::backend.
-template <class Structure, class Arch = xsimd::default_arch>
+/// A structure's packet walk as compiled for one instruction set; a program picks one at run
+/// time from those its translation units were compiled for (tools/shellrt/simd_dispatch.hpp).
+/// An empty one (walk null) walks ray by ray.
+template <class Structure>
+struct packet_walk {
+    const char* instruction_set = "none";
+    std::size_t lanes = 1;
+    void (*walk)(const Structure&, const shell_ray_record*, std::size_t, std::size_t,
+                 packet_out) = nullptr;
+};
+
+/// The packet walk of Structure on Arch, or an empty one where it has none.
+template <class Structure, class Arch>
+packet_walk<Structure> packet_walk_on() {
+    if constexpr (packet_walked<Structure, Arch>)
+        return {Arch::name(), xsimd::batch<float, Arch>::size,
+                &dda_packet<Arch, typename Structure::attribute_type>};
+    else
+        return {};
+}
+
+/// The packet walks of every structure that has one, on one instruction set: what a backend
+/// choice hands each structure it places (shell/backends/choice.hpp).
+struct packet_walks {
+    const char* instruction_set = xsimd::default_arch::name();
+    std::size_t lanes = xsimd::batch<float>::size;
+    packet_walk<dda_structure<density>> dda_density =
+        packet_walk_on<dda_structure<density>, xsimd::default_arch>();
+    packet_walk<dda_structure<label>> dda_label =
+        packet_walk_on<dda_structure<label>, xsimd::default_arch>();
+
+    template <class Arch>
+    static packet_walks on() {
+        return {Arch::name(), xsimd::batch<float, Arch>::size,
+                packet_walk_on<dda_structure<density>, Arch>(),
+                packet_walk_on<dda_structure<label>, Arch>()};
+    }
+    /// Structure's packet walk, or an empty one.
+    template <class Structure>
+    packet_walk<Structure> of() const {
+        if constexpr (std::is_same_v<Structure, dda_structure<density>>)
+            return dda_density;
+        else if constexpr (std::is_same_v<Structure, dda_structure<label>>)
+            return dda_label;
+        else
+            return {};
+    }
+};
+
+/// A structure held for the SIMD backend: a model of shell::backend. Its packets run on the
+/// instruction set of `walk`, by default the one this translation unit is compiled for.
+template <class Structure>
 class resident {
   public:
-    using arch_type = Arch;
-    /// Lanes of one packet.
-    static constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
-
-    explicit resident(std::shared_ptr<const Structure> s) : structure_(std::move(s)) {}
+    explicit resident(std::shared_ptr<const Structure> s,
+                      packet_walk<Structure> walk = packet_walks{}.of<Structure>())
+        : structure_(std::move(s)), walk_(walk) {}
     /// Holds a copy of `s`.
-    explicit resident(const Structure& s) : structure_(std::make_shared<const Structure>(s)) {}
+    explicit resident(const Structure& s,
+                      packet_walk<Structure> walk = packet_walks{}.of<Structure>())
+        : resident(std::make_shared<const Structure>(s), walk) {}
 
     const Structure& structure() const { return *structure_; }
-    /// The instruction set the packets run on ("avx512bw", "fma3+avx2", ...).
-    static const char* instruction_set() { return Arch::name(); }
+    /// The instruction set the packets run on ("avx512bw", "fma3+avx2", ...), or "none" where
+    /// the structure walks ray by ray.
+    const char* instruction_set() const { return walk_.instruction_set; }
+    /// Lanes of one packet.
+    std::size_t lanes() const { return walk_.lanes; }
 
     std::vector<float> path_integrals(std::span<const ray> rays) const {
         std::vector<float> out(rays.size());
         const std::vector<shell_ray_record> records = records_of(rays);
-        if constexpr (packet_walked<Structure, Arch>) {
+        if (walk_.walk) {
             packets(records, {out.data(), nullptr});
         } else {
             parallel_for(rays.size(), [&](std::size_t i) {
@@ -227,7 +301,7 @@ class resident {
     std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) const {
         std::vector<shell_walk_counts> out(rays.size());
         const std::vector<shell_ray_record> records = records_of(rays);
-        if constexpr (packet_walked<Structure, Arch>) {
+        if (walk_.walk) {
             packets(records, {nullptr, out.data()});
         } else {
             parallel_for(rays.size(), [&](std::size_t i) {
@@ -262,12 +336,13 @@ class resident {
     }
 
     void packets(const std::vector<shell_ray_record>& records, packet_out out) const {
+        const std::size_t lanes = walk_.lanes;
         const std::size_t count = (records.size() + lanes - 1) / lanes;
         parallel_for(
             count,
             [&](std::size_t p) {
-                dda_packet<Arch>(*structure_, records.data(), p * lanes,
-                                 std::min(lanes, records.size() - p * lanes), out);
+                walk_.walk(*structure_, records.data(), p * lanes,
+                           std::min(lanes, records.size() - p * lanes), out);
             },
             packets_per_chunk);
     }
@@ -295,6 +370,7 @@ class resident {
     }
 
     std::shared_ptr<const Structure> structure_;
+    packet_walk<Structure> walk_;
 };
 
 template <class Structure>

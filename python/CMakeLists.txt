@@ -8,7 +8,11 @@ if(NOT (TARGET shell_io AND TARGET shell_opencl AND CGAL_FOUND))
     message(FATAL_ERROR "the Python package needs ITK, CGAL and OpenCL, as shellrt does (Debian: scripts/install-deps installs them)")
 endif()
 
-nanobind_add_module(_core NB_STATIC src/module.cpp)
+# The shellrt commands' per-instruction-set packet walks (tools/CMakeLists.txt), last.
+set_source_files_properties(${shellrt_simd_avx2} PROPERTIES COMPILE_OPTIONS "${shellrt_avx2_flags}")
+set_source_files_properties(${shellrt_simd_avx512} PROPERTIES COMPILE_OPTIONS
+                            "${shellrt_avx512_flags}")
+nanobind_add_module(_core NB_STATIC src/module.cpp ${shellrt_simd_avx2} ${shellrt_simd_avx512})
 target_include_directories(_core PRIVATE ${PROJECT_SOURCE_DIR}/tools/shellrt)
 target_link_libraries(_core PRIVATE shell::io shell::images shell::planner shell::opencl
                       shell::cgal_partitioners shell::mesh_io)

@@ -1,7 +1,7 @@
 // shell_hostile_rays: N hostile rays through every structure on every backend, each judged against
 // the exact oracle; prints a table and exits 1 on any mismatch beyond float error.
 //
-//   shell_hostile_rays [--rays N] [--backend scalar|opencl|all] [--device D]
+//   shell_hostile_rays [--rays N] [--backend scalar|simd|opencl|all] [--device D]
 //
 // The rays, in batches of 100,000 over a 48x40x32 thorax phantom partitioned by an octree (std-dev
 // 20 HU), mix random rays from outside, rays starting inside, the adversarial set (axis-aligned on
@@ -97,7 +97,7 @@ struct tally {
 };
 
 /// Judges one structure on one backend: valid rays traced in one batch, each invalid one refused.
-/// The ray as the OpenCL backend holds it: its float record.
+/// The ray as a float walk (the OpenCL backend, the simd backend) holds it: its float record.
 fuzz::detail::held_ray held_by_device(const grid& g, const ray& r) {
     const shell_ray_record d = float_record(g, r);
     return {{d.origin[0], d.origin[1], d.origin[2]},
@@ -172,7 +172,7 @@ int main(int argc, char** argv) {
             device = argv[i + 1];
         else {
             std::fprintf(stderr, "usage: shell_hostile_rays [--rays N] [--backend "
-                                 "scalar|opencl|all] [--device D]\n");
+                                 "scalar|simd|opencl|all] [--device D]\n");
             return 2;
         }
     }
@@ -188,7 +188,7 @@ int main(int argc, char** argv) {
     const auto kdrope = build_kdrope(s.parts, *s.tree);
     const auto dda = build_dda<density>(s.piecewise);
 
-    std::vector<backend_kind> kinds{backend_kind::scalar, backend_kind::opencl};
+    std::vector<backend_kind> kinds{backend_kind::scalar, backend_kind::simd, backend_kind::opencl};
     if (backend != "all") {
         try {
             kinds = {parse_backend(backend)};
@@ -223,8 +223,12 @@ int main(int argc, char** argv) {
         auto narrow_on = place(narrow);
         auto kdrope_on = place(kdrope);
         auto dda_on = place(dda);
-        const auto held = chosen.devices() ? held_by_device : fuzz::detail::held_by_walk;
-        run(chosen.devices() ? "opencl" : "scalar", [&](const std::vector<ray>& rays, tally* t) {
+        // The float walks (a device, the simd backend) hold a ray as its float record.
+        const bool in_float = kind != backend_kind::scalar;
+        const auto held = in_float ? held_by_device : fuzz::detail::held_by_walk;
+        const char* where =
+            kind == backend_kind::simd ? "simd" : (chosen.devices() ? "opencl" : "scalar");
+        run(where, [&](const std::vector<ray>& rays, tally* t) {
             int k = 0;
             auto judge = [&](auto& on) {
                 judge_batch(

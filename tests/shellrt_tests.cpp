@@ -14,6 +14,7 @@
 #include <doctest/doctest.h>
 #include <itkImageFileWriter.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -199,7 +200,7 @@ TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the or
     q.angles = 3;
     q.start_angle = 20.0;
     for (const char* structure : {"shell", "kdrope", "dda"})
-        for (const char* backend : {"scalar", "opencl"}) {
+        for (const char* backend : {"scalar", "simd", "opencl"}) {
             const std::string label = std::string(structure) + " on " + backend;
             INFO(label);
             q.structure = structure;
@@ -589,6 +590,22 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
         make_partition<density>(v, partitioners::octree(partitioners::max_deviation(0.0)));
     const std::vector<float> expected = scalar::path_integrals(build_shell(parts), rays);
     CHECK(read_raw(q.output, rays.size()) == expected);
+
+    // The simd backend's DDA packets trace the same rays, within float rounding of the brightest.
+    q.structure = "dda";
+    q.backend = "simd";
+    q.output = scratch("integrals-simd.raw").string();
+    rt::run_trace(q);
+    const std::vector<float> packets = read_raw(q.output, rays.size());
+    const std::vector<float> exact = scalar::path_integrals(build_dda(v), rays);
+    float brightest = 0.0f;
+    for (float x : exact) brightest = std::max(brightest, std::fabs(x));
+    std::size_t off = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i)
+        off += std::fabs(packets[i] - exact[i]) > 1e-4f * brightest;
+    CHECK(off == 0);
+    q.structure = "shell";
+    q.backend = "scalar";
 
     q.query = "regions";
     q.rays = scratch("rays.csv").string();

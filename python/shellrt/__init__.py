@@ -73,8 +73,9 @@ class DRRResult:
 
 
 def backends() -> list:
-    """The backends this machine can trace on: 'scalar', and 'opencl' where a device exists."""
-    return ["scalar"] + (["opencl"] if devices() else [])
+    """The backends this machine can trace on: 'scalar', 'simd', and 'opencl' where a device
+    exists."""
+    return ["scalar", "simd"] + (["opencl"] if devices() else [])
 
 
 def _pair(value, name: str) -> tuple:

@@ -369,7 +369,8 @@ template <class Structure>
 std::vector<std::vector<float>> trace_views(const Structure& s,
                                             const std::vector<shell::drr_view>& views,
                                             const std::string& backend, const std::string& device) {
-    const shell::backend_choice chosen(shell::parse_backend(backend), device);
+    const shell::backend_choice chosen(shell::parse_backend(backend), device, nullptr,
+                                       shellrt::widest_packet_walks());
     auto on = chosen.place(borrowed(s));
     std::vector<std::vector<float>> images;
     for (const shell::drr_view& v : views) images.push_back(on.path_integrals(shell::drr_rays(v)));
@@ -469,7 +470,8 @@ nb::dict trace_through(const Structure& s, std::span<const shell::ray> rays,
     {
         nb::gil_scoped_release unlocked;
         shell::require_valid(rays);
-        const shell::backend_choice chosen(shell::parse_backend(backend), device);
+        const shell::backend_choice chosen(shell::parse_backend(backend), device, nullptr,
+                                           shellrt::widest_packet_walks());
         auto on = chosen.place(borrowed(s));
         if (query == "integrals")
             integrals = on.path_integrals(rays);

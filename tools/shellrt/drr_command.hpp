@@ -78,7 +78,7 @@ struct drr_request : scene_request {
 
     bool exponential = false;       ///< write exp(-integral)
     std::string structure = "auto"; ///< auto (the planner's choice) | shell | kdrope | dda
-    std::string backend = "scalar"; ///< scalar | opencl
+    std::string backend = "scalar"; ///< scalar | simd | opencl
 };
 
 /// What a lossy result measured against the exact one, and what the planner chose.

@@ -39,7 +39,7 @@ struct render_request {
     double fov = 40.0;
     vec3 light{0.5, 1.0, 0.8};       ///< towards the light
     std::string structure = "shell"; ///< shell | kdrope
-    std::string backend = "scalar";  ///< scalar | opencl
+    std::string backend = "scalar";  ///< scalar | simd | opencl
     std::string device;
 };
 

@@ -24,7 +24,7 @@ struct trace_request : scene_request {
     std::string output;
     std::string query = "integrals"; ///< integrals | regions
     std::string structure = "auto";  ///< auto (the planner's choice) | shell | dda
-    std::string backend = "scalar";  ///< scalar | opencl
+    std::string backend = "scalar";  ///< scalar | simd | opencl
     bool force = false;
 };
 

@@ -18,6 +18,11 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
     list(APPEND shell_warnings -Wno-restrict)
 endif()
 
+# shellrt's per-instruction-set packet walks keep their flags here too (tools/CMakeLists.txt).
+set_source_files_properties(${shellrt_simd_avx2} PROPERTIES COMPILE_OPTIONS "${shellrt_avx2_flags}")
+set_source_files_properties(${shellrt_simd_avx512} PROPERTIES COMPILE_OPTIONS
+                            "${shellrt_avx512_flags}")
+
 add_executable(shell_tests
     main.cpp
     layout_tests.cpp
@@ -27,8 +32,12 @@ add_executable(shell_tests
     conformance_tests.cpp
     opencl_tests.cpp
     multi_device_tests.cpp
-    planner_tests.cpp)
-target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+    planner_tests.cpp
+    # shellrt's per-instruction-set packet walks (tools/CMakeLists.txt), last: the conformance
+    # suite runs the simd backend on the widest this CPU has.
+    ${shellrt_simd_avx2} ${shellrt_simd_avx512})
+target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
+                           ${PROJECT_SOURCE_DIR}/tools/shellrt)
 target_link_libraries(shell_tests PRIVATE shell::testing shell::cgal_partitioners shell::opencl
                       shell::planner doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -54,11 +63,7 @@ if(EXISTS ${SHELL_MESH_DIR}/bunny00.off)
 endif()
 
 if(TARGET shellrt)
-    # The shellrt commands' per-instruction-set packet walks (tools/CMakeLists.txt), last.
-    set_source_files_properties(${shellrt_simd_avx2} PROPERTIES COMPILE_OPTIONS
-                                "${shellrt_avx2_flags}")
-    set_source_files_properties(${shellrt_simd_avx512} PROPERTIES COMPILE_OPTIONS
-                                "${shellrt_avx512_flags}")
+    # The shellrt commands' per-instruction-set packet walks, last.
     add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp
                    ${shellrt_simd_avx2} ${shellrt_simd_avx512})
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}

@@ -11,6 +11,8 @@
 #include "shell/testing/opencl_backend.hpp"
 #include "shell/testing/simd_backend.hpp"
 
+#include "simd_dispatch.hpp"
+
 #include <limits>
 
 namespace {
@@ -70,6 +72,11 @@ struct guillotine_boxes {
 };
 
 } // namespace
+
+/// The simd backend as shellrt runs it: on the widest instruction set this CPU has.
+struct widest_walks {
+    static shell::simd::packet_walks walks() { return shellrt::widest_packet_walks(); }
+};
 
 namespace hana = boost::hana;
 using partitioner_policies =

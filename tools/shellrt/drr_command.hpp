@@ -462,8 +462,10 @@ inline std::vector<std::string> explained(const planner::plan& p, const std::str
 }
 
 /// The cost model of the backend a run traces on.
-inline planner::cost_model costs_of(const opencl::device_info* device) {
+inline planner::cost_model costs_of(const backend_choice& chosen) {
+    const opencl::device_info* device = chosen.smallest_device();
     if (device && device->gpu) return planner::gpu_costs(device->name);
+    if (chosen.kind() == backend_kind::simd) return planner::simd_costs(chosen.description());
     return planner::scalar_costs();
 }
 
@@ -599,7 +601,8 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     // over them. The structure must fit the smallest.
     const backend_choice chosen(parse_backend(q.backend), q.device, nullptr,
                                 shellrt::widest_packet_walks());
-    if (chosen.devices()) summary.device = chosen.description();
+    // A float backend names what it runs on (the devices, the simd backend's instruction set).
+    if (chosen.kind() != backend_kind::scalar) summary.device = chosen.description();
     const opencl::device_info* device = chosen.smallest_device();
 
     // The structure, asked for or planned. The planner, and any lossy partition, need each
@@ -623,7 +626,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     const bool planned = structure == "auto";
     std::size_t rays = 0;
     for (const drr_view& view : all) rays += std::size_t(view.resolution[0]) * view.resolution[1];
-    const planner::cost_model costs = costs_of(device);
+    const planner::cost_model costs = costs_of(chosen);
     std::optional<planner::plan> plan;
     if (planned) {
         planner::request r;

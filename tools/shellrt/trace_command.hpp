@@ -135,7 +135,7 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
         samples.push_back(std::move(s));
     }
     const bool planned = structure == "auto";
-    const planner::cost_model costs = costs_of(device);
+    const planner::cost_model costs = costs_of(chosen);
     std::optional<planner::plan> plan;
     if (planned) {
         planner::request r;

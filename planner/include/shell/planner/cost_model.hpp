@@ -37,6 +37,19 @@ inline cost_model scalar_costs(unsigned threads = hardware_threads()) {
             1.15e-8};
 }
 
+/// The simd backend (`description` names its instruction set and threads): the DDA's packets
+/// stepped 7.8x the scalar DDA's voxel steps with AVX-512 on the CI machine (examples/
+/// simd_bench.cpp, the head CT, scalar and simd in one run; docs/benchmarks.md), so a voxel step
+/// costs the scalar one over 7.8. Shell walks ray by ray there, at the scalar backend's costs,
+/// as do the partition and the build.
+inline cost_model simd_costs(const std::string& description,
+                             unsigned threads = hardware_threads()) {
+    cost_model c = scalar_costs(threads);
+    c.backend = description;
+    c.dda_step_s /= 7.8;
+    return c;
+}
+
 /// The OpenCL backend on an NVIDIA H100-class GPU: kernel rates measured on an H100 (DDA 5e11
 /// voxel steps/s, Shell 1.4e11 crossings/s on coherent rays; docs/results/h100-lung-512.md) and
 /// uploads at about 20 GB/s; the partition and the build run on the host, at the CI machine's

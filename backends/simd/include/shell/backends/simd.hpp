@@ -258,7 +258,10 @@ class resident {
   public:
     explicit resident(std::shared_ptr<const Structure> s,
                       packet_walk<Structure> walk = packet_walks{}.of<Structure>())
-        : structure_(std::move(s)), walk_(walk) {}
+        : structure_(std::move(s)), walk_(walk) {
+        // A packet addresses its voxels with 32-bit signed lanes; a larger grid walks ray by ray.
+        if (structure_->grid.voxel_count() > std::size_t(INT32_MAX)) walk_ = {};
+    }
     /// Holds a copy of `s`.
     explicit resident(const Structure& s,
                       packet_walk<Structure> walk = packet_walks{}.of<Structure>())

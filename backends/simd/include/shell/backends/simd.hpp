@@ -33,6 +33,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -333,8 +334,14 @@ class resident {
     std::vector<shell_ray_record> records_of(std::span<const ray> rays) const {
         require_valid(rays);
         std::vector<shell_ray_record> out(rays.size());
-        for (std::size_t i = 0; i < rays.size(); ++i)
-            out[i] = float_record(structure_->grid, rays[i]);
+        // A ray float cannot carry is named as the OpenCL backend names it: "ray N is ...".
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            try {
+                out[i] = float_record(structure_->grid, rays[i]);
+            } catch (const invalid_ray& e) {
+                throw invalid_ray("ray " + std::to_string(i) + " is " + e.what());
+            }
+        }
         return out;
     }
 

@@ -84,9 +84,10 @@ using partitioner_policies =
                 hana::type<kdtree_midpoint_lossless>, hana::type<kdtree_median_bounded>,
                 hana::type<bsp_lossless>, hana::type<bsp_paper>, hana::type<voxel_regions>,
                 hana::type<guillotine_boxes>>;
-using backends = hana::tuple<
-    hana::type<shell::testing::scalar_backend>, hana::type<shell::testing::simd_backend>,
-    hana::type<shell::testing::opencl_backend>, hana::type<shell::testing::pooled_backend>>;
+using backends = hana::tuple<hana::type<shell::testing::scalar_backend>,
+                             hana::type<shell::testing::simd_backend_on<widest_walks>>,
+                             hana::type<shell::testing::opencl_backend>,
+                             hana::type<shell::testing::pooled_backend>>;
 
 TEST_CASE_TEMPLATE_APPLY(
     shell::testing::shell_conformance,

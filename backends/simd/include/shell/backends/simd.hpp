@@ -371,8 +371,8 @@ class resident {
 
     /// Bytes of a per-region read and of another read, as the scalar backend weighs them.
     std::pair<std::size_t, std::size_t> record_bytes() const {
-        if constexpr (requires { structure_->units; })
-            return {sizeof(shell_unit), sizeof(shell_unit)};
+        if constexpr (requires { Structure::layout_type::read_bytes(); })
+            return {Structure::layout_type::read_bytes(), Structure::layout_type::read_bytes()};
         else if constexpr (requires { structure_->leaves; })
             return {sizeof(kdrope_leaf), sizeof(kdrope_node)};
         else

@@ -13,7 +13,8 @@ CLI_GEOMETRY = ["--sad", "400", "--sid", "700", "-r", "40 32", "-z", "300 240", 
 
 def cli_images(cli, tmp_path, source, *extra):
     prefix = tmp_path / "view-"
-    cli("drr", source, "-O", prefix, "-t", "raw", *CLI_GEOMETRY, *extra)
+    # The package traces volumes on the scalar backend; the CLI's drr defaults to simd.
+    cli("drr", source, "-O", prefix, "-t", "raw", "--backend", "scalar", *CLI_GEOMETRY, *extra)
     w, h = GEOMETRY["resolution"]
     return np.stack([np.fromfile(f"{prefix}{k:04d}.raw", dtype=np.float32).reshape(h, w)
                      for k in range(GEOMETRY["angles"])])

@@ -222,6 +222,9 @@ int main(int argc, char** argv) {
     bench->add_flag("--json", json, "print every row as JSON instead of tables");
 
     shell::rt::drr_request q;
+    // DRRs trace on the simd backend unless asked otherwise: its exact DDA is ~8x the scalar
+    // one's (docs/benchmarks.md); the scalar backend stays the double-precision reference.
+    q.backend = "simd";
     std::string resolution = "512 512", size = "400 400", center, isocenter, normal = "0 -1 0",
                 vup = "0 0 1", source, detector, u_step, v_step;
     std::optional<double> threshold, max_deviation;

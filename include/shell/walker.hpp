@@ -52,6 +52,14 @@ struct walk_totals {
     std::uint64_t passes = 0; ///< reads spent on zero-length passes (Shell's faces layouts)
     std::uint64_t bytes = 0;
 
+    /// Counts one ray's walk in (rays are counted by the caller).
+    void add(const walk_stats& w) {
+        regions += w.regions;
+        reads += w.reads + w.locate_reads;
+        passes += w.passes;
+        bytes += w.bytes;
+    }
+
     double regions_per_ray() const { return rays ? double(regions) / double(rays) : 0.0; }
     double reads_per_ray() const { return rays ? double(reads) / double(rays) : 0.0; }
     double bytes_per_ray() const { return rays ? double(bytes) / double(rays) : 0.0; }

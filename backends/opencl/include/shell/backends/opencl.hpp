@@ -661,12 +661,8 @@ class resident {
     static walk_totals totals(std::span<const shell_walk_counts> counts) {
         walk_totals out;
         out.rays = counts.size();
-        for (const shell_walk_counts& c : counts) {
-            out.regions += c.regions;
-            out.reads += c.reads + c.extra_reads;
-            out.passes += c.passes;
-            out.bytes += traits::bytes(c);
-        }
+        for (const shell_walk_counts& c : counts)
+            out.add({c.regions, c.reads, c.passes, c.extra_reads, traits::bytes(c)});
         return out;
     }
 

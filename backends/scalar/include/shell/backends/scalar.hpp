@@ -78,12 +78,7 @@ walk_totals count_walks(const Structure& s, std::span<const ray> rays) {
     });
     walk_totals totals;
     totals.rays = rays.size();
-    for (const walk_stats& w : stats) {
-        totals.regions += w.regions;
-        totals.reads += w.reads + w.locate_reads;
-        totals.passes += w.passes;
-        totals.bytes += w.bytes;
-    }
+    for (const walk_stats& w : stats) totals.add(w);
     return totals;
 }
 

@@ -321,12 +321,7 @@ class resident {
         const auto [record, extra] = record_bytes();
         walk_totals totals;
         totals.rays = rays.size();
-        for (const shell_walk_counts& c : counts) {
-            totals.regions += c.regions;
-            totals.reads += c.reads + c.extra_reads;
-            totals.passes += c.passes;
-            totals.bytes += std::uint64_t(c.reads) * record + std::uint64_t(c.extra_reads) * extra;
-        }
+        for (const shell_walk_counts& c : counts) totals.add(stats_of(c, record, extra));
         return totals;
     }
 

@@ -6,6 +6,8 @@
 // planner/include/shell/planner/cost_model.hpp come from it.
 //
 //   planner_calibration CT.mha [--views N] [--size PIXELS] [--tolerance E ...]
+#include "timing.hpp"
+
 #include "shell/hounsfield.hpp"
 #include "shell/io/metaimage.hpp"
 #include "shell/planner/drr_planner.hpp"
@@ -19,25 +21,8 @@
 #include <thread>
 #include <vector>
 
-namespace {
-
-double seconds_since(std::chrono::steady_clock::time_point start) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-/// The best of three runs of f, in seconds.
-template <class F>
-double best_of_three(F&& f) {
-    double best = 1e300;
-    for (int i = 0; i < 3; ++i) {
-        const auto start = std::chrono::steady_clock::now();
-        f();
-        best = std::min(best, seconds_since(start));
-    }
-    return best;
-}
-
-} // namespace
+using shell::examples::best_of_three;
+using shell::examples::seconds_since;
 
 int main(int argc, char** argv) {
     CLI::App app{"shell planner calibration: per-step costs and the tolerance frontier"};

@@ -4,6 +4,8 @@
 // scripts/cpu-drr-bench runs the widest the CPU has.
 //
 //   simd_bench CT.mha [PIXELS] [THRESHOLD...]     a PIXELS^2 view (default 512), std-devs in HU
+#include "timing.hpp"
+
 #include "shell/backends/scalar.hpp"
 #include "shell/backends/simd.hpp"
 #include "shell/baselines/dda.hpp"
@@ -21,20 +23,9 @@
 #include <string>
 #include <vector>
 
-namespace {
+using shell::examples::best_of_three;
 
-/// Best wall seconds of three runs of f (the machine is shared: the best is the least disturbed).
-template <class F>
-double best_of_three(F&& f) {
-    double best = 1e300;
-    for (int i = 0; i < 3; ++i) {
-        const auto start = std::chrono::steady_clock::now();
-        f();
-        best = std::min(
-            best, std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
-    }
-    return best;
-}
+namespace {
 
 double worst_relative(const std::vector<float>& a, const std::vector<float>& b) {
     float top = 0.0f;

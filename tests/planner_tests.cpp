@@ -2,6 +2,7 @@
 // lattice, a calibrated partition that keeps its tolerance on every body pixel against the
 // independent oracle on adversarial volumes (thin plates and lines of bone along an axis, noise,
 // steps), and the planner's choices where the answer is known.
+#include "shell/backends/simd.hpp"
 #include "shell/hounsfield.hpp"
 #include "shell/oracle.hpp"
 #include "shell/partitioners/voxels.hpp"
@@ -283,6 +284,34 @@ TEST_CASE("planner: a projector planned once traces other poses, each measured o
     planner::request unknown;
     unknown.structure = "octree";
     CHECK_THROWS_AS(planner::projector(v, planned, unknown, 1), std::invalid_argument);
+}
+
+TEST_CASE("planner: a projector traces its images on the backend it places them on") {
+    const volume<float> v =
+        noise(with_bone([](int x, int, int) { return x == 30; }), 0.02 * mu_water);
+    const std::vector<drr_view> views = views_of(v);
+    const auto on_simd = []<class S>(std::shared_ptr<const S> s) {
+        return simd::resident<S>(std::move(s));
+    };
+    const planner::cost_model costs = planner::simd_costs("simd");
+    // Exact: the DDA's packets, within float rounding of the scalar walk in double.
+    const planner::drr_result scalar_exact = planner::drrs(v, views, {});
+    const planner::drr_result simd_exact = planner::drrs(v, views, {}, costs, on_simd);
+    CHECK(simd_exact.chosen.structure == "dda");
+    REQUIRE(simd_exact.images.size() == views.size());
+    CHECK(simd_exact.images != scalar_exact.images); // float lanes, not the double walk
+    CHECK(worst_against_oracle(v, views, simd_exact.images) < 1e-5);
+    // Lossy: the Shell the plan built, measured on its lattices and held to the tolerance.
+    planner::request q;
+    q.structure = "shell";
+    q.tolerance = 0.005;
+    q.samples_per_view = 640;
+    const planner::projector p(v, views, q, 64 * 64 * 100, costs, on_simd);
+    const planner::drr_result r = p.planning_drrs();
+    CHECK(r.chosen.structure == "shell");
+    CHECK(r.error.body_rays > 0);
+    CHECK(r.error.worst <= q.tolerance);
+    CHECK(worst_against_oracle(v, views, r.images) <= q.tolerance);
 }
 
 TEST_CASE("planner: the built Shell's measured crossings can turn a plan back to the DDA") {

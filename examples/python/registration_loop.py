@@ -35,12 +35,15 @@ def main():
     parser.add_argument("--size", type=int, default=256, help="detector pixels per side")
     parser.add_argument("--tolerance", type=float, default=0.0,
                         help="relative error body rays may have (0: exact)")
+    parser.add_argument("--backend", default="simd", choices=shellrt.backends(),
+                        help="what the DRRs are traced on (default simd)")
     args = parser.parse_args()
 
     volume = shellrt.read_volume(args.volume) if args.volume else shellrt.phantom()
     extent = np.array(volume.shape[::-1]) * np.array(volume.spacing)
     detector = 1.5 * 1500.0 / 1000.0 * float(extent.max())
-    geometry = dict(sad=1000.0, sid=1500.0, resolution=(args.size, args.size), size=detector)
+    geometry = dict(sad=1000.0, sid=1500.0, resolution=(args.size, args.size), size=detector,
+                    backend=args.backend)
     if args.tolerance:
         geometry["tolerance"] = args.tolerance
     centre = np.array(volume.origin) + 0.5 * (np.array(volume.shape[::-1]) - 1) * np.array(
@@ -79,7 +82,7 @@ def main():
     planned_once, projected_images, _ = search(projector.drr)
     same = all(np.array_equal(a, b) for a, b in zip(replanned_images, projected_images))
     print(f"{args.views} DRRs of {args.size}x{args.size} through {volume.shape} voxels "
-          f"(z, y, x), median (mean) per DRR:")
+          f"(z, y, x) on {projector.backend}, median (mean) per DRR:")
     print(f"  shellrt.drr, planned every call: {1e3 * np.median(replanned):.1f} ms "
           f"({1e3 * replanned.mean():.1f})")
     print(f"  shellrt.Projector ({projector.structure}, built in {built:.3f} s): "

@@ -118,7 +118,7 @@ def drr(
     hu_conversion: str = "auto",
     mu_water: float = MU_WATER,
     exponential: bool = False,
-    backend: str = "scalar",
+    backend: str = "simd",
     device: str = "",
     max_memory: int = 0,
     samples_per_view: int = 16384,
@@ -131,10 +131,11 @@ def drr(
     (default the volume's centre). angles views rotate the normal about vup from start_angle,
     every angle_step degrees (default 360 / angles).
 
-    A Volume is planned and traced on the scalar backend by shell::planner::drrs: tolerance E
-    (relative, on body rays; 0 exact) and structure 'auto' (the planner's choice), 'shell' or
-    'dda'. A Scene is traced through its own Shell ('shell', or 'kdrope' or 'dda' over its
-    regions) on backend 'scalar' or 'opencl' (device: an index or text of devices()).
+    A Volume is planned by shell::planner::drrs: tolerance E (relative, on body rays; 0 exact)
+    and structure 'auto' (the planner's choice), 'shell' or 'dda'. A Scene is traced through its
+    own Shell ('shell', or 'kdrope' or 'dda' over its regions). Either is traced on backend
+    'simd' (float packets of rays on every core, the default), 'scalar' (double, the reference)
+    or 'opencl' (device: an index or text of devices()).
 
     hu_conversion 'auto' converts a volume in HU (signed, minimum about -1000) to attenuation
     mu = mu_water (1 + HU/1000); 'linear' forces it, 'none' integrates the values as they are.
@@ -162,13 +163,14 @@ class Projector:
     ``projector.drr(...)`` traces any views through what it built: the same geometry keywords,
     each defaulting to the planning geometry's (one view, at start_angle 0).
     With a tolerance, each call's images are measured on a lattice of their own pixels traced
-    exactly and refused (RuntimeError) beyond it, as drr's are. Scalar backend, as drr of a
-    Volume.
+    exactly and refused (RuntimeError) beyond it, as drr's are. The images are traced on
+    ``backend`` ('simd', 'scalar' or 'opencl', with ``device``), as drr's.
     """
 
     def __init__(self, volume: Volume, *, tolerance: float = 0.0, structure: str = "auto",
                  hu_conversion: str = "auto", mu_water: float = MU_WATER, max_memory: int = 0,
-                 samples_per_view: int = 16384, expected_drrs: int = 100, **planning_views):
+                 samples_per_view: int = 16384, expected_drrs: int = 100, backend: str = "simd",
+                 device: str = "", **planning_views):
         if not isinstance(volume, Volume):
             raise TypeError("Projector takes a shellrt.Volume "
                             "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
@@ -176,13 +178,15 @@ class Projector:
         # A call's views: the planning geometry, one view, unless the call says otherwise.
         self._defaults = {**geometry, "angles": 1, "start_angle": 0.0, "angle_step": None}
         request = _request(**geometry, tolerance=tolerance, structure=structure,
-                           hu_conversion=hu_conversion, mu_water=mu_water, backend="scalar",
-                           device="", max_memory=max_memory, samples_per_view=samples_per_view)
+                           hu_conversion=hu_conversion, mu_water=mu_water, backend=backend,
+                           device=device, max_memory=max_memory,
+                           samples_per_view=samples_per_view)
         self._core = _core._projector(volume, request, int(expected_drrs))
 
     structure = property(lambda self: self._core.structure, doc="'dda' or 'shell'.")
     plan = property(lambda self: self._core.plan, doc="Why the planner chose it.")
     explain = property(lambda self: self._core.explain, doc="The planner's estimates.")
+    backend = property(lambda self: self._core.backend, doc="What the images are traced on.")
     regions = property(lambda self: self._core.regions, doc="Regions (voxels for the DDA).")
     nbytes = property(lambda self: self._core.bytes,
                       doc="Bytes held: the structure, and the exact DDA that measures it.")
@@ -194,6 +198,7 @@ class Projector:
     def drr(self, *, exponential: bool = False, **views) -> DRRResult:
         """DRRs of the views the geometry keywords of :func:`drr` describe: by default one view
         of the planning geometry (its detector, distances, isocenter) at start_angle 0."""
+        # Only the request's geometry is read: the rest was fixed when the projector was built.
         request = _request(**{**self._defaults, **_views(views)}, tolerance=self.tolerance,
                            structure="auto", hu_conversion="none", mu_water=MU_WATER,
                            backend="scalar", device="", max_memory=0, samples_per_view=1)

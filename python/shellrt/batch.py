@@ -380,8 +380,9 @@ def _connect(client, scheduler, local_workers):
     if scheduler is not None:
         client = Client(scheduler, timeout="20s")
         return client, [client]
-    # The scalar backend traces on every core already: one thread a worker. The scheduler's
-    # HTTP server takes any free port on the loopback, not 8787 that another cluster may hold.
+    # A trace runs on every core already, on either CPU backend: one thread a worker. The
+    # scheduler's HTTP server takes any free port on the loopback, not 8787 that another cluster
+    # may hold.
     cluster = LocalCluster(n_workers=int(local_workers), threads_per_worker=1, processes=True,
                            dashboard_address="127.0.0.1:0")
     client = Client(cluster)
@@ -401,7 +402,7 @@ def run(
     hu_conversion: str = "auto",
     mu_water: float = shellrt.MU_WATER,
     exponential: bool = False,
-    backend: str = "scalar",
+    backend: str = "simd",
     device: str = "",
     max_memory: int = 0,
     samples_per_view: int = 16384,
@@ -650,6 +651,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--hu-conversion", default="auto", help="auto, linear or none")
     p.add_argument("--mu-water", type=float, default=shellrt.MU_WATER)
     p.add_argument("-e", action="store_true", help="exp(-integral)")
+    p.add_argument("--backend", default="simd", help="simd (default), scalar or opencl")
+    p.add_argument("--device", default="", help="the OpenCL devices (shellrt drr's --device)")
     p.add_argument("--partitioner", help="build each CT's Scene once per worker with this "
                    "partitioner (octree, kdtree, bsp, voxels) and trace its Shell")
     p.add_argument("--max-deviation", type=float, help="the Scene's bound (default 0: lossless)")
@@ -683,7 +686,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                       local_workers=None if args.scheduler else (args.local_workers or 1),
                       tolerance=args.tolerance, structure=args.structure,
                       hu_conversion=args.hu_conversion, mu_water=args.mu_water,
-                      exponential=args.e, format=args.format,
+                      exponential=args.e, backend=args.backend, device=args.device,
+                      format=args.format,
                       scene=scene or None, views_per_task=args.views_per_task,
                       retries=args.retries, overwrite=args.overwrite)
     except (_Refusal, ValueError, TypeError, OSError) as error:

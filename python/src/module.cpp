@@ -262,7 +262,8 @@ shell::planner::request planner_request(const rt::drr_request& q) {
 
 /// What planned DRRs chose and measured; refuses images whose sampled body rays are beyond the
 /// tolerance (0: none), as shellrt drr refuses a view.
-rt::accuracy_report planned_report(const shell::planner::drr_result& r, double tolerance) {
+rt::accuracy_report planned_report(const shell::planner::drr_result& r, double tolerance,
+                                   const std::string& backend) {
     if (tolerance > 0.0 && r.error.worst > tolerance) {
         char text[200];
         std::snprintf(text, sizeof text,
@@ -273,21 +274,34 @@ rt::accuracy_report planned_report(const shell::planner::drr_result& r, double t
     rt::accuracy_report report;
     report.structure = r.chosen.structure;
     report.plan = r.chosen.why;
-    report.explain = rt::detail::explained(r.chosen, shell::planner::scalar_costs().backend);
+    report.explain = rt::detail::explained(r.chosen, backend);
     report.tolerance = tolerance;
     report.measured = r.chosen.structure != "dda";
     report.error = r.error;
     return report;
 }
 
-/// DRRs of a volume: the planner's one call (shell::planner::drrs) on the scalar backend.
+/// The backend a volume's DRRs are traced on: the request's, each structure the planner builds
+/// placed on it, with its cost model.
+struct planned_backend {
+    explicit planned_backend(const rt::drr_request& q)
+        : chosen(shell::parse_backend(q.backend), q.device, nullptr,
+                 shellrt::widest_packet_walks()),
+          costs(rt::detail::costs_of(chosen)) {}
+
+    /// shell::planner::projector's `place`.
+    auto place() const {
+        return [this](auto s) { return chosen.place(std::move(s)); };
+    }
+
+    shell::backend_choice chosen;
+    shell::planner::cost_model costs;
+};
+
+/// DRRs of a volume: the planner's one call (shell::planner::drrs) on the request's backend.
 nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponential) {
     if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
         throw std::invalid_argument("unknown structure " + q.structure + " (auto, shell or dda)");
-    if (shell::parse_backend(q.backend) != shell::backend_kind::scalar)
-        throw std::invalid_argument("a volume's DRRs are planned and traced on the scalar "
-                                    "backend; build a Scene to trace on " +
-                                    q.backend);
     rt::detail::check_tolerance(q, false);
     std::vector<float> pixels;
     std::size_t count = 0;
@@ -300,8 +314,9 @@ nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponent
         note = c.note;
         const std::vector<shell::drr_view> views = checked_views(q, c.voxels->grid);
         count = views.size();
-        r = shell::planner::drrs(*c.voxels, views, planner_request(q));
-        report = planned_report(r, q.tolerance);
+        const planned_backend on(q);
+        r = shell::planner::drrs(*c.voxels, views, planner_request(q), on.costs, on.place());
+        report = planned_report(r, q.tolerance, on.costs.backend);
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, r.build_s, r.trace_s, note);
@@ -312,6 +327,7 @@ struct py_projector {
     std::shared_ptr<const shell::planner::projector> planned;
     shell::grid grid;
     double tolerance = 0.0;
+    std::string backend; ///< what it traces on, as its cost model names it
     std::string note;
 };
 
@@ -321,8 +337,6 @@ py_projector make_projector(const py_volume& in, const rt::drr_request& q,
                             std::size_t expected_drrs) {
     if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
         throw std::invalid_argument("unknown structure " + q.structure + " (auto, shell or dda)");
-    if (shell::parse_backend(q.backend) != shell::backend_kind::scalar)
-        throw std::invalid_argument("a Projector plans and traces on the scalar backend");
     if (expected_drrs == 0) throw std::invalid_argument("expected_drrs must be at least 1");
     rt::detail::check_tolerance(q, false);
     py_projector out;
@@ -333,8 +347,11 @@ py_projector make_projector(const py_volume& in, const rt::drr_request& q,
     out.grid = c.voxels->grid;
     const std::vector<shell::drr_view> views = checked_views(q, out.grid);
     const auto [w, h] = q.geometry.resolution;
+    const planned_backend on(q);
+    out.backend = on.costs.backend;
     out.planned = std::make_shared<const shell::planner::projector>(
-        *c.voxels, views, planner_request(q), expected_drrs * std::size_t(w) * std::size_t(h));
+        *c.voxels, views, planner_request(q), expected_drrs * std::size_t(w) * std::size_t(h),
+        on.costs, on.place());
     return out;
 }
 
@@ -350,7 +367,7 @@ nb::dict projector_drr(const py_projector& in, const rt::drr_request& q, bool ex
         const std::vector<shell::drr_view> views = checked_views(q, in.grid);
         count = views.size();
         r = in.planned->drrs(views);
-        report = planned_report(r, in.tolerance);
+        report = planned_report(r, in.tolerance, in.backend);
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, 0.0, r.trace_s, in.note);
@@ -853,9 +870,9 @@ NB_MODULE(_core, m) {
         .def_prop_ro("plan", [](const py_projector& p) { return p.planned->chosen().why; })
         .def_prop_ro("explain",
                      [](const py_projector& p) {
-                         return rt::detail::explained(p.planned->chosen(),
-                                                      shell::planner::scalar_costs().backend);
+                         return rt::detail::explained(p.planned->chosen(), p.backend);
                      })
+        .def_prop_ro("backend", [](const py_projector& p) { return p.backend; })
         .def_prop_ro("regions", [](const py_projector& p) { return p.planned->regions(); })
         .def_prop_ro("bytes", [](const py_projector& p) { return p.planned->bytes(); })
         .def_prop_ro("build_s", [](const py_projector& p) { return p.planned->build_seconds(); })

@@ -110,8 +110,25 @@ def test_opencl_scene_matches_scalar(phantom):
     scene = shellrt.Scene(phantom)
     kw = dict(resolution=(32, 24), sad=400, sid=700, size=300)
     gpu = shellrt.drr(scene, backend="opencl", **kw).images
-    cpu = shellrt.drr(scene, **kw).images
+    cpu = shellrt.drr(scene, backend="scalar", **kw).images
     assert np.allclose(gpu, cpu, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("backend", [
+    "simd",
+    pytest.param("opencl", marks=pytest.mark.skipif("opencl" not in shellrt.backends(),
+                                                    reason="no OpenCL device"))])
+def test_volume_drr_on_each_backend_matches_scalar(phantom, backend):
+    kw = dict(resolution=(32, 24), sad=400, sid=700, size=300, angles=2)
+    exact = shellrt.drr(phantom, backend="scalar", **kw).images
+    got = shellrt.drr(phantom, backend=backend, **kw)
+    assert got.structure == "dda"
+    assert np.allclose(got.images, exact, rtol=1e-5, atol=1e-5 * exact.max())
+    assert not np.array_equal(got.images, exact)  # float lanes, not the double walk
+    lossy = shellrt.Projector(phantom, tolerance=0.02, structure="shell", backend=backend,
+                              expected_drrs=4, **kw)
+    assert lossy.backend != shellrt.Projector(phantom, backend="scalar", **kw).backend
+    assert 0.0 < lossy.drr().error_worst <= 0.02
 
 
 def test_scene_save_load_round_trip(tmp_path, phantom):

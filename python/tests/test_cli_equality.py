@@ -13,8 +13,7 @@ CLI_GEOMETRY = ["--sad", "400", "--sid", "700", "-r", "40 32", "-z", "300 240", 
 
 def cli_images(cli, tmp_path, source, *extra):
     prefix = tmp_path / "view-"
-    # The package traces volumes on the scalar backend; the CLI's drr defaults to simd.
-    cli("drr", source, "-O", prefix, "-t", "raw", "--backend", "scalar", *CLI_GEOMETRY, *extra)
+    cli("drr", source, "-O", prefix, "-t", "raw", *CLI_GEOMETRY, *extra)
     w, h = GEOMETRY["resolution"]
     return np.stack([np.fromfile(f"{prefix}{k:04d}.raw", dtype=np.float32).reshape(h, w)
                      for k in range(GEOMETRY["angles"])])
@@ -24,10 +23,13 @@ def same_bits(a, b):
     return a.shape == b.shape and np.array_equal(a.view(np.uint32), b.view(np.uint32))
 
 
+@pytest.mark.parametrize("backend", [None, "scalar"])  # None: both defaults (simd)
 @pytest.mark.parametrize("options", [{}, {"structure": "dda"}, {"structure": "shell"},
                                      {"tolerance": 0.02, "structure": "shell"},
                                      {"hu_conversion": "linear", "mu_water": 0.02}])
-def test_drr_of_a_volume_equals_the_cli(cli, tmp_path, phantom_file, options):
+def test_drr_of_a_volume_equals_the_cli(cli, tmp_path, phantom_file, options, backend):
+    if backend:
+        options = {**options, "backend": backend}
     flags = []
     for key, value in options.items():
         flags += ["--" + key.replace("_", "-"), str(value)]

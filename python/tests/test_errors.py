@@ -62,8 +62,8 @@ def test_scene_refuses_a_tolerance(phantom):
 def test_bad_arguments_raise_value_error(phantom):
     with pytest.raises(ValueError, match="unknown structure"):
         shellrt.drr(phantom, structure="octree", **KW)
-    with pytest.raises(ValueError, match="scalar backend"):
-        shellrt.drr(phantom, backend="opencl", **KW)
+    with pytest.raises(ValueError, match="unknown backend cuda"):
+        shellrt.drr(phantom, backend="cuda", **KW)
     with pytest.raises(ValueError, match="unknown layout"):
         shellrt.Scene(phantom, layout="dense")
     with pytest.raises(ValueError, match="unknown partitioner"):

@@ -461,12 +461,15 @@ inline std::vector<std::string> explained(const planner::plan& p, const std::str
     return lines;
 }
 
-/// The cost model of the backend a run traces on.
+/// The cost model of the backend a run traces on. An OpenCL device other than a GPU (PoCL on
+/// the CPU) is weighed at the scalar backend's costs, under its own name.
 inline planner::cost_model costs_of(const backend_choice& chosen) {
     const opencl::device_info* device = chosen.smallest_device();
     if (device && device->gpu) return planner::gpu_costs(device->name);
     if (chosen.kind() == backend_kind::simd) return planner::simd_costs(chosen.description());
-    return planner::scalar_costs();
+    planner::cost_model costs = planner::scalar_costs();
+    costs.backend = chosen.description();
+    return costs;
 }
 
 /// Whether a request's partition may differ from its volume: a criterion above 0 or a tolerance.

@@ -23,6 +23,8 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <functional>
+#include <memory>
 #include <optional>
 #include <span>
 #include <stdexcept>
@@ -411,7 +413,7 @@ void recheck(plan& p, const Structure& built, const std::vector<ray_sample>& sam
                            per_ray, p.dda_steps_per_ray);
 }
 
-/// DRRs within a tolerance, on the scalar backend: the one call of the C++ API.
+/// DRRs within a tolerance: the one call of the C++ API.
 struct drr_result {
     std::vector<std::vector<float>> images; ///< one per view, row 0 first
     plan chosen;
@@ -421,24 +423,38 @@ struct drr_result {
     double trace_s = 0.0;
 };
 
+/// Places a structure on the scalar backend: a projector's default.
+struct on_scalar {
+    template <class Structure>
+    scalar::resident<Structure> operator()(std::shared_ptr<const Structure> s) const {
+        return scalar::resident<Structure>(std::move(s));
+    }
+};
+
 /// A volume planned and built once, then traced for any views within the tolerance: the
 /// projector of a registration loop, which asks for many poses of one CT. The plan weighs the
 /// build against `expected_rays` to trace and is calibrated on `planning_views`; each call's
 /// images through a lossy structure are measured on a lattice of their own pixels traced exactly
 /// (the structure is not trusted off the views it was calibrated on).
+///
+/// The images are traced on the backend `place` puts the chosen structure on (a callable from
+/// std::shared_ptr<const S> to a model of shell::backend, for the DDA and each Shell layout), and
+/// `costs` should be that backend's. The planner's own evidence, the exact lattices and the walk
+/// counts, is traced on the scalar backend in double whatever the images' backend is.
 class projector {
   public:
+    template <class Place = on_scalar>
     projector(const volume<float>& v, std::span<const drr_view> planning_views, const request& q,
-              std::size_t expected_rays, const cost_model& costs = scalar_costs())
+              std::size_t expected_rays, const cost_model& costs = scalar_costs(), Place place = {})
         : q_(q), planning_views_(planning_views.begin(), planning_views.end()) {
         const auto start = std::chrono::steady_clock::now();
         if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
             throw std::invalid_argument("unknown structure " + q.structure +
                                         " (auto, shell or dda)");
-        dda_ = build_dda(v);
+        dda_ = std::make_shared<const dda_structure<density>>(build_dda(v));
         // The planner needs a few rays of each view; a lossy partition is calibrated on many.
-        samples_ = sample_views(dda_, planning_views, 256);
-        chosen_ = choose(v, dda_, samples_, expected_rays, q, costs);
+        samples_ = sample_views(*dda_, planning_views, 256);
+        chosen_ = choose(v, *dda_, samples_, expected_rays, q, costs);
         if (q.structure != "auto") {
             chosen_.structure = q.structure;
             chosen_.why = "asked for";
@@ -446,7 +462,7 @@ class projector {
         regions_ = v.grid.voxel_count();
         if (chosen_.structure == "shell") {
             if (q.tolerance > 0.0)
-                samples_ = sample_views(dda_, planning_views, q.samples_per_view);
+                samples_ = sample_views(*dda_, planning_views, q.samples_per_view);
             const shell::partition<density> parts =
                 q.tolerance == 0.0
                     ? make_partition<density>(v, partitioners::bsp(partitioners::max_deviation(0.0))
@@ -455,23 +471,26 @@ class projector {
                     : calibrate(v, samples_, q, starting_deviation(v, q.tolerance)).parts;
             // In the layout the plan sized: the paper's, or the narrow one under a memory limit.
             if (chosen_.layout == narrow_layout::name)
-                shell_ = build_shell<density, narrow_layout>(parts);
+                shell_ = std::make_shared<const shell_structure<density, narrow_layout>>(
+                    build_shell<density, narrow_layout>(parts));
             else
-                shell_ = build_shell(parts);
+                shell_ = std::make_shared<const shell_structure<density>>(build_shell(parts));
             regions_ = parts.regions();
             if (q.structure == "auto")
-                std::visit([&](const auto& s) { recheck(chosen_, s, samples_, costs); }, *shell_);
+                std::visit([&](const auto& s) { recheck(chosen_, *s, samples_, costs); }, *shell_);
             if (chosen_.structure == "dda") {
                 shell_.reset();
                 regions_ = v.grid.voxel_count();
             }
         }
+        trace_ = shell_ ? std::visit([&](const auto& s) { return tracing(place(s)); }, *shell_)
+                        : tracing(place(dda_));
         build_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }
 
     /// The views' images, each lossy one measured on its own exact lattice of pixels.
     drr_result drrs(std::span<const drr_view> views) const {
-        return traced(views, shell_ ? sample_views(dda_, views, sample_count())
+        return traced(views, shell_ ? sample_views(*dda_, views, sample_count())
                                     : std::vector<ray_sample>{});
     }
 
@@ -479,8 +498,8 @@ class projector {
     std::size_t regions() const { return regions_; }
     /// Bytes of what it traces with, and of the exact DDA it keeps to measure lossy images.
     std::size_t bytes() const {
-        return dda_.bytes() +
-               (shell_ ? std::visit([](const auto& s) { return s.bytes(); }, *shell_) : 0);
+        return dda_->bytes() +
+               (shell_ ? std::visit([](const auto& s) { return s->bytes(); }, *shell_) : 0);
     }
     double build_seconds() const { return build_s_; }
 
@@ -488,6 +507,17 @@ class projector {
     drr_result planning_drrs() const { return traced(planning_views_, samples_); }
 
   private:
+    /// A structure's path integrals on the backend it was placed on.
+    using tracer = std::function<std::vector<float>(std::span<const ray>)>;
+
+    /// Held by pointer: a structure on a device pool moves but does not copy.
+    template <class On>
+    static tracer tracing(On on) {
+        return [on = std::make_shared<On>(std::move(on))](std::span<const ray> r) {
+            return on->path_integrals(r);
+        };
+    }
+
     /// Rays per view measured: the request's for a tolerance, a few for a lossless Shell.
     std::size_t sample_count() const { return q_.tolerance > 0.0 ? q_.samples_per_view : 256; }
 
@@ -500,11 +530,7 @@ class projector {
         out.build_s = build_s_;
         const auto start = std::chrono::steady_clock::now();
         for (const drr_view& view : views) {
-            const std::vector<ray> r = drr_rays(view);
-            out.images.push_back(
-                shell_ ? std::visit([&](const auto& s) { return scalar::path_integrals(s, r); },
-                                    *shell_)
-                       : scalar::path_integrals(dda_, r));
+            out.images.push_back(trace_(drr_rays(view)));
         }
         out.trace_s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -518,11 +544,12 @@ class projector {
     }
 
     request q_;
-    dda_structure<density> dda_;
+    std::shared_ptr<const dda_structure<density>> dda_;
     std::vector<drr_view> planning_views_;
-    std::optional<std::variant<shell_structure<density, paper_layout>,
-                               shell_structure<density, narrow_layout>>>
+    std::optional<std::variant<std::shared_ptr<const shell_structure<density, paper_layout>>,
+                               std::shared_ptr<const shell_structure<density, narrow_layout>>>>
         shell_;
+    tracer trace_;
     std::vector<ray_sample> samples_; ///< the planning views' exact lattices
     plan chosen_;
     std::size_t regions_ = 0;
@@ -531,12 +558,14 @@ class projector {
 
 /// The views of `v` (in attenuation, or any non-negative quantity) within relative tolerance
 /// `q.tolerance` on every body ray (0: exact), through the structure the planner picks for the
-/// scalar backend: a projector planned on these views, measured on the lattices it planned with.
-inline drr_result drrs(const volume<float>& v, std::span<const drr_view> views, const request& q,
-                       const cost_model& costs = scalar_costs()) {
+/// backend `place` puts it on (the scalar one by default; see projector): a projector planned on
+/// these views, measured on the lattices it planned with.
+template <class Place = on_scalar>
+drr_result drrs(const volume<float>& v, std::span<const drr_view> views, const request& q,
+                const cost_model& costs = scalar_costs(), Place place = {}) {
     std::size_t rays = 0;
     for (const drr_view& view : views) rays += std::size_t(view.resolution[0]) * view.resolution[1];
-    return projector(v, views, q, rays, costs).planning_drrs();
+    return projector(v, views, q, rays, costs, std::move(place)).planning_drrs();
 }
 
 } // namespace shell::planner

@@ -184,6 +184,20 @@ struct paper_layout : sized_by_extent<paper_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_paper(u, b, x);
     }
+    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
+    // corners and voxels in I.
+    template <class U, class I>
+    static void corners(U lo, U hi, I* c) {
+        shell_unit_corners_paper(lo, hi, c);
+    }
+    template <class U>
+    static U flags(U lo, U hi) {
+        return shell_flags_paper(lo, hi);
+    }
+    template <class U, class I>
+    static U exit_offset(U flags, const I* c, const I* v) {
+        return shell_exit_offset_paper(flags, c, v);
+    }
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_paper(units, index);
     }
@@ -211,6 +225,20 @@ struct faces_layout : sized_by_extent<faces_layout> {
     }
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_faces(u, b, x);
+    }
+    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
+    // corners and voxels in I.
+    template <class U, class I>
+    static void corners(U lo, U hi, I* c) {
+        shell_unit_corners_faces(lo, hi, c);
+    }
+    template <class U>
+    static U flags(U lo, U hi) {
+        return shell_flags_faces(lo, hi);
+    }
+    template <class U, class I>
+    static U exit_offset(U flags, const I* c, const I* v) {
+        return shell_exit_offset_faces(flags, c, v);
     }
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_faces(units, index);
@@ -254,6 +282,20 @@ struct compressed_layout : layout_base<compressed_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_compressed(u, b, x);
     }
+    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
+    // corners and voxels in I.
+    template <class U, class I>
+    static void corners(U lo, U hi, I* c) {
+        shell_unit_corners_compressed(lo, hi, c);
+    }
+    template <class U>
+    static U flags(U lo, U hi) {
+        return shell_flags_compressed(lo, hi);
+    }
+    template <class U, class I>
+    static U exit_offset(U flags, const I* c, const I* v) {
+        return shell_exit_offset_compressed(flags, c, v);
+    }
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_compressed(units, index);
     }
@@ -287,6 +329,20 @@ struct narrow_layout : layout_base<narrow_layout> {
     }
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_narrow(u, b, x);
+    }
+    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
+    // corners and voxels in I.
+    template <class U, class I>
+    static void corners(U lo, U hi, I* c) {
+        shell_unit_corners_narrow(lo, hi, c);
+    }
+    template <class U>
+    static U flags(U lo, U hi) {
+        return shell_flags_narrow(lo, hi);
+    }
+    template <class U, class I>
+    static U exit_offset(U flags, const I* c, const I* v) {
+        return shell_exit_offset_narrow(flags, c, v);
     }
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_narrow(units, index);

@@ -12,6 +12,7 @@
 /// reference), float on a device unless SHELL_REAL_DOUBLE is defined for one with fp64.
 #ifdef __OPENCL_C_VERSION__
 #define SHELL_FN static inline
+#define SHELL_STEP_FN static inline
 #define SHELL_GLOBAL __global
 #define SHELL_ALIGN(n) __attribute__((aligned(n)))
 typedef uint shell_u32;
@@ -24,6 +25,10 @@ typedef float shell_real;
 #endif
 #define SHELL_INFINITY ((shell_real)INFINITY)
 #define SHELL_LANES_TEMPLATE
+#define SHELL_INT_LANES_TEMPLATE
+#define SHELL_U32_LANES_TEMPLATE
+#define SHELL_I32_LANES_TEMPLATE
+#define SHELL_MASK(real) int
 #define shell_select(c, a, b) ((c) ? (a) : (b))
 #else
 #include <cmath>
@@ -31,6 +36,10 @@ typedef float shell_real;
 #include <limits>
 #include <type_traits>
 #define SHELL_FN inline
+/// A walk's per-step function, which the host compiler must inline into each walk: out of line,
+/// its ray and box travel through memory at every step (GCC 12 leaves shell_exit_through out of
+/// line otherwise, halving the scalar walks' speed).
+#define SHELL_STEP_FN [[gnu::always_inline]] inline
 #define SHELL_GLOBAL
 #define SHELL_ALIGN(n) alignas(n)
 typedef std::uint32_t shell_u32;
@@ -50,11 +59,22 @@ using std::rint;
 /// a cast to the parameter type, and their infinity is SHELL_LANES_INFINITY.
 #define SHELL_LANES_TEMPLATE template <class shell_real, class shell_i32 = shell_real>
 
+/// The same for the integer steps (packed boxes, offsets into an SR): a packet instantiates them
+/// with one batch of int32 for both parameters, whose arithmetic wraps as uint32's does, so they
+/// mask every shift that shell_u32 would shift in zeros. SHELL_U32_LANES_TEMPLATE is for a
+/// function of unsigned values only.
+#define SHELL_INT_LANES_TEMPLATE template <class shell_u32, class shell_i32>
+#define SHELL_U32_LANES_TEMPLATE template <class shell_u32>
+#define SHELL_I32_LANES_TEMPLATE template <class shell_i32>
+
+/// The type of a comparison of two `real`s: bool, a batch's mask, int in OpenCL C.
+#define SHELL_MASK(real) decltype((real)0.0f == (real)0.0f)
+
 /// `c ? a : b` for a scalar condition; for a batch's mask, the lane-wise select its library finds
 /// by argument-dependent lookup (xsimd::select).
 template <class C, class T>
 inline T shell_select(C c, T a, T b) {
-    if constexpr (std::is_same_v<C, bool>)
+    if constexpr (std::is_arithmetic_v<C>)
         return c ? a : b;
     else
         return select(c, a, b);
@@ -141,15 +161,55 @@ SHELL_FN shell_u32 shell_pack_voxel(shell_i32 x, shell_i32 y, shell_i32 z) {
            ((shell_u32)z << (SHELL_BITS_X + SHELL_BITS_Y));
 }
 
-SHELL_FN shell_box shell_unpack_box(shell_u32 lo, shell_u32 hi) {
+/// The corner packed in p with bx, by, bz bits for x, y, z (x lowest) into c[0..2].
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN void shell_unpack_corner(shell_u32 p, int bx, int by, int bz, shell_i32* c) {
+    c[0] = (shell_i32)(p & (shell_u32)((1u << bx) - 1u));
+    c[1] = (shell_i32)((p >> bx) & (shell_u32)((1u << by) - 1u));
+    c[2] = (shell_i32)((p >> (bx + by)) & (shell_u32)((1u << bz) - 1u));
+}
+
+/// A box as six coordinates, lo then hi (what a packet walk keeps per lane).
+SHELL_FN shell_box shell_box_of(const shell_i32* c) {
     shell_box b;
-    b.lo_x = (shell_i32)(lo & (SHELL_MAX_NX - 1));
-    b.lo_y = (shell_i32)((lo >> SHELL_BITS_X) & (SHELL_MAX_NY - 1));
-    b.lo_z = (shell_i32)(lo >> (SHELL_BITS_X + SHELL_BITS_Y));
-    b.hi_x = (shell_i32)(hi & (SHELL_MAX_NX - 1));
-    b.hi_y = (shell_i32)((hi >> SHELL_BITS_X) & (SHELL_MAX_NY - 1));
-    b.hi_z = (shell_i32)(hi >> (SHELL_BITS_X + SHELL_BITS_Y));
+    b.lo_x = c[0];
+    b.lo_y = c[1];
+    b.lo_z = c[2];
+    b.hi_x = c[3];
+    b.hi_y = c[4];
+    b.hi_z = c[5];
     return b;
+}
+
+/// The box of a unit's lo and hi into c[0..5], per layout: the paper and faces layouts pack
+/// 10/11/11 bits, the compressed and narrow ones 9/10/10 under their face flags.
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN void shell_unit_corners_paper(shell_u32 lo, shell_u32 hi, shell_i32* c) {
+    shell_unpack_corner(lo, SHELL_BITS_X, SHELL_BITS_Y, SHELL_BITS_Z, c);
+    shell_unpack_corner(hi, SHELL_BITS_X, SHELL_BITS_Y, SHELL_BITS_Z, c + 3);
+}
+
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN void shell_unit_corners_faces(shell_u32 lo, shell_u32 hi, shell_i32* c) {
+    shell_unit_corners_paper(lo, hi, c);
+}
+
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN void shell_unit_corners_compressed(shell_u32 lo, shell_u32 hi, shell_i32* c) {
+    shell_unpack_corner(lo, SHELL_CBITS_X, SHELL_CBITS_Y, SHELL_CBITS_Z, c);
+    shell_unpack_corner(hi, SHELL_CBITS_X, SHELL_CBITS_Y, SHELL_CBITS_Z, c + 3);
+}
+
+/// The narrow layout's region records pack boxes and face flags as the compressed layout's units.
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN void shell_unit_corners_narrow(shell_u32 lo, shell_u32 hi, shell_i32* c) {
+    shell_unit_corners_compressed(lo, hi, c);
+}
+
+SHELL_FN shell_box shell_unpack_box(shell_u32 lo, shell_u32 hi) {
+    shell_i32 c[6];
+    shell_unit_corners_paper(lo, hi, c);
+    return shell_box_of(c);
 }
 
 /// A compressed layout's packed corner with three face flags in its top bits.
@@ -158,8 +218,7 @@ SHELL_FN shell_u32 shell_pack_compressed(shell_i32 x, shell_i32 y, shell_i32 z, 
            ((shell_u32)z << (SHELL_CBITS_X + SHELL_CBITS_Y)) | (flags << SHELL_CFLAG_SHIFT);
 }
 
-/// The box a unit names, per layout: the paper and faces layouts pack 10/11/11 bits, the
-/// compressed one 9/10/10 under its face flags.
+/// The box a unit names, per layout.
 SHELL_FN shell_box shell_unit_box_paper(shell_unit u) {
     return shell_unpack_box(u.lo, u.hi);
 }
@@ -169,39 +228,54 @@ SHELL_FN shell_box shell_unit_box_faces(shell_unit u) {
 }
 
 SHELL_FN shell_box shell_unit_box_compressed(shell_unit u) {
-    shell_box b;
-    b.lo_x = (shell_i32)(u.lo & (SHELL_CMAX_NX - 1));
-    b.lo_y = (shell_i32)((u.lo >> SHELL_CBITS_X) & (SHELL_CMAX_NY - 1));
-    b.lo_z = (shell_i32)((u.lo >> (SHELL_CBITS_X + SHELL_CBITS_Y)) & (SHELL_CMAX_NZ - 1));
-    b.hi_x = (shell_i32)(u.hi & (SHELL_CMAX_NX - 1));
-    b.hi_y = (shell_i32)((u.hi >> SHELL_CBITS_X) & (SHELL_CMAX_NY - 1));
-    b.hi_z = (shell_i32)((u.hi >> (SHELL_CBITS_X + SHELL_CBITS_Y)) & (SHELL_CMAX_NZ - 1));
-    return b;
+    shell_i32 c[6];
+    shell_unit_corners_compressed(u.lo, u.hi, c);
+    return shell_box_of(c);
 }
 
-/// The six face flags of a unit, per layout: in the compressed layout bit f set means face f of
-/// the region stores one unit; the other layouts have none.
-SHELL_FN shell_u32 shell_unit_flags_paper(shell_unit u) {
-    (void)u;
-    return 0;
-}
-
-SHELL_FN shell_u32 shell_unit_flags_faces(shell_unit u) {
-    (void)u;
-    return 0;
-}
-
-SHELL_FN shell_u32 shell_unit_flags_compressed(shell_unit u) {
-    return (u.lo >> SHELL_CFLAG_SHIFT) | ((u.hi >> SHELL_CFLAG_SHIFT) << 3);
-}
-
-/// The narrow layout's region records pack boxes and face flags as the compressed layout's units.
 SHELL_FN shell_box shell_unit_box_narrow(shell_unit u) {
     return shell_unit_box_compressed(u);
 }
 
+/// The six face flags of a unit's lo and hi, per layout: in the compressed layout bit f set means
+/// face f of the region stores one unit; the other layouts have none.
+SHELL_U32_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_flags_paper(shell_u32 lo, shell_u32 hi) {
+    (void)lo;
+    (void)hi;
+    return (shell_u32)0u;
+}
+
+SHELL_U32_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_flags_faces(shell_u32 lo, shell_u32 hi) {
+    return shell_flags_paper(lo, hi);
+}
+
+SHELL_U32_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_flags_compressed(shell_u32 lo, shell_u32 hi) {
+    return ((lo >> SHELL_CFLAG_SHIFT) & (shell_u32)7u) |
+           (((hi >> SHELL_CFLAG_SHIFT) & (shell_u32)7u) << 3);
+}
+
+SHELL_U32_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_flags_narrow(shell_u32 lo, shell_u32 hi) {
+    return shell_flags_compressed(lo, hi);
+}
+
+SHELL_FN shell_u32 shell_unit_flags_paper(shell_unit u) {
+    return shell_flags_paper(u.lo, u.hi);
+}
+
+SHELL_FN shell_u32 shell_unit_flags_faces(shell_unit u) {
+    return shell_flags_faces(u.lo, u.hi);
+}
+
+SHELL_FN shell_u32 shell_unit_flags_compressed(shell_unit u) {
+    return shell_flags_compressed(u.lo, u.hi);
+}
+
 SHELL_FN shell_u32 shell_unit_flags_narrow(shell_unit u) {
-    return shell_unit_flags_compressed(u);
+    return shell_flags_narrow(u.lo, u.hi);
 }
 
 /// The unit a walk finds at position `index` of an SR or the entry table, per layout: the 16-byte
@@ -235,39 +309,59 @@ SHELL_FN shell_u32 shell_region_units(shell_u32 dx, shell_u32 dy, shell_u32 dz) 
 
 /// Position of an outside voxel within a face: the two coordinates off the face's axis, the
 /// lower axis fastest. (rx,ry,rz) is relative to the box's lower corner.
+SHELL_INT_LANES_TEMPLATE
 SHELL_FN shell_u32 shell_face_position(shell_i32 face, shell_i32 rx, shell_i32 ry, shell_i32 rz,
                                        shell_u32 dx, shell_u32 dy) {
     shell_i32 axis = face >> 1;
-    if (axis == 0) return (shell_u32)ry + dy * (shell_u32)rz;
-    if (axis == 1) return (shell_u32)rx + dx * (shell_u32)rz;
-    return (shell_u32)rx + dx * (shell_u32)ry;
+    return shell_select(axis == (shell_i32)0, (shell_u32)ry + dy * (shell_u32)rz,
+                        shell_select(axis == (shell_i32)1, (shell_u32)rx + dx * (shell_u32)rz,
+                                     (shell_u32)rx + dx * (shell_u32)ry));
 }
 
 /// Offset of a face unit. Faces come in the order x-, x+, y-, y+, z-, z+ (face = 2*axis+side);
 /// within a face the two remaining coordinates increase, the lower axis fastest.
 /// (rx,ry,rz) is relative to the box's lower corner; the coordinate on the face's axis is unused.
+SHELL_INT_LANES_TEMPLATE
 SHELL_FN shell_u32 shell_face_offset(shell_i32 face, shell_i32 rx, shell_i32 ry, shell_i32 rz,
                                      shell_u32 dx, shell_u32 dy, shell_u32 dz) {
     shell_i32 axis = face >> 1;
-    shell_u32 side = (shell_u32)(face & 1);
-    shell_u32 start = axis == 0 ? side * dy * dz
-                                : (axis == 1 ? 2u * dy * dz + side * dx * dz
-                                             : 2u * (dy * dz + dx * dz) + side * dx * dy);
+    shell_u32 side = (shell_u32)(face & (shell_i32)1);
+    shell_u32 two = (shell_u32)2u;
+    shell_u32 start =
+        shell_select(axis == (shell_i32)0, side * dy * dz,
+                     shell_select(axis == (shell_i32)1, two * dy * dz + side * dx * dz,
+                                  two * (dy * dz + dx * dz) + side * dx * dy));
     return start + shell_face_position(face, rx, ry, rz, dx, dy);
 }
 
 /// Where face `face` starts in a compressed SR: the faces before it hold one unit each where
 /// their flag is set, else their area (ax = DyDz for x faces, ay = DxDz, az = DxDy). Branch-free:
 /// a walk computes it at every step.
+SHELL_INT_LANES_TEMPLATE
 SHELL_FN shell_u32 shell_compressed_face_start(shell_u32 ax, shell_u32 ay, shell_u32 az,
                                                shell_u32 flags, shell_i32 face) {
-    shell_u32 s0 = (flags & 1u) ? 1u : ax;
-    shell_u32 s1 = (flags & 2u) ? 1u : ax;
-    shell_u32 s2 = (flags & 4u) ? 1u : ay;
-    shell_u32 s3 = (flags & 8u) ? 1u : ay;
-    shell_u32 s4 = (flags & 16u) ? 1u : az;
-    return (face > 0 ? s0 : 0u) + (face > 1 ? s1 : 0u) + (face > 2 ? s2 : 0u) +
-           (face > 3 ? s3 : 0u) + (face > 4 ? s4 : 0u);
+    shell_u32 zero = (shell_u32)0u, one = (shell_u32)1u;
+    shell_u32 s0 = shell_select((flags & (shell_u32)1u) != zero, one, ax);
+    shell_u32 s1 = shell_select((flags & (shell_u32)2u) != zero, one, ax);
+    shell_u32 s2 = shell_select((flags & (shell_u32)4u) != zero, one, ay);
+    shell_u32 s3 = shell_select((flags & (shell_u32)8u) != zero, one, ay);
+    shell_u32 s4 = shell_select((flags & (shell_u32)16u) != zero, one, az);
+    return shell_select(face > (shell_i32)0, s0, zero) +
+           shell_select(face > (shell_i32)1, s1, zero) +
+           shell_select(face > (shell_i32)2, s2, zero) +
+           shell_select(face > (shell_i32)3, s3, zero) +
+           shell_select(face > (shell_i32)4, s4, zero);
+}
+
+/// Offset of the unit beyond face `face` at relative (rx,ry,rz) in a compressed SR of extent
+/// (dx,dy,dz) with face flags `flags`: the face's one unit where its flag is set.
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_compressed_face_unit(shell_u32 flags, shell_i32 face, shell_i32 rx,
+                                              shell_i32 ry, shell_i32 rz, shell_u32 dx,
+                                              shell_u32 dy, shell_u32 dz) {
+    shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
+    return shell_select(((flags >> face) & (shell_u32)1u) != (shell_u32)0u, start,
+                        start + shell_face_position(face, rx, ry, rz, dx, dy));
 }
 
 /// Offset from the SR base of the unit beyond face `face` at relative (rx,ry,rz), per layout
@@ -287,11 +381,9 @@ SHELL_FN shell_u32 shell_face_unit_faces(shell_box b, shell_u32 flags, shell_i32
 
 SHELL_FN shell_u32 shell_face_unit_compressed(shell_box b, shell_u32 flags, shell_i32 face,
                                               shell_i32 rx, shell_i32 ry, shell_i32 rz) {
-    shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
-    shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
-    shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
-    shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
-    return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
+    return shell_compressed_face_unit(flags, face, rx, ry, rz, (shell_u32)(b.hi_x - b.lo_x + 1),
+                                      (shell_u32)(b.hi_y - b.lo_y + 1),
+                                      (shell_u32)(b.hi_z - b.lo_z + 1));
 }
 
 /// A narrow SR is a compressed SR of 4-byte words: the same positions, in words.
@@ -301,31 +393,42 @@ SHELL_FN shell_u32 shell_face_unit_narrow(shell_box b, shell_u32 flags, shell_i3
 }
 
 /// Side of one relative coordinate r in [-1, d]: 0 below the box, 1 above it, 2 within it.
+SHELL_INT_LANES_TEMPLATE
 SHELL_FN shell_i32 shell_side(shell_i32 r, shell_u32 d) {
-    return r < 0 ? 0 : (r >= (shell_i32)d ? 1 : 2);
+    return shell_select(r < (shell_i32)0, (shell_i32)0,
+                        shell_select(r >= (shell_i32)d, (shell_i32)1, (shell_i32)2));
+}
+
+/// The face an outside voxel of sides (sx,sy,sz) lies beyond, where only one side is outside.
+SHELL_I32_LANES_TEMPLATE
+SHELL_FN shell_i32 shell_face_of_sides(shell_i32 sx, shell_i32 sy, shell_i32 sz) {
+    shell_i32 two = (shell_i32)2;
+    return shell_select(sx != two, sx, shell_select(sy != two, two + sy, (shell_i32)4 + sz));
 }
 
 /// Offset, inside a box's shell region, of the unit at the outside voxel lo + (rx,ry,rz), each
 /// r in [-1, D] and at least one of them outside [0, D-1]. Faces, then the 12 edges (4 along x,
 /// 4 along y, 4 along z; within a group ordered by the sides of the two other axes, the lower axis
-/// fastest), then the 8 corners (sx + 2 sy + 4 sz). The paper's equations 1-3 are three cases.
-SHELL_FN shell_u32 shell_unit_offset(shell_i32 rx, shell_i32 ry, shell_i32 rz, shell_u32 dx,
-                                     shell_u32 dy, shell_u32 dz) {
+/// fastest), then the 8 corners (sx + 2 sy + 4 sz). The paper's equations 1-3 are three cases,
+/// all computed and one selected, so that lanes take them together.
+SHELL_INT_LANES_TEMPLATE
+SHELL_STEP_FN shell_u32 shell_unit_offset(shell_i32 rx, shell_i32 ry, shell_i32 rz, shell_u32 dx,
+                                          shell_u32 dy, shell_u32 dz) {
     shell_i32 sx = shell_side(rx, dx);
     shell_i32 sy = shell_side(ry, dy);
     shell_i32 sz = shell_side(rz, dz);
-    shell_i32 outside = (sx != 2) + (sy != 2) + (sz != 2);
-    shell_u32 faces = 2u * (dy * dz + dx * dz + dx * dy);
-    if (outside == 1) {
-        shell_i32 face = sx != 2 ? sx : (sy != 2 ? 2 + sy : 4 + sz);
-        return shell_face_offset(face, rx, ry, rz, dx, dy, dz);
-    }
-    if (outside == 2) {
-        if (sx == 2) return faces + (shell_u32)(sy + 2 * sz) * dx + (shell_u32)rx;
-        if (sy == 2) return faces + 4u * dx + (shell_u32)(sx + 2 * sz) * dy + (shell_u32)ry;
-        return faces + 4u * (dx + dy) + (shell_u32)(sx + 2 * sy) * dz + (shell_u32)rz;
-    }
-    return faces + 4u * (dx + dy + dz) + (shell_u32)(sx + 2 * sy + 4 * sz);
+    shell_i32 zero = (shell_i32)0, one = (shell_i32)1, two = (shell_i32)2;
+    shell_i32 outside = shell_select(sx != two, one, zero) + shell_select(sy != two, one, zero) +
+                        shell_select(sz != two, one, zero);
+    shell_u32 four = (shell_u32)4u;
+    shell_u32 faces = (shell_u32)2u * (dy * dz + dx * dz + dx * dy);
+    shell_u32 face = shell_face_offset(shell_face_of_sides(sx, sy, sz), rx, ry, rz, dx, dy, dz);
+    shell_u32 edge = shell_select(
+        sx == two, (shell_u32)(sy + two * sz) * dx + (shell_u32)rx,
+        shell_select(sy == two, four * dx + (shell_u32)(sx + two * sz) * dy + (shell_u32)ry,
+                     four * (dx + dy) + (shell_u32)(sx + two * sy) * dz + (shell_u32)rz));
+    shell_u32 corner = four * (dx + dy + dz) + (shell_u32)(sx + two * sy + (shell_i32)4 * sz);
+    return shell_select(outside == one, face, faces + shell_select(outside == two, edge, corner));
 }
 
 /// Units of the entry table: the six faces of the grid's boundary layer, seen from inside.
@@ -342,20 +445,22 @@ SHELL_FN shell_real shell_inverse(shell_real d) {
 /// o + t d only finds the nearest plane k; which side of it the ray is on follows from k's
 /// crossing parameter (k - o) * inv, the one every exit uses, so that a ray running within
 /// rounding of a plane (a small d over a long stretch) is put where its crossings say, not where
-/// its rounded position says. Clamped to [lo, hi] in shell_real, before the conversion to int.
+/// its rounded position says. Clamped to [lo, hi] in shell_real, before the conversion to int
+/// (p is never NaN: o and t are finite, so the clamp compares instead of calling fmin/fmax).
+/// One rint serves every case: for a parallel ray the voxel is floor(p) = k - (k > p).
+SHELL_LANES_TEMPLATE
 SHELL_FN shell_i32 shell_voxel_after(shell_real o, shell_real d, shell_real inv, shell_real t,
                                      shell_i32 lo, shell_i32 hi) {
-    shell_real p = d == 0 ? o : o + t * d;
-    p = fmin(fmax(p, (shell_real)lo - 1), (shell_real)hi + 2);
-    shell_i32 v;
-    if (d == 0) {
-        v = (shell_i32)floor(p);
-    } else {
-        shell_real k = rint(p);
-        int crossed = (k - o) * inv <= t;
-        v = (shell_i32)k - (d > 0 ? !crossed : crossed);
-    }
-    return v < lo ? lo : (v > hi ? hi : v);
+    shell_real zero = (shell_real)0.0f, one = (shell_real)1.0f;
+    shell_real below = (shell_real)lo - one, above = (shell_real)hi + (shell_real)2.0f;
+    shell_real p = shell_select(d == zero, o, o + t * d);
+    p = shell_select(p < below, below, shell_select(p > above, above, p));
+    shell_real k = rint(p);
+    shell_real short_of = shell_select((k - o) * inv <= t, zero, one); // not yet across plane k
+    shell_real back = shell_select(d == zero, shell_select(k > p, one, zero),
+                                   shell_select(d > zero, short_of, one - short_of));
+    shell_i32 v = (shell_i32)(k - back);
+    return shell_select(v < lo, lo, shell_select(v > hi, hi, v));
 }
 
 /// Parameter where the ray crosses the far plane of [lo, hi+1] on one axis; +inf if parallel.
@@ -371,35 +476,65 @@ SHELL_FN shell_real shell_axis_exit(shell_real o, shell_real d, shell_real inv, 
 /// voxel after t, clamped between the entry voxel e and the box's far side: a walk never moves
 /// backwards on any axis, so every step raises sum(sign(d) * voxel) by at least one and no walk
 /// can loop (the step bound nx + ny + nz + 3 follows).
+SHELL_LANES_TEMPLATE
 SHELL_FN shell_i32 shell_axis_next(shell_real o, shell_real d, shell_real inv, shell_real t,
-                                   shell_i32 lo, shell_i32 hi, shell_i32 e, int is_exit) {
-    if (is_exit) return d > 0 ? hi + 1 : lo - 1;
-    if (d > 0) return shell_voxel_after(o, d, inv, t, e, hi);
-    if (d < 0) return shell_voxel_after(o, d, inv, t, lo, e);
-    return e;
+                                   shell_i32 lo, shell_i32 hi, shell_i32 e,
+                                   SHELL_MASK(shell_real) is_exit) {
+    SHELL_MASK(shell_real) ahead = d > (shell_real)0.0f;
+    shell_i32 after =
+        shell_voxel_after(o, d, inv, t, shell_select(ahead, e, lo), shell_select(ahead, hi, e));
+    shell_i32 on = shell_select(d == (shell_real)0.0f, e, after);
+    return shell_select(is_exit, shell_select(ahead, hi + (shell_i32)1, lo - (shell_i32)1), on);
 }
 
-/// Where the ray leaves box b, having entered it in voxel (ex,ey,ez). Ties between axes (exact
-/// equality of the computed parameters) leave through an edge or a corner, unless `one_face`: then
-/// only the first tied axis (x, y, z) is crossed and the ray stays in the box's range on the
-/// others, so the next voxel is a face neighbour. A ray that touches that neighbour only at the
-/// edge leaves it again at the same t through the next tied axis: a zero-length *pass*.
-SHELL_FN shell_exit shell_exit_through(shell_index_ray r, shell_box b, shell_i32 ex, shell_i32 ey,
-                                       shell_i32 ez, int one_face) {
-    shell_real tx = shell_axis_exit(r.ox, r.dx, r.ix, b.lo_x, b.hi_x);
-    shell_real ty = shell_axis_exit(r.oy, r.dy, r.iy, b.lo_y, b.hi_y);
-    shell_real tz = shell_axis_exit(r.oz, r.dz, r.iz, b.lo_z, b.hi_z);
-    shell_exit out;
-    out.t = fmin(tx, fmin(ty, tz));
-    int on_x = tx == out.t, on_y = ty == out.t, on_z = tz == out.t;
-    out.ties = on_x + on_y + on_z;
+/// Where a ray (o, d, inv per axis) leaves the box c (lo x,y,z then hi x,y,z), having entered it
+/// in voxel e: returns the parameter, writes the outside voxel it enters next and how many axes
+/// tie there (1: a face, 2: an edge, 3: a corner; exact equality of the computed parameters).
+/// Ties leave through an edge or a corner, unless `one_face` (a layout's constant, the same for
+/// every lane): then only the first tied axis (x, y, z) is crossed and the ray stays in the box's
+/// range on the others, so the next voxel is a face neighbour. A ray that touches that neighbour
+/// only at the edge leaves it again at the same t through the next tied axis: a zero-length
+/// *pass*.
+SHELL_LANES_TEMPLATE
+SHELL_STEP_FN shell_real shell_exit_voxel(const shell_real* o, const shell_real* d,
+                                          const shell_real* inv, const shell_i32* c,
+                                          const shell_i32* e, int one_face, shell_i32* next,
+                                          shell_i32* ties) {
+    shell_real tx = shell_axis_exit(o[0], d[0], inv[0], c[0], c[3]);
+    shell_real ty = shell_axis_exit(o[1], d[1], inv[1], c[1], c[4]);
+    shell_real tz = shell_axis_exit(o[2], d[2], inv[2], c[2], c[5]);
+    shell_real t = fmin(tx, fmin(ty, tz));
+    SHELL_MASK(shell_real) on_x = tx == t;
+    SHELL_MASK(shell_real) on_y = ty == t;
+    SHELL_MASK(shell_real) on_z = tz == t;
+    shell_i32 zero = (shell_i32)0, one = (shell_i32)1;
+    *ties = shell_select(on_x, one, zero) + shell_select(on_y, one, zero) +
+            shell_select(on_z, one, zero);
     if (one_face) {
         on_z = on_z && !on_x && !on_y;
         on_y = on_y && !on_x;
     }
-    out.x = shell_axis_next(r.ox, r.dx, r.ix, out.t, b.lo_x, b.hi_x, ex, on_x);
-    out.y = shell_axis_next(r.oy, r.dy, r.iy, out.t, b.lo_y, b.hi_y, ey, on_y);
-    out.z = shell_axis_next(r.oz, r.dz, r.iz, out.t, b.lo_z, b.hi_z, ez, on_z);
+    next[0] = shell_axis_next(o[0], d[0], inv[0], t, c[0], c[3], e[0], on_x);
+    next[1] = shell_axis_next(o[1], d[1], inv[1], t, c[1], c[4], e[1], on_y);
+    next[2] = shell_axis_next(o[2], d[2], inv[2], t, c[2], c[5], e[2], on_z);
+    return t;
+}
+
+/// shell_exit_voxel for one ray and a box: where the ray leaves box b, having entered it in voxel
+/// (ex,ey,ez).
+SHELL_STEP_FN shell_exit shell_exit_through(shell_index_ray r, shell_box b, shell_i32 ex,
+                                            shell_i32 ey, shell_i32 ez, int one_face) {
+    shell_real o[3] = {r.ox, r.oy, r.oz};
+    shell_real d[3] = {r.dx, r.dy, r.dz};
+    shell_real inv[3] = {r.ix, r.iy, r.iz};
+    shell_i32 c[6] = {b.lo_x, b.lo_y, b.lo_z, b.hi_x, b.hi_y, b.hi_z};
+    shell_i32 e[3] = {ex, ey, ez};
+    shell_i32 next[3];
+    shell_exit out;
+    out.t = shell_exit_voxel(o, d, inv, c, e, one_face, next, &out.ties);
+    out.x = next[0];
+    out.y = next[1];
+    out.z = next[2];
     return out;
 }
 
@@ -409,36 +544,76 @@ SHELL_FN shell_exit shell_exit_box(shell_index_ray r, shell_box b, shell_i32 ex,
     return shell_exit_through(r, b, ex, ey, ez, 0);
 }
 
-/// Offset from the SR base of the unit a walk reads after exit x from the region of unit u (box
-/// b), per layout. It works from the exit voxel alone (which face it lies beyond follows from its
-/// coordinates), as the paper's formula does: carrying the exit face through the step costs the
-/// NVIDIA compiler some 20 registers per thread.
-SHELL_FN shell_u32 shell_next_offset_paper(shell_unit u, shell_box b, shell_exit x) {
-    (void)u;
-    return shell_unit_offset(x.x - b.lo_x, x.y - b.lo_y, x.z - b.lo_z,
-                             (shell_u32)(b.hi_x - b.lo_x + 1), (shell_u32)(b.hi_y - b.lo_y + 1),
-                             (shell_u32)(b.hi_z - b.lo_z + 1));
+/// Offset from the SR base of the unit a walk reads after leaving box c (lo then hi) into the
+/// outside voxel v, per layout (`flags` are the unit's, shell_flags_LAYOUT). It works from the
+/// exit voxel alone (which face it lies beyond follows from its coordinates), as the paper's
+/// formula does: carrying the exit face through the step costs the NVIDIA compiler some 20
+/// registers per thread.
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_exit_offset_paper(shell_u32 flags, const shell_i32* c,
+                                           const shell_i32* v) {
+    (void)flags;
+    shell_i32 one = (shell_i32)1;
+    return shell_unit_offset(v[0] - c[0], v[1] - c[1], v[2] - c[2], (shell_u32)(c[3] - c[0] + one),
+                             (shell_u32)(c[4] - c[1] + one), (shell_u32)(c[5] - c[2] + one));
 }
 
 /// The faces layout is the paper's SR cut after the faces; a one-face exit addresses a face.
-SHELL_FN shell_u32 shell_next_offset_faces(shell_unit u, shell_box b, shell_exit x) {
-    return shell_next_offset_paper(u, b, x);
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_exit_offset_faces(shell_u32 flags, const shell_i32* c,
+                                           const shell_i32* v) {
+    return shell_exit_offset_paper(flags, c, v);
 }
 
-SHELL_FN shell_u32 shell_next_offset_compressed(shell_unit u, shell_box b, shell_exit x) {
-    shell_i32 rx = x.x - b.lo_x, ry = x.y - b.lo_y, rz = x.z - b.lo_z;
-    shell_u32 dx = (shell_u32)(b.hi_x - b.lo_x + 1);
-    shell_u32 dy = (shell_u32)(b.hi_y - b.lo_y + 1);
-    shell_u32 dz = (shell_u32)(b.hi_z - b.lo_z + 1);
-    shell_i32 sx = shell_side(rx, dx), sy = shell_side(ry, dy), sz = shell_side(rz, dz);
-    shell_i32 face = sx != 2 ? sx : (sy != 2 ? 2 + sy : 4 + sz);
-    shell_u32 flags = shell_unit_flags_compressed(u);
-    shell_u32 start = shell_compressed_face_start(dy * dz, dx * dz, dx * dy, flags, face);
-    return ((flags >> face) & 1u) ? start : start + shell_face_position(face, rx, ry, rz, dx, dy);
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_exit_offset_compressed(shell_u32 flags, const shell_i32* c,
+                                                const shell_i32* v) {
+    shell_i32 one = (shell_i32)1;
+    shell_i32 rx = v[0] - c[0], ry = v[1] - c[1], rz = v[2] - c[2];
+    shell_u32 dx = (shell_u32)(c[3] - c[0] + one);
+    shell_u32 dy = (shell_u32)(c[4] - c[1] + one);
+    shell_u32 dz = (shell_u32)(c[5] - c[2] + one);
+    shell_i32 face =
+        shell_face_of_sides(shell_side(rx, dx), shell_side(ry, dy), shell_side(rz, dz));
+    return shell_compressed_face_unit(flags, face, rx, ry, rz, dx, dy, dz);
 }
 
-SHELL_FN shell_u32 shell_next_offset_narrow(shell_unit u, shell_box b, shell_exit x) {
-    return shell_next_offset_compressed(u, b, x);
+SHELL_INT_LANES_TEMPLATE
+SHELL_FN shell_u32 shell_exit_offset_narrow(shell_u32 flags, const shell_i32* c,
+                                            const shell_i32* v) {
+    return shell_exit_offset_compressed(flags, c, v);
+}
+
+/// shell_exit_offset_LAYOUT for one ray: after exit x from the region of unit u (box b).
+#define SHELL_NEXT_OFFSET(layout)                                                                  \
+    SHELL_FN shell_u32 shell_next_offset_##layout(shell_unit u, shell_box b, shell_exit x) {       \
+        shell_i32 c[6] = {b.lo_x, b.lo_y, b.lo_z, b.hi_x, b.hi_y, b.hi_z};                         \
+        shell_i32 v[3] = {x.x, x.y, x.z};                                                          \
+        return shell_exit_offset_##layout(shell_flags_##layout(u.lo, u.hi), c, v);                 \
+    }
+SHELL_NEXT_OFFSET(paper)
+SHELL_NEXT_OFFSET(faces)
+SHELL_NEXT_OFFSET(compressed)
+SHELL_NEXT_OFFSET(narrow)
+
+/// Whether a unit's base is the out-of-scene sentinel: the ray has left the grid.
+SHELL_U32_LANES_TEMPLATE
+SHELL_FN SHELL_MASK(shell_u32) shell_leaves_scene(shell_u32 base) {
+    return base == (shell_u32)SHELL_OUTSIDE;
+}
+
+/// Whether a step is a faces layout's zero-length pass: the exit before it crossed one of several
+/// tied axes (`tied`), and the ray leaves this region at the t it entered.
+SHELL_LANES_TEMPLATE
+SHELL_FN SHELL_MASK(shell_real)
+    shell_is_pass(SHELL_MASK(shell_real) tied, shell_real t_out, shell_real t) {
+    return tied && t_out == t;
+}
+
+/// Where a step's visit ends: the exit, clamped to [t, t_end] (the ray's end in the grid).
+SHELL_LANES_TEMPLATE
+SHELL_FN shell_real shell_step_end(shell_real t_exit, shell_real t, shell_real t_end) {
+    return fmin(fmax(t_exit, t), t_end);
 }
 
 /// Whether a layout leaves through one face only (it has no edge or corner units): the faces

@@ -142,9 +142,9 @@ SHELL_FN shell_u32 shell_walk(SHELL_GLOBAL const shell_unit* units, shell_index_
     for (shell_u32 steps = 1;; ++steps) {
         shell_box b = SHELL_L(unit_box)(u);
         shell_exit x = shell_exit_through(r, b, vx, vy, vz, one_face);
-        shell_real t_out = fmin(fmax(x.t, t), e.t_end);
+        shell_real t_out = shell_step_end(x.t, t, e.t_end);
         if (steps > bound) return SHELL_FLAG_STEP_BOUND;
-        if (tied && t_out == t) {
+        if (shell_is_pass(tied, t_out, t)) {
             ++c->passes;
         } else {
             ++c->regions;
@@ -153,7 +153,7 @@ SHELL_FN shell_u32 shell_walk(SHELL_GLOBAL const shell_unit* units, shell_index_
         if (x.t >= e.t_end) return 0;
         shell_unit next = SHELL_L(read_unit)(units, u.base + SHELL_L(next_offset)(u, b, x));
         ++c->reads;
-        if (next.base == SHELL_OUTSIDE) return 0;
+        if (shell_leaves_scene(next.base)) return 0;
         u = next;
         t = t_out;
         vx = x.x;
@@ -190,7 +190,7 @@ SHELL_FN shell_u32 kdrope_walk(SHELL_GLOBAL const kdrope_node* nodes,
             continue;
         }
         shell_exit x = shell_exit_box(r, b, vx, vy, vz);
-        shell_real t_out = fmin(fmax(x.t, t), e.t_end);
+        shell_real t_out = shell_step_end(x.t, t, e.t_end);
         if (++c->regions > bound) return SHELL_FLAG_STEP_BOUND;
         if (!shell_sink_visit(sink, shell_visit_of(leaf, t, t_out, head.attribute))) return 0;
         if (x.t >= e.t_end || shell_outside_grid(x.x, x.y, x.z, nx, ny, nz)) return 0;
@@ -219,7 +219,7 @@ SHELL_FN shell_u32 dda_walk(SHELL_GLOBAL const shell_u32* values, shell_index_ra
         ++c->reads;
         ++c->regions;
         shell_real t_exit = dda_exit_t(state);
-        shell_real t_out = fmin(fmax(t_exit, t), e.t_end);
+        shell_real t_out = shell_step_end(t_exit, t, e.t_end);
         if (!shell_sink_visit(sink, shell_visit_of(index, t, t_out, value))) return 0;
         if (t_exit >= e.t_end) return 0;
         dda_advance(r, &state);

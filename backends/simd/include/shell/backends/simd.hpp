@@ -33,7 +33,9 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <stdexcept>
 #include <string>
+#include <tuple>
 #include <type_traits>
 #include <vector>
 
@@ -98,11 +100,14 @@ struct packet_out {
 /// values[index] per lane. xsimd 8.1's own gather never reaches the gather instruction (its
 /// explicit template arguments miss the per-ISA overloads), so the ISAs that have one call it
 /// here; the instruction reads memory as bytes, so a float view of uint32 values aliases nothing.
+/// AVX-512's gathers into zeros under a full mask: GCC 12 warns that the plain intrinsic's
+/// undefined source register is used uninitialised once a walk inlines several gathers.
 template <class Arch>
 xsimd::batch<float, Arch> gather(const float* values, xsimd::batch<std::int32_t, Arch> index) {
 #if XSIMD_WITH_AVX512F
     if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
-        return _mm512_i32gather_ps(index, values, sizeof(float));
+        return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), __mmask16(0xFFFF), index, values,
+                                        sizeof(float));
     } else
 #endif
 #if XSIMD_WITH_AVX2
@@ -115,19 +120,29 @@ xsimd::batch<float, Arch> gather(const float* values, xsimd::batch<std::int32_t,
     }
 }
 
-/// Walks rays [first, first + lanes) of `records` through a DDA grid as one packet.
-template <class Arch, attribute A>
-void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std::size_t first,
-                std::size_t count, packet_out out) {
+/// A packet's rays as lanes, from their float records (lanes past `count` and rays that miss
+/// the grid start inactive): origin, direction and inverse as a device takes them, the entry
+/// voxel as whole floats, the entry parameter and the end in the grid.
+template <class Arch>
+struct lane_rays {
     using real = xsimd::batch<float, Arch>;
-    using index = xsimd::batch<std::int32_t, Arch>;
+    real o[3], d[3], inv[3], voxel[3];
+    real t, t_end;
+    xsimd::batch_bool<float, Arch> active;
+};
+
+/// The lanes of rays [first, first + count) of `records` in grid g. `take(l, start)` sees each
+/// ray that meets the grid and answers whether lane l walks it as a packet.
+template <class Arch, class Take>
+lane_rays<Arch> lanes_of(const grid& g, const shell_ray_record* records, std::size_t first,
+                         std::size_t count, Take&& take) {
+    using real = xsimd::batch<float, Arch>;
     constexpr std::size_t lanes = real::size;
     alignas(64) float o[3][lanes], d[3][lanes], inv[3][lanes], v[3][lanes], t0[lanes], t1[lanes],
         live[lanes];
-    const index3 n = s.grid.dims;
     for (std::size_t l = 0; l < lanes; ++l) {
         const bool here = l < count;
-        const walk_start start = here ? start_of(s.grid, records[first + l]) : walk_start{};
+        const walk_start start = here ? start_of(g, records[first + l]) : walk_start{};
         const shell_entry& e = start.entry;
         const int voxel[3] = {e.x, e.y, e.z};
         for (int a = 0; a < 3; ++a) {
@@ -140,20 +155,59 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
             inv[a][l] = std::isfinite(ia) ? ia : 0.0f;
             v[a][l] = float(voxel[a]);
         }
-        live[l] = here && e.status != SHELL_ENTRY_MISS ? 1.0f : 0.0f;
+        live[l] = here && e.status != SHELL_ENTRY_MISS && take(l, start) ? 1.0f : 0.0f;
         t0[l] = float(e.t);
         t1[l] = float(e.t_end);
     }
-    const real ox = real::load_aligned(o[0]), oy = real::load_aligned(o[1]),
-               oz = real::load_aligned(o[2]);
-    const real dx = real::load_aligned(d[0]), dy = real::load_aligned(d[1]),
-               dz = real::load_aligned(d[2]);
-    const real ix = real::load_aligned(inv[0]), iy = real::load_aligned(inv[1]),
-               iz = real::load_aligned(inv[2]);
-    real x = real::load_aligned(v[0]), y = real::load_aligned(v[1]), z = real::load_aligned(v[2]);
-    real t = real::load_aligned(t0);
-    const real t_end = real::load_aligned(t1);
-    auto active = real::load_aligned(live) != real(0.0f);
+    lane_rays<Arch> r;
+    for (int a = 0; a < 3; ++a) {
+        r.o[a] = real::load_aligned(o[a]);
+        r.d[a] = real::load_aligned(d[a]);
+        r.inv[a] = real::load_aligned(inv[a]);
+        r.voxel[a] = real::load_aligned(v[a]);
+    }
+    r.t = real::load_aligned(t0);
+    r.t_end = real::load_aligned(t1);
+    r.active = real::load_aligned(live) != real(0.0f);
+    return r;
+}
+
+/// Writes a packet's path integrals and counts (regions, reads, passes: floats, exact up to 2^24)
+/// for its first `count` lanes.
+template <class Arch>
+void store_lanes(std::size_t first, std::size_t count, packet_out out,
+                 xsimd::batch<float, Arch> sum, xsimd::batch<float, Arch> regions,
+                 xsimd::batch<float, Arch> reads, xsimd::batch<float, Arch> passes) {
+    constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
+    alignas(64) float sums[lanes], visits[lanes], read[lanes], passed[lanes];
+    sum.store_aligned(sums);
+    regions.store_aligned(visits);
+    reads.store_aligned(read);
+    passes.store_aligned(passed);
+    for (std::size_t l = 0; l < count; ++l) {
+        if (out.sums) out.sums[first + l] = sums[l];
+        if (out.counts)
+            out.counts[first + l] = {std::uint32_t(visits[l]), std::uint32_t(read[l]), 0,
+                                     std::uint32_t(passed[l])};
+    }
+}
+
+/// Walks rays [first, first + lanes) of `records` through a DDA grid as one packet.
+template <class Arch, attribute A>
+void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std::size_t first,
+                std::size_t count, packet_out out) {
+    using real = xsimd::batch<float, Arch>;
+    using index = xsimd::batch<std::int32_t, Arch>;
+    const index3 n = s.grid.dims;
+    const lane_rays<Arch> r = lanes_of<Arch>(s.grid, records, first, count,
+                                             [](std::size_t, const walk_start&) { return true; });
+    const real ox = r.o[0], oy = r.o[1], oz = r.o[2];
+    const real dx = r.d[0], dy = r.d[1], dz = r.d[2];
+    const real ix = r.inv[0], iy = r.inv[1], iz = r.inv[2];
+    real x = r.voxel[0], y = r.voxel[1], z = r.voxel[2];
+    real t = r.t;
+    const real t_end = r.t_end;
+    auto active = r.active;
     real tx = shell_axis_exit(ox, dx, ix, x, x), ty = shell_axis_exit(oy, dy, iy, y, y),
          tz = shell_axis_exit(oz, dz, iz, z, z);
     real sum(0.0f);
@@ -170,7 +224,7 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
                            index(n[1]) * xsimd::to_int(xsimd::select(active, z, zero)));
         const real bits = gather<Arch>(values, voxel);
         const real t_exit = dda_exit_of(tx, ty, tz);
-        const real t_out = xsimd::fmin(xsimd::fmax(t_exit, t), t_end);
+        const real t_out = shell_step_end(t_exit, t, t_end);
         sum = xsimd::select(active, shell_path_add(sum, lane_attribute<A>::decode(bits), t, t_out),
                             sum);
         steps = xsimd::select(active, steps + real(1.0f), steps);
@@ -182,26 +236,109 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
         active = active & (t_exit < t_end) & inside;
         t = t_out;
     }
-    alignas(64) float sums[lanes];
-    alignas(64) float counted[lanes];
-    sum.store_aligned(sums);
-    steps.store_aligned(counted);
-    for (std::size_t l = 0; l < count; ++l) {
-        if (out.sums) out.sums[first + l] = sums[l];
-        if (out.counts) {
-            const auto c = std::uint32_t(counted[l]);
-            out.counts[first + l] = {c, c, 0, 0};
-        }
-    }
+    store_lanes<Arch>(first, count, out, sum, steps, steps, real(0.0f));
 }
 
-/// The packet walk of a structure, where it has one: the 3D-DDA's over an attribute whose lanes
-/// decode.
-template <class Structure, class Arch>
-concept packet_walked = requires(const Structure& s, const shell_ray_record* r, packet_out o) {
-    requires lane_attribute<typename Structure::attribute_type>::decodes;
-    dda_packet<Arch>(s, r, std::size_t(0), std::size_t(0), o);
+/// A mask over one lane type as a mask over another of the same width (xsimd 8.1 has no
+/// batch_bool_cast).
+template <class To, class From, class Arch>
+xsimd::batch_bool<To, Arch> mask_as(xsimd::batch_bool<From, Arch> m) {
+    using from = xsimd::batch<From, Arch>;
+    return xsimd::batch_cast<To>(xsimd::select(m, from(From(1)), from(From(0)))) !=
+           xsimd::batch<To, Arch>(To(0));
+}
+
+/// The unit each lane reads at `cell` of a Shell structure's array (viewed as floats), in layout
+/// L: the 16-byte unit there, or in the narrow layout the record its 4-byte word names.
+template <class Arch, class L>
+struct lane_unit {
+    using index = xsimd::batch<std::int32_t, Arch>;
+    index lo, hi, base, attribute;
+
+    lane_unit(const float* cells, index cell) {
+        if constexpr (L::cell_bytes == sizeof(shell_u32))
+            cell = xsimd::bitwise_cast<index>(gather<Arch>(cells, cell));
+        const index at = cell * index(4); // a unit is 4 floats
+        lo = xsimd::bitwise_cast<index>(gather<Arch>(cells, at));
+        hi = xsimd::bitwise_cast<index>(gather<Arch>(cells + 1, at));
+        base = xsimd::bitwise_cast<index>(gather<Arch>(cells + 2, at));
+        attribute = xsimd::bitwise_cast<index>(gather<Arch>(cells + 3, at));
+    }
 };
+
+/// Walks rays [first, first + lanes) of `records` through a Shell structure as one packet: the
+/// paper's Algorithm 1 in layout L, each step shell_step.h's (the scalar walk's and the OpenCL
+/// kernels' text) over lanes, one gather per unit field. A lane whose ray starts inside the grid
+/// is walked by the scalar walk instead: its point location is a loop of its own length per lane
+/// (shell_locate), and DRR rays, which start at a source outside the volume, never need it.
+template <class Arch, attribute A, class L>
+void shell_packet(const shell_structure<A, L>& s, const shell_ray_record* records,
+                  std::size_t first, std::size_t count, packet_out out) {
+    using real = xsimd::batch<float, Arch>;
+    using index = xsimd::batch<std::int32_t, Arch>;
+    using real_mask = xsimd::batch_bool<float, Arch>;
+    constexpr std::size_t lanes = real::size;
+    const index3 n = s.grid.dims;
+    alignas(64) std::int32_t entry[lanes] = {};
+    std::size_t inside[lanes];
+    std::size_t insides = 0;
+    const lane_rays<Arch> r =
+        lanes_of<Arch>(s.grid, records, first, count, [&](std::size_t l, const walk_start& start) {
+            const shell_entry& e = start.entry;
+            if (e.status == SHELL_ENTRY_INSIDE) {
+                inside[insides++] = l;
+                return false;
+            }
+            entry[l] = std::int32_t(shell_entry_offset(e.face, e.x, e.y, e.z, n[0], n[1], n[2]));
+            return true;
+        });
+    // The lanes take the units' bits as floats (see gather).
+    const auto* cells = reinterpret_cast<const float*>(s.units.data());
+    lane_unit<Arch, L> u(cells, index::load_aligned(entry));
+    real v[3] = {r.voxel[0], r.voxel[1], r.voxel[2]};
+    real t = r.t;
+    real_mask active = r.active;
+    real_mask tied(false); // the last exit crossed one of several tied axes
+    const real one(1.0f);
+    real sum(0.0f), regions(0.0f), reads = xsimd::select(active, one, real(0.0f)), passes(0.0f);
+    const int one_face = L::one_face();
+    const shell_u32 bound = shell_step_bound(n[0], n[1], n[2]);
+    for (shell_u32 steps = 1; xsimd::any(active); ++steps) {
+        if (steps > bound) throw std::logic_error("Shell walk exceeded its step bound");
+        index c[6];
+        L::corners(u.lo, u.hi, c);
+        const real box[6] = {xsimd::to_float(c[0]), xsimd::to_float(c[1]), xsimd::to_float(c[2]),
+                             xsimd::to_float(c[3]), xsimd::to_float(c[4]), xsimd::to_float(c[5])};
+        real next[3], ties;
+        const real t_exit = shell_exit_voxel(r.o, r.d, r.inv, box, v, one_face, next, &ties);
+        const real t_out = shell_step_end(t_exit, t, r.t_end);
+        const real_mask pass = active && shell_is_pass(tied, t_out, t);
+        const real_mask visit = active && !pass;
+        const real value = lane_attribute<A>::decode(xsimd::bitwise_cast<real>(u.attribute));
+        sum = xsimd::select(visit, shell_path_add(sum, value, t, t_out), sum);
+        regions = xsimd::select(visit, regions + one, regions);
+        passes = xsimd::select(pass, passes + one, passes);
+        const real_mask go_on = active && t_exit < r.t_end;
+        const index to[3] = {xsimd::to_int(next[0]), xsimd::to_int(next[1]),
+                             xsimd::to_int(next[2])};
+        const index cell = u.base + L::exit_offset(L::flags(u.lo, u.hi), c, to);
+        // A finished lane reads cell 0, wherever its exit has gone.
+        u = lane_unit<Arch, L>(cells, xsimd::select(mask_as<std::int32_t>(go_on), cell, index(0)));
+        reads = xsimd::select(go_on, reads + one, reads);
+        active = go_on && !mask_as<float>(shell_leaves_scene(u.base));
+        t = t_out;
+        for (int a = 0; a < 3; ++a) v[a] = next[a];
+        tied = real_mask(one_face != 0) && ties > one;
+    }
+    store_lanes<Arch>(first, count, out, sum, regions, reads, passes);
+    for (std::size_t i = 0; i < insides; ++i) {
+        const std::size_t ray = first + inside[i];
+        path_integral<A> q;
+        const shell_walk_counts c = count_walk(s, start_of(s.grid, records[ray]), q);
+        if (out.sums) out.sums[ray] = float(q.sum);
+        if (out.counts) out.counts[ray] = c;
+    }
+}
 
 /// A structure's packet walk as compiled for one instruction set; a program picks one at run
 /// time from those its translation units were compiled for (tools/shellrt/simd_dispatch.hpp).
@@ -214,43 +351,80 @@ struct packet_walk {
                  packet_out) = nullptr;
 };
 
-/// The packet walk of Structure on Arch, or an empty one where it has none.
+/// The packet walk of Structure on Arch: the 3D-DDA's and Shell's (every layout) over an
+/// attribute whose lanes decode; an empty one for the rest.
 template <class Structure, class Arch>
 packet_walk<Structure> packet_walk_on() {
-    if constexpr (packet_walked<Structure, Arch>)
-        return {Arch::name(), xsimd::batch<float, Arch>::size,
-                &dda_packet<Arch, typename Structure::attribute_type>};
+    using A = typename Structure::attribute_type;
+    const char* name = Arch::name();
+    constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
+    if constexpr (!lane_attribute<A>::decodes)
+        return {};
+    else if constexpr (is_shell_structure<Structure>)
+        return {name, lanes, &shell_packet<Arch, A, typename Structure::layout_type>};
+    else if constexpr (std::is_same_v<Structure, dda_structure<A>>)
+        return {name, lanes, &dda_packet<Arch, A>};
     else
         return {};
 }
 
+/// The structures that have a packet walk, for the built-in attributes, as List<...>.
+template <template <class...> class List>
+using packet_structures =
+    List<dda_structure<density>, dda_structure<label>, shell_structure<density, paper_layout>,
+         shell_structure<density, faces_layout>, shell_structure<density, compressed_layout>,
+         shell_structure<density, narrow_layout>, shell_structure<label, paper_layout>,
+         shell_structure<label, faces_layout>, shell_structure<label, compressed_layout>,
+         shell_structure<label, narrow_layout>>;
+
+template <class... Structures>
+using packet_walk_table = std::tuple<packet_walk<Structures>...>;
+
+template <class Walk, class Table>
+inline constexpr bool in_table = false;
+template <class Walk, class... Walks>
+inline constexpr bool in_table<Walk, std::tuple<Walks...>> = (std::is_same_v<Walk, Walks> || ...);
+
 /// The packet walks of every structure that has one, on one instruction set: what a backend
 /// choice hands each structure it places (shell/backends/choice.hpp).
 struct packet_walks {
+    using table = packet_structures<packet_walk_table>;
     const char* instruction_set = xsimd::default_arch::name();
     std::size_t lanes = xsimd::batch<float>::size;
-    packet_walk<dda_structure<density>> dda_density =
-        packet_walk_on<dda_structure<density>, xsimd::default_arch>();
-    packet_walk<dda_structure<label>> dda_label =
-        packet_walk_on<dda_structure<label>, xsimd::default_arch>();
+    table walks =
+        table_on<xsimd::default_arch>(static_cast<packet_structures<std::tuple>*>(nullptr));
 
     template <class Arch>
     static packet_walks on() {
         return {Arch::name(), xsimd::batch<float, Arch>::size,
-                packet_walk_on<dda_structure<density>, Arch>(),
-                packet_walk_on<dda_structure<label>, Arch>()};
+                table_on<Arch>(static_cast<packet_structures<std::tuple>*>(nullptr))};
     }
     /// Structure's packet walk, or an empty one.
     template <class Structure>
     packet_walk<Structure> of() const {
-        if constexpr (std::is_same_v<Structure, dda_structure<density>>)
-            return dda_density;
-        else if constexpr (std::is_same_v<Structure, dda_structure<label>>)
-            return dda_label;
+        if constexpr (in_table<packet_walk<Structure>, table>)
+            return std::get<packet_walk<Structure>>(walks);
         else
             return {};
     }
+
+  private:
+    template <class Arch, class... Structures>
+    static table table_on(std::tuple<Structures...>*) {
+        return {packet_walk_on<Structures, Arch>()...};
+    }
 };
+
+/// Whether a packet's 32-bit signed lanes address every voxel of s (the DDA's index) and every
+/// float of its unit array (Shell's gathers, four floats per unit).
+template <class Structure>
+bool lanes_address(const Structure& s) {
+    if (s.grid.voxel_count() > std::size_t(INT32_MAX)) return false;
+    if constexpr (requires { s.units; })
+        return s.units.size() <= std::size_t(INT32_MAX) / 4;
+    else
+        return true;
+}
 
 /// A structure held for the SIMD backend: a model of shell::backend. Its packets run on the
 /// instruction set of `walk`, by default the one this translation unit is compiled for.
@@ -260,8 +434,9 @@ class resident {
     explicit resident(std::shared_ptr<const Structure> s,
                       packet_walk<Structure> walk = packet_walks{}.of<Structure>())
         : structure_(std::move(s)), walk_(walk) {
-        // A packet addresses its voxels with 32-bit signed lanes; a larger grid walks ray by ray.
-        if (structure_->grid.voxel_count() > std::size_t(INT32_MAX)) walk_ = {};
+        // A packet addresses voxels and units with 32-bit signed lanes; a grid or structure
+        // beyond them walks ray by ray.
+        if (!lanes_address(*structure_)) walk_ = {};
     }
     /// Holds a copy of `s`.
     explicit resident(const Structure& s,

@@ -13,7 +13,11 @@
 
 #include "simd_dispatch.hpp"
 
+#include <cmath>
 #include <limits>
+#include <memory>
+#include <string>
+#include <vector>
 
 namespace {
 
@@ -93,3 +97,66 @@ TEST_CASE_TEMPLATE_APPLY(
     shell::testing::shell_conformance,
     shell::testing::combinations_of<partitioner_policies, shell::testing::all_attributes,
                                     shell::testing::all_structures, backends>);
+
+namespace {
+
+/// Shell in layout L on the simd backend as shellrt places it walks as packets, not silently ray by
+/// ray, and a batch ending in a partial packet, with lanes that start inside, miss or run along
+/// edges and corners, agrees with the same rays walked one by one (in double, from the same float
+/// records).
+template <class L, attribute A>
+void check_shell_packets(const testing::scene<A>& s) {
+    using structure = shell_structure<A, L>;
+    const simd::packet_walks walks = shellrt::widest_packet_walks();
+    const auto shell = std::make_shared<const structure>(build_shell<A, L>(s.parts));
+    const simd::resident<structure> packets(shell, walks.template of<structure>());
+    const simd::resident<structure> one_by_one(shell, simd::packet_walk<structure>{});
+    INFO("layout ", std::string(L::name));
+    CHECK(std::string(packets.instruction_set()) == walks.instruction_set);
+    CHECK(std::string(packets.instruction_set()) != "none");
+    CHECK(packets.lanes() == walks.lanes);
+    CHECK(std::string(one_by_one.instruction_set()) == "none");
+
+    const grid& g = s.original.grid;
+    std::vector<ray> rays = testing::adversarial_rays(g);
+    for (const ray& r : testing::inside_rays(g, 40, 3)) rays.push_back(r);
+    for (const ray& r : testing::random_rays(g, 40, 4)) rays.push_back(r);
+    rays.resize((rays.size() / packets.lanes()) * packets.lanes() + packets.lanes() / 2 + 1,
+                rays.front());
+    const std::vector<float> mine = packets.path_integrals(rays);
+    const std::vector<float> theirs = one_by_one.path_integrals(rays);
+    const std::vector<shell_walk_counts> counts = packets.walk_counts(rays);
+    const std::vector<shell_walk_counts> their_counts = one_by_one.walk_counts(rays);
+    std::size_t different = 0, regions_differ = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        different += std::fabs(double(mine[i]) - theirs[i]) >
+                     testing::float_walks::tolerance * (1.0 + std::fabs(double(theirs[i])));
+        regions_differ += counts[i].regions != their_counts[i].regions;
+    }
+    CHECK(different == 0);
+    // float and double may split an exact edge crossing differently on a few rays
+    CHECK(regions_differ <= rays.size() / 20);
+}
+
+} // namespace
+
+/// A scene of the suite's volume for attribute A, partitioned by an octree (std-dev 30).
+template <attribute A>
+testing::scene<A> octree_scene() {
+    const volume<float> v = testing::suite_volume<A>();
+    return testing::make_tree_scene<A>(
+        v, partitioners::octree(partitioners::std_dev_threshold(30.0)).partition_tree(v));
+}
+
+TEST_CASE("simd: Shell walks as packets in every layout, a partial last packet included") {
+    const auto densities = octree_scene<density>();
+    check_shell_packets<paper_layout>(densities);
+    check_shell_packets<faces_layout>(densities);
+    check_shell_packets<compressed_layout>(densities);
+    check_shell_packets<narrow_layout>(densities);
+    const auto labels = octree_scene<label>();
+    check_shell_packets<paper_layout>(labels);
+    check_shell_packets<faces_layout>(labels);
+    check_shell_packets<compressed_layout>(labels);
+    check_shell_packets<narrow_layout>(labels);
+}

@@ -160,6 +160,23 @@ struct sized_by_extent : layout_base<L> {
     }
 };
 
+/// What a packet walk calls (shell/backends/simd.hpp): layout NAME's lane steps of shell_step.h,
+/// its units' boxes packed as PACKING's, over U lanes (lo, hi, flags, offsets) and I lanes (box
+/// corners, voxels).
+#define SHELL_LAYOUT_LANES(PACKING, NAME)                                                          \
+    template <class U, class I>                                                                    \
+    static void corners(U lo, U hi, I* c) {                                                        \
+        shell_unit_corners_##PACKING(lo, hi, c);                                                   \
+    }                                                                                              \
+    template <class U>                                                                             \
+    static U flags(U lo, U hi) {                                                                   \
+        return shell_flags_##NAME(lo, hi);                                                         \
+    }                                                                                              \
+    template <class U, class I>                                                                    \
+    static U exit_offset(U flags, const I* c, const I* v) {                                        \
+        return shell_exit_offset_##NAME(flags, c, v);                                              \
+    }
+
 /// The paper layout: faces, edges and corners for every region.
 struct paper_layout : sized_by_extent<paper_layout> {
     static constexpr int id = SHELL_LAYOUT_PAPER;
@@ -184,20 +201,7 @@ struct paper_layout : sized_by_extent<paper_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_paper(u, b, x);
     }
-    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
-    // corners and voxels in I.
-    template <class U, class I>
-    static void corners(U lo, U hi, I* c) {
-        shell_unit_corners_paper(lo, hi, c);
-    }
-    template <class U>
-    static U flags(U lo, U hi) {
-        return shell_flags_paper(lo, hi);
-    }
-    template <class U, class I>
-    static U exit_offset(U flags, const I* c, const I* v) {
-        return shell_exit_offset_paper(flags, c, v);
-    }
+    SHELL_LAYOUT_LANES(paper, paper)
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_paper(units, index);
     }
@@ -226,20 +230,7 @@ struct faces_layout : sized_by_extent<faces_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_faces(u, b, x);
     }
-    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
-    // corners and voxels in I.
-    template <class U, class I>
-    static void corners(U lo, U hi, I* c) {
-        shell_unit_corners_faces(lo, hi, c);
-    }
-    template <class U>
-    static U flags(U lo, U hi) {
-        return shell_flags_faces(lo, hi);
-    }
-    template <class U, class I>
-    static U exit_offset(U flags, const I* c, const I* v) {
-        return shell_exit_offset_faces(flags, c, v);
-    }
+    SHELL_LAYOUT_LANES(paper, faces)
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_faces(units, index);
     }
@@ -282,20 +273,7 @@ struct compressed_layout : layout_base<compressed_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_compressed(u, b, x);
     }
-    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
-    // corners and voxels in I.
-    template <class U, class I>
-    static void corners(U lo, U hi, I* c) {
-        shell_unit_corners_compressed(lo, hi, c);
-    }
-    template <class U>
-    static U flags(U lo, U hi) {
-        return shell_flags_compressed(lo, hi);
-    }
-    template <class U, class I>
-    static U exit_offset(U flags, const I* c, const I* v) {
-        return shell_exit_offset_compressed(flags, c, v);
-    }
+    SHELL_LAYOUT_LANES(compressed, compressed)
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_compressed(units, index);
     }
@@ -330,20 +308,7 @@ struct narrow_layout : layout_base<narrow_layout> {
     static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
         return shell_next_offset_narrow(u, b, x);
     }
-    // The same steps over lanes (shell/backends/simd.hpp): lo/hi/flags/offsets in U, box
-    // corners and voxels in I.
-    template <class U, class I>
-    static void corners(U lo, U hi, I* c) {
-        shell_unit_corners_narrow(lo, hi, c);
-    }
-    template <class U>
-    static U flags(U lo, U hi) {
-        return shell_flags_narrow(lo, hi);
-    }
-    template <class U, class I>
-    static U exit_offset(U flags, const I* c, const I* v) {
-        return shell_exit_offset_narrow(flags, c, v);
-    }
+    SHELL_LAYOUT_LANES(compressed, narrow)
     static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
         return shell_read_unit_narrow(units, index);
     }

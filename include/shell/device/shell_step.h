@@ -181,29 +181,25 @@ SHELL_FN shell_box shell_box_of(const shell_i32* c) {
     return b;
 }
 
-/// The box of a unit's lo and hi into c[0..5], per layout: the paper and faces layouts pack
-/// 10/11/11 bits, the compressed and narrow ones 9/10/10 under their face flags.
+/// Both corners of a box packed in lo and hi, into c[0..5].
 SHELL_INT_LANES_TEMPLATE
-SHELL_FN void shell_unit_corners_paper(shell_u32 lo, shell_u32 hi, shell_i32* c) {
-    shell_unpack_corner(lo, SHELL_BITS_X, SHELL_BITS_Y, SHELL_BITS_Z, c);
-    shell_unpack_corner(hi, SHELL_BITS_X, SHELL_BITS_Y, SHELL_BITS_Z, c + 3);
+SHELL_FN void shell_unpack_corners(shell_u32 lo, shell_u32 hi, int bx, int by, int bz,
+                                   shell_i32* c) {
+    shell_unpack_corner(lo, bx, by, bz, c);
+    shell_unpack_corner(hi, bx, by, bz, c + 3);
 }
 
+/// The box of a unit's lo and hi into c[0..5], per packing: the paper's 10/11/11 bits (the paper
+/// and faces layouts), the compressed one's 9/10/10 under its face flags (the compressed and
+/// narrow layouts, whose region records pack as compressed units).
 SHELL_INT_LANES_TEMPLATE
-SHELL_FN void shell_unit_corners_faces(shell_u32 lo, shell_u32 hi, shell_i32* c) {
-    shell_unit_corners_paper(lo, hi, c);
+SHELL_FN void shell_unit_corners_paper(shell_u32 lo, shell_u32 hi, shell_i32* c) {
+    shell_unpack_corners(lo, hi, SHELL_BITS_X, SHELL_BITS_Y, SHELL_BITS_Z, c);
 }
 
 SHELL_INT_LANES_TEMPLATE
 SHELL_FN void shell_unit_corners_compressed(shell_u32 lo, shell_u32 hi, shell_i32* c) {
-    shell_unpack_corner(lo, SHELL_CBITS_X, SHELL_CBITS_Y, SHELL_CBITS_Z, c);
-    shell_unpack_corner(hi, SHELL_CBITS_X, SHELL_CBITS_Y, SHELL_CBITS_Z, c + 3);
-}
-
-/// The narrow layout's region records pack boxes and face flags as the compressed layout's units.
-SHELL_INT_LANES_TEMPLATE
-SHELL_FN void shell_unit_corners_narrow(shell_u32 lo, shell_u32 hi, shell_i32* c) {
-    shell_unit_corners_compressed(lo, hi, c);
+    shell_unpack_corners(lo, hi, SHELL_CBITS_X, SHELL_CBITS_Y, SHELL_CBITS_Z, c);
 }
 
 SHELL_FN shell_box shell_unpack_box(shell_u32 lo, shell_u32 hi) {

@@ -384,8 +384,10 @@ endif()
 
 # Hostile rays against the oracle on every structure and backend (scalar, OpenCL on PoCL here);
 # docs/reliability.md holds the long runs.
-add_executable(shell_hostile_rays hostile_rays.cpp)
-target_include_directories(shell_hostile_rays PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# The simd backend as shellrt runs it: on the widest instruction set this CPU has.
+add_executable(shell_hostile_rays hostile_rays.cpp ${shellrt_simd_avx2} ${shellrt_simd_avx512})
+target_include_directories(shell_hostile_rays PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
+                           ${PROJECT_SOURCE_DIR}/tools/shellrt)
 target_link_libraries(shell_hostile_rays PRIVATE shell::testing shell::cgal_partitioners
                       shell::opencl)
 target_compile_options(shell_hostile_rays PRIVATE ${shell_warnings})

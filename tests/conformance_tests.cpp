@@ -140,12 +140,13 @@ void check_shell_packets(const testing::scene<A>& s) {
 
 } // namespace
 
-/// A scene of the suite's volume for attribute A, partitioned by an octree (std-dev 30).
+/// A scene of the suite's volume for attribute A, partitioned by a lossless octree (a label region
+/// holds one label).
 template <attribute A>
 testing::scene<A> octree_scene() {
     const volume<float> v = testing::suite_volume<A>();
     return testing::make_tree_scene<A>(
-        v, partitioners::octree(partitioners::std_dev_threshold(30.0)).partition_tree(v));
+        v, partitioners::octree(partitioners::max_deviation(0.0)).partition_tree(v));
 }
 
 TEST_CASE("simd: Shell walks as packets in every layout, a partial last packet included") {

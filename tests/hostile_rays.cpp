@@ -14,6 +14,7 @@
 #include "shell/backends/choice.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
+#include "simd_dispatch.hpp"
 
 #include <chrono>
 #include <cstdio>
@@ -212,7 +213,8 @@ int main(int argc, char** argv) {
     // Every structure placed on one backend, each traced through shell::backend.
     std::string devices;
     for (const backend_kind kind : kinds) {
-        const backend_choice chosen(kind, device);
+        // The simd backend on the widest instruction set this CPU has, as shellrt places it.
+        const backend_choice chosen(kind, device, nullptr, shellrt::widest_packet_walks());
         if (chosen.devices()) devices = "; OpenCL: " + chosen.description();
         auto place = [&](const auto& st) {
             return chosen.place(std::make_shared<const std::decay_t<decltype(st)>>(st));

@@ -36,7 +36,7 @@ if(TARGET shell_io AND TARGET shell_simd)
     target_compile_options(simd_bench_avx2 PRIVATE -mavx2 -mfma)
     shell_example(simd_bench_avx512 simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
     target_compile_options(simd_bench_avx512 PRIVATE -mavx512f -mavx512cd -mavx512dq -mavx512bw
-                           -mavx512vl -mfma -Wno-maybe-uninitialized)
+                           -mavx512vl -mfma -Wno-maybe-uninitialized -Wno-uninitialized)
 endif()
 # The planner's costs and the tolerance frontier on a CT (docs/results/planner-calibration.md).
 shell_example(planner_calibration planner_calibration.cpp shell::planner CLI11::CLI11)

@@ -27,7 +27,8 @@
 #include <string>
 #include <vector>
 
-using shell::examples::best_of_three;
+using shell::examples::best_times;
+using shell::examples::best_times_of_three;
 
 namespace {
 
@@ -45,15 +46,17 @@ std::uint64_t steps_of(const shell_walk_counts& c) {
     return std::uint64_t(c.regions) + c.passes;
 }
 
-/// One table row: scalar and simd on the same rays, rays/s per core, the speedup, the packets'
-/// instruction set and use, and the largest difference relative to the view's brightest pixel.
+/// One table row: scalar and simd on the same rays, rays/s per core (per CPU second of all the
+/// threads: on a shared machine a wait for a core is not counted), the speedup in CPU time and in
+/// wall time, the packets' instruction set and use, and the largest difference relative to the
+/// view's brightest pixel.
 template <class Structure>
 void compare(const std::string& name, const Structure& s, const std::vector<shell::ray>& rays) {
     const shell::simd::resident<Structure> packets(s);
     std::vector<float> scalar, simd;
-    const double t_scalar = best_of_three([&] { scalar = shell::scalar::path_integrals(s, rays); });
-    const double t_simd = best_of_three([&] { simd = packets.path_integrals(rays); });
-    const double cores = double(shell::hardware_threads());
+    const best_times t_scalar =
+        best_times_of_three([&] { scalar = shell::scalar::path_integrals(s, rays); });
+    const best_times t_simd = best_times_of_three([&] { simd = packets.path_integrals(rays); });
     std::string use = "-", step_cost = "-";
     std::uint64_t steps = 0;
     const std::vector<shell_walk_counts> counts = packets.walk_counts(rays);
@@ -71,14 +74,14 @@ void compare(const std::string& name, const Structure& s, const std::vector<shel
         std::snprintf(text, sizeof text, "%.2f",
                       double(steps) / double(packet_steps * packets.lanes()));
         use = text;
-        std::snprintf(text, sizeof text, "%.0f", t_simd * cores / double(packet_steps) * 1e9);
+        std::snprintf(text, sizeof text, "%.0f", t_simd.cpu / double(packet_steps) * 1e9);
         step_cost = text;
     }
-    std::printf("| %s | %s | %.3g | %.3g | %.2f | %.1f | %s | %s | %.1e |\n", name.c_str(),
-                packets.instruction_set(), double(rays.size()) / t_scalar / cores,
-                double(rays.size()) / t_simd / cores, t_scalar / t_simd,
-                double(steps) / double(rays.size()), use.c_str(), step_cost.c_str(),
-                worst_relative(simd, scalar));
+    std::printf("| %s | %s | %.3g | %.3g | %.2f | %.2f | %.1f | %s | %s | %.1e |\n", name.c_str(),
+                packets.instruction_set(), double(rays.size()) / t_scalar.cpu,
+                double(rays.size()) / t_simd.cpu, t_scalar.cpu / t_simd.cpu,
+                t_scalar.wall / t_simd.wall, double(steps) / double(rays.size()), use.c_str(),
+                step_cost.c_str(), worst_relative(simd, scalar));
 }
 
 /// The rows of one partition: Shell in every layout, then the Kd-rope.
@@ -116,8 +119,8 @@ int main(int argc, char** argv) try {
                 argv[1], ct.grid.dims[0], ct.grid.dims[1], ct.grid.dims[2], pixels, pixels,
                 xsimd::default_arch::name(), xsimd::batch<float>::size, shell::hardware_threads());
     std::printf("| structure | simd ISA | scalar rays/s per core | simd rays/s per core | "
-                "simd/scalar | steps per ray | lane use | ns per packet step | largest "
-                "difference |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+                "simd/scalar | simd/scalar, wall | steps per ray | lane use | ns per packet step "
+                "| largest difference |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     compare("3D-DDA (exact)", shell::build_dda(ct), rays);
     for (double threshold : thresholds) {
         const auto hp =

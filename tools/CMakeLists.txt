@@ -4,10 +4,11 @@ find_package(nlohmann_json REQUIRED)
 # The simd backend's packet walks once per instruction set, picked at run time
 # (shellrt/simd_dispatch.hpp); listed after main.cpp, so that the linker keeps main.cpp's baseline
 # copies of the inline functions all of them use. GCC 12's AVX-512 intrinsics headers raise a false
-# -Wmaybe-uninitialized in xsimd's gathers.
+# -Wmaybe-uninitialized in xsimd's gathers, and a false -Wuninitialized (their undefined source
+# registers) once a walk inlines many of them, as Shell's packet step does.
 set(shellrt_avx2_flags -mavx2 -mfma)
 set(shellrt_avx512_flags -mavx512f -mavx512cd -mavx512dq -mavx512bw -mavx512vl -mfma
-    -Wno-maybe-uninitialized)
+    -Wno-maybe-uninitialized -Wno-uninitialized)
 set_source_files_properties(shellrt/simd_avx2.cpp PROPERTIES COMPILE_OPTIONS "${shellrt_avx2_flags}")
 set_source_files_properties(shellrt/simd_avx512.cpp PROPERTIES COMPILE_OPTIONS
                             "${shellrt_avx512_flags}")

@@ -70,15 +70,18 @@ using std::rint;
 /// The type of a comparison of two `real`s: bool, a batch's mask, int in OpenCL C.
 #define SHELL_MASK(real) decltype((real)0.0f == (real)0.0f)
 
-/// `c ? a : b` for a scalar condition; for a batch's mask, the lane-wise select its library finds
-/// by argument-dependent lookup (xsimd::select).
-template <class C, class T>
-inline T shell_select(C c, T a, T b) {
+/// `c ? a : b`. For a scalar condition only the chosen operand is evaluated, as OpenCL C's
+/// ternary does, so that the scalar walk computes no more than its branches would (an exit axis
+/// skips shell_voxel_after); for a batch's mask both are, and the lane-wise select its library
+/// finds by argument-dependent lookup (xsimd::select) chooses.
+template <class C, class A, class B>
+inline auto shell_select_of(C c, A&& a, B&& b) {
     if constexpr (std::is_arithmetic_v<C>)
-        return c ? a : b;
+        return c ? a() : b();
     else
-        return select(c, a, b);
+        return select(c, a(), b());
 }
+#define shell_select(c, a, b) shell_select_of((c), [&] { return (a); }, [&] { return (b); })
 #endif
 
 /// +inf in any real type of a SHELL_LANES_TEMPLATE function (numeric_limits knows no batch).

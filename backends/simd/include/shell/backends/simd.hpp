@@ -100,14 +100,11 @@ struct packet_out {
 /// values[index] per lane. xsimd 8.1's own gather never reaches the gather instruction (its
 /// explicit template arguments miss the per-ISA overloads), so the ISAs that have one call it
 /// here; the instruction reads memory as bytes, so a float view of uint32 values aliases nothing.
-/// AVX-512's gathers into zeros under a full mask: GCC 12 warns that the plain intrinsic's
-/// undefined source register is used uninitialised once a walk inlines several gathers.
 template <class Arch>
 xsimd::batch<float, Arch> gather(const float* values, xsimd::batch<std::int32_t, Arch> index) {
 #if XSIMD_WITH_AVX512F
     if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
-        return _mm512_mask_i32gather_ps(_mm512_setzero_ps(), __mmask16(0xFFFF), index, values,
-                                        sizeof(float));
+        return _mm512_i32gather_ps(index, values, sizeof(float));
     } else
 #endif
 #if XSIMD_WITH_AVX2

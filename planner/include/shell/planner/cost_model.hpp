@@ -40,8 +40,10 @@ inline cost_model scalar_costs(unsigned threads = hardware_threads()) {
 /// The simd backend (`description` names its instruction set and threads): the DDA's packets
 /// stepped 7.8x the scalar DDA's voxel steps with AVX-512 on the CI machine (examples/
 /// simd_bench.cpp, the head CT, scalar and simd in one run; docs/benchmarks.md), so a voxel step
-/// costs the scalar one over 7.8. Shell walks ray by ray there, at the scalar backend's costs,
-/// as do the partition and the build.
+/// costs the scalar one over 7.8. Shell's crossings keep the scalar backend's cost here, though
+/// Shell now walks as packets too (3.7-4.4x the scalar Shell on the lung CT, docs/benchmarks.md):
+/// the planner leans to the DDA on this backend until that rate is calibrated as the DDA's was.
+/// The partition and the build run at the scalar backend's costs.
 inline cost_model simd_costs(const std::string& description,
                              unsigned threads = hardware_threads()) {
     cost_model c = scalar_costs(threads);

@@ -37,18 +37,18 @@ inline cost_model scalar_costs(unsigned threads = hardware_threads()) {
             1.15e-8};
 }
 
-/// The simd backend (`description` names its instruction set and threads): the DDA's packets
-/// stepped 7.8x the scalar DDA's voxel steps with AVX-512 on the CI machine (examples/
-/// simd_bench.cpp, the head CT, scalar and simd in one run; docs/benchmarks.md), so a voxel step
-/// costs the scalar one over 7.8. Shell's crossings keep the scalar backend's cost here, though
-/// Shell now walks as packets too (3.7-4.4x the scalar Shell on the lung CT, docs/benchmarks.md):
-/// the planner leans to the DDA on this backend until that rate is calibrated as the DDA's was.
-/// The partition and the build run at the scalar backend's costs.
+/// The simd backend (`description` names its instruction set and threads), with AVX-512 on the
+/// CI machine against the scalar backend in the same runs (examples/simd_bench.cpp;
+/// docs/benchmarks.md): the DDA's packets stepped 7.8x the scalar DDA's voxel steps on the head
+/// CT, and Shell's packets (paper layout) crossed 3.7-3.75x the scalar Shell's regions on the
+/// lung CT's std-dev partitions and 4.0-4.1x at --tolerance 0.005; a crossing here costs the
+/// scalar one over 3.8. The partition and the build run at the scalar backend's costs.
 inline cost_model simd_costs(const std::string& description,
                              unsigned threads = hardware_threads()) {
     cost_model c = scalar_costs(threads);
     c.backend = description;
     c.dda_step_s /= 7.8;
+    c.shell_crossing_s /= 3.8;
     return c;
 }
 

@@ -7,6 +7,7 @@
 #pragma once
 
 #include "shell/grid.hpp"
+#include "shell/parallel.hpp"
 #include "shell/ray.hpp"
 
 #include <cmath>
@@ -98,7 +99,9 @@ inline std::vector<ray> drr_rays(const drr_view& view) {
     const int w = view.resolution[0], h = view.resolution[1];
     if (w < 1 || h < 1) throw std::invalid_argument("DRR resolution must be at least 1x1");
     std::vector<ray> rays(std::size_t(w) * std::size_t(h));
-    for (std::size_t i = 0; i < rays.size(); ++i) rays[i] = drr_ray(view, i);
+    // On every core: a serial loop here took 4 % of a simd DRR run's time.
+    parallel_for(
+        rays.size(), [&](std::size_t i) { rays[i] = drr_ray(view, i); }, 4096);
     return rays;
 }
 

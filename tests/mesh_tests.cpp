@@ -19,6 +19,8 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <fstream>
@@ -71,6 +73,28 @@ every_walk(const traced_mesh& t, std::span<const ray> rays, bool any) {
     out.emplace_back("shell (opencl)", device.upload(t.shell).first_hits(rays, mesh, any));
     out.emplace_back("kd-rope (opencl)", device.upload(t.kdrope).first_hits(rays, mesh, any));
     return out;
+}
+
+/// Checks every walk's closest hits of the rays against brute force, and that its any hits find
+/// a hit, within the ray's range, exactly where brute force does; returns brute force's hits.
+std::vector<hit> check_every_walk(const traced_mesh& t, std::span<const ray> rays, double scale) {
+    std::vector<hit> brute;
+    for (const ray& r : rays) brute.push_back(brute_force_hit(t.vm.scene, r));
+    for (const auto& [walk, closest] : every_walk(t, rays, false)) {
+        CAPTURE(walk);
+        for (std::size_t i = 0; i < rays.size(); ++i) CHECK(same_hit(closest[i], brute[i], scale));
+    }
+    for (const auto& [walk, any] : every_walk(t, rays, true)) {
+        CAPTURE(walk);
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            CHECK(any[i].found() == brute[i].found());
+            if (any[i].found()) {
+                CHECK(any[i].t >= rays[i].t_min);
+                CHECK(any[i].t <= rays[i].t_max);
+            }
+        }
+    }
+    return brute;
 }
 
 double diagonal(const triangle_mesh& m) {
@@ -201,26 +225,77 @@ TEST_CASE("any hit agrees with the closest hit for every t range, rays inside an
         r.t_min = float(len(rng) * 0.25);
         r.t_max = float(r.t_min + len(rng));
     }
-    std::vector<hit> brute;
-    for (const ray& r : rays) brute.push_back(brute_force_hit(t.vm.scene, r));
-    for (const auto& [walk, closest] : every_walk(t, rays, false)) {
-        CAPTURE(walk);
-        for (std::size_t i = 0; i < rays.size(); ++i) CHECK(same_hit(closest[i], brute[i], 10.0));
-    }
-    for (const auto& [walk, any] : every_walk(t, rays, true)) {
-        CAPTURE(walk);
-        for (std::size_t i = 0; i < rays.size(); ++i) {
-            CHECK(any[i].found() == brute[i].found());
-            if (any[i].found()) {
-                CHECK(any[i].t >= rays[i].t_min);
-                CHECK(any[i].t <= rays[i].t_max);
-            }
-        }
-    }
+    const std::vector<hit> brute = check_every_walk(t, rays, 10.0);
     std::size_t found = 0;
     for (const hit& h : brute) found += h.found();
     CHECK(found > 100); // both outcomes are exercised
     CHECK(found < rays.size() - 100);
+}
+
+TEST_CASE("the mailbox skips only triangles this ray has tested: a long ramp and posts that wrap") {
+    // A ramp (two triangles, ids 0 and 17, in the plane z = 0.02 x) under a row of 36 small
+    // upright posts (the other ids). A ray along x at y = 0.1, z = 0.15 runs through a row of
+    // voxels that all list the ramp, the posts splitting them into regions, and passes every post;
+    // it hits the ramp's second triangle only at x = 7.5, regions after it was first tested. Post 1
+    // takes the ramp's mailbox slot (17 mod 16) first and 36 posts wrap the 16 slots, so a mailbox
+    // that matched slots, or kept only hits inside the region tested, would lose the ramp.
+    triangle_mesh m;
+    m.points = {{0, -1, 0}, {10, -1, 0.2}, {10, 1, 0.2}, {0, 1, 0}};
+    for (int k = 0; k < 36; ++k) {
+        const double x = 0.3 + 0.25 * k;
+        const auto first = std::uint32_t(m.points.size());
+        m.points.insert(m.points.end(), {{x, 0.15, 0.05}, {x, 0.2, 0.05}, {x, 0.2, 0.24}});
+        if (m.triangles.size() == 17) m.triangles.push_back({0, 1, 2});
+        m.triangles.push_back({first, first + 1, first + 2});
+        if (m.triangles.size() == 1) m.triangles.insert(m.triangles.begin(), {0, 2, 3});
+    }
+    REQUIRE(m.triangles.size() == 38);
+    REQUIRE(m.triangles[17] == std::array<std::uint32_t, 3>{0, 1, 2});
+    const traced_mesh t = trace_ready(m, 40);
+    const grid& g = t.vm.scene.grid;
+    ray along;
+    along.origin = {-0.5f, 0.1f, 0.15f};
+    along.direction = {1.0f, 0.0f, 0.0f};
+    closest_hit q(t.vm.scene);
+    walk(t.shell, along, q);
+    const hit ramp = q.result(along);
+    REQUIRE(ramp.found());
+    CHECK(ramp.triangle == 17);
+    CHECK(ramp.t == doctest::Approx(8.0));
+    std::size_t listing_ramp = 0, entries = 0;
+    const auto crossed = scalar::trace(t.shell, std::span(&along, 1),
+                                       region_list<shell_structure<object_list>>{t.shell});
+    for (const region_segment& s : crossed[0]) {
+        if (s.t_enter > ramp.t) break;
+        const auto list = t.vm.scene.lists.list(s.attribute);
+        entries += list.size();
+        listing_ramp += std::find(list.begin(), list.end(), 17u) != list.end();
+    }
+    CHECK(listing_ramp >= 3);
+    CHECK(q.state.seen.tests < entries);
+    // The ray itself on every backend and walk, rays along the voxel planes of y and z through
+    // the posts and the ramp, and rays from every side.
+    std::vector<ray> rays{along};
+    for (int j = 0; j <= g.dims[1]; ++j)
+        for (int k = 0; k <= g.dims[2]; ++k) {
+            const vec3 w = g.index_to_world({0.0, double(j), double(k)});
+            ray r = along;
+            r.origin = {-0.5f, float(w[1]), float(w[2])};
+            rays.push_back(r);
+            r.origin[0] = 10.5f;
+            r.direction = {-1.0f, 0.0f, 0.0f};
+            rays.push_back(r);
+        }
+    std::mt19937 rng(18);
+    std::uniform_real_distribution<double> pos(-0.5, 10.5), dir(-1.0, 1.0);
+    for (int i = 0; i < 2000; ++i) {
+        ray r;
+        r.origin = {float(pos(rng)), float(pos(rng) * 0.2 - 1.0), float(pos(rng) * 0.05)};
+        r.direction = {float(dir(rng)), float(dir(rng)), float(dir(rng) * 0.1)};
+        rays.push_back(r);
+    }
+    const std::vector<hit> brute = check_every_walk(t, rays, diagonal(m));
+    CHECK(brute[0].triangle == 17);
 }
 
 TEST_CASE("a ray missing the grid, one stopped before the surface, one starting on it") {

@@ -144,7 +144,7 @@ struct hit {
 template <bool Any>
 struct first_hit_query {
     const mesh_scene* scene = nullptr;
-    shell_hit_state state{{}, {SHELL_INFINITY, 0, 0, SHELL_NO_TRIANGLE}, 0};
+    shell_hit_state state{{}, {SHELL_INFINITY, 0, 0, SHELL_NO_TRIANGLE}, 0, {}};
 
     explicit first_hit_query(const mesh_scene& s) : scene(&s) {}
 

@@ -27,12 +27,13 @@ SHELL_FN shell_real shell_path_add(shell_real sum, shell_real value, shell_real 
     return sum + value * (t_exit - t_enter);
 }
 
-/// A first-hit query's state: the ray prepared for the triangle test, the best hit so far and
-/// the start of the ray's interval.
+/// A first-hit query's state: the ray prepared for the triangle test, the best hit so far, the
+/// start of the ray's interval and the triangles already tested.
 typedef struct {
     shell_hit_ray ray;
     shell_hit best;
     shell_real t_min;
+    shell_mailbox seen;
 } shell_hit_state;
 
 /// The state before the first region: no hit, the best t at the ray's t_max.
@@ -44,6 +45,7 @@ SHELL_FN shell_hit_state shell_hit_begin(shell_index_ray r, shell_real t_min, sh
     h.best.v = 0;
     h.best.triangle = SHELL_NO_TRIANGLE;
     h.t_min = t_min;
+    shell_mailbox_clear(&h.seen);
     return h;
 }
 
@@ -52,8 +54,8 @@ SHELL_FN shell_hit_state shell_hit_begin(shell_index_ray r, shell_real t_min, sh
 SHELL_FN int shell_hit_visit(shell_hit_state* h, SHELL_GLOBAL const shell_triangle* triangles,
                              SHELL_GLOBAL const shell_u32* offsets,
                              SHELL_GLOBAL const shell_u32* items, int any, shell_region_visit v) {
-    int found =
-        shell_hit_list(&h->ray, triangles, offsets, items, v.attribute, h->t_min, any, &h->best);
+    int found = shell_hit_list(&h->ray, triangles, offsets, items, v.attribute, h->t_min, any,
+                               &h->seen, &h->best);
     if (any) return !found;
     return !(h->best.triangle != SHELL_NO_TRIANGLE && h->best.t <= v.t_exit);
 }

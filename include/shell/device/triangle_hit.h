@@ -114,15 +114,39 @@ SHELL_FN int shell_hit_triangle(const shell_hit_ray* r, SHELL_GLOBAL const shell
     return 1;
 }
 
-/// Tests every triangle of object list `list` (items[offsets[list]] .. items[offsets[list+1]]);
-/// an any-hit test stops at the first hit. Returns whether one was found.
+/// How many triangle ids a ray remembers (a power of two). The voxeliser lists a triangle in
+/// every voxel it overlaps, so a ray crossing a run of surface voxels meets the same triangles
+/// in list after list; testing one again cannot change the best hit (the test is deterministic,
+/// t_lo is fixed per ray and the best t only shrinks), so the mailbox skips it.
+#define SHELL_MAILBOX_SIZE 16u
+
+/// The ids a ray has tested, direct-mapped on the id's low bits: one compare per list entry, and
+/// the triangles of a mesh region, numbered near each other, fall into different slots. A
+/// colliding id evicts the older one, which is then at worst tested again.
+typedef struct {
+    shell_u32 ids[SHELL_MAILBOX_SIZE];
+    shell_u32 tests; ///< triangle tests made (the benchmarks' counter)
+} shell_mailbox;
+
+SHELL_FN void shell_mailbox_clear(shell_mailbox* m) {
+    for (shell_u32 i = 0; i < SHELL_MAILBOX_SIZE; ++i) m->ids[i] = SHELL_NO_TRIANGLE;
+    m->tests = 0;
+}
+
+/// Tests every triangle of object list `list` (items[offsets[list]] .. items[offsets[list+1]])
+/// that the mailbox has not seen; an any-hit test stops at the first hit. Returns whether one was
+/// found.
 SHELL_FN int shell_hit_list(const shell_hit_ray* r, SHELL_GLOBAL const shell_triangle* triangles,
                             SHELL_GLOBAL const shell_u32* offsets,
                             SHELL_GLOBAL const shell_u32* items, shell_u32 list, shell_real t_lo,
-                            int any, shell_hit* best) {
+                            int any, shell_mailbox* seen, shell_hit* best) {
     int found = 0;
     for (shell_u32 k = offsets[list]; k < offsets[list + 1]; ++k) {
         shell_u32 id = items[k];
+        shell_u32 slot = id & (SHELL_MAILBOX_SIZE - 1u);
+        if (seen->ids[slot] == id) continue;
+        seen->ids[slot] = id;
+        ++seen->tests;
         found |= shell_hit_triangle(r, triangles + id, id, t_lo, best);
         if (found && any) return 1;
     }

@@ -101,6 +101,61 @@ double agreement(const std::vector<hit>& a, const std::vector<hit>& reference, d
     return a.empty() ? 1.0 : double(same) / double(a.size());
 }
 
+/// Where a first-hit walk spends its work, summed over a ray set: regions visited, those with an
+/// empty list, list entries met, distinct triangles among them, and triangle tests made (the
+/// entries the mailbox did not skip).
+struct hit_work {
+    std::uint64_t rays = 0, regions = 0, empty = 0, entries = 0, unique = 0, tests = 0;
+
+    void print(const char* what) const {
+        const double n = double(std::max<std::uint64_t>(rays, 1));
+        std::printf("  %s rays: %.1f regions (%.1f empty), %.1f list entries, %.1f distinct "
+                    "triangles, %.1f triangle tests per ray\n",
+                    what, regions / n, empty / n, entries / n, unique / n, tests / n);
+    }
+};
+
+/// A first-hit query that also records its hit_work.
+template <bool Any>
+struct counted_hit_query {
+    first_hit_query<Any> query;
+    hit_work work{1};
+    std::vector<std::uint32_t> met;
+
+    explicit counted_hit_query(const mesh_scene& scene) : query(scene) {}
+    void begin(const shell_index_ray& ir, const ray& r) { query.begin(ir, r); }
+    bool visit(const region_visit& v) {
+        const auto list = query.scene->lists.list(v.attribute);
+        ++work.regions;
+        work.empty += list.empty();
+        work.entries += list.size();
+        met.insert(met.end(), list.begin(), list.end());
+        return query.visit(v);
+    }
+    hit_work result(const ray&) const {
+        hit_work w = work;
+        std::vector<std::uint32_t> distinct = met;
+        std::sort(distinct.begin(), distinct.end());
+        w.unique = std::size_t(std::unique(distinct.begin(), distinct.end()) - distinct.begin());
+        w.tests = query.state.seen.tests;
+        return w;
+    }
+};
+
+template <bool Any, class Structure>
+hit_work count_hit_work(const Structure& s, const mesh_scene& scene, std::span<const ray> rays) {
+    hit_work total;
+    for (const hit_work& w : scalar::trace(s, rays, counted_hit_query<Any>(scene))) {
+        total.rays += w.rays;
+        total.regions += w.regions;
+        total.empty += w.empty;
+        total.entries += w.entries;
+        total.unique += w.unique;
+        total.tests += w.tests;
+    }
+    return total;
+}
+
 void bench_mesh(const options& o, const std::string& path, std::vector<row>& rows) {
     const triangle_mesh m = io::read_mesh(path);
     const std::string name = std::filesystem::path(path).filename().string();
@@ -133,6 +188,8 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
     const std::vector<hit> reference_shadow = scalar::trace(shell_s, shadow, any_hit(vm.scene));
     std::printf("%s: %zu primary rays, %zu shadow rays\n", name.c_str(), primary.size(),
                 shadow.size());
+    count_hit_work<false>(shell_s, vm.scene, primary).print("primary");
+    count_hit_work<true>(shell_s, vm.scene, shadow).print("shadow");
 
     const std::string cpu = std::to_string(shell::hardware_threads()) + " CPU threads";
     auto add = [&](const std::string& peer, const std::string& where, auto&& closest, auto&& any) {

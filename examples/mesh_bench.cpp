@@ -2,7 +2,8 @@
 // per hit, through the voxelised object lists, by Shell (paper and compressed unit layouts) and
 // the Kd-rope over the same regions on the scalar backend and on an OpenCL device, and by Embree 3
 // on the same CPU where it was found at build time. Every peer traces the same rays in the same run; each is checked against Shell
-// on the scalar backend. Prints a Markdown table; --csv also writes its rows.
+// on the scalar backend. Prints what Shell's walks do per ray (regions, empty ones, list entries,
+// distinct triangles, triangle tests) and a Markdown table; --csv also writes its rows.
 //
 //   shell_mesh_bench MESH... [--size W] [--resolution N] [--repeat R] [--device D] [--no-opencl]
 //                    [--no-scalar] [--csv FILE]

@@ -3,6 +3,7 @@
 // bunny and armadillo) and adversarial ones.
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
+#include "shell/backends/simd.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/io/mesh.hpp"
 #include "shell/mesh.hpp"
@@ -68,6 +69,13 @@ every_walk(const traced_mesh& t, std::span<const ray> rays, bool any) {
     };
     out.emplace_back("shell (scalar)", scalar_hits(t.shell));
     out.emplace_back("kd-rope (scalar)", scalar_hits(t.kdrope));
+    // The simd backend walks first hits ray by ray over its float records.
+    auto simd_hits = [&](const auto& structure) {
+        return simd::resident<std::decay_t<decltype(structure)>>(structure).first_hits(rays, scene,
+                                                                                       any);
+    };
+    out.emplace_back("shell (simd)", simd_hits(t.shell));
+    out.emplace_back("kd-rope (simd)", simd_hits(t.kdrope));
     opencl::context& device = testing::opencl_backend::device();
     const opencl::device_mesh mesh = device.upload_mesh(scene);
     out.emplace_back("shell (opencl)", device.upload(t.shell).first_hits(rays, mesh, any));

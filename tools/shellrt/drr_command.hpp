@@ -142,12 +142,14 @@ inline void require_outside(const grid& g, const drr_view& v) {
         for (int a = 0; a < 3; ++a) p[a] = v.center[a] + (c - c0) * v.u[a] + (r - r0) * v.v[a];
         if (inside(g, p)) throw std::invalid_argument("the DRR detector lies inside the volume");
     }
-    const std::vector<ray> rays = drr_rays(v);
-    const bool any = std::any_of(rays.begin(), rays.end(), [&](const ray& r) {
+    // Pixel by pixel until one crosses: most views find one in their first rows.
+    bool any = false;
+    for (std::size_t i = 0; !any && i < std::size_t(w) * std::size_t(h); ++i) {
+        const ray r = drr_ray(v, i);
         const shell_index_ray ir = to_index_space(g, r);
-        return shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max).status !=
-               SHELL_ENTRY_MISS;
-    });
+        any = shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max).status !=
+              SHELL_ENTRY_MISS;
+    }
     if (!any)
         throw std::invalid_argument("no pixel's ray crosses the volume: check -o, -c, -n and the "
                                     "detector size");

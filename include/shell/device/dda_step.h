@@ -3,6 +3,11 @@
 /// a step leaves the voxel at the smallest of them, through every axis that reaches it (so exact
 /// edge and corner crossings step diagonally, as Shell does). Plane parameters are recomputed from
 /// the voxel index rather than accumulated, so they carry no drift.
+///
+/// Each axis also keeps the parameter of the plane after its next one, computed a step ahead: a
+/// step then only picks it, and the one after it is computed off the walk's critical path (the
+/// smallest parameter, the axes that reach it, their next parameters), which is what limits a
+/// packet walk.
 #ifndef SHELL_DEVICE_DDA_STEP_H
 #define SHELL_DEVICE_DDA_STEP_H
 
@@ -10,17 +15,30 @@
 
 typedef struct {
     shell_i32 x, y, z;
-    shell_real tx, ty, tz; ///< parameter of the next plane on each axis
+    shell_real tx, ty, tz;    ///< parameter of the next plane on each axis
+    shell_real tx2, ty2, tz2; ///< and of the plane after it
 } dda_state;
+
+/// The parameter of the plane `planes` planes after the one a ray along d reaches first from
+/// voxel v (0: that one, as shell_axis_exit finds it); +inf where the ray does not move along d.
+SHELL_LANES_TEMPLATE
+SHELL_FN shell_real dda_plane_after(shell_real o, shell_real d, shell_real inv, shell_i32 v,
+                                    shell_i32 planes) {
+    shell_i32 ahead = shell_select(d > (shell_real)0.0f, v + planes, v - planes);
+    return shell_axis_exit(o, d, inv, ahead, ahead);
+}
 
 SHELL_FN dda_state dda_start(shell_index_ray r, shell_i32 x, shell_i32 y, shell_i32 z) {
     dda_state s;
     s.x = x;
     s.y = y;
     s.z = z;
-    s.tx = shell_axis_exit(r.ox, r.dx, r.ix, x, x);
-    s.ty = shell_axis_exit(r.oy, r.dy, r.iy, y, y);
-    s.tz = shell_axis_exit(r.oz, r.dz, r.iz, z, z);
+    s.tx = dda_plane_after(r.ox, r.dx, r.ix, x, 0);
+    s.ty = dda_plane_after(r.oy, r.dy, r.iy, y, 0);
+    s.tz = dda_plane_after(r.oz, r.dz, r.iz, z, 0);
+    s.tx2 = dda_plane_after(r.ox, r.dx, r.ix, x, 1);
+    s.ty2 = dda_plane_after(r.oy, r.dy, r.iy, y, 1);
+    s.tz2 = dda_plane_after(r.oz, r.dz, r.iz, z, 1);
     return s;
 }
 
@@ -34,22 +52,31 @@ SHELL_FN shell_real dda_exit_t(dda_state s) {
 }
 
 /// One axis of a step that leaves the voxel at t: where this axis's plane is the one reached, the
-/// voxel moves on by one and the axis's next plane parameter is recomputed from the new index.
-/// Branch-free, so that a packet walk steps every lane with it.
+/// voxel moves on by one along d, its next plane is the one after, and the plane after that is
+/// computed from the new index (a positive direction's is 2 above it, a negative one's 1 below;
+/// the sign tests on d do not change along a ray, and a packet's compiler hoists them out of its
+/// loop). An axis the ray does not move along keeps +inf, so it is never the one reached.
+/// Branch-free, so that a packet walk steps every lane with it; returns whether the axis moved.
 SHELL_LANES_TEMPLATE
-SHELL_FN void dda_axis_advance(shell_real o, shell_real d, shell_real inv, shell_real t,
-                               shell_i32* v, shell_real* t_axis) {
-    shell_i32 moved = *v + shell_select(d > (shell_real)0.0f, (shell_i32)1, (shell_i32)-1);
-    *v = shell_select(*t_axis == t, moved, *v);
-    *t_axis = shell_select(*t_axis == t, shell_axis_exit(o, d, inv, moved, moved), *t_axis);
+SHELL_FN SHELL_MASK(shell_real)
+    dda_axis_advance(shell_real o, shell_real d, shell_real inv, shell_real t, shell_i32* v,
+                     shell_real* t_axis, shell_real* t_after) {
+    SHELL_MASK(shell_real) on = *t_axis == t;
+    SHELL_MASK(shell_real) up = d > (shell_real)0.0f;
+    *v = shell_select(on, *v + shell_select(up, (shell_i32)1, (shell_i32)-1), *v);
+    *t_axis = shell_select(on, *t_after, *t_axis);
+    *t_after = shell_select(
+        on, ((shell_real)(*v + shell_select(up, (shell_i32)2, (shell_i32)-1)) - o) * inv,
+        *t_after);
+    return on;
 }
 
 /// Moves to the next voxel, leaving at t = dda_exit_t(*s).
 SHELL_FN void dda_advance(shell_index_ray r, dda_state* s) {
     shell_real t = dda_exit_t(*s);
-    dda_axis_advance(r.ox, r.dx, r.ix, t, &s->x, &s->tx);
-    dda_axis_advance(r.oy, r.dy, r.iy, t, &s->y, &s->ty);
-    dda_axis_advance(r.oz, r.dz, r.iz, t, &s->z, &s->tz);
+    dda_axis_advance(r.ox, r.dx, r.ix, t, &s->x, &s->tx, &s->tx2);
+    dda_axis_advance(r.oy, r.dy, r.iy, t, &s->y, &s->ty, &s->ty2);
+    dda_axis_advance(r.oz, r.dz, r.iz, t, &s->z, &s->tz, &s->tz2);
 }
 
 #endif

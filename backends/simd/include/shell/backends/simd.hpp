@@ -30,6 +30,8 @@
 #include <xsimd/xsimd.hpp>
 
 #include <algorithm>
+#include <atomic>
+#include <bit>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -91,11 +93,24 @@ shell_walk_counts walk_record(const Structure& s, const ray& r, const shell_ray_
 /// atomic counter costs nothing, few enough that two cores end together on a DRR.
 inline constexpr std::size_t packets_per_chunk = 4;
 
+/// Rays of a chunk of the per-ray passes (records, scaling): a few microseconds of work each.
+inline constexpr std::size_t ray_chunk = 4096;
+
 /// What a packet walk writes per ray: the path integral (in the ray's parameter) or the counts.
 struct packet_out {
     float* sums = nullptr;
     shell_walk_counts* counts = nullptr;
 };
+
+/// A mask over one lane type as a mask over another of the same width: the same register (a
+/// mask register on AVX-512, a vector of all-ones or all-zeros lanes below it), reinterpreted,
+/// since xsimd 8.1 has no batch_bool_cast.
+template <class To, class From, class Arch>
+xsimd::batch_bool<To, Arch> mask_as(xsimd::batch_bool<From, Arch> m) {
+    static_assert(sizeof(To) == sizeof(From));
+    using to_register = typename xsimd::batch_bool<To, Arch>::register_type;
+    return xsimd::batch_bool<To, Arch>(std::bit_cast<to_register>(m.data));
+}
 
 /// values[index] per lane. xsimd 8.1's own gather never reaches the gather instruction (its
 /// explicit template arguments miss the per-ISA overloads), so the ISAs that have one call it
@@ -114,6 +129,29 @@ xsimd::batch<float, Arch> gather(const float* values, xsimd::batch<std::int32_t,
 #endif
     {
         return xsimd::batch<float, Arch>::gather(values, index);
+    }
+}
+
+/// values[index] in the lanes of `live`, 0 in the others, whose index is not read at all.
+template <class Arch>
+xsimd::batch<float, Arch> gather(const float* values, xsimd::batch<std::int32_t, Arch> index,
+                                 xsimd::batch_bool<float, Arch> live) {
+    using real = xsimd::batch<float, Arch>;
+#if XSIMD_WITH_AVX512F
+    if constexpr (std::is_base_of_v<xsimd::avx512f, Arch>) {
+        return _mm512_mask_i32gather_ps(real(0.0f), live, index, values, sizeof(float));
+    } else
+#endif
+#if XSIMD_WITH_AVX2
+        if constexpr (std::is_base_of_v<xsimd::avx2, Arch>) {
+        return _mm256_mask_i32gather_ps(real(0.0f), values, index, live, sizeof(float));
+    } else
+#endif
+    {
+        const xsimd::batch<std::int32_t, Arch> none(0);
+        return xsimd::select(
+            live, real::gather(values, xsimd::select(mask_as<std::int32_t>(live), index, none)),
+            real(0.0f));
     }
 }
 
@@ -189,12 +227,18 @@ void store_lanes(std::size_t first, std::size_t count, packet_out out,
     }
 }
 
-/// Walks rays [first, first + lanes) of `records` through a DDA grid as one packet.
+/// Walks rays [first, first + lanes) of `records` through a DDA grid as one packet. The lanes
+/// keep their voxels' linear index, moved by a stride on every axis that steps, and end where
+/// their next plane is the grid's far one: the plane parameters of the grid's faces are the very
+/// expressions the steps compute there, so a lane leaves at its last voxel's exit, and never
+/// walks past the grid. A lane's index stays within the grid for the same reason; a lane that
+/// left it all the same (it cannot) would stop, not read.
 template <class Arch, attribute A>
 void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std::size_t first,
                 std::size_t count, packet_out out) {
     using real = xsimd::batch<float, Arch>;
     using index = xsimd::batch<std::int32_t, Arch>;
+    using word = xsimd::batch<std::uint32_t, Arch>;
     const index3 n = s.grid.dims;
     const lane_rays<Arch> r = lanes_of<Arch>(s.grid, records, first, count,
                                              [](std::size_t, const walk_start&) { return true; });
@@ -203,46 +247,50 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
     const real ix = r.inv[0], iy = r.inv[1], iz = r.inv[2];
     real x = r.voxel[0], y = r.voxel[1], z = r.voxel[2];
     real t = r.t;
-    const real t_end = r.t_end;
+    const real first_plane(0.0f);
+    const real t_far = dda_exit_of(shell_axis_exit(ox, dx, ix, first_plane, real(float(n[0] - 1))),
+                                   shell_axis_exit(oy, dy, iy, first_plane, real(float(n[1] - 1))),
+                                   shell_axis_exit(oz, dz, iz, first_plane, real(float(n[2] - 1))));
+    const real t_end = xsimd::min(r.t_end, t_far);
     auto active = r.active;
-    real tx = shell_axis_exit(ox, dx, ix, x, x), ty = shell_axis_exit(oy, dy, iy, y, y),
-         tz = shell_axis_exit(oz, dz, iz, z, z);
+    const real none_ahead(0.0f), one_ahead(1.0f);
+    real tx = dda_plane_after(ox, dx, ix, x, none_ahead),
+         ty = dda_plane_after(oy, dy, iy, y, none_ahead),
+         tz = dda_plane_after(oz, dz, iz, z, none_ahead);
+    real tx2 = dda_plane_after(ox, dx, ix, x, one_ahead),
+         ty2 = dda_plane_after(oy, dy, iy, y, one_ahead),
+         tz2 = dda_plane_after(oz, dz, iz, z, one_ahead);
+    const std::int32_t row = n[0], slice = n[0] * n[1];
+    index voxel =
+        xsimd::to_int(x) + index(row) * xsimd::to_int(y) + index(slice) * xsimd::to_int(z);
+    const auto stride = [](real d, std::int32_t along) {
+        return xsimd::select(mask_as<std::int32_t>(d > real(0.0f)), index(along), index(-along));
+    };
+    const index sx = stride(dx, 1), sy = stride(dy, row), sz = stride(dz, slice);
+    const word voxels(std::uint32_t(s.grid.voxel_count()));
+    const index none(0);
     real sum(0.0f);
     real steps(0.0f); // exact in float up to 2^24
-    const real nx = real(float(n[0])), ny = real(float(n[1])), nz = real(float(n[2]));
     // The lanes take the values' bits as floats (see gather).
     const auto* values = reinterpret_cast<const float*>(s.values.data());
     while (xsimd::any(active)) {
-        // A finished lane reads voxel 0, whatever its coordinates have become.
-        const real zero(0.0f);
-        const index voxel =
-            xsimd::to_int(xsimd::select(active, x, zero)) +
-            index(n[0]) * (xsimd::to_int(xsimd::select(active, y, zero)) +
-                           index(n[1]) * xsimd::to_int(xsimd::select(active, z, zero)));
-        const real bits = gather<Arch>(values, voxel);
+        const real bits = gather<Arch>(values, voxel, active);
         const real t_exit = dda_exit_of(tx, ty, tz);
         const real t_out = shell_step_end(t_exit, t, t_end);
         sum = xsimd::select(active, shell_path_add(sum, lane_attribute<A>::decode(bits), t, t_out),
                             sum);
         steps = xsimd::select(active, steps + real(1.0f), steps);
-        dda_axis_advance(ox, dx, ix, t_exit, &x, &tx);
-        dda_axis_advance(oy, dy, iy, t_exit, &y, &ty);
-        dda_axis_advance(oz, dz, iz, t_exit, &z, &tz);
-        const auto inside = (x >= real(0.0f)) & (y >= real(0.0f)) & (z >= real(0.0f)) & (x < nx) &
-                            (y < ny) & (z < nz);
-        active = active & (t_exit < t_end) & inside;
+        voxel += xsimd::select(
+            mask_as<std::int32_t>(dda_axis_advance(ox, dx, ix, t_exit, &x, &tx, &tx2)), sx, none);
+        voxel += xsimd::select(
+            mask_as<std::int32_t>(dda_axis_advance(oy, dy, iy, t_exit, &y, &ty, &ty2)), sy, none);
+        voxel += xsimd::select(
+            mask_as<std::int32_t>(dda_axis_advance(oz, dz, iz, t_exit, &z, &tz, &tz2)), sz, none);
+        const auto within = mask_as<float>(xsimd::bitwise_cast<word>(voxel) < voxels);
+        active = active & (t_exit < t_end) & within;
         t = t_out;
     }
     store_lanes<Arch>(first, count, out, sum, steps, steps, real(0.0f));
-}
-
-/// A mask over one lane type as a mask over another of the same width (xsimd 8.1 has no
-/// batch_bool_cast).
-template <class To, class From, class Arch>
-xsimd::batch_bool<To, Arch> mask_as(xsimd::batch_bool<From, Arch> m) {
-    using from = xsimd::batch<From, Arch>;
-    return xsimd::batch_cast<To>(xsimd::select(m, from(From(1)), from(From(0)))) !=
-           xsimd::batch<To, Arch>(To(0));
 }
 
 /// The unit each lane reads at `cell` of a Shell structure's array (viewed as floats), in layout
@@ -460,8 +508,10 @@ class resident {
             });
         }
         // The sum is in the ray's parameter; its world length scales it once.
-        for (std::size_t i = 0; i < rays.size(); ++i)
-            out[i] = float(double(out[i]) * world_length(rays[i]));
+        parallel_for(
+            rays.size(),
+            [&](std::size_t i) { out[i] = float(double(out[i]) * world_length(rays[i])); },
+            ray_chunk);
         return out;
     }
 
@@ -498,13 +548,31 @@ class resident {
     }
 
   private:
+    /// The rays' float records, on every core. A ray no walk can serve, or one float cannot
+    /// carry, is named as the OpenCL backend names it: the first such ray, "ray N is ...".
     std::vector<shell_ray_record> records_of(std::span<const ray> rays) const {
-        require_valid(rays);
         std::vector<shell_ray_record> out(rays.size());
-        // A ray float cannot carry is named as the OpenCL backend names it: "ray N is ...".
-        for (std::size_t i = 0; i < rays.size(); ++i) {
+        std::atomic<std::size_t> first_bad{rays.size()};
+        parallel_for(
+            rays.size(),
+            [&](std::size_t i) {
+                if (ray_problem(rays[i]) == nullptr) {
+                    try {
+                        out[i] = float_record(structure_->grid, rays[i]);
+                        return;
+                    } catch (const invalid_ray&) {
+                    }
+                }
+                for (std::size_t bad = first_bad;
+                     i < bad && !first_bad.compare_exchange_weak(bad, i);)
+                    ;
+            },
+            ray_chunk);
+        if (const std::size_t i = first_bad; i < rays.size()) {
+            if (const char* problem = ray_problem(rays[i]))
+                throw invalid_ray("ray " + std::to_string(i) + " is invalid: " + problem);
             try {
-                out[i] = float_record(structure_->grid, rays[i]);
+                float_record(structure_->grid, rays[i]);
             } catch (const invalid_ray& e) {
                 throw invalid_ray("ray " + std::to_string(i) + " is " + e.what());
             }

@@ -10,11 +10,14 @@
 #pragma once
 
 #include "shell/device/walks.h"
+#include "shell/parallel.hpp"
 #include "shell/ray.hpp"
 #include "shell/shell_structure.hpp"
 
+#include <atomic>
 #include <concepts>
 #include <cstdint>
+#include <span>
 #include <stdexcept>
 
 namespace shell {
@@ -83,14 +86,45 @@ struct walk_start {
     shell_entry entry;
 };
 
-/// Throws invalid_ray for an invalid ray. A query that needs the ray's geometry (a first-hit
-/// test) is handed it here, through `begin(index_ray, ray)`, before any region.
+/// The start of a ray already found valid (for_each_valid_ray): a backend checks each ray once,
+/// and a second check here was a twentieth of a mesh trace's time. A query that needs the ray's
+/// geometry (a first-hit test) is handed it here, through `begin(index_ray, ray)`, before any
+/// region.
 template <class Q>
-walk_start start_walk(const grid& g, const ray& r, Q& q) {
-    require_valid(r);
+walk_start start_valid_walk(const grid& g, const ray& r, Q& q) {
     const shell_index_ray ir = to_index_space(g, r);
     if constexpr (requires { q.begin(ir, r); }) q.begin(ir, r);
     return {ir, shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max)};
+}
+
+/// Lowers `first` to i (an atomic minimum): which of several rays a parallel pass names.
+inline void lower_to(std::atomic<std::size_t>& first, std::size_t i) {
+    for (std::size_t seen = first.load(); i < seen && !first.compare_exchange_weak(seen, i);) {
+    }
+}
+
+/// Runs f(i) for every valid ray on every core (parallel_for), then throws what
+/// require_valid(rays) throws where a ray is invalid (an invalid ray is not handed to f). Each ray
+/// is checked in the pass that walks it, where it is read anyway: a serial check of the whole set
+/// before the walks cost a mesh trace some 5 % of its time on two cores.
+template <class F>
+void for_each_valid_ray(std::span<const ray> rays, F&& f) {
+    std::atomic<std::size_t> first_invalid{rays.size()};
+    parallel_for(rays.size(), [&](std::size_t i) {
+        if (ray_problem(rays[i]))
+            lower_to(first_invalid, i);
+        else
+            f(i);
+    });
+    // The rays before the first invalid one are valid: this names it as require_valid does.
+    if (first_invalid < rays.size()) require_valid(rays.first(first_invalid + 1));
+}
+
+/// Throws invalid_ray for an invalid ray; see start_valid_walk.
+template <class Q>
+walk_start start_walk(const grid& g, const ray& r, Q& q) {
+    require_valid(r);
+    return start_valid_walk(g, r, q);
 }
 
 /// Walks a ray from its start in index space through s, feeding q (which has begun), and returns

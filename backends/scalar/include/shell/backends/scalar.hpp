@@ -25,13 +25,13 @@ using result_t =
     std::decay_t<decltype(std::declval<const Q&>().result(std::declval<const ray&>()))>;
 
 /// Walks every ray with a fresh copy of `prototype` and returns each ray's result, in order.
+/// Throws invalid_ray, as require_valid(rays) does, where a ray is invalid.
 template <class Structure, walk_query Q>
 std::vector<result_t<Q>> trace(const Structure& s, std::span<const ray> rays, const Q& prototype) {
-    require_valid(rays);
     std::vector<result_t<Q>> results(rays.size());
-    parallel_for(rays.size(), [&](std::size_t i) {
+    for_each_valid_ray(rays, [&](std::size_t i) {
         Q q = prototype;
-        walk(s, rays[i], q);
+        count_walk(s, start_valid_walk(s.grid, rays[i], q), q);
         results[i] = q.result(rays[i]);
     });
     return results;

@@ -548,35 +548,29 @@ class resident {
     }
 
   private:
-    /// The rays' float records, on every core. A ray no walk can serve, or one float cannot
-    /// carry, is named as the OpenCL backend names it: the first such ray, "ray N is ...".
+    /// Ray i's float record. A ray float cannot carry is named as the OpenCL backend names it:
+    /// "ray N is ...".
+    shell_ray_record record_of(std::span<const ray> rays, std::size_t i) const {
+        try {
+            return float_record(structure_->grid, rays[i]);
+        } catch (const invalid_ray& e) {
+            throw invalid_ray("ray " + std::to_string(i) + " is " + e.what());
+        }
+    }
+
+    /// The rays' float records, on every core. Throws for the first invalid ray as
+    /// require_valid does, else for the first that float cannot carry.
     std::vector<shell_ray_record> records_of(std::span<const ray> rays) const {
         std::vector<shell_ray_record> out(rays.size());
-        std::atomic<std::size_t> first_bad{rays.size()};
-        parallel_for(
-            rays.size(),
-            [&](std::size_t i) {
-                if (ray_problem(rays[i]) == nullptr) {
-                    try {
-                        out[i] = float_record(structure_->grid, rays[i]);
-                        return;
-                    } catch (const invalid_ray&) {
-                    }
-                }
-                for (std::size_t bad = first_bad;
-                     i < bad && !first_bad.compare_exchange_weak(bad, i);)
-                    ;
-            },
-            ray_chunk);
-        if (const std::size_t i = first_bad; i < rays.size()) {
-            if (const char* problem = ray_problem(rays[i]))
-                throw invalid_ray("ray " + std::to_string(i) + " is invalid: " + problem);
+        std::atomic<std::size_t> first_unfit{rays.size()};
+        for_each_valid_ray(rays, [&](std::size_t i) {
             try {
-                float_record(structure_->grid, rays[i]);
-            } catch (const invalid_ray& e) {
-                throw invalid_ray("ray " + std::to_string(i) + " is " + e.what());
+                out[i] = float_record(structure_->grid, rays[i]);
+            } catch (const invalid_ray&) {
+                lower_to(first_unfit, i);
             }
-        }
+        });
+        if (first_unfit < rays.size()) record_of(rays, first_unfit); // throws, naming it
         return out;
     }
 
@@ -592,15 +586,27 @@ class resident {
             packets_per_chunk);
     }
 
+    /// Each ray's record is made in the pass that walks it: a serial pass making them all first
+    /// (and a record array as large as the rays) took a fifth of a mesh trace's time on two
+    /// cores. Throws as records_of does, for the first ray that is invalid, else for the first
+    /// that float cannot carry.
     template <walk_query Q>
     auto per_ray(std::span<const ray> rays, const Q& prototype) const {
-        const std::vector<shell_ray_record> records = records_of(rays);
         std::vector<std::decay_t<decltype(prototype.result(rays[0]))>> out(rays.size());
-        parallel_for(rays.size(), [&](std::size_t i) {
+        std::atomic<std::size_t> first_unfit{rays.size()};
+        for_each_valid_ray(rays, [&](std::size_t i) {
+            shell_ray_record record;
+            try {
+                record = float_record(structure_->grid, rays[i]);
+            } catch (const invalid_ray&) {
+                lower_to(first_unfit, i);
+                return;
+            }
             Q q = prototype;
-            walk_record(*structure_, rays[i], records[i], q);
+            walk_record(*structure_, rays[i], record, q);
             out[i] = q.result(rays[i]);
         });
+        if (first_unfit < rays.size()) record_of(rays, first_unfit); // throws, naming it
         return out;
     }
 

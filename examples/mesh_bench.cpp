@@ -1,7 +1,7 @@
 // First hits on real meshes (docs/benchmarks.md): primary rays of a WxW image and one shadow ray
 // per hit, through the voxelised object lists, by Shell (paper and compressed unit layouts) and
-// the Kd-rope over the same regions on the scalar backend and on an OpenCL device, and by Embree 3
-// on the same CPU where it was found at build time. Every peer traces the same rays in the same run; each is checked against Shell
+// the Kd-rope over the same regions on the scalar and SIMD backends and on an OpenCL device, and
+// by Embree 3 on the same CPU where it was found at build time. Every peer traces the same rays in the same run; each is checked against Shell
 // on the scalar backend. Prints what Shell's walks do per ray (regions, empty ones, list entries,
 // distinct triangles, triangle tests) and a Markdown table; --csv also writes its rows.
 //
@@ -9,6 +9,7 @@
 //                    [--no-scalar] [--csv FILE]
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
+#include "shell/backends/simd.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/io/mesh.hpp"
 #include "shell/mesh.hpp"
@@ -29,6 +30,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -192,7 +194,7 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
     count_hit_work<false>(shell_s, vm.scene, primary).print("primary");
     count_hit_work<true>(shell_s, vm.scene, shadow).print("shadow");
 
-    const std::string cpu = std::to_string(shell::hardware_threads()) + " CPU threads";
+    const std::string cpu_threads = std::to_string(shell::hardware_threads()) + " CPU threads";
     auto add = [&](const std::string& peer, const std::string& where, auto&& closest, auto&& any) {
         row r{name, peer, where, primary.size(), shadow.size()};
         std::vector<hit> hits, shadow_hits;
@@ -207,7 +209,7 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
     };
     auto scalar_peer = [&](const std::string& peer, const auto& structure) {
         add(
-            peer, "scalar backend, " + cpu,
+            peer, "scalar backend, " + cpu_threads,
             [&](std::vector<hit>& h) {
                 h = scalar::trace(structure, primary, closest_hit(vm.scene));
                 return -1.0;
@@ -217,14 +219,34 @@ void bench_mesh(const options& o, const std::string& path, std::vector<row>& row
                 return -1.0;
             });
     };
+    // The SIMD backend walks first hits ray by ray, in double, over its float records.
+    auto simd_peer = [&](const std::string& peer, const auto& structure) {
+        using structure_t = std::decay_t<decltype(structure)>;
+        // A view of the bench's structure, not a copy: the deleter frees nothing.
+        const simd::resident<structure_t> cpu(
+            std::shared_ptr<const structure_t>(&structure, [](const structure_t*) {}));
+        add(
+            peer, "simd backend, " + cpu_threads,
+            [&](std::vector<hit>& h) {
+                h = cpu.first_hits(primary, vm.scene, false);
+                return -1.0;
+            },
+            [&](std::vector<hit>& h) {
+                h = cpu.first_hits(shadow, vm.scene, true);
+                return -1.0;
+            });
+    };
     if (o.scalar) {
         scalar_peer("Shell", shell_s);
         scalar_peer("Shell compressed", compressed_s);
         scalar_peer("Kd-rope", kdrope_s);
+        simd_peer("Shell", shell_s);
+        simd_peer("Shell compressed", compressed_s);
+        simd_peer("Kd-rope", kdrope_s);
 #ifdef SHELL_HAVE_EMBREE
         const bench::embree_scene embree(m);
         add(
-            "Embree", embree.version() + ", " + cpu,
+            "Embree", embree.version() + ", " + cpu_threads,
             [&](std::vector<hit>& h) {
                 h = embree.closest(primary);
                 return -1.0;

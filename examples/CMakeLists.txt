@@ -44,7 +44,7 @@ shell_example(planner_calibration planner_calibration.cpp shell::planner CLI11::
 shell_example(custom_partitioner custom_partitioner.cpp shell::testing doctest::doctest)
 # The paper's evaluation on an OpenCL device: Shell vs Kd-rope vs 3D-DDA (scripts/gpu-bench).
 shell_example(shell_gpu_bench gpu_bench.cpp shell::evaluation)
-# First hits on meshes: Shell vs Kd-rope (scalar, OpenCL) vs Embree 3 where found (docs/benchmarks.md).
+# First hits on meshes: Shell vs Kd-rope (scalar, simd, OpenCL) vs Embree 3 where found (docs/benchmarks.md).
 shell_example(shell_mesh_bench mesh_bench.cpp shell::scalar shell::cgal_partitioners shell::mesh_io
               shell::opencl CLI11::CLI11)
 if(SHELL_EMBREE_INCLUDE_DIR AND SHELL_EMBREE_LIBRARY)

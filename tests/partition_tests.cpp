@@ -45,7 +45,7 @@ TEST_CASE("the validator names the boxes of an overlap, a gap, or a box outside 
     CHECK_THROWS_WITH_AS(validate_partition(g, std::vector<box>{{{2, 0, 0}, {1, 2, 1}}}),
                          "box 0 [2,0,0]..[1,2,1] is empty", partition_error);
     // Sizes that add up to the grid's, one layer twice and the other not at all: the parallel
-    // check finds a box that lost voxels, and the message is the box-by-box pass's.
+    // scan finds the voxels no box painted, and the message is the box-by-box pass's.
     const box layer{{0, 0, 0}, {3, 2, 0}};
     CHECK_THROWS_WITH_AS(validate_partition(g, std::vector<box>{layer, layer}),
                          "boxes 0 [0,0,0]..[3,2,0] and 1 [0,0,0]..[3,2,0] overlap at voxel (0,0,0)",

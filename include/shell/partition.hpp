@@ -10,6 +10,7 @@
 #include "shell/grid.hpp"
 #include "shell/parallel.hpp"
 
+#include <algorithm>
 #include <atomic>
 #include <concepts>
 #include <cstdint>
@@ -83,9 +84,10 @@ inline region_map validate_partition_serially(const grid& g, std::span<const box
 /// Checks that `boxes` are non-empty, inside the grid, pairwise disjoint and cover every voxel;
 /// returns the region id of every voxel. Throws partition_error naming the first problem.
 ///
-/// On every core: each box paints its voxels, then checks that it still owns them all. Boxes
-/// that each own all their voxels are disjoint, and disjoint boxes whose sizes add up to the
-/// grid's cover it. Any failure is looked at again box by box, for the message.
+/// On every core: each box paints its voxels, then the map is scanned for a voxel no box painted.
+/// Boxes whose sizes add up to the grid's and that leave no voxel unpainted cover it with no
+/// voxel counted twice, so they are disjoint; the scan reads the map in order instead of each box
+/// again. Any failure is looked at again box by box, for the message.
 inline region_map validate_partition(const grid& g, std::span<const box> boxes) {
     validate(g);
     if (boxes.size() >= no_region)
@@ -100,28 +102,27 @@ inline region_map validate_partition(const grid& g, std::span<const box> boxes) 
     if (voxels != g.voxel_count()) return detail::validate_partition_serially(g, boxes);
     region_map map(g.voxel_count(), no_region);
     // Boxes that overlap write the same slots from two threads: relaxed atomics make that defined.
-    auto each_slot = [&](const box& b, auto&& f) {
+    parallel_for(boxes.size(), [&](std::size_t id) {
+        const box& b = boxes[id];
         for (int z = b.lo[2]; z <= b.hi[2]; ++z)
             for (int y = b.lo[1]; y <= b.hi[1]; ++y) {
                 std::uint32_t* row = &map[g.linear_index(b.lo[0], y, z)];
                 for (int x = 0; x <= b.hi[0] - b.lo[0]; ++x)
-                    f(std::atomic_ref<std::uint32_t>(row[x]));
+                    std::atomic_ref<std::uint32_t>(row[x]).store(std::uint32_t(id),
+                                                                 std::memory_order_relaxed);
             }
-    };
-    parallel_for(boxes.size(), [&](std::size_t id) {
-        each_slot(boxes[id], [&](std::atomic_ref<std::uint32_t> slot) {
-            slot.store(std::uint32_t(id), std::memory_order_relaxed);
-        });
     });
-    std::atomic<bool> owned{true};
-    parallel_for(boxes.size(), [&](std::size_t id) {
-        bool all = true;
-        each_slot(boxes[id], [&](std::atomic_ref<std::uint32_t> slot) {
-            all = all && slot.load(std::memory_order_relaxed) == id;
-        });
-        if (!all) owned = false;
-    });
-    if (!owned) return detail::validate_partition_serially(g, boxes);
+    constexpr std::size_t block = std::size_t(1) << 16;
+    std::atomic<bool> covered{true};
+    parallel_for((map.size() + block - 1) / block,
+                 [&](std::size_t i) {
+                     const auto first = map.begin() + std::ptrdiff_t(i * block);
+                     const auto last =
+                         map.begin() + std::ptrdiff_t(std::min(map.size(), (i + 1) * block));
+                     if (std::find(first, last, no_region) != last) covered = false;
+                 },
+                 1);
+    if (!covered) return detail::validate_partition_serially(g, boxes);
     return map;
 }
 

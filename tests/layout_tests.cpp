@@ -396,6 +396,23 @@ TEST_CASE("the compressed layout saves what it claims on a real partition") {
             double(narrow.bytes()) / double(parts.boxes.size()));
 }
 
+TEST_CASE("a compressed face planned from its corners is the one planned voxel by voxel") {
+    const volume<float> ct = thorax_phantom({64, 48, 40});
+    const partition<density> parts = make_partition<density>(
+        ct, partitioners::octree(partitioners::std_dev_threshold(30.0)).partition(ct));
+    const auto plan = plan_shell<compressed_layout>(parts);
+    const auto voxel_by_voxel = region_lookup(parts.grid, plan.map);
+    std::size_t differ = 0, one_region = 0, many = 0;
+    for (std::size_t id = 0; id < parts.boxes.size(); ++id) {
+        const region_plan r = compressed_layout::plan(parts.grid, parts.boxes[id], voxel_by_voxel);
+        differ += r.units != plan.regions[id].units || r.flags != plan.regions[id].flags;
+        for (int face = 0; face < 6; ++face) ((r.flags >> face) & 1u ? one_region : many) += 1;
+    }
+    CHECK(differ == 0);
+    CHECK(one_region > 0);
+    CHECK(many > 0);
+}
+
 TEST_CASE("the narrow layout: each word names the record that equals the compressed unit there") {
     for (const testing::scene<>& s : layout_scenes()) {
         CAPTURE(s.parts.boxes.size());

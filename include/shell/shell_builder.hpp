@@ -88,6 +88,35 @@ void plan_regions(const partition<A>& p, const LookupFor& lookup_for, shell_plan
     plan.units = structure_units<Layout>(plan.cells, p.boxes.size());
 }
 
+/// A region lookup over boxes that tile the grid, for planning: a layer lies in one region when
+/// the region of its first voxel holds its last voxel too (a box that holds a layer's two corners
+/// holds all of it, and tiling boxes hold every voxel once), so a face costs one lookup instead of
+/// one per voxel.
+template <class RegionAt>
+struct tiling_lookup {
+    RegionAt region_at;
+    std::span<const box> boxes;
+
+    std::uint32_t operator()(const index3& v) const { return region_at(v); }
+};
+
+template <class RegionAt>
+bool in_one_region(const tiling_lookup<RegionAt>& t, const box& layer, std::uint64_t) {
+    return t.boxes[t.region_at(layer.lo)].contains(layer.hi);
+}
+
+/// plan_regions through copies of region_at (one per region) over the partition's boxes, which
+/// tile its grid.
+template <shell_layout Layout, attribute A, class RegionAt>
+void plan_tiling(const partition<A>& p, const RegionAt& region_at, shell_plan<Layout>& plan) {
+    plan_regions(
+        p,
+        [&](std::size_t) {
+            return tiling_lookup<RegionAt>{region_at, p.boxes};
+        },
+        plan);
+}
+
 } // namespace detail
 
 /// Validates the partition and plans its structure. Throws partition_error for an invalid
@@ -98,9 +127,7 @@ shell_plan<Layout> plan_shell(const partition<A>& p) {
     detail::check_plannable<Layout>(p);
     shell_plan<Layout> plan;
     plan.map = validate_partition(p.grid, p.boxes);
-    const auto lookup = region_lookup(p.grid, plan.map);
-    detail::plan_regions(
-        p, [&](std::size_t) { return lookup; }, plan);
+    detail::plan_tiling(p, region_lookup(p.grid, plan.map), plan);
     return plan;
 }
 
@@ -111,8 +138,7 @@ template <shell_layout Layout, attribute A, class RegionAt>
 shell_plan<Layout> plan_shell(const partition<A>& p, const RegionAt& region_at) {
     detail::check_plannable<Layout>(p);
     shell_plan<Layout> plan;
-    detail::plan_regions(
-        p, [&](std::size_t) { return region_at; }, plan);
+    detail::plan_tiling(p, region_at, plan);
     return plan;
 }
 

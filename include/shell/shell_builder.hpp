@@ -227,16 +227,23 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
     // A cell is the unit naming the voxel's region, or (narrow) a word with that unit's index in
     // the region table, which then holds the OSU and every region's unit in region order.
     const auto table = std::uint32_t(detail::records_at<Layout>(plan.units, p.boxes.size()));
+    // Every region's unit, formed once: a cell copies it instead of packing its region's box, and
+    // reads one array instead of four. A layout with a region table holds them there.
+    std::vector<shell_unit> own_records;
+    shell_unit* records = nullptr;
     if constexpr (Layout::records(1) > 0) {
         s.units[table] = detail::outside_unit;
-        parallel_for(p.boxes.size(), [&](std::size_t id) {
-            s.units[table + 1 + id] = detail::region_unit(p, plan, s.bases, std::uint32_t(id));
-        });
+        records = &s.units[table + 1];
+    } else {
+        own_records.resize(p.boxes.size());
+        records = own_records.data();
     }
+    parallel_for(p.boxes.size(), [&](std::size_t id) {
+        records[id] = detail::region_unit(p, plan, s.bases, std::uint32_t(id));
+    });
     auto put = [&](std::uint64_t cell, const RegionAt& at, const index3& v) {
         if constexpr (Layout::cell_bytes == sizeof(shell_unit))
-            s.units[cell] =
-                g.contains(v) ? detail::region_unit(p, plan, s.bases, at(v)) : detail::outside_unit;
+            s.units[cell] = g.contains(v) ? records[at(v)] : detail::outside_unit;
         else
             reinterpret_cast<std::uint32_t*>(s.units.data())[cell] =
                 g.contains(v) ? table + 1 + at(v) : table;

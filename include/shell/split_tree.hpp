@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <future>
+#include <memory>
 #include <numeric>
 #include <span>
 #include <stdexcept>
@@ -108,59 +109,100 @@ hierarchical_partition refine_serially(const box& cell, State root, const IsRegi
     return out;
 }
 
-/// A cut cell's partition from its halves' (each numbered from its own root), numbered as the
-/// serial refinement numbers it: the root's two children at 1 and 2, then the lower half's other
-/// nodes, then the upper's; the lower half's regions first.
-inline hierarchical_partition join_halves(int axis, int position, hierarchical_partition lower,
-                                          hierarchical_partition upper) {
-    hierarchical_partition out;
-    const std::uint32_t lower_rest = std::uint32_t(lower.tree.nodes.size()) - 1;
-    out.tree.nodes.reserve(lower.tree.nodes.size() + upper.tree.nodes.size() + 1);
-    out.tree.nodes.push_back({axis, position, 1, 2, no_region});
-    out.tree.nodes.push_back(lower.tree.nodes[0]);
-    out.tree.nodes.push_back(upper.tree.nodes[0]);
-    auto renumbered = [](split_node n, std::uint32_t root, std::uint32_t rest,
-                         std::uint32_t regions) {
-        auto index = [&](std::uint32_t i) { return i == 0 ? root : rest + i - 1; };
-        if (n.is_leaf())
-            n.region += regions;
-        else
-            n.left = index(n.left), n.right = index(n.right);
-        return n;
-    };
-    const std::uint32_t upper_regions = std::uint32_t(lower.boxes.size());
-    out.tree.nodes[1] = renumbered(out.tree.nodes[1], 1, 3, 0);
-    out.tree.nodes[2] = renumbered(out.tree.nodes[2], 2, 3 + lower_rest, upper_regions);
-    for (std::size_t i = 1; i < lower.tree.nodes.size(); ++i)
-        out.tree.nodes.push_back(renumbered(lower.tree.nodes[i], 1, 3, 0));
-    for (std::size_t i = 1; i < upper.tree.nodes.size(); ++i)
-        out.tree.nodes.push_back(renumbered(upper.tree.nodes[i], 2, 3 + lower_rest, upper_regions));
-    out.boxes = std::move(lower.boxes);
-    out.boxes.insert(out.boxes.end(), upper.boxes.begin(), upper.boxes.end());
-    return out;
-}
+/// The top of a refinement on threads: a cut cell (`cut` and its two halves) or a subtree
+/// refined serially (`serial`, numbered from its own root).
+struct refined_piece {
+    int axis = -1;
+    int position = 0;
+    std::unique_ptr<refined_piece> lower, upper;
+    hierarchical_partition serial;
+    std::size_t nodes = 0;
+    std::size_t regions = 0;
+};
 
 /// The top `levels` levels of cuts hand their halves to two threads; below, each thread refines
-/// serially. The result is the serial refinement's, node for node.
+/// serially.
 template <class State, class IsRegion, class Choose>
-hierarchical_partition refine_in_parallel(const box& cell, State state, const IsRegion& is_region,
-                                          const Choose& choose, int levels) {
-    if (levels == 0 || cell.voxel_count() < (std::size_t(1) << 16))
-        return refine_serially(cell, state, is_region, choose);
-    if (is_region(cell)) {
-        hierarchical_partition leaf;
-        leaf.tree.nodes.push_back({-1, 0, 0, 0, 0});
-        leaf.boxes.push_back(cell);
-        return leaf;
+refined_piece refine_in_parallel(const box& cell, State state, const IsRegion& is_region,
+                                 const Choose& choose, int levels) {
+    refined_piece piece;
+    if (levels == 0 || cell.voxel_count() < (std::size_t(1) << 16)) {
+        piece.serial = refine_serially(cell, state, is_region, choose);
+    } else if (is_region(cell)) {
+        piece.serial.tree.nodes.push_back({-1, 0, 0, 0, 0});
+        piece.serial.boxes.push_back(cell);
+    } else {
+        const cell_cut<State> cut = choose(cell, state);
+        const auto [lower, upper] = split_box(cell, cut.axis, cut.position);
+        auto upper_half = std::async(std::launch::async, [&, upper = upper] {
+            return refine_in_parallel(upper, cut.upper, is_region, choose, levels - 1);
+        });
+        piece.lower = std::make_unique<refined_piece>(
+            refine_in_parallel(lower, cut.lower, is_region, choose, levels - 1));
+        piece.upper = std::make_unique<refined_piece>(upper_half.get());
+        piece.axis = cut.axis;
+        piece.position = cut.position;
+        piece.nodes = 1 + piece.lower->nodes + piece.upper->nodes;
+        piece.regions = piece.lower->regions + piece.upper->regions;
+        return piece;
     }
-    const cell_cut<State> cut = choose(cell, state);
-    const auto [lower, upper] = split_box(cell, cut.axis, cut.position);
-    auto upper_half = std::async(std::launch::async, [&, upper = upper] {
-        return refine_in_parallel(upper, cut.upper, is_region, choose, levels - 1);
-    });
-    hierarchical_partition lower_half =
-        refine_in_parallel(lower, cut.lower, is_region, choose, levels - 1);
-    return join_halves(cut.axis, cut.position, std::move(lower_half), upper_half.get());
+    piece.nodes = piece.serial.tree.nodes.size();
+    piece.regions = piece.serial.boxes.size();
+    return piece;
+}
+
+/// Where a piece's nodes and regions go in the whole partition: its root at `root`, its node
+/// j >= 1 at rest + j - 1, its regions from `region`.
+struct piece_place {
+    const refined_piece* piece;
+    std::uint32_t root, rest, region;
+};
+
+/// The serial pieces below `at`, placed as the serial refinement of the whole cell numbers them:
+/// a cut cell's two children next (at rest, rest + 1), then the lower half's other nodes, then the
+/// upper's; the lower half's regions first. Writes the cut cells' own nodes into `nodes`.
+inline void place_pieces(const piece_place& at, std::vector<split_node>& nodes,
+                         std::vector<piece_place>& serial) {
+    const refined_piece& p = *at.piece;
+    if (!p.lower) {
+        serial.push_back(at);
+        return;
+    }
+    nodes[at.root] = {p.axis, p.position, at.rest, at.rest + 1, no_region};
+    const std::uint32_t lower_rest = at.rest + 2;
+    place_pieces({p.lower.get(), at.rest, lower_rest, at.region}, nodes, serial);
+    place_pieces({p.upper.get(), at.rest + 1, lower_rest + std::uint32_t(p.lower->nodes) - 1,
+                  at.region + std::uint32_t(p.lower->regions)},
+                 nodes, serial);
+}
+
+/// The whole partition from the pieces of a refinement on threads, numbered as the serial
+/// refinement numbers it; each serial piece is copied once, on every core.
+inline hierarchical_partition assemble(const refined_piece& top) {
+    hierarchical_partition out;
+    out.tree.nodes.resize(top.nodes);
+    out.boxes.resize(top.regions);
+    std::vector<piece_place> serial;
+    place_pieces({&top, 0, 1, 0}, out.tree.nodes, serial);
+    parallel_for(
+        serial.size(),
+        [&](std::size_t i) {
+            const piece_place& at = serial[i];
+            const hierarchical_partition& part = at.piece->serial;
+            auto index = [&](std::uint32_t j) { return j == 0 ? at.root : at.rest + j - 1; };
+            for (std::uint32_t j = 0; j < part.tree.nodes.size(); ++j) {
+                split_node n = part.tree.nodes[j];
+                if (n.is_leaf())
+                    n.region += at.region;
+                else
+                    n.left = index(n.left), n.right = index(n.right);
+                out.tree.nodes[index(j)] = n;
+            }
+            std::copy(part.boxes.begin(), part.boxes.end(),
+                      out.boxes.begin() + std::ptrdiff_t(at.region));
+        },
+        1);
+    return out;
 }
 
 } // namespace detail
@@ -176,7 +218,8 @@ hierarchical_partition refine_top_down(const grid& g, State root, IsRegion&& is_
     // Four times as many subtrees as cores, so that uneven halves still keep every core busy.
     int levels = 2;
     while ((1u << (levels - 2)) < hardware_threads()) ++levels;
-    return detail::refine_in_parallel(grid_box(g), root, is_region, choose, levels);
+    return detail::assemble(
+        detail::refine_in_parallel(grid_box(g), root, is_region, choose, levels));
 }
 
 /// Throws std::invalid_argument unless every leaf's cell is exactly its region's box and every

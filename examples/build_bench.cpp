@@ -99,14 +99,16 @@ int main(int argc, char** argv) try {
         shell::hierarchical_partition hp;
         const double partition_s = fastest(repeat, [&] { hp = cut.partition_tree(ct); });
         shell::partition<shell::density> parts;
+        // Through the split tree: the BSP's regions are checked node by node, not voxel by voxel.
         const double values_s =
-            fastest(repeat, [&] { parts = shell::make_partition<shell::density>(ct, hp.boxes); });
+            fastest(repeat, [&] { parts = shell::make_partition<shell::density>(ct, hp); });
         char prefix[160];
         std::snprintf(prefix, sizeof prefix, "| %.0f | %zu | %.1f | %.2f | %.2f", hu,
                       parts.regions(), parts.mean_voxels_per_region(), partition_s, values_s);
         report_layout<shell::paper_layout>(parts, hp.tree, scene, repeat, prefix);
         report_layout<shell::faces_layout>(parts, hp.tree, scene, repeat, prefix);
         report_layout<shell::compressed_layout>(parts, hp.tree, scene, repeat, prefix);
+        report_layout<shell::narrow_layout>(parts, hp.tree, scene, repeat, prefix);
     }
     return 0;
 } catch (const std::exception& e) {

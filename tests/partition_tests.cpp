@@ -211,6 +211,22 @@ TEST_CASE("the BSP needs markedly fewer regions than the stock splitters for the
     }
 }
 
+TEST_CASE("a partition formed through its split tree is the one formed from its boxes") {
+    const volume<float> ct = thorax_phantom({37, 29, 23});
+    const hierarchical_partition hp = partitioners::bsp(max_deviation(15.0)).partition_tree(ct);
+    const partition<density> by_tree = make_partition<density>(ct, hp);
+    const partition<density> by_boxes = make_partition<density>(ct, hp.boxes);
+    CHECK(by_tree.boxes == by_boxes.boxes);
+    CHECK(by_tree.values == by_boxes.values);
+    // A tree whose leaf is not its region's box, and boxes that are not the tree's leaves.
+    hierarchical_partition wrong_leaf = hp;
+    wrong_leaf.boxes[0].hi[0] += 1;
+    CHECK_THROWS_AS(make_partition<density>(ct, wrong_leaf), std::invalid_argument);
+    hierarchical_partition missing = hp;
+    missing.boxes.pop_back();
+    CHECK_THROWS_AS(make_partition<density>(ct, missing), std::invalid_argument);
+}
+
 TEST_CASE("kd-tree and BSP refuse NaN values") {
     volume<float> v = thorax_phantom({8, 8, 8});
     v.at(1, 2, 3) = std::numeric_limits<float>::quiet_NaN();

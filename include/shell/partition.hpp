@@ -145,15 +145,25 @@ struct partition {
     }
 };
 
+namespace detail {
+
+/// The partition of boxes that tile v's grid, each region's value formed with A.
+template <attribute A>
+partition<A> with_values(const volume<float>& v, std::vector<box> boxes) {
+    partition<A> p{v.grid, std::move(boxes), {}};
+    p.values.resize(p.boxes.size());
+    parallel_for(p.boxes.size(), [&](std::size_t id) { p.values[id] = A::form(v, p.boxes[id]); });
+    return p;
+}
+
+} // namespace detail
+
 /// Validates the volume and the boxes, and forms each region's value with the attribute policy A.
 template <attribute A>
 partition<A> make_partition(const volume<float>& v, std::vector<box> boxes) {
     require_finite(v);
     validate_partition(v.grid, boxes);
-    partition<A> p{v.grid, std::move(boxes), {}};
-    p.values.resize(p.boxes.size());
-    parallel_for(p.boxes.size(), [&](std::size_t id) { p.values[id] = A::form(v, p.boxes[id]); });
-    return p;
+    return detail::with_values<A>(v, std::move(boxes));
 }
 
 /// Partitions a volume with a partitioner and forms the region values with A. The policies are

@@ -258,6 +258,20 @@ inline void validate_split_tree(const grid& g, const split_tree& t, std::span<co
                                         std::to_string(seen[id]) + " times in the split tree");
 }
 
+/// Validates the volume and a hierarchical partition's split tree, and forms each region's value
+/// with the attribute policy A. The leaves of a valid tree tile the grid, so this checks a node at
+/// a time where make_partition of the boxes alone checks every voxel.
+template <attribute A>
+partition<A> make_partition(const volume<float>& v, const hierarchical_partition& hp) {
+    require_finite(v);
+    validate(v.grid);
+    if (hp.boxes.size() >= no_region)
+        throw partition_error("partition has " + std::to_string(hp.boxes.size()) +
+                              " regions; at most 2^32 - 2 are supported");
+    validate_split_tree(v.grid, hp.tree, hp.boxes);
+    return detail::with_values<A>(v, hp.boxes);
+}
+
 /// The region of voxel v, found by descending a validated tree from its root: a region lookup
 /// that needs no voxel-sized map (depth steps per voxel).
 inline std::uint32_t locate_region(const split_tree& t, const index3& v) {

@@ -240,7 +240,7 @@ def trace(
     structure: str = "auto",
     hu_conversion: str = "auto",
     mu_water: float = MU_WATER,
-    backend: str = "scalar",
+    backend: str = "simd",
     device: str = "",
 ):
     """Your own rays through a scene's Shell, or a volume exactly (the 3D-DDA), as shellrt trace.

@@ -154,6 +154,10 @@ int main(int argc, char** argv) {
     build->add_flag("--json", json, "print a JSON summary");
 
     shell::rt::trace_request tr;
+    // Traces run on the simd backend unless asked otherwise, as DRRs do: its path integrals walk
+    // as packets (the DDA ~9x the scalar backend's); region lists walk ray by ray there, as fast
+    // as on the scalar backend. Renders stay on the scalar one, whose first hits are as fast.
+    tr.backend = "simd";
     std::optional<double> trace_threshold, trace_max_deviation;
     CLI::App* trace = app.add_subcommand("trace", "your rays to path integrals or region lists");
     trace->add_option("INPUT", tr.volume, "a scene saved by shellrt build, or a CT")->required();

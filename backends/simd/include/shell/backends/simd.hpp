@@ -268,7 +268,6 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
     };
     const index sx = stride(dx, 1), sy = stride(dy, row), sz = stride(dz, slice);
     const word voxels(std::uint32_t(s.grid.voxel_count()));
-    const index none(0);
     real sum(0.0f);
     real steps(0.0f); // exact in float up to 2^24
     // The lanes take the values' bits as floats (see gather).
@@ -280,12 +279,13 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
         sum = xsimd::select(active, shell_path_add(sum, lane_attribute<A>::decode(bits), t, t_out),
                             sum);
         steps = xsimd::select(active, steps + real(1.0f), steps);
-        voxel += xsimd::select(
-            mask_as<std::int32_t>(dda_axis_advance(ox, dx, ix, t_exit, &x, &tx, &tx2)), sx, none);
-        voxel += xsimd::select(
-            mask_as<std::int32_t>(dda_axis_advance(oy, dy, iy, t_exit, &y, &ty, &ty2)), sy, none);
-        voxel += xsimd::select(
-            mask_as<std::int32_t>(dda_axis_advance(oz, dz, iz, t_exit, &z, &tz, &tz2)), sz, none);
+        // A lane's index moves by its stride on each axis that steps (a masked add).
+        const auto move = [&](auto on, index along) {
+            voxel = xsimd::select(mask_as<std::int32_t>(on), voxel + along, voxel);
+        };
+        move(dda_axis_advance(ox, dx, ix, t_exit, &x, &tx, &tx2), sx);
+        move(dda_axis_advance(oy, dy, iy, t_exit, &y, &ty, &ty2), sy);
+        move(dda_axis_advance(oz, dz, iz, t_exit, &z, &tz, &tz2), sz);
         const auto within = mask_as<float>(xsimd::bitwise_cast<word>(voxel) < voxels);
         active = active & (t_exit < t_end) & within;
         t = t_out;

@@ -81,6 +81,13 @@ inline region_map validate_partition_serially(const grid& g, std::span<const box
 
 } // namespace detail
 
+/// Throws partition_error unless every region can have an id (no_region is none's).
+inline void require_region_count(std::size_t regions) {
+    if (regions >= no_region)
+        throw partition_error("partition has " + std::to_string(regions) +
+                              " regions; at most 2^32 - 2 are supported");
+}
+
 /// Checks that `boxes` are non-empty, inside the grid, pairwise disjoint and cover every voxel;
 /// returns the region id of every voxel. Throws partition_error naming the first problem.
 ///
@@ -90,9 +97,7 @@ inline region_map validate_partition_serially(const grid& g, std::span<const box
 /// again. Any failure is looked at again box by box, for the message.
 inline region_map validate_partition(const grid& g, std::span<const box> boxes) {
     validate(g);
-    if (boxes.size() >= no_region)
-        throw partition_error("partition has " + std::to_string(boxes.size()) +
-                              " regions; at most 2^32 - 2 are supported");
+    require_region_count(boxes.size());
     std::size_t voxels = 0;
     for (const box& b : boxes) {
         if (b.empty() || !g.contains(b.lo) || !g.contains(b.hi))

@@ -265,9 +265,7 @@ template <attribute A>
 partition<A> make_partition(const volume<float>& v, const hierarchical_partition& hp) {
     require_finite(v);
     validate(v.grid);
-    if (hp.boxes.size() >= no_region)
-        throw partition_error("partition has " + std::to_string(hp.boxes.size()) +
-                              " regions; at most 2^32 - 2 are supported");
+    require_region_count(hp.boxes.size());
     validate_split_tree(v.grid, hp.tree, hp.boxes);
     return detail::with_values<A>(v, hp.boxes);
 }

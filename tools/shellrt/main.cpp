@@ -155,7 +155,7 @@ int main(int argc, char** argv) {
 
     shell::rt::trace_request tr;
     // Traces run on the simd backend unless asked otherwise, as DRRs do: its path integrals walk
-    // as packets (the DDA ~9x the scalar backend's); region lists walk ray by ray there, as fast
+    // as packets (the DDA ~11x the scalar backend's); region lists walk ray by ray there, as fast
     // as on the scalar backend. Renders stay on the scalar one, whose first hits are as fast.
     tr.backend = "simd";
     std::optional<double> trace_threshold, trace_max_deviation;

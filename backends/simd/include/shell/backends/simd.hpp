@@ -558,18 +558,25 @@ class resident {
         }
     }
 
+    /// Ray i's float record into `out`, in a pass over many rays: a ray float cannot carry lowers
+    /// `first_unfit` to i instead, for record_of to name once the pass is done.
+    bool record_into(std::span<const ray> rays, std::size_t i, shell_ray_record& out,
+                     std::atomic<std::size_t>& first_unfit) const {
+        try {
+            out = float_record(structure_->grid, rays[i]);
+            return true;
+        } catch (const invalid_ray&) {
+            lower_to(first_unfit, i);
+            return false;
+        }
+    }
+
     /// The rays' float records, on every core. Throws for the first invalid ray as
     /// require_valid does, else for the first that float cannot carry.
     std::vector<shell_ray_record> records_of(std::span<const ray> rays) const {
         std::vector<shell_ray_record> out(rays.size());
         std::atomic<std::size_t> first_unfit{rays.size()};
-        for_each_valid_ray(rays, [&](std::size_t i) {
-            try {
-                out[i] = float_record(structure_->grid, rays[i]);
-            } catch (const invalid_ray&) {
-                lower_to(first_unfit, i);
-            }
-        });
+        for_each_valid_ray(rays, [&](std::size_t i) { record_into(rays, i, out[i], first_unfit); });
         if (first_unfit < rays.size()) record_of(rays, first_unfit); // throws, naming it
         return out;
     }
@@ -596,12 +603,7 @@ class resident {
         std::atomic<std::size_t> first_unfit{rays.size()};
         for_each_valid_ray(rays, [&](std::size_t i) {
             shell_ray_record record;
-            try {
-                record = float_record(structure_->grid, rays[i]);
-            } catch (const invalid_ray&) {
-                lower_to(first_unfit, i);
-                return;
-            }
+            if (!record_into(rays, i, record, first_unfit)) return;
             Q q = prototype;
             walk_record(*structure_, rays[i], record, q);
             out[i] = q.result(rays[i]);

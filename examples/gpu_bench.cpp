@@ -5,25 +5,38 @@
 //                   | --tolerance E]...
 //                   [--rays N ...] [--drr-size N] [--views N] [--repeat R] [--sample N]
 //                   [--device D] [--csv FILE] [--work-group N] [--upsample K]
-//                   [--layout paper|faces|compressed|narrow ...]
+//                   [--layout paper|faces|compressed|narrow ...] [--export DIR]
 // --upsample K repeats every voxel K times in x and y (512x512x128 from the lung CT); --layout
-// (repeatable, default paper and narrow) picks Shell's unit layouts.
+// (repeatable, default paper and narrow) picks Shell's unit layouts. --export DIR writes, instead
+// of the evaluation, what scripts/gpu-peers.py needs to run the GPU peers on the same volume and
+// views: the attenuation volume, each view's explicit geometry, its exact image (the 3D-DDA on
+// the device) and our per-view times.
 #include "upsample.hpp"
 
 #include "shell/bench/evaluation.hpp"
 #include "shell/io/metaimage.hpp"
 
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 namespace {
 
 using shell::bench::options;
 
-options parse(int argc, char** argv) {
+struct command {
     options o;
+    std::string export_dir;
+};
+
+command parse(int argc, char** argv) {
+    command parsed;
+    options& o = parsed.o;
     // The narrow layout beside the paper's by default: its target is a speed relative to the
     // paper layout's on the same rays in the same run.
     o.layouts = {"paper", "narrow"};
@@ -79,23 +92,91 @@ options parse(int argc, char** argv) {
             o.upsample = int(number(1, 4));
         else if (a == "--work-group")
             o.work_group = std::size_t(number(0, 1024));
+        else if (a == "--export")
+            parsed.export_dir = value();
         else
             throw std::invalid_argument("unknown argument " + a);
     }
     if (o.criteria.empty())
         o.criteria = {{"octree", false, 20.0}, {"octree", false, 60.0}, {"octree", false, 130.0}};
     if (o.rays.empty()) o.rays = {25600, 1000000, 16000000};
-    return o;
+    return parsed;
+}
+
+template <class T>
+void write_raw(const std::string& path, const std::vector<T>& values) {
+    std::ofstream f(path, std::ios::binary);
+    f.write(reinterpret_cast<const char*>(values.data()),
+            std::streamsize(values.size() * sizeof(T)));
+    if (!f) throw std::runtime_error("cannot write " + path);
+}
+
+std::string json_vec(const shell::vec3& v) {
+    char text[96];
+    std::snprintf(text, sizeof text, "[%.17g, %.17g, %.17g]", v[0], v[1], v[2]);
+    return text;
+}
+
+double median(std::vector<double> x) {
+    std::sort(x.begin(), x.end());
+    return x[x.size() / 2];
+}
+
+// Our default exact path on the device, per view: the 3D-DDA's kernel time (profiling events),
+// and the whole call from the view's geometry to the image on the host (rays made and validated
+// on the host, uploaded, traced, read back), each the median of `repeat` after a warm-up.
+void export_views(shell::volume<float> mu, const options& opt, const std::string& dir) {
+    shell::to_attenuation(mu);
+    const shell::grid& g = mu.grid;
+    shell::opencl::context gpu(opt.device);
+    gpu.set_work_group_size(opt.work_group);
+    auto dda = gpu.upload(std::make_shared<const shell::dda_structure<>>(shell::build_dda(mu)));
+    write_raw(dir + "/mu.raw", mu.values);
+    std::ofstream json(dir + "/views.json");
+    json << "{\"device\": \"" << gpu.device().name << "\",\n \"dims\": [" << g.dims[0] << ", "
+         << g.dims[1] << ", " << g.dims[2] << "],\n \"spacing\": " << json_vec(g.spacing)
+         << ",\n \"origin\": " << json_vec(g.origin) << ",\n \"mu\": \"mu.raw\",\n \"views\": [";
+    const std::vector<shell::drr_view> views = shell::bench::drr_views(g, opt);
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        std::vector<float> image;
+        std::vector<double> kernel, total;
+        for (int r = 0; r <= opt.repeat; ++r) {
+            const auto start = std::chrono::steady_clock::now();
+            image = dda.path_integrals(gpu.upload(shell::drr_rays(views[v]), g));
+            if (r == 0) continue; // the warm-up
+            total.push_back(shell::bench::seconds_since(start));
+            kernel.push_back(dda.last_timing().kernel_s);
+        }
+        const std::string exact = "exact-" + std::to_string(v) + ".raw";
+        write_raw(dir + "/" + exact, image);
+        const shell::drr_view& w = views[v];
+        json << (v ? "," : "") << "\n  {\"source\": " << json_vec(w.source)
+             << ", \"center\": " << json_vec(w.center) << ", \"u\": " << json_vec(w.u)
+             << ", \"v\": " << json_vec(w.v) << ", \"resolution\": [" << w.resolution[0] << ", "
+             << w.resolution[1] << "], \"center_px\": [" << w.center_px[0] << ", " << w.center_px[1]
+             << "], \"exact\": \"" << exact << "\", \"ours_kernel_s\": " << median(kernel)
+             << ", \"ours_total_s\": " << median(total) << "}";
+        std::printf("view %zu: 3D-DDA kernel %.3f ms, geometry to host image %.3f ms\n", v,
+                    median(kernel) * 1e3, median(total) * 1e3);
+    }
+    json << "\n]}\n";
+    if (!json) throw std::runtime_error("cannot write " + dir + "/views.json");
 }
 
 } // namespace
 
 int main(int argc, char** argv) try {
-    const options opt = parse(argc, argv);
+    const command c = parse(argc, argv);
+    const options& opt = c.o;
     if (opt.volume.empty()) throw std::invalid_argument("--volume CT.mha is required");
-    const shell::bench::evaluation e = shell::bench::evaluate(
-        shell::examples::upsampled_xy(shell::io::read_metaimage(opt.volume), opt.upsample),
-        opt.volume, opt, stdout);
+    auto volume =
+        shell::examples::upsampled_xy(shell::io::read_metaimage(opt.volume), opt.upsample);
+    if (!c.export_dir.empty()) {
+        export_views(std::move(volume), opt, c.export_dir);
+        return 0;
+    }
+    const shell::bench::evaluation e =
+        shell::bench::evaluate(std::move(volume), opt.volume, opt, stdout);
     shell::bench::report(e, stdout, opt.csv);
     std::printf("\nlargest difference from the scalar backend on the samples: %.2e\n",
                 e.worst_check());

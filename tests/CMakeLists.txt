@@ -255,6 +255,51 @@ if(TARGET shellrt)
                         trace ${tiny} --rays ${shellrt_scratch}/${bad}.csv
                         -o ${shellrt_scratch}/p.csv --force)
     endforeach()
+    # Whole numbers are range-checked, not wrapped or saturated, on every subcommand.
+    shellrt_refuses(resolution_out_of_range "-r: 4294967297 is out of range \\(1 to 2147483647 pixels\\)"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -r "4294967297 1")
+    shellrt_refuses(angles_out_of_range "--angles: 4294967297 is out of range"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -a 4294967297)
+    shellrt_refuses(negative_max_memory "--max-memory: -1G is out of range"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --max-memory -1G)
+    shellrt_refuses(max_memory_past_64_bits "--max-memory: 99999999999999999999 is out of range"
+                    build ${tiny} -o ${shellrt_scratch}/n.shell --max-memory 99999999999999999999)
+    shellrt_refuses(negative_ray_count "--rays: -1 is out of range" bench ${tiny} --rays -1)
+    shellrt_refuses(render_size_out_of_range "--size: 4294967297 is out of range"
+                    render ${CMAKE_CURRENT_SOURCE_DIR}/support/quad.obj -o ${shellrt_scratch}/r.png --size "4294967297 1")
+    # -a 010 is ten views, not octal's eight.
+    add_test(NAME shellrt.drr.angles_in_decimal
+             COMMAND shellrt drr ${tiny} -O ${shellrt_scratch}/decimal- -r "8 8" -z "8 8" -a 010
+                     --force)
+    set_tests_properties(shellrt.drr.angles_in_decimal PROPERTIES
+        PASS_REGULAR_EXPRESSION "^10 views -> ")
+    # A request larger than the memory is refused before the volume is read (garbage.mha would
+    # be refused as corrupt), with the bytes it needs and the limit.
+    shellrt_refuses(drr_beyond_the_machine "1 view of 1000000 x 1000000 pixels would need 68000.0 GB \\([0-9]+ bytes\\), more than this machine's memory of "
+                    drr ${shellrt_scratch}/garbage.mha -O ${shellrt_scratch}/n- -r "1000000 1000000")
+    shellrt_refuses(drr_beyond_max_memory "1 view of 512 x 512 pixels would need 18.5 MB \\([0-9]+ bytes\\), more than --max-memory 1.0 MB \\(1048576 bytes\\)"
+                    drr ${shellrt_scratch}/garbage.mha -O ${shellrt_scratch}/n- --max-memory 1M)
+    string(REPEAT "A" 3200 hundred_rays) # 100 float32 records of 8 values, read only once sized
+    file(WRITE ${shellrt_scratch}/hundred-rays.bin "${hundred_rays}")
+    shellrt_refuses(trace_beyond_max_memory "100 rays would need 6800 bytes, more than --max-memory 1024 bytes"
+                    trace ${shellrt_scratch}/garbage.mha --rays ${shellrt_scratch}/hundred-rays.bin
+                    -o ${shellrt_scratch}/p.raw --force --max-memory 1K)
+    # -O "" through sh: CMake drops an empty argument.
+    foreach(kind refuses exit_status)
+        add_test(NAME shellrt.${kind}.empty_prefix
+                 COMMAND sh -c "exec \"$0\" drr \"$1\" -O '' -r '8 8'" $<TARGET_FILE:shellrt>
+                         ${tiny})
+    endforeach()
+    set_tests_properties(shellrt.refuses.empty_prefix PROPERTIES
+        PASS_REGULAR_EXPRESSION "-O: the output prefix is empty")
+    set_tests_properties(shellrt.exit_status.empty_prefix PROPERTIES WILL_FAIL TRUE)
+    shellrt_refuses(window_without_png "--window sets a PNG's grey levels: add -t png"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --window 0 5)
+    shellrt_refuses(window_reversed "--window needs LO below HI"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -t png --window "5 0")
+    add_test(NAME shellrt.version COMMAND shellrt --version)
+    set_tests_properties(shellrt.version PROPERTIES
+        PASS_REGULAR_EXPRESSION "^shellrt ${PROJECT_VERSION}\n$")
     shellrt_refuses(malformed_command_line_is_one_line "^shellrt: [^\n]*--bogus[^\n]*\n$"
                     drr ${tiny} -O ${shellrt_scratch}/n- --bogus)
     add_test(NAME shellrt.exit_status.malformed_command_line_is_2

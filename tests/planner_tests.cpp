@@ -167,6 +167,73 @@ TEST_CASE("tolerance: a calibrated partition keeps every body pixel within it, b
         }
 }
 
+TEST_CASE("tolerance: certified, a plate between the calibration's rows stays within it") {
+    // A plate one slice thick, E to 2E above water, seen edge-on by the side views: a ray inside
+    // it is 1.5 E off if the plate is merged into the water. The calibration's lattice (every
+    // 8th row) misses most heights, so a partition that holds there merges the plate; the old
+    // check, on the same lattice, then passed images 1.4 E off (issue 28). The certified bound
+    // catches every such pixel, on every view, and retraces it.
+    bool sampled_broke = false;
+    for (const double tolerance : {0.01, 0.005})
+        for (const int height : {13, 17, 22, 26}) {
+            CAPTURE(tolerance);
+            CAPTURE(height);
+            volume<float> v = body();
+            for (int y = 6; y < 42; ++y)
+                for (int x = 5; x < 59; ++x) v.at(x, y, height) *= float(1.0 + 1.5 * tolerance);
+            const std::vector<drr_view> views = views_of(v);
+            planner::request q;
+            q.structure = "shell";
+            q.tolerance = tolerance;
+            q.samples_per_view = 64;
+            const planner::drr_result r = planner::drrs(v, views, q);
+            CHECK(r.certified);
+            CHECK(r.regions < v.grid.voxel_count());
+            CHECK(r.certificate.pixels == views.size() * 64 * 64);
+            CHECK(r.certificate.candidates > 0);
+            CHECK(r.certificate.worst_bound <= tolerance);
+            CHECK(worst_against_oracle(v, views, r.images) <= tolerance);
+            // The same partition checked by sampling only (as every check was before).
+            q.check = planner::tolerance_check::sampled;
+            const planner::drr_result sampled = planner::drrs(v, views, q);
+            CHECK(!sampled.certified);
+            sampled_broke |= worst_against_oracle(v, views, sampled.images) > tolerance;
+        }
+    // The input is hostile enough: sampling alone let a pixel beyond the tolerance through.
+    CHECK(sampled_broke);
+}
+
+TEST_CASE("tolerance: certify retraces exactly the pixels whose bound does not prove it") {
+    // Four pixels of one view: far from the tolerance, just within it, just beyond it, and one
+    // too faint to be a body pixel whatever its bound.
+    std::vector<float> image{10.0f, 10.0f, 10.0f, 0.5f};
+    const std::vector<float> bound{0.01f, 0.095f, 0.11f, 0.2f};
+    std::vector<ray> rays(4);
+    for (std::size_t i = 0; i < rays.size(); ++i) rays[i].origin = {float(i), 0.0f, 0.0f};
+    std::vector<std::size_t> asked;
+    const planner::tracer exact = [&](std::span<const ray> r) {
+        std::vector<float> out;
+        for (const ray& x : r) {
+            asked.push_back(std::size_t(x.origin[0]));
+            out.push_back(-1.0f);
+        }
+        return out;
+    };
+    const planner::certification c = planner::certify(image, bound, rays, 0.01, exact);
+    CHECK(asked == std::vector<std::size_t>{2});
+    CHECK(image == std::vector<float>{10.0f, 10.0f, -1.0f, 0.5f});
+    CHECK(c.pixels == 4);
+    CHECK(c.candidates == 3);
+    CHECK(c.retraced == 1);
+    CHECK(c.worst_bound == doctest::Approx(0.095 / 9.905).epsilon(1e-4));
+    CHECK(planner::proves(10.0, 0.095, 0.01));
+    CHECK(!planner::proves(10.0, 0.11, 0.01));
+    // The float rounding allowance: a bound at the tolerance itself proves nothing.
+    CHECK(!planner::proves(10.0, 0.099, 0.01));
+    CHECK(planner::proves(0.0, 0.0, 0.01)); // exact: no region merged along the ray
+    CHECK(!planner::proves(1.0, 1.0, 0.01));
+}
+
 TEST_CASE("planner: exact means the DDA on a noisy CT, and its images equal the oracle") {
     const volume<float> ct = [] {
         volume<float> v = thorax_phantom({48, 40, 32});

@@ -13,6 +13,7 @@
 
 #include <doctest/doctest.h>
 #include <itkImageFileWriter.h>
+#include <png.h>
 
 #include <algorithm>
 #include <cmath>
@@ -373,6 +374,11 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
     static_cast<rt::scene_request&>(limited_drr) = limited;
     limited_drr.prefix = scratch("refused-").string();
     fs::remove(scratch("refused-0000.raw"));
+    // The request's images and rays are sized first, before the volume is read; a detector of
+    // 2x2 pixels fits the 1000 bytes, and its Shell is refused.
+    CHECK_THROWS_WITH(rt::run_drr(limited_drr),
+                      doctest::Contains("1 view of 40 x 32 pixels would need "));
+    limited_drr.geometry.resolution = {2, 2};
     CHECK_THROWS_WITH(rt::run_drr(limited_drr), doctest::Contains("compressed-layout Shell"));
     CHECK(!fs::exists(scratch("refused-0000.raw")));
     limited.max_memory = std::uint64_t(paper_bytes); // the compressed layout fits where paper would
@@ -726,8 +732,78 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
     CHECK(raw.measured);
     CHECK(raw.error.rays == 2 * 48 * 40); // every pixel sampled: 1,920 of 16,384 asked
 
-    // -e writes a radiograph: air (exp(-0) = 1) dark, the most attenuated pixel bright.
+    // A PNG shows the integrals, -e's exp(-integral) taken back to them: air dark, bone bright.
     const std::vector<float> transmitted{1.0f, 0.5f, 0.1f};
-    CHECK(rt::detail::png_pixels(transmitted, true) == std::vector<std::uint8_t>{0, 142, 255});
+    CHECK(rt::detail::png_pixels(transmitted, true, {{0.0, -std::log(0.1)}}) ==
+          std::vector<std::uint8_t>{0, 77, 255});
     CHECK(rt::detail::png_pixels({0.0f, 2.0f}, false) == std::vector<std::uint8_t>{0, 255});
+    // Without a window, the body's 1st to 99th percentile: air and a body of integrals 1..100;
+    // the body (10 and more, a tenth of the largest) has 91 pixels, the percentiles 10 and 99.
+    std::vector<float> radiograph(100, 0.0f);
+    for (int k = 1; k <= 100; ++k) radiograph.push_back(float(k));
+    CHECK(rt::detail::auto_window(radiograph) == std::array<double, 2>{10.0, 99.0});
+}
+
+namespace {
+
+/// A grey PNG's pixels, read back through libpng's simplified API.
+std::vector<std::uint8_t> read_png(const std::string& path) {
+    png_image image{};
+    image.version = PNG_IMAGE_VERSION;
+    REQUIRE(png_image_begin_read_from_file(&image, path.c_str()) != 0);
+    image.format = PNG_FORMAT_GRAY;
+    std::vector<std::uint8_t> pixels(PNG_IMAGE_SIZE(image));
+    REQUIRE(png_image_finish_read(&image, nullptr, pixels.data(), 0, nullptr) != 0);
+    return pixels;
+}
+
+} // namespace
+
+TEST_CASE("shellrt drr: -e PNGs of a real CT spread the body over the grey levels, or --window") {
+    const std::optional<test::real_ct> ct = test::any_real_ct();
+    if (!ct) {
+        MESSAGE(test::real_ct_absent);
+        return;
+    }
+    MESSAGE("on the ", ct->name, " CT, ", ct->path);
+    rt::drr_request q;
+    q.volume = ct->path;
+    q.force = true;
+    q.exponential = true;
+    q.geometry.resolution = {128, 128};
+    q.geometry.size_mm = {800.0, 800.0}; // the whole body, with air about it
+    q.prefix = scratch("window-" + ct->name + "-").string();
+    q.format = "raw";
+    const std::vector<float> transmitted = read_raw(rt::run_drr(q).files[0], 128 * 128);
+    q.format = "png";
+    const std::vector<std::uint8_t> png = read_png(rt::run_drr(q).files[0]);
+    REQUIRE(png.size() == transmitted.size());
+
+    // The body: integral at least a tenth of the view's largest. Linear in exp(-integral) over
+    // the view's range, 60 % of the head CT's body pixels were 250 or more (48 % of the lung
+    // CT's here); linear in the integral over the body's percentiles, about 3 % are.
+    const float edge = std::pow(*std::min_element(transmitted.begin(), transmitted.end()), 0.1f);
+    std::vector<int> body;
+    for (std::size_t i = 0; i < png.size(); ++i)
+        if (transmitted[i] <= edge) body.push_back(png[i]);
+    REQUIRE(body.size() > 1000);
+    const auto saturated = std::count_if(body.begin(), body.end(), [](int p) { return p >= 250; });
+    CHECK(double(saturated) / double(body.size()) < 0.05);
+    std::sort(body.begin(), body.end());
+    CHECK(body[body.size() * 95 / 100] - body[body.size() * 5 / 100] >= 128);
+
+    // --window fixes it: integrals from 0 to 5 over 0 to 255.
+    q.window = std::array<double, 2>{0.0, 5.0};
+    const std::vector<std::uint8_t> fixed = read_png(rt::run_drr(q).files[0]);
+    std::size_t off = 0;
+    for (std::size_t i = 0; i < fixed.size(); ++i) {
+        const double grey = std::clamp(-std::log(transmitted[i]) / 5.0 * 255.0, 0.0, 255.0);
+        off += std::abs(int(fixed[i]) - int(std::lround(grey))) > 1;
+    }
+    CHECK(off == 0);
+    q.format = "mha";
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--window sets a PNG's grey levels"));
+    q.format = "png";
+    q.window = std::array<double, 2>{1.0, 0.0};
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--window needs LO below HI"));
 }

@@ -14,6 +14,7 @@ an OpenCL failure. Each carries the one-line message shellrt prints.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from importlib.metadata import version as _version
 from typing import Optional, Sequence, Union
 
 import numpy as np
@@ -24,6 +25,7 @@ from . import _core
 __all__ = [
     "DRRResult",
     "InputError",
+    "MU_WATER",
     "OutputError",
     "Projector",
     "Scene",
@@ -36,6 +38,14 @@ __all__ = [
     "render",
     "trace",
 ]
+
+__version__ = _version("shellrt")
+"""The package's version: the project's, from the installed package's metadata."""
+
+
+def __dir__() -> list:
+    # The package's own names only, not those it imports (Optional, np, annotations, ...).
+    return sorted(__all__ + ["__version__"])
 
 MU_WATER = 0.0195
 """Linear attenuation of water per mm at about 70 keV: hu_conversion's default mu_water."""
@@ -57,10 +67,12 @@ class DRRResult:
     tolerance: float = 0.0
     measured: bool = False
     """Whether the error was measured: a lossy structure, against exact rays."""
-    error_worst: float = 0.0
-    """Worst relative error over the sampled body rays (0 when exact)."""
-    error_mean: float = 0.0
-    body_rays: int = 0
+    error_worst: Optional[float] = None
+    """Worst relative error over the sampled body rays; None where nothing was measured (an
+    exact structure)."""
+    error_mean: Optional[float] = None
+    body_rays: Optional[int] = None
+    """Sampled body rays the error is over; None where nothing was measured."""
     regions: int = 0
     """Regions of the partition traced (voxels for the DDA)."""
     build_s: float = 0.0
@@ -70,6 +82,18 @@ class DRRResult:
 
     def __array__(self, dtype=None, copy=None):
         return self.images if dtype is None else self.images.astype(dtype)
+
+    def __repr__(self) -> str:
+        # The images as their shape: printing a result must not print every pixel.
+        images = f"<{self.images.dtype} {self.images.shape}>"
+        fields = [f"images={images}", f"structure={self.structure!r}", f"plan={self.plan!r}",
+                  f"measured={self.measured}"]
+        if self.measured:
+            fields += [f"error_worst={self.error_worst:.3g}", f"error_mean={self.error_mean:.3g}",
+                       f"body_rays={self.body_rays}"]
+        fields += [f"regions={self.regions}", f"build_s={self.build_s:.3g}",
+                   f"trace_s={self.trace_s:.3g}"]
+        return f"DRRResult({', '.join(fields)})"
 
 
 def backends() -> list:
@@ -194,6 +218,10 @@ class Projector:
                        doc="Seconds spent sampling, planning, partitioning and building.")
     tolerance = property(lambda self: self._core.tolerance)
     note = property(lambda self: self._core.note)
+
+    def __repr__(self) -> str:
+        return (f"<shellrt.Projector {self.structure} over {self.regions} regions, "
+                f"{self.nbytes / 1e6:.1f} MB, on {self.backend}>")
 
     def drr(self, *, exponential: bool = False, **views) -> DRRResult:
         """DRRs of the views the geometry keywords of :func:`drr` describe: by default one view

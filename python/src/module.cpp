@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <memory>
@@ -55,7 +56,7 @@ void set_range(py_volume& v) {
 }
 
 template <class T>
-void copy_strided(const nb::ndarray<nb::ndim<3>, nb::device::cpu>& a, std::vector<float>& out) {
+void copy_strided(const nb::ndarray<nb::device::cpu>& a, std::vector<float>& out) {
     const T* data = static_cast<const T*>(a.data());
     std::size_t i = 0;
     for (std::size_t z = 0; z < a.shape(0); ++z)
@@ -66,8 +67,18 @@ void copy_strided(const nb::ndarray<nb::ndim<3>, nb::device::cpu>& a, std::vecto
                                std::int64_t(x) * a.stride(2)]);
 }
 
-py_volume volume_from_array(const nb::ndarray<nb::ndim<3>, nb::device::cpu>& a, const vec3& spacing,
+/// Takes an array of any shape, so that a wrong one is refused in one line of ours rather than
+/// in nanobind's list of the signatures it tried.
+py_volume volume_from_array(const nb::ndarray<nb::device::cpu>& a, const vec3& spacing,
                             const vec3& origin) {
+    if (a.ndim() != 3) {
+        std::string shape;
+        for (std::size_t d = 0; d < a.ndim(); ++d)
+            shape += (d ? ", " : "") + std::to_string(a.shape(d));
+        throw std::invalid_argument("the volume array must be 3-D, indexed [z, y, x]; got " +
+                                    std::to_string(a.ndim()) + "-D, shape (" + shape +
+                                    (a.ndim() == 1 ? ",)" : ")"));
+    }
     py_volume v;
     shell::grid g;
     // numpy's (z, y, x), as SimpleITK's GetArrayFromImage gives it; the grid is (x, y, z).
@@ -240,9 +251,31 @@ nb::dict drr_result(std::vector<float>&& pixels, const rt::drr_request& q, std::
     d["explain"] = report.explain;
     d["tolerance"] = report.tolerance;
     d["measured"] = report.measured;
-    d["error_worst"] = report.error.worst;
-    d["error_mean"] = report.error.mean();
-    d["body_rays"] = report.error.body_rays;
+    // Nothing measured (an exact structure): None, not the 0 of an error found to be none.
+    if (report.measured) {
+        d["error_worst"] = report.error.worst;
+        d["error_mean"] = report.error.mean();
+        d["body_rays"] = report.error.body_rays;
+    } else {
+        d["error_worst"] = nb::none();
+        d["error_mean"] = nb::none();
+        d["body_rays"] = nb::none();
+    }
+    d["tolerance_check"] = shell::planner::name(report.check);
+    // A lossy partition's certified bound: every body pixel within the tolerance (certified
+    // check), what retracing cost, and the largest bound a pixel kept; None where there is none.
+    if (report.bounded) {
+        const shell::planner::certification& c = report.certificate;
+        d["certified_bound"] = c.worst_bound;
+        d["retraced"] = c.retraced;
+        d["retrace_candidates"] = c.candidates;
+        d["retrace_s"] = c.retrace_s;
+    } else {
+        d["certified_bound"] = nb::none();
+        d["retraced"] = nb::none();
+        d["retrace_candidates"] = nb::none();
+        d["retrace_s"] = nb::none();
+    }
     d["regions"] = regions;
     d["build_s"] = build_s;
     d["trace_s"] = trace_s;
@@ -252,11 +285,8 @@ nb::dict drr_result(std::vector<float>&& pixels, const rt::drr_request& q, std::
 
 /// What the planner is asked for a volume's DRRs.
 shell::planner::request planner_request(const rt::drr_request& q) {
-    shell::planner::request p;
+    shell::planner::request p = rt::detail::planner_request(q);
     p.structure = q.structure;
-    p.tolerance = q.tolerance;
-    p.max_memory = q.max_memory;
-    p.samples_per_view = q.samples_per_view;
     return p;
 }
 
@@ -264,7 +294,9 @@ shell::planner::request planner_request(const rt::drr_request& q) {
 /// tolerance (0: none), as shellrt drr refuses a view.
 rt::accuracy_report planned_report(const shell::planner::drr_result& r, double tolerance,
                                    const std::string& backend) {
-    if (tolerance > 0.0 && r.error.worst > tolerance) {
+    // A certified image holds on every body pixel; a sampled one is refused as shellrt drr
+    // refuses a view.
+    if (tolerance > 0.0 && !r.certified && r.error.worst > tolerance) {
         char text[200];
         std::snprintf(text, sizeof text,
                       "the views: sampled body rays up to %.3g%% off, beyond the tolerance %.3g%%",
@@ -278,6 +310,8 @@ rt::accuracy_report planned_report(const shell::planner::drr_result& r, double t
     report.tolerance = tolerance;
     report.measured = r.chosen.structure != "dda";
     report.error = r.error;
+    report.bounded = r.certified;
+    report.certificate = r.certificate;
     return report;
 }
 
@@ -692,6 +726,33 @@ std::vector<nb::dict> devices() {
     return out;
 }
 
+/// What a volume is, in a line: printing one must not list its voxels, nor say only where it
+/// lies in memory.
+std::string volume_repr(const py_volume& v) {
+    const shell::grid& g = v.voxels.grid;
+    char text[320];
+    std::snprintf(text, sizeof text,
+                  "<shellrt.Volume shape (%d, %d, %d), %s from %s, spacing (%g, %g, %g) mm, "
+                  "values [%g, %g]>",
+                  g.dims[2], g.dims[1], g.dims[0], v.info.voxel_type.c_str(), v.info.format.c_str(),
+                  g.spacing[0], g.spacing[1], g.spacing[2], double(v.info.min), double(v.info.max));
+    return text;
+}
+
+std::string scene_repr(const py_scene& s) {
+    return visit(s, [](const auto& h) {
+        const shell::grid& g = h.parts.grid;
+        char text[320];
+        std::snprintf(text, sizeof text,
+                      "<shellrt.Scene shape (%d, %d, %d), %zu regions (%.2f voxels/region), "
+                      "%s-layout Shell %.1f MB>",
+                      g.dims[2], g.dims[1], g.dims[0], h.parts.regions(),
+                      h.parts.mean_voxels_per_region(),
+                      std::decay_t<decltype(h.shell)>::layout_type::name, h.shell.bytes() / 1e6);
+        return std::string(text);
+    });
+}
+
 } // namespace
 
 NB_MODULE(_core, m) {
@@ -707,8 +768,8 @@ NB_MODULE(_core, m) {
                           "The values are copied once, as float32.")
         .def(
             "__init__",
-            [](py_volume* self, const nb::ndarray<nb::ndim<3>, nb::device::cpu>& array,
-               const vec3& spacing, const vec3& origin) {
+            [](py_volume* self, const nb::ndarray<nb::device::cpu>& array, const vec3& spacing,
+               const vec3& origin) {
                 new (self) py_volume(volume_from_array(array, spacing, origin));
             },
             "array"_a, "spacing"_a = vec3{1.0, 1.0, 1.0}, "origin"_a = vec3{0.0, 0.0, 0.0})
@@ -748,7 +809,8 @@ NB_MODULE(_core, m) {
             },
             "(min, max) of the values as read.")
         .def_prop_ro("holds_hu", &holds_hu,
-                     "Whether hu_conversion='auto' takes the values for HU and converts them.");
+                     "Whether hu_conversion='auto' takes the values for HU and converts them.")
+        .def("__repr__", &volume_repr);
 
     nb::class_<py_scene>(m, "Scene",
                          "A volume partitioned into box regions, with its split tree and its "
@@ -834,7 +896,8 @@ NB_MODULE(_core, m) {
         .def_prop_ro(
             "note", [](const py_scene& s) { return s.note; },
             "What was recognised in the volume it was built from (HU converted); empty for a "
-            "loaded scene.");
+            "loaded scene.")
+        .def("__repr__", &scene_repr);
 
     m.def("read_volume", &read_volume, "path"_a,
           "Reads a volume: MetaImage, NRRD, NIfTI, a DICOM series (a folder) through ITK, INR "

@@ -52,6 +52,39 @@ def test_result_and_exponential(phantom):
     assert np.asarray(r).shape == (2, 16, 24)
 
 
+def test_reprs_are_one_short_line(phantom):
+    r = shellrt.drr(phantom, resolution=(24, 16), sad=400, sid=700, size=300)
+    text = repr(r)
+    assert text.startswith("DRRResult(images=<float32 (1, 16, 24)>, structure=")
+    assert "\n" not in text and len(text) < 300
+    assert repr(phantom).startswith("<shellrt.Volume shape (24, 40, 40), int16 from phantom, ")
+    scene = shellrt.Scene(phantom, max_deviation=40.0)
+    assert repr(scene).startswith(f"<shellrt.Scene shape (24, 40, 40), {scene.regions} regions")
+    projector = shellrt.Projector(phantom, resolution=(24, 16), sad=400, sid=700, size=300,
+                                  angles=1)
+    assert repr(projector).startswith(f"<shellrt.Projector {projector.structure} over ")
+
+
+def test_error_fields_are_none_where_nothing_was_measured(phantom):
+    kw = dict(resolution=(24, 16), sad=400, sid=700, size=300)
+    exact = shellrt.drr(phantom, structure="dda", **kw)
+    assert not exact.measured
+    assert exact.error_worst is None and exact.error_mean is None and exact.body_rays is None
+    assert "error_worst" not in repr(exact)
+    lossy = shellrt.drr(phantom, structure="shell", tolerance=0.02, **kw)
+    assert lossy.measured and 0.0 < lossy.error_worst <= 0.02 and lossy.body_rays > 0
+
+
+def test_version_and_names():
+    from importlib.metadata import version
+
+    assert shellrt.__version__ == version("shellrt") and shellrt.__version__[0].isdigit()
+    names = dir(shellrt)
+    assert "drr" in names and "__version__" in names and "MU_WATER" in names
+    for leaked in ("Optional", "Sequence", "Union", "annotations", "np", "dataclass"):
+        assert leaked not in names
+
+
 def test_rays_six_columns_mean_t_from_zero_to_infinity(phantom):
     rng = np.random.default_rng(1)
     six = np.hstack([rng.uniform(-200, 200, (50, 3)), rng.uniform(-1, 1, (50, 3))])

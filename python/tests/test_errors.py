@@ -78,6 +78,15 @@ def test_bad_arguments_raise_value_error(phantom):
         shellrt.drr(np.zeros((2, 2, 2)), **KW)
 
 
+@pytest.mark.parametrize("shape", [(4, 5), (4,), (2, 3, 4, 5)])
+def test_a_volume_not_3d_is_one_line_of_ours(shape):
+    with pytest.raises(ValueError) as refused:
+        shellrt.Volume(np.zeros(shape, dtype=np.float32))
+    message = str(refused.value)
+    assert message.startswith("the volume array must be 3-D, indexed [z, y, x]; got ")
+    assert f"shape {shape}" in message and "\n" not in message
+
+
 def test_bad_rays_raise_value_error(phantom):
     with pytest.raises(ValueError, match=r"\(N, 6\)"):
         shellrt.trace(phantom, np.zeros((3, 7), dtype=np.float32))

@@ -20,6 +20,8 @@
 #include "simd_dispatch.hpp"
 #include "timing.hpp"
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +36,8 @@
 #include <string>
 #include <type_traits>
 #include <vector>
+
+#include <unistd.h>
 
 namespace shell::rt {
 
@@ -61,7 +65,11 @@ struct scene_request {
     std::string device;           ///< OpenCL device request (build: the device to fit)
     /// drr and trace: the relative error body rays may have (docs/design.md §10); 0: exact.
     double tolerance = 0.0;
-    std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to verify
+    /// How it is kept: certified on every body pixel, or checked on random sampled rays.
+    planner::tolerance_check check = planner::tolerance_check::certified;
+    std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to calibrate
+    std::size_t verify_per_view = 4096;   ///< random rays of each view traced exactly to measure
+    std::uint64_t seed = 1;               ///< of the random rays
 };
 
 struct drr_request : scene_request {
@@ -76,7 +84,10 @@ struct drr_request : scene_request {
     double angle_step = -1.0; ///< degrees; negative means 360 / angles
     std::optional<drr_view> explicit_view;
 
-    bool exponential = false;       ///< write exp(-integral)
+    bool exponential = false; ///< write exp(-integral)
+    /// PNG: the integrals spread over the grey levels (with -e too); unset: the 1st to 99th
+    /// percentile of the view's body pixels.
+    std::optional<std::array<double, 2>> window;
     std::string structure = "auto"; ///< auto (the planner's choice) | shell | kdrope | dda
     std::string backend = "scalar"; ///< scalar | simd | opencl
 };
@@ -88,8 +99,14 @@ struct accuracy_report {
     std::vector<std::string> explain; ///< the planner's estimates, one line each
     std::string partition;            ///< the criterion the partition was built with
     double tolerance = 0.0;
-    bool measured = false; ///< whether `error` was measured (a lossy result)
-    ray_error error;       ///< over the sampled body rays
+    planner::tolerance_check check = planner::tolerance_check::certified;
+    std::uint64_t seed = 1; ///< of the random rays `error` is measured on
+    bool measured = false;  ///< whether `error` was measured (a lossy result)
+    ray_error error;        ///< over random body rays, drawn apart from the calibration's
+    /// Whether `certificate` is there (a lossy partition of a volume): with a certified
+    /// tolerance every body pixel within it; without a tolerance, the largest certified bound.
+    bool bounded = false;
+    planner::certification certificate;
 };
 
 struct drr_summary : accuracy_report {
@@ -479,14 +496,52 @@ inline bool lossy_partition(const scene_request& q) {
     return q.criterion > 0.0 || q.tolerance > 0.0;
 }
 
-/// A view's PNG, windowed over its range; exp(-integral) in radiograph polarity (air dark,
-/// bone bright), line integrals as they are (bone bright too).
-inline std::vector<std::uint8_t> png_pixels(const std::vector<float>& image, bool exponential) {
-    const auto [lo, hi] = std::minmax_element(image.begin(), image.end());
-    std::vector<std::uint8_t> pixels = io::windowed(image, *lo, *hi);
+/// A view's line integrals as a PNG shows them: exp(-integral) back to the integral, so that
+/// grey is linear in log transmission, as a film's density is in log exposure. Linear in
+/// exp(-integral) itself, the body is crowded into the brightest levels (the most attenuated
+/// rays differ by thousandths of the transmission): 60 % of the head CT's body pixels came out
+/// at 250 or more of 255.
+inline std::vector<float> shown_integrals(const std::vector<float>& image, bool exponential) {
+    std::vector<float> out = image;
     if (exponential)
-        for (std::uint8_t& p : pixels) p = std::uint8_t(255 - p);
-    return pixels;
+        for (float& p : out) p = -std::log(p);
+    return out;
+}
+
+/// The integrals a view's PNG spreads over its grey levels when --window does not fix them: the
+/// 1st to the 99th percentile of its body pixels (integral at least a tenth of the view's
+/// largest, as for --tolerance), so that neither the air nor a few extreme pixels take up the
+/// levels. A view without such a body (raw HU, whose integrals through air are negative), or
+/// with a body of one value, is windowed over its range.
+inline std::array<double, 2> auto_window(const std::vector<float>& integrals) {
+    std::vector<float> values;
+    values.reserve(integrals.size());
+    for (float p : integrals)
+        if (std::isfinite(p)) values.push_back(p);
+    if (values.empty()) return {0.0, 0.0};
+    const auto [lo, hi] = std::minmax_element(values.begin(), values.end());
+    const std::array<double, 2> range{*lo, *hi};
+    if (!(*hi > 0.0f)) return range;
+    const float edge = 0.1f * *hi;
+    values.erase(std::remove_if(values.begin(), values.end(), [&](float p) { return p < edge; }),
+                 values.end());
+    const auto percentile = [&](double fraction) {
+        const auto at = values.begin() + std::ptrdiff_t(fraction * double(values.size() - 1));
+        std::nth_element(values.begin(), at, values.end());
+        return double(*at);
+    };
+    const std::array<double, 2> body{percentile(0.01), percentile(0.99)};
+    return body[1] > body[0] ? body : range;
+}
+
+/// A view's PNG: its integrals (shown_integrals) from window[0] to window[1] (auto_window
+/// without one) linearly over 0..255, clamped beyond: air dark, bone bright, with -e or without.
+inline std::vector<std::uint8_t>
+png_pixels(const std::vector<float>& image, bool exponential,
+           const std::optional<std::array<double, 2>>& window = {}) {
+    const std::vector<float> integrals = shown_integrals(image, exponential);
+    const std::array<double, 2> w = window ? *window : auto_window(integrals);
+    return io::windowed(integrals, float(w[0]), float(w[1]));
 }
 
 /// Whether a request names its partition (--partitioner, --threshold, --max-deviation): then
@@ -512,37 +567,51 @@ inline void check_tolerance(const scene_request& q, bool scene_input) {
                                     "--max-deviation");
 }
 
+/// The planner's request for a command's tolerance and its check.
+inline planner::request planner_request(const scene_request& q) {
+    planner::request r;
+    r.tolerance = q.tolerance;
+    r.check = q.check;
+    r.max_memory = q.max_memory;
+    r.samples_per_view = q.samples_per_view;
+    r.seed = q.seed;
+    return r;
+}
+
 /// The partition a Shell or Kd-rope of a volume is built on: calibrated to the tolerance, the
-/// lossless BSP the planner estimated, or the request's own.
-inline std::pair<hierarchical_partition, shell::partition<density>>
-partition_for(const scene_request& q, const volume<float>& v, double criterion, bool planned,
-              const std::vector<planner::ray_sample>& samples, accuracy_report& report_to) {
+/// lossless BSP the planner estimated, or the request's own; with each region's largest deviation
+/// from its value where it is lossy (the certified bound's values, certify.hpp).
+inline planner::calibrated_partition partition_for(const scene_request& q, const volume<float>& v,
+                                                   double criterion, bool planned,
+                                                   const std::vector<planner::ray_sample>& samples,
+                                                   accuracy_report& report_to) {
     namespace p = partitioners;
     if (q.tolerance > 0.0) {
-        planner::request r;
-        r.tolerance = q.tolerance;
+        const planner::request r = planner_request(q);
         planner::calibrated_partition c =
-            planner::calibrate(v, samples, r, planner::starting_deviation(v, q.tolerance));
-        char text[160];
+            planner::calibrate(v, samples, r, planner::starting_deviation(v, q.tolerance, q.check));
+        char text[200];
         std::snprintf(text, sizeof text,
-                      "BSP max-deviation %.3g, calibrated on exact rays (%d partition%s tried)",
-                      c.max_deviation, c.partitions, c.partitions == 1 ? "" : "s");
+                      "BSP max-deviation %.3g, calibrated on exact rays (%d partition%s tried)%s",
+                      c.max_deviation, c.partitions, c.partitions == 1 ? "" : "s",
+                      c.held ? "" : ": none held, the finest is retraced where it must be");
         report_to.partition = text;
-        return {std::move(c.regions), std::move(c.parts)};
+        return c;
     }
-    hierarchical_partition hp;
+    planner::calibrated_partition c;
     if (planned) {
-        hp = p::bsp(p::max_deviation(0.0)).partition_tree(v);
+        c.regions = p::bsp(p::max_deviation(0.0)).partition_tree(v);
         report_to.partition = "BSP lossless";
     } else {
         scene_request scaled = q;
         scaled.criterion = criterion;
-        hp = partition(scaled, v);
+        c.regions = partition(scaled, v);
         report_to.partition = q.partitioner + (q.bounded ? " max-deviation " : " std-dev ") +
                               std::to_string(q.criterion);
     }
-    shell::partition<density> parts = make_partition<density>(v, hp.boxes);
-    return {std::move(hp), std::move(parts)};
+    c.parts = make_partition<density>(v, c.regions.boxes);
+    if (lossy_partition(q)) c.deviations = planner::region_deviations(v, c.parts);
+    return c;
 }
 
 /// Whether a sample's relative error means something: its exact integrals reach above 0 (raw HU
@@ -634,10 +703,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     const planner::cost_model costs = costs_of(chosen);
     std::optional<planner::plan> plan;
     if (planned) {
-        planner::request r;
-        r.tolerance = q.tolerance;
-        r.max_memory = q.max_memory;
-        plan = planner::choose(v, *exact, samples, rays, r, costs);
+        plan = planner::choose(v, *exact, samples, rays, planner_request(q), costs);
         structure = plan->structure;
         summary.plan = plan->why;
         summary.explain = explained(*plan, costs.backend);
@@ -649,14 +715,24 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     summary.plan_s = seconds_since(phase);
 
     phase = clock::now();
-    std::function<std::vector<float>(const std::vector<ray>&)> trace;
-    // `trace` owns the structure on its backend.
-    auto serve = [&](auto built) {
+    // Each tracer owns its structure on the backend.
+    planner::tracer trace, bound, retrace;
+    auto on_backend = [&](auto built) -> planner::tracer {
         using S = decltype(built);
-        summary.structure_bytes = built.bytes();
         auto on =
             std::make_shared<placed<S>>(chosen.place(std::make_shared<const S>(std::move(built))));
-        trace = [on](const std::vector<ray>& r) { return on->path_integrals(r); };
+        return [on](std::span<const ray> r) { return on->path_integrals(r); };
+    };
+    auto serve = [&](auto built) {
+        summary.structure_bytes = built.bytes();
+        trace = on_backend(std::move(built));
+    };
+    // A lossy partition's certified bound: the same structure over the regions' deviations.
+    auto serve_bound = [&](auto built, const std::string& what) {
+        check_fits(what + " of the certified bound", summary.structure_bytes + built.bytes(), q,
+                   device);
+        summary.structure_bytes += built.bytes();
+        bound = on_backend(std::move(built));
     };
     report(progress, "building the " + structure + " structure");
     if (structure == "dda") {
@@ -674,42 +750,70 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
             serve(build_kdrope(scene->parts, scene->tree));
         }
     } else {
-        auto [hp, parts] = partition_for(q, v, criterion, planned, samples, summary);
+        planner::calibrated_partition c = partition_for(q, v, criterion, planned, samples, summary);
+        const shell::partition<density>& parts = c.parts;
         summary.regions = parts.regions();
         summary.voxels_per_region = parts.mean_voxels_per_region();
+        // The bound is walked unless a sampled check was asked for: certified, it keeps the
+        // tolerance; without a tolerance, a lossy partition states it.
+        const bool with_bound =
+            !c.deviations.empty() && q.check == planner::tolerance_check::certified;
+        const bool certified = with_bound && q.tolerance > 0.0;
         if (structure == "shell") {
             with_fitting_layout(parts, q, device, summary.explain, [&](auto tag, const auto& p) {
                 using M = typename decltype(tag)::type;
                 shell_structure<density, M> built = build_shell<density, M>(parts, p);
-                if (plan) planner::recheck(*plan, built, samples, costs);
+                if (plan)
+                    planner::recheck(*plan, built, samples, costs, certified ? 2.0 : 1.0,
+                                     certified ? c.unproved : 0.0);
                 if (plan && plan->structure == "dda") {
                     structure = summary.structure = "dda";
                     summary.plan = plan->why;
                     summary.regions = v.grid.voxel_count();
                     summary.voxels_per_region = 1.0;
                     serve(std::move(*exact));
+                    exact.reset();
                 } else {
                     summary.layout = M::name;
                     serve(std::move(built));
+                    if (with_bound)
+                        serve_bound(build_shell<density, M>(planner::revalued(parts, c.deviations)),
+                                    "the Shell");
                 }
             });
         } else {
-            serve(build_kdrope(parts, hp.tree));
+            serve(build_kdrope(parts, c.regions.tree));
+            if (with_bound)
+                serve_bound(build_kdrope(planner::revalued(parts, c.deviations), c.regions.tree),
+                            "the Kd-rope");
         }
+        // The exact DDA retraces the pixels a certified bound does not prove.
+        if (bound && certified) retrace = on_backend(exact ? std::move(*exact) : build_dda(v));
     }
     summary.build_s = seconds_since(phase);
 
+    // A lossy image is measured on random exact rays drawn apart from the calibration's lattice.
     summary.measured = structure != "dda" && !samples.empty();
+    summary.bounded = bool(bound);
+    summary.check = q.check;
+    summary.seed = q.seed;
+    const std::vector<planner::ray_sample> verify =
+        summary.measured ? planner::random_samples(build_dda(v), all, q.verify_per_view, q.seed)
+                         : std::vector<planner::ray_sample>{};
     for (std::size_t k = 0; k < all.size(); ++k) {
         const drr_view& view = all[k];
         const std::vector<ray> rays = drr_rays(view);
         const auto traced = clock::now();
         std::vector<float> image = trace(rays);
+        if (bound)
+            summary.certificate.add(
+                planner::certify(image, bound(rays), rays, retrace ? q.tolerance : 0.0, retrace));
         summary.trace_s += seconds_since(traced);
         summary.rays += rays.size();
         if (summary.measured)
-            summary.error.add(
-                measured(image, samples[k], q.tolerance, "view " + std::to_string(k)));
+            summary.error.add(measured(
+                image, verify[k], q.check == planner::tolerance_check::sampled ? q.tolerance : 0.0,
+                "view " + std::to_string(k)));
         if (q.exponential)
             for (float& p : image) p = std::exp(-p);
         const int w = view.resolution[0], h = view.resolution[1];
@@ -729,6 +833,57 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     }
 }
 
+/// This machine's physical memory in bytes; 0 where the system does not say.
+inline std::uint64_t physical_memory() {
+    const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
+    return pages > 0 && page > 0 ? std::uint64_t(pages) * std::uint64_t(page) : 0;
+}
+
+/// "680.0 GB (680000000000 bytes)", "6800 bytes"; in double, as a request's estimate may pass
+/// 2^64 bytes.
+inline std::string bytes_text(double bytes) {
+    char text[80];
+    if (bytes >= 1e9)
+        std::snprintf(text, sizeof text, "%.1f GB (%.0f bytes)", bytes / 1e9, bytes);
+    else if (bytes >= 1e6)
+        std::snprintf(text, sizeof text, "%.1f MB (%.0f bytes)", bytes / 1e6, bytes);
+    else
+        std::snprintf(text, sizeof text, "%.0f bytes", bytes);
+    return text;
+}
+
+/// Refuses, before anything is read, what a request would hold at once (`bytes`, described by
+/// `what`) beyond --max-memory or beyond this machine's memory: a run that cannot fit would
+/// otherwise fail with std::bad_alloc after reading the volume, or be killed.
+inline void check_request_fits(const std::string& what, double bytes, const scene_request& q) {
+    if (q.max_memory && bytes > double(q.max_memory))
+        throw std::invalid_argument(what + " would need " + bytes_text(bytes) +
+                                    ", more than --max-memory " + bytes_text(double(q.max_memory)));
+    const std::uint64_t machine = physical_memory();
+    if (machine && bytes > double(machine))
+        throw std::invalid_argument(what + " would need " + bytes_text(bytes) +
+                                    ", more than this machine's memory of " +
+                                    bytes_text(double(machine)));
+}
+
+/// Bytes a DRR request holds at once, from its options alone: for every view its geometry, its
+/// file name and at most samples_per_view exact samples (ray, index, integral), and for the view
+/// in flight its rays, the backend's records of them (the float backends take rays to the grid's
+/// index space), its image and, for a PNG, its 8-bit pixels, its integrals and the window's
+/// copy of its body values. In double: pixel counts multiply past 2^64.
+inline double drr_request_bytes(const drr_request& q, std::size_t views) {
+    const auto [w, h] = q.explicit_view ? q.explicit_view->resolution : q.geometry.resolution;
+    const double pixels = double(std::max(w, 0)) * double(std::max(h, 0));
+    double per_pixel = sizeof(ray) + sizeof(float);
+    if (q.backend != "scalar") per_pixel += sizeof(shell_ray_record);
+    if (q.format == "png") per_pixel += sizeof(std::uint8_t) + 2 * sizeof(float);
+    const double samples = std::min(pixels, double(q.samples_per_view));
+    const double name = double(output_name(q, 0).size());
+    const double per_view = sizeof(drr_view) + sizeof(std::string) + name +
+                            samples * (sizeof(ray) + sizeof(std::uint32_t) + sizeof(float));
+    return pixels * per_pixel + double(views) * per_view;
+}
+
 } // namespace detail
 
 /// Runs the whole command.
@@ -743,10 +898,24 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     detail::require_input(q.volume);
     const bool scene_input = detail::is_scene(q.volume);
     detail::check_tolerance(q, scene_input);
+    if (q.window && q.format != "png")
+        throw std::invalid_argument("--window sets a PNG's grey levels: add -t png");
+    if (q.window && !((*q.window)[0] < (*q.window)[1] && std::isfinite((*q.window)[0]) &&
+                      std::isfinite((*q.window)[1])))
+        throw std::invalid_argument("--window needs LO below HI, both finite");
+    if (q.prefix.empty())
+        throw std::invalid_argument("-O: the output prefix is empty (outputs are PREFIX0000.EXT; "
+                                    "-O views/drr- writes views/drr-0000." +
+                                    q.format + ")");
 
-    // The outputs next: nothing is read or computed for a run that could not write its images.
-    drr_summary summary;
+    // The request's size next, then the outputs: nothing is read or computed for a run that
+    // could not hold or write its images.
     const std::size_t count = q.explicit_view ? 1 : std::size_t(std::max(q.angles, 1));
+    const auto [w, h] = q.explicit_view ? q.explicit_view->resolution : q.geometry.resolution;
+    detail::check_request_fits(std::to_string(count) + (count == 1 ? " view" : " views") + " of " +
+                                   std::to_string(w) + " x " + std::to_string(h) + " pixels",
+                               detail::drr_request_bytes(q, count), q);
+    drr_summary summary;
     for (std::size_t k = 0; k < count; ++k) {
         summary.files.push_back(output_name(q, k));
         io::check_writable(summary.files.back(), q.force);

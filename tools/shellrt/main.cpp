@@ -21,12 +21,58 @@
 #include <unistd.h>
 
 #include <array>
+#include <charconv>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
+#include <limits>
+#include <map>
 #include <sstream>
 #include <string>
 
 namespace {
+
+/// `text` as a whole number in decimal from lo to hi, rewritten without leading zeros; or what
+/// is wrong with it ("is out of range (LO to HI)").
+template <class T>
+std::string whole_number(std::string& text, T lo, T hi) {
+    const std::size_t sign = !text.empty() && text[0] == '-' ? 1 : 0;
+    if (text.size() == sign || text.find_first_not_of("0123456789", sign) != std::string::npos)
+        return text + " is not a whole number";
+    T value{};
+    const char* end = text.data() + text.size();
+    const auto [stop, error] = std::from_chars(text.data(), end, value);
+    if (error != std::errc{} || stop != end || value < lo || value > hi)
+        return text + " is out of range (" + std::to_string(lo) + " to " + std::to_string(hi) + ")";
+    text = std::to_string(value);
+    return {};
+}
+
+/// A whole number from lo to hi, checked and rewritten before CLI11 converts it: CLI11 reads
+/// "010" as octal, turns "-1" into the largest value of an unsigned option, and saturates a
+/// number past 64 bits. A transform, so that it runs before any other check of the option.
+template <class T>
+CLI::Validator whole(T lo = std::numeric_limits<T>::min(), T hi = std::numeric_limits<T>::max()) {
+    return CLI::Validator([lo, hi](std::string& text) { return whole_number(text, lo, hi); }, "");
+}
+
+/// --max-memory's number before its unit (512M), checked and rewritten as whole() does it, for
+/// the same reasons.
+CLI::Validator byte_count() {
+    return CLI::Validator(
+        [](std::string& text) -> std::string {
+            const std::size_t unit = std::min(text.find_first_not_of("-0123456789"), text.size());
+            std::string number = text.substr(0, unit);
+            if (number.empty()) return text + " is not a byte count (bytes, or 512M, 4G)";
+            const std::string problem =
+                whole_number<std::uint64_t>(number, 0, std::numeric_limits<std::uint64_t>::max());
+            if (!problem.empty()) return text + problem.substr(number.size());
+            text = number + text.substr(unit);
+            return {};
+        },
+        "");
+}
 
 /// --layout and --max-memory, the same on build, drr and trace.
 void add_memory_options(CLI::App* command, shell::rt::scene_request& q) {
@@ -39,9 +85,11 @@ void add_memory_options(CLI::App* command, shell::rt::scene_request& q) {
         ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}));
     command
         ->add_option("--max-memory", q.max_memory,
-                     "refuse, before building, a structure larger than this (bytes, or with a "
-                     "unit: 512M, 4G; K/M/G are powers of 1024)")
-        ->transform(CLI::AsSizeValue(false));
+                     "refuse, before building, a structure larger than this, and before "
+                     "reading, a request whose images and rays would take more (bytes, or with "
+                     "a unit: 512M, 4G; K/M/G are powers of 1024)")
+        ->transform(CLI::AsSizeValue(false))
+        ->transform(byte_count()); // transforms run last added first: this one before the units
 }
 
 /// N numbers from one argument ("512 512", "0 0 1"; commas also separate), as plastimatch takes
@@ -64,12 +112,47 @@ std::array<double, N> numbers(const std::string& option, const std::string& text
     return out;
 }
 
+/// Two pixel counts from one argument ("512 512"), each whole and within an int: a larger count
+/// would wrap into a small or negative one.
+std::array<int, 2> pixel_counts(const std::string& option, const std::string& text) {
+    const auto wh = numbers<2>(option, text);
+    std::array<int, 2> out{};
+    for (std::size_t i = 0; i < 2; ++i) {
+        if (wh[i] != std::floor(wh[i]))
+            throw std::invalid_argument(option + " needs whole pixel counts, not \"" + text + "\"");
+        if (!(wh[i] >= 1 && wh[i] <= std::numeric_limits<int>::max())) {
+            char value[32];
+            std::snprintf(value, sizeof value, "%.17g", wh[i]);
+            throw std::invalid_argument(option + ": " + value + " is out of range (1 to " +
+                                        std::to_string(std::numeric_limits<int>::max()) +
+                                        " pixels)");
+        }
+        out[i] = int(wh[i]);
+    }
+    return out;
+}
+
 /// "1 view", "16 views".
 std::string plural(std::size_t n, const char* noun) {
     return std::to_string(n) + " " + noun + (n == 1 ? "" : "s");
 }
 
-/// The planner's choice and a lossy result's measured error, as drr and trace print them.
+/// --tolerance-check and --seed, for drr and trace.
+void add_tolerance_check(CLI::App& app, shell::rt::scene_request& q) {
+    static const std::map<std::string, shell::planner::tolerance_check> checks{
+        {"certified", shell::planner::tolerance_check::certified},
+        {"sampled", shell::planner::tolerance_check::sampled}};
+    app.add_option("--tolerance-check", q.check,
+                   "certified: every body pixel within the tolerance by construction (a "
+                   "certified bound per pixel, exact retrace where it does not prove it); "
+                   "sampled: checked on random exact rays, a statistical claim")
+        ->transform(CLI::CheckedTransformer(checks, CLI::ignore_case))
+        ->default_str("certified");
+    app.add_option("--seed", q.seed, "of the random exact rays a lossy result is measured on")
+        ->capture_default_str();
+}
+
+/// The planner's choice and what a lossy result proved and measured, as drr and trace print them.
 void print_accuracy(const shell::rt::accuracy_report& a, const std::string& note, bool explain) {
     if (!note.empty()) std::printf("note: %s\n", note.c_str());
     if (!a.plan.empty()) std::printf("planner: %s\n", a.plan.c_str());
@@ -77,14 +160,26 @@ void print_accuracy(const shell::rt::accuracy_report& a, const std::string& note
         for (const std::string& line : a.explain) std::printf("  %s\n", line.c_str());
     if (!a.partition.empty() && a.structure != "dda")
         std::printf("partition: %s\n", a.partition.c_str());
+    const shell::planner::certification& c = a.certificate;
+    if (a.bounded && a.tolerance > 0.0)
+        std::printf("tolerance %g%%: certified on every body pixel (largest certified bound of a "
+                    "pixel kept %.3g%%); %zu of %zu possible body pixels (%.2g%%) retraced "
+                    "exactly, %.2f s\n",
+                    100.0 * a.tolerance, 100.0 * c.worst_bound, c.retraced, c.candidates,
+                    c.candidates ? 100.0 * double(c.retraced) / double(c.candidates) : 0.0,
+                    c.retrace_s);
+    else if (a.bounded)
+        std::printf("lossy partition, no tolerance: certified bound of every body pixel at most "
+                    "%.3g%%\n",
+                    100.0 * c.worst_bound);
     if (!a.measured) return;
-    char stated[48] = "no tolerance stated";
-    if (a.tolerance > 0.0)
-        std::snprintf(stated, sizeof stated, "tolerance %g%%", 100.0 * a.tolerance);
-    std::printf("%s: sampled body rays worst %.3g%%, mean %.3g%% off the exact DDA (%zu body rays "
-                "of %zu sampled)\n",
-                stated, 100.0 * a.error.worst, 100.0 * a.error.mean(), a.error.body_rays,
-                a.error.rays);
+    std::printf("measured on %zu random body rays (seed %llu, apart from the calibration's): worst "
+                "%.3g%%, mean %.3g%% off the exact DDA\n",
+                a.error.body_rays, static_cast<unsigned long long>(a.seed), 100.0 * a.error.worst,
+                100.0 * a.error.mean());
+    if (a.tolerance > 0.0 && !a.bounded)
+        std::printf("tolerance %g%%, sampled check: %s\n", 100.0 * a.tolerance,
+                    shell::planner::sampled_claim(a.error, a.tolerance).c_str());
 }
 
 void accuracy_json(nlohmann::json& out, const shell::rt::accuracy_report& a,
@@ -94,13 +189,23 @@ void accuracy_json(nlohmann::json& out, const shell::rt::accuracy_report& a,
     out["explain"] = a.explain;
     out["partition"] = a.partition;
     out["note"] = note;
+    out["tolerance_check"] = shell::planner::name(a.check);
     if (a.measured)
         out["sample_error"] = {{"worst", a.error.worst},
                                {"mean", a.error.mean()},
                                {"body_rays", a.error.body_rays},
-                               {"rays", a.error.rays}};
+                               {"rays", a.error.rays},
+                               {"seed", a.seed}};
     else
         out["sample_error"] = nullptr;
+    if (a.bounded)
+        out["certificate"] = {{"certified", a.tolerance > 0.0},
+                              {"worst_bound", a.certificate.worst_bound},
+                              {"candidates", a.certificate.candidates},
+                              {"retraced", a.certificate.retraced},
+                              {"retrace_s", a.certificate.retrace_s}};
+    else
+        out["certificate"] = nullptr;
 }
 
 nlohmann::json info_json(const shell::io::volume_info& i) {
@@ -117,6 +222,7 @@ int main(int argc, char** argv) {
     CLI::App app{
         "shellrt: radiological paths and DRRs through CT volumes with the Shell structure"};
     app.require_subcommand(1);
+    app.set_version_flag("--version", "shellrt " SHELLRT_VERSION);
     bool json = false;
 
     std::string info_path;
@@ -177,8 +283,9 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     trace
         ->add_option("--tolerance", tr.tolerance,
-                     "for a CT: relative error every body ray may have, verified on exact rays")
+                     "for a CT: relative error every body ray may have")
         ->capture_default_str();
+    add_tolerance_check(*trace, tr);
     bool trace_explain = false;
     trace->add_flag("--explain", trace_explain, "print the planner's estimates");
     trace->add_option("--backend", tr.backend, "scalar, simd or opencl")->capture_default_str();
@@ -214,14 +321,23 @@ int main(int argc, char** argv) {
         ->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed, narrow")
         ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}))
         ->capture_default_str();
-    bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)");
-    bench->add_option("--drr-size", bo.drr_size, "DRR pixels per side")->capture_default_str();
-    bench->add_option("--views", bo.views, "DRR views")->capture_default_str();
-    bench->add_option("--repeat", bo.repeat, "timed runs per case (median)")->capture_default_str();
+    bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)")
+        ->transform(whole<std::size_t>(1));
+    bench->add_option("--drr-size", bo.drr_size, "DRR pixels per side")
+        ->transform(whole<int>(1))
+        ->capture_default_str();
+    bench->add_option("--views", bo.views, "DRR views")
+        ->transform(whole<int>(1))
+        ->capture_default_str();
+    bench->add_option("--repeat", bo.repeat, "timed runs per case (median)")
+        ->transform(whole<int>(1))
+        ->capture_default_str();
     bench->add_option("--sample", bo.sample, "rays per case checked against the scalar backend")
+        ->transform(whole<std::size_t>(1))
         ->capture_default_str();
     bench->add_option("--device", bo.device, "OpenCL device: index or name");
-    bench->add_option("--work-group", bo.work_group, "work-group size (0: the driver's choice)");
+    bench->add_option("--work-group", bo.work_group, "work-group size (0: the driver's choice)")
+        ->transform(whole<std::size_t>());
     bench->add_option("--csv", bench_csv, "also write every row as CSV");
     bench->add_flag("--json", json, "print every row as JSON instead of tables");
 
@@ -252,6 +368,7 @@ int main(int argc, char** argv) {
     drr->add_option("-o,--isocenter", isocenter,
                     "isocenter \"x y z\" mm (default: the volume's centre)");
     drr->add_option("-a,--angles", q.angles, "number of views, rotating the normal about vup")
+        ->transform(whole<int>(1))
         ->capture_default_str();
     drr->add_option("--start-angle", q.start_angle, "first view's angle, degrees")
         ->capture_default_str();
@@ -269,10 +386,17 @@ int main(int argc, char** argv) {
     drr->add_option("--mu-water", q.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
     drr->add_flag("-e,--exponential", q.exponential, "write exp(-integral) instead");
+    std::vector<std::string> window;
+    drr->add_option("--window", window,
+                    "PNG: the line integrals spread over the grey levels, \"LO HI\" (-e too: "
+                    "its PNG is linear in log transmission, as film; default: the 1st to 99th "
+                    "percentile of the view's body pixels)")
+        ->expected(1, 2);
     drr->add_option("--tolerance", q.tolerance,
                     "relative error every body ray (exact integral >= a tenth of the view's "
-                    "largest) may have, verified on exact rays (default 0: exact)")
+                    "largest) may have (default 0: exact)")
         ->capture_default_str();
+    add_tolerance_check(*drr, q);
     auto* drr_partitioner =
         drr->add_option("--partitioner", q.partitioner, "octree, kdtree, bsp or voxels")
             ->capture_default_str();
@@ -304,7 +428,9 @@ int main(int argc, char** argv) {
     render->add_option("-o,--output", rq.output, "the PNG to write")->required();
     render->add_flag("--force", rq.force, "overwrite an existing image");
     render->add_option("--size", render_size, "image pixels \"W H\"")->capture_default_str();
+    // The range of --resolution is run_render's to state; this keeps a value from wrapping.
     render->add_option("--resolution", rq.resolution, "voxels along the mesh's longest side")
+        ->transform(whole<int>())
         ->capture_default_str();
     render->add_option("--eye", render_eye, "camera position \"x y z\" (default: framing)");
     render->add_option("--look-at", render_look_at, "point looked at (default: mesh centre)");
@@ -445,11 +571,9 @@ int main(int argc, char** argv) {
             return 0;
         }
         if (*render) {
-            const auto wh = numbers<2>("--size", render_size);
-            if (wh[0] != std::floor(wh[0]) || wh[1] != std::floor(wh[1]))
-                throw std::invalid_argument("--size needs whole pixels");
-            rq.width = int(wh[0]);
-            rq.height = int(wh[1]);
+            const auto wh = pixel_counts("--size", render_size);
+            rq.width = wh[0];
+            rq.height = wh[1];
             if (!render_eye.empty()) rq.eye = numbers<3>("--eye", render_eye);
             if (!render_look_at.empty()) rq.look_at = numbers<3>("--look-at", render_look_at);
             rq.from = numbers<3>("--from", render_from);
@@ -504,10 +628,14 @@ int main(int argc, char** argv) {
             }
             return 0;
         }
-        auto r2 = numbers<2>("-r", resolution);
-        if (r2[0] < 1 || r2[1] < 1 || r2[0] != std::floor(r2[0]) || r2[1] != std::floor(r2[1]))
-            throw std::invalid_argument("-r needs two whole pixel counts of at least 1");
-        q.geometry.resolution = {int(r2[0]), int(r2[1])};
+        const auto r2 = pixel_counts("-r", resolution);
+        q.geometry.resolution = {r2[0], r2[1]};
+        if (!window.empty()) {
+            // --window "LO HI" as -r takes its pair, or --window LO HI.
+            const std::string both = window.size() == 1 ? window[0] : window[0] + " " + window[1];
+            const auto lh = numbers<2>("--window", both);
+            q.window = {lh[0], lh[1]};
+        }
         const auto z2 = numbers<2>("-z", size);
         q.geometry.size_mm = {z2[0], z2[1]};
         if (!center.empty()) {

@@ -6,15 +6,26 @@
 
 #include "shell/backends/simd.hpp"
 
+#include <cstdlib>
+#include <stdexcept>
+#include <string>
+
 namespace shellrt {
 
 shell::simd::packet_walks avx2_packet_walks();
 shell::simd::packet_walks avx512_packet_walks();
 
+/// $SHELL_SIMD_ISA (avx512, avx2 or sse2) caps the choice, so that a test run takes each narrower
+/// path on a CPU that has the wider ones (scripts/test runs the simd tests under each cap).
 inline shell::simd::packet_walks widest_packet_walks() {
     const auto cpu = xsimd::available_architectures();
-    if (cpu.avx512bw) return avx512_packet_walks();
-    if (cpu.fma3_avx2) return avx2_packet_walks();
+    const char* env = std::getenv("SHELL_SIMD_ISA");
+    const std::string cap = env ? env : "";
+    if (!cap.empty() && cap != "avx512" && cap != "avx2" && cap != "sse2")
+        throw std::invalid_argument("SHELL_SIMD_ISA must be avx512, avx2 or sse2, not \"" + cap +
+                                    "\"");
+    if (cpu.avx512bw && (cap.empty() || cap == "avx512")) return avx512_packet_walks();
+    if (cpu.fma3_avx2 && cap != "sse2") return avx2_packet_walks();
     return {};
 }
 

@@ -12,8 +12,11 @@
 #include "shell/io/ray_file.hpp"
 #include "simd_dispatch.hpp"
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdio>
+#include <random>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -123,25 +126,30 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
     std::vector<planner::ray_sample> samples;
     const bool sampled =
         !scene && (structure == "auto" || (structure != "dda" && lossy_partition(q)));
+    // Random rays, not every k-th: a file of interleaved detectors would otherwise be
+    // calibrated (and measured) on one of them.
+    auto random_rays = [&](std::size_t count, std::uint64_t seed) {
+        std::mt19937_64 rng(seed);
+        std::uniform_int_distribution<std::size_t> pick(0, rays.size() - 1);
+        planner::ray_sample s;
+        for (std::size_t i = 0; i < std::min(count, rays.size()); ++i)
+            s.indices.push_back(std::uint32_t(pick(rng)));
+        std::sort(s.indices.begin(), s.indices.end());
+        s.indices.erase(std::unique(s.indices.begin(), s.indices.end()), s.indices.end());
+        for (const std::uint32_t i : s.indices) s.rays.push_back(rays[i]);
+        s.exact = scalar::path_integrals(*exact, s.rays);
+        return s;
+    };
     if (sampled) {
         exact = build_dda(v);
-        planner::ray_sample s;
-        const std::size_t stride = std::max<std::size_t>(1, rays.size() / 16384);
-        for (std::size_t i = 0; i < rays.size(); i += stride) {
-            s.indices.push_back(std::uint32_t(i));
-            s.rays.push_back(rays[i]);
-        }
-        s.exact = scalar::path_integrals(*exact, s.rays);
-        samples.push_back(std::move(s));
+        // The calibration's stream is apart from the measurement's (seed + 1, seed).
+        samples.push_back(random_rays(q.samples_per_view, q.seed + 1));
     }
     const bool planned = structure == "auto";
     const planner::cost_model costs = costs_of(chosen);
     std::optional<planner::plan> plan;
     if (planned) {
-        planner::request r;
-        r.tolerance = q.tolerance;
-        r.max_memory = q.max_memory;
-        plan = planner::choose(v, *exact, samples, rays.size(), r, costs);
+        plan = planner::choose(v, *exact, samples, rays.size(), planner_request(q), costs);
         structure = plan->structure;
         summary.plan = plan->why;
         summary.explain = explained(*plan, costs.backend);
@@ -158,13 +166,27 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
         summary.build_s = seconds_since(phase);
         out = trace_through(q, std::move(dda), chosen, rays, summary);
     } else {
-        std::optional<shell_structure<density, L>> built;
+        std::optional<shell_structure<density, L>> built, bound;
+        bool certified = false;
         if (!scene) {
-            auto [hp, parts] = partition_for(q, v, criterion, planned, samples, summary);
-            built = planned_shell<L>(parts, q, device);
-            summary.regions = parts.regions();
+            planner::calibrated_partition c =
+                partition_for(q, v, criterion, planned, samples, summary);
+            built = planned_shell<L>(c.parts, q, device);
+            summary.regions = c.parts.regions();
+            // A lossy partition's certified bound, unless a sampled check was asked for.
+            const bool with_bound = !c.deviations.empty() &&
+                                    q.check == planner::tolerance_check::certified &&
+                                    q.query == "integrals";
+            certified = with_bound && q.tolerance > 0.0;
             // The regions the built Shell makes the sampled rays cross, against the estimate.
-            if (plan) planner::recheck(*plan, *built, samples, costs);
+            if (plan)
+                planner::recheck(*plan, *built, samples, costs, certified ? 2.0 : 1.0,
+                                 certified ? c.unproved : 0.0);
+            if (with_bound && !(plan && plan->structure == "dda")) {
+                bound = planned_shell<L>(planner::revalued(c.parts, c.deviations), q, device);
+                check_fits("the Shell and the Shell of its certified bound",
+                           built->bytes() + bound->bytes(), q, device);
+            }
         } else {
             summary.regions = scene->parts.regions();
         }
@@ -179,11 +201,33 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
             summary.build_s = seconds_since(phase);
             out = trace_through(q, built ? std::move(*built) : std::move(scene->shell), chosen,
                                 rays, summary);
+            if (bound) {
+                const auto start = clock::now();
+                auto on_bound = chosen.place(
+                    std::make_shared<const shell_structure<density, L>>(std::move(*bound)));
+                auto on_exact =
+                    chosen.place(std::make_shared<const dda_structure<density>>(std::move(*exact)));
+                const planner::tracer retrace = [&](std::span<const ray> r) {
+                    return on_exact.path_integrals(r);
+                };
+                summary.bounded = true;
+                summary.certificate = planner::certify(out, on_bound.path_integrals(rays), rays,
+                                                       certified ? q.tolerance : 0.0,
+                                                       certified ? retrace : planner::tracer{});
+                summary.trace_s += seconds_since(start);
+                exact = build_dda(v); // for the measurement below
+            }
         }
     }
-    // A lossy partition's integrals are measured on the samples; region lists are what they are.
+    // A lossy partition's integrals are measured on random rays apart from the calibration's;
+    // region lists are what they are.
     summary.measured = structure != "dda" && sampled && q.query == "integrals";
-    if (summary.measured) summary.error = measured(out, samples.front(), q.tolerance, "the rays");
+    summary.check = q.check;
+    summary.seed = q.seed;
+    if (summary.measured)
+        summary.error =
+            measured(out, random_rays(4096, q.seed),
+                     q.check == planner::tolerance_check::sampled ? q.tolerance : 0.0, "the rays");
     if (q.query == "integrals") write_integrals(q.output, out);
     return summary;
 }
@@ -204,6 +248,19 @@ inline trace_summary run_trace(const trace_request& q) {
     detail::check_tolerance(q, scene_input);
     parse_backend(q.backend);
     io::check_writable(q.output, q.force);
+    // A float32 ray file's size says how many rays it holds, so a file of more than the memory
+    // holds is refused before it is read; a CSV file's count is known only once it is parsed.
+    std::error_code unsized; // a folder, say: read_rays says what is wrong with it
+    const std::uintmax_t file_bytes = std::filesystem::file_size(q.rays, unsized);
+    if (!io::is_csv(q.rays) && !unsized) {
+        const double count = double(file_bytes) / (8 * sizeof(float));
+        double per_ray = sizeof(ray);
+        if (q.backend != "scalar") per_ray += sizeof(shell_ray_record);
+        per_ray += q.query == "integrals" ? sizeof(float) : sizeof(std::vector<region_segment>);
+        char what[64];
+        std::snprintf(what, sizeof what, "%.0f rays", count);
+        detail::check_request_fits(what, count * per_ray, q);
+    }
     const std::vector<ray> rays = io::read_rays(q.rays);
     require_valid(rays);
     return detail::with_layout(detail::layout_for(q, scene_input), [&](auto tag) {

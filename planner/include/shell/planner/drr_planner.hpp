@@ -1,13 +1,15 @@
 /// The planner: from a tolerance, the views, a memory limit and a backend's costs, the fastest
-/// structure that keeps the tolerance, and the partition that keeps it, verified on rays traced
-/// exactly (docs/design.md §10).
+/// structure that keeps the tolerance, and the partition that keeps it (docs/design.md §10).
 ///
 /// A tolerance E means: every body ray (exact integral >= body_fraction of its view's largest)
-/// within E x I_exact. The run traces a lattice of each view's pixels with the exact 3D-DDA; a
-/// partition is accepted only if those rays meet E through it (with a margin for the rays between
-/// them), so the bound is measured, not assumed. The structure is chosen by estimated time, from
-/// the cost model and the CT's own noise floor: where the noise alone forces regions of about a
-/// voxel, the exact DDA is both exact and the fastest, and no partition is built.
+/// within E x I_exact. Kept by construction by default (tolerance_check::certified, certify.hpp):
+/// each pixel's certified bound is traced beside it and every body pixel it does not prove is
+/// retraced exactly; the partition is calibrated on a lattice of each view's pixels traced exactly
+/// so that few need to be. tolerance_check::sampled instead checks the images on random body rays
+/// drawn apart from the calibration's, and states the statistical claim that check supports. The
+/// structure is chosen by estimated time, from the cost model and the CT's own noise floor: where
+/// the noise alone forces regions of about a voxel, the exact DDA is both exact and the fastest,
+/// and no partition is built.
 #pragma once
 
 #include "shell/accuracy.hpp"
@@ -15,6 +17,7 @@
 #include "shell/baselines/dda.hpp"
 #include "shell/drr.hpp"
 #include "shell/partitioners/bsp.hpp"
+#include "shell/planner/certify.hpp"
 #include "shell/planner/cost_model.hpp"
 #include "shell/shell.hpp"
 
@@ -26,6 +29,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <random>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -34,16 +38,37 @@
 
 namespace shell::planner {
 
+/// How a tolerance is kept.
+enum class tolerance_check {
+    /// On every body pixel, by construction: a certified bound per pixel, and an exact retrace
+    /// of each pixel it does not prove (certify.hpp).
+    certified,
+    /// On random body rays drawn apart from the calibration's: a statistical claim, stated as
+    /// such (sampled_claim), and a refusal when one of them is beyond the tolerance.
+    sampled,
+};
+
+inline const char* name(tolerance_check c) {
+    return c == tolerance_check::certified ? "certified" : "sampled";
+}
+
 /// What a run asks of the planner.
 struct request {
-    std::string structure = "auto";       ///< auto (the planner's choice) | shell | dda
-    double tolerance = 0.0;               ///< relative, on body rays; 0: exact
+    std::string structure = "auto"; ///< auto (the planner's choice) | shell | dda
+    double tolerance = 0.0;         ///< relative, on body rays; 0: exact
+    tolerance_check check = tolerance_check::certified;
     std::uint64_t max_memory = 0;         ///< bytes a structure may take; 0: no limit
-    std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to verify
-    /// The share of the tolerance the sampled rays may use: the rays between them may be worse.
-    /// On the head CT at 0.5 % the worst of every body pixel was 1.4x the sampled rays' worst
-    /// (docs/results/planner-calibration.md), which 0.8 did not cover.
+    std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to calibrate
+    /// Sampled check: random rays of each view traced exactly to verify, drawn from `seed`.
+    std::size_t verify_per_view = 4096;
+    std::uint64_t seed = 1;
+    /// Sampled check: the share of the tolerance the calibration's rays may use, since the rays
+    /// between them may be worse. On the head CT at 0.5 % the worst of every body pixel was 1.4x
+    /// the sampled rays' worst (docs/results/planner-calibration.md), which 0.8 did not cover.
     double margin = 0.6;
+    /// Certified check: the share of the calibration's body rays whose bound may fail to prove
+    /// the tolerance (each such pixel of the images is retraced exactly).
+    double retrace_share = 0.02;
 };
 
 /// Rays of one view (or of any ray set) traced exactly: the planner's evidence.
@@ -65,6 +90,42 @@ inline std::vector<ray_sample> sample_views(const dda_structure<density>& dda,
         out.push_back(std::move(s));
     }
     return out;
+}
+
+/// About `count` random pixels of each view, drawn from `seed` (each view its own stream), traced
+/// exactly: a sample independent of the lattice a partition was calibrated on.
+inline std::vector<ray_sample> random_samples(const dda_structure<density>& dda,
+                                              std::span<const drr_view> views, std::size_t count,
+                                              std::uint64_t seed) {
+    std::vector<ray_sample> out;
+    for (std::size_t k = 0; k < views.size(); ++k) {
+        const drr_view& view = views[k];
+        const std::uint64_t pixels = std::uint64_t(view.resolution[0]) * view.resolution[1];
+        std::mt19937_64 rng(seed + 0x9e3779b97f4a7c15ull * (k + 1));
+        std::uniform_int_distribution<std::uint64_t> pick(0, pixels - 1);
+        ray_sample s;
+        for (std::size_t i = 0; i < std::min<std::uint64_t>(count, pixels); ++i)
+            s.indices.push_back(std::uint32_t(pick(rng)));
+        std::sort(s.indices.begin(), s.indices.end());
+        s.indices.erase(std::unique(s.indices.begin(), s.indices.end()), s.indices.end());
+        for (const std::uint32_t i : s.indices) s.rays.push_back(drr_ray(view, i));
+        s.exact = scalar::path_integrals(dda, s.rays);
+        out.push_back(std::move(s));
+    }
+    return out;
+}
+
+/// What a sampled check that found none of `body_rays` independent random body rays beyond the
+/// tolerance supports: with 95 % confidence, at most 3 / body_rays of the body pixels exceed it
+/// (the rule of three; the sample is random, the pixels are not all checked).
+inline std::string sampled_claim(const ray_error& e, double tolerance) {
+    char text[240];
+    std::snprintf(text, sizeof text,
+                  "worst of %zu independent random body rays %.3g%%; with 95%% confidence at most "
+                  "%.2g%% of body pixels exceed %.3g%%",
+                  e.body_rays, 100.0 * e.worst, e.body_rays ? 300.0 / double(e.body_rays) : 100.0,
+                  100.0 * tolerance);
+    return text;
 }
 
 /// The error of traced results (each sample's rays, in order) against the samples' exact ones,
@@ -118,11 +179,16 @@ struct plan {
 
 namespace detail {
 
+/// A region's largest deviation from its value, in noise standard deviations, where the noise
+/// alone sets it (the largest of a few dozen normal voxels).
+inline constexpr double noise_deviations = 3.0;
+
 /// For each body ray of the samples: the relative error that replacing its noisy voxels by
 /// their regions' values costs it, one standard deviation: sigma sqrt(sum of squared chord
-/// lengths through voxels of the body) / I. Returns the 99th percentile.
+/// lengths through voxels of the body) / I; or, `certified`, the certified bound that costs it:
+/// noise_deviations sigma (sum of those chord lengths) / I. Returns the 99th percentile.
 inline double noise_floor(const dda_structure<density>& dda, const std::vector<ray_sample>& samples,
-                          double sigma, float body_value) {
+                          double sigma, float body_value, bool certified) {
     std::vector<ray> rays;
     std::vector<float> exact;
     for (const ray_sample& s : samples) {
@@ -140,13 +206,15 @@ inline double noise_floor(const dda_structure<density>& dda, const std::vector<r
     std::vector<double> floors;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const double length = world_length(rays[i]);
-        double squares = 0.0;
+        double squares = 0.0, sum = 0.0;
         for (const region_segment& s : lists[i])
             if (density::decode(s.attribute) >= body_value) {
                 const double l = (s.t_exit - s.t_enter) * length;
                 squares += l * l;
+                sum += l;
             }
-        floors.push_back(sigma * std::sqrt(squares) / double(exact[i]));
+        floors.push_back((certified ? noise_deviations * sum : std::sqrt(squares)) * sigma /
+                         double(exact[i]));
     }
     std::sort(floors.begin(), floors.end());
     return floors[std::min(floors.size() - 1, floors.size() * 99 / 100)];
@@ -268,9 +336,10 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
     } else {
         const float body = body_value(v);
         p.noise_sigma = noise_sigma(v, body);
-        p.noise_floor = detail::noise_floor(dda, samples, p.noise_sigma, body);
+        const bool certified = q.check == tolerance_check::certified;
+        p.noise_floor = detail::noise_floor(dda, samples, p.noise_sigma, body, certified);
         const double x = p.noise_floor > 0.0 ? q.tolerance / p.noise_floor : 1e9;
-        shell.criterion = "max-deviation, calibrated";
+        shell.criterion = std::string("max-deviation, calibrated, ") + name(q.check);
         if (!model.feasible(x)) {
             shell.feasible = false;
             shell.note = detail::format("the CT's noise alone costs a ray %.2f%% (1 sd, p99): a "
@@ -282,10 +351,17 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
             shell.note = detail::format("tolerance %.1fx the noise floor: about %.0f regions per "
                                         "ray, %.1f voxels per region",
                                         x, per_ray, per_region);
-            // A calibration partitions about twice; the Shell is built once.
+            // A calibration partitions about twice; the Shell is built once, and a certified
+            // check builds and walks its bound's Shell beside it.
             shell.build_s = 2.0 * voxels * costs.partition_voxel_s;
             detail::size_shell(shell, voxels / per_region, per_region, q.max_memory, costs);
-            shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
+            const double walks = certified ? 2.0 : 1.0;
+            shell.trace_s = walks * double(rays) * per_ray * costs.shell_crossing_s;
+            if (certified) {
+                shell.build_s += shell.bytes / 16.0 * costs.shell_build_unit_s;
+                shell.bytes *= 2.0;
+                shell.note += "; the certified bound walks the regions twice";
+            }
         }
     }
     if (shell.feasible && q.max_memory && shell.bytes > double(q.max_memory)) {
@@ -317,60 +393,95 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
 struct calibrated_partition {
     hierarchical_partition regions;
     shell::partition<density> parts;
+    std::vector<float> deviations; ///< each region's largest |voxel - value| (certify.hpp)
     double max_deviation = 0.0;
-    ray_error error;    ///< on the samples
+    ray_error error; ///< on the samples
+    /// The share of the samples' body rays whose certified bound does not prove the tolerance.
+    double unproved = 0.0;
+    /// The certified bound over the tolerance allowed, at the retrace_share-th quantile from the
+    /// top of the samples' body rays: at most 1 where no more than that share is retraced.
+    double bound_score = 0.0;
+    bool held = false;  ///< whether it keeps the tolerance as the request checks it
     int partitions = 0; ///< partitions tried
 };
 
-/// Where the calibration starts: a max-deviation of 2 E times the body's mean value.
-inline double starting_deviation(const volume<float>& v, double tolerance) {
+/// Where the calibration starts: a max-deviation of 2 E times the body's mean value (sampled),
+/// or of E / 4 times it (certified: a bound sums deviations that a sampled error lets cancel).
+inline double starting_deviation(const volume<float>& v, double tolerance,
+                                 tolerance_check check = tolerance_check::sampled) {
     const float lowest = body_value(v);
     double sum = 0.0;
     std::size_t body = 0;
     for (const float x : v.values)
         if (x >= lowest) sum += x, ++body;
-    return body ? 2.0 * tolerance * sum / double(body) : 0.0;
+    const double share = check == tolerance_check::certified ? 0.25 : 2.0;
+    return body ? share * tolerance * sum / double(body) : 0.0;
 }
 
-/// The BSP max-deviation partition at `epsilon` and its samples' error. The samples are traced
-/// through the volume with every voxel set to its region's value, by the DDA: what any structure
-/// over the partition returns, up to rounding.
+/// The BSP max-deviation partition at `epsilon`, its samples' error and their certified bounds.
+/// The samples are traced through the volume with every voxel set to its region's value (and to
+/// its region's deviation, for the bounds), by the DDA: what any structure over the partition
+/// returns, up to rounding.
 inline calibrated_partition partition_at(const volume<float>& v,
-                                         const std::vector<ray_sample>& samples, double epsilon) {
+                                         const std::vector<ray_sample>& samples, double epsilon,
+                                         const request& q) {
     calibrated_partition c;
     c.max_deviation = epsilon;
     c.regions = partitioners::bsp(partitioners::max_deviation(epsilon)).partition_tree(v);
     c.parts = make_partition<density>(v, c.regions.boxes);
-    volume<float> flat(v.grid);
-    for (std::size_t id = 0; id < c.parts.boxes.size(); ++id)
-        for_each_voxel(c.parts.boxes[id],
-                       [&](const index3& p) { flat.at(p) = c.parts.values[id]; });
-    const dda_structure<density> through = build_dda(flat);
+    c.deviations = region_deviations(v, c.parts);
+    const dda_structure<density> through = build_dda(painted(c.parts, c.parts.values));
+    const dda_structure<density> bounds = build_dda(painted(c.parts, c.deviations));
     std::vector<std::vector<float>> traced;
-    for (const ray_sample& s : samples) traced.push_back(scalar::path_integrals(through, s.rays));
+    std::vector<double> scores; // the bound over what the tolerance allows, per body ray
+    std::size_t unproved = 0;
+    for (const ray_sample& s : samples) {
+        traced.push_back(scalar::path_integrals(through, s.rays));
+        const std::vector<float> bound = scalar::path_integrals(bounds, s.rays);
+        const float largest = *std::max_element(s.exact.begin(), s.exact.end());
+        for (std::size_t i = 0; i < s.rays.size(); ++i) {
+            if (!(s.exact[i] >= body_fraction * largest)) continue;
+            const double b = bound[i], allowed = q.tolerance * (double(traced.back()[i]) - b);
+            unproved += !proves(traced.back()[i], b, q.tolerance);
+            scores.push_back(b == 0.0 ? 0.0 : allowed > 0.0 ? b / allowed : 1e30);
+        }
+    }
     c.error = sample_error(samples, traced);
+    if (!scores.empty()) {
+        c.unproved = double(unproved) / double(scores.size());
+        const auto at =
+            scores.begin() + std::ptrdiff_t((1.0 - q.retrace_share) * double(scores.size() - 1));
+        std::nth_element(scores.begin(), at, scores.end());
+        c.bound_score = *at;
+    }
+    c.held = q.check == tolerance_check::certified ? c.bound_score <= 1.0
+                                                   : c.error.worst <= q.margin * q.tolerance;
     return c;
 }
 
-/// The coarsest BSP max-deviation partition found in a few tries whose sampled rays keep
-/// margin x tolerance, starting from `start`: steps by the measured error (which grows about as
-/// epsilon^0.7) until one bound holds and one breaks, then bisects between them. Stops once a
-/// partition holding the target uses 60 % of it, the two bounds are within 30 %, or after six
-/// partitions. Throws, with the numbers, if none of them keeps it.
+/// The coarsest BSP max-deviation partition found in a few tries that keeps the tolerance as the
+/// request checks it, starting from `start`. Sampled: its calibration rays keep margin x
+/// tolerance (their error grows about as epsilon^0.7). Certified: the bounds of all but
+/// retrace_share of its calibration's body rays prove the tolerance (they grow about as
+/// epsilon). Steps by that score until one partition holds and one breaks, then bisects between
+/// them; stops once a partition that holds uses 60 % of what is allowed, the two bounds are
+/// within 30 %, or after six partitions. If none holds: certified, the finest tried (the images
+/// stay within the tolerance, by more retracing); sampled, throws with the numbers.
 inline calibrated_partition calibrate(const volume<float>& v,
                                       const std::vector<ray_sample>& samples, const request& q,
                                       double start) {
-    const double target = q.margin * q.tolerance;
+    const bool certified = q.check == tolerance_check::certified;
     std::optional<calibrated_partition> held, broke;
     double epsilon = start;
     int tries = 0;
     while (tries < 6) {
-        calibrated_partition c = partition_at(v, samples, epsilon);
+        calibrated_partition c = partition_at(v, samples, epsilon, q);
         ++tries;
-        const double worst = c.error.worst;
-        const double step = std::pow(0.85 * target / std::max(worst, 1e-12), 1.0 / 0.7);
-        if (worst <= target) {
-            const bool close = worst >= 0.6 * target || worst == 0.0;
+        // What is used of what is allowed: held at most 1.
+        const double score = certified ? c.bound_score : c.error.worst / (q.margin * q.tolerance);
+        const double step = std::pow(0.85 / std::max(score, 1e-12), certified ? 1.0 : 1.0 / 0.7);
+        if (c.held) {
+            const bool close = score >= 0.6 || score == 0.0;
             held = std::move(c);
             if (close) break;
         } else {
@@ -382,6 +493,10 @@ inline calibrated_partition calibrate(const volume<float>& v,
         } else {
             epsilon *= std::clamp(step, 0.1, 4.0);
         }
+    }
+    if (!held && certified) {
+        broke->partitions = tries;
+        return std::move(*broke);
     }
     if (!held)
         throw std::runtime_error(detail::format("no partition kept the tolerance %.3g on the "
@@ -395,31 +510,43 @@ inline calibrated_partition calibrate(const volume<float>& v,
 
 /// After the build: whether the exact DDA traces a ray faster than a Shell whose measured
 /// regions per ray are `shell_regions_per_ray` (the estimate that chose Shell may have hoped for
-/// fewer).
-inline bool dda_faster(const plan& p, double shell_regions_per_ray, const cost_model& costs) {
-    return p.dda_steps_per_ray * costs.dda_step_s < shell_regions_per_ray * costs.shell_crossing_s;
+/// fewer), walked `walks` times a ray (twice under a certified check: the bound's walk) with a
+/// share `retraced` of the rays traced again through the DDA.
+inline bool dda_faster(const plan& p, double shell_regions_per_ray, const cost_model& costs,
+                       double walks = 1.0, double retraced = 0.0) {
+    const double dda = p.dda_steps_per_ray * costs.dda_step_s;
+    return dda < walks * shell_regions_per_ray * costs.shell_crossing_s + retraced * dda;
 }
 
 /// Measures the built Shell's regions per ray on the samples and turns the plan to the exact DDA
-/// where that traces the run faster after all, saying so.
+/// where that traces the run faster after all, saying so (`walks` and `retraced` as dda_faster).
 template <class Structure>
 void recheck(plan& p, const Structure& built, const std::vector<ray_sample>& samples,
-             const cost_model& costs) {
+             const cost_model& costs, double walks = 1.0, double retraced = 0.0) {
     const double per_ray = scalar::count_walks(built, detail::some_rays(samples)).regions_per_ray();
-    if (!dda_faster(p, per_ray, costs)) return;
+    if (!dda_faster(p, per_ray, costs, walks, retraced)) return;
     p.structure = "dda";
     p.why = detail::format("the exact 3D-DDA: the Shell built crosses %.0f regions per ray against "
                            "the DDA's %.0f voxel steps, slower to trace",
                            per_ray, p.dda_steps_per_ray);
+    if (walks > 1.0)
+        p.why += detail::format(" with its certified bound (%.0f walks a ray, %.1f%% of the rays "
+                                "retraced exactly)",
+                                walks, 100.0 * retraced);
 }
 
 /// DRRs within a tolerance: the one call of the C++ API.
 struct drr_result {
     std::vector<std::vector<float>> images; ///< one per view, row 0 first
     plan chosen;
-    ray_error error;         ///< measured on the sampled rays of the images returned
-    std::size_t regions = 0; ///< of the partition (voxels for the DDA)
-    double build_s = 0.0;    ///< sampling, planning, partition and structure
+    /// Measured on exact rays of the images returned: random ones drawn apart from the
+    /// calibration's (sampled check, and any lossy image), the calibration's own lattice for a
+    /// lossless Shell.
+    ray_error error;
+    bool certified = false;    ///< whether `certificate` holds (a lossy image, certified check)
+    certification certificate; ///< every body pixel within the tolerance, and what it cost
+    std::size_t regions = 0;   ///< of the partition (voxels for the DDA)
+    double build_s = 0.0;      ///< sampling, planning, partition and structure
     double trace_s = 0.0;
 };
 
@@ -460,38 +587,48 @@ class projector {
             chosen_.why = "asked for";
         }
         regions_ = v.grid.voxel_count();
+        std::optional<shell_variant> bound;
         if (chosen_.structure == "shell") {
             if (q.tolerance > 0.0)
                 samples_ = sample_views(*dda_, planning_views, q.samples_per_view);
-            const shell::partition<density> parts =
-                q.tolerance == 0.0
-                    ? make_partition<density>(v, partitioners::bsp(partitioners::max_deviation(0.0))
-                                                     .partition_tree(v)
-                                                     .boxes)
-                    : calibrate(v, samples_, q, starting_deviation(v, q.tolerance)).parts;
-            // In the layout the plan sized: the paper's, or the narrow one under a memory limit.
-            if (chosen_.layout == narrow_layout::name)
-                shell_ = std::make_shared<const shell_structure<density, narrow_layout>>(
-                    build_shell<density, narrow_layout>(parts));
+            calibrated_partition c;
+            if (q.tolerance == 0.0)
+                c.parts = make_partition<density>(
+                    v, partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(v).boxes);
             else
-                shell_ = std::make_shared<const shell_structure<density>>(build_shell(parts));
-            regions_ = parts.regions();
+                c = calibrate(v, samples_, q, starting_deviation(v, q.tolerance, q.check));
+            certified_ = q.tolerance > 0.0 && q.check == tolerance_check::certified;
+            // In the layout the plan sized: the paper's, or the narrow one under a memory limit.
+            shell_ = built(c.parts, chosen_.layout);
+            if (certified_) bound = built(revalued(c.parts, c.deviations), chosen_.layout);
+            regions_ = c.parts.regions();
             if (q.structure == "auto")
-                std::visit([&](const auto& s) { recheck(chosen_, *s, samples_, costs); }, *shell_);
+                std::visit(
+                    [&](const auto& s) {
+                        recheck(chosen_, *s, samples_, costs, certified_ ? 2.0 : 1.0,
+                                certified_ ? c.unproved : 0.0);
+                    },
+                    *shell_);
             if (chosen_.structure == "dda") {
                 shell_.reset();
+                bound.reset();
+                certified_ = false;
                 regions_ = v.grid.voxel_count();
             }
         }
         trace_ = shell_ ? std::visit([&](const auto& s) { return tracing(place(s)); }, *shell_)
                         : tracing(place(dda_));
+        if (bound) {
+            bound_ = std::visit([&](const auto& s) { return tracing(place(s)); }, *bound);
+            exact_ = tracing(place(dda_));
+        }
         build_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }
 
-    /// The views' images, each lossy one measured on its own exact lattice of pixels.
+    /// The views' images, each lossy one certified (certified check) and measured on random
+    /// exact rays of its own.
     drr_result drrs(std::span<const drr_view> views) const {
-        return traced(views, shell_ ? sample_views(*dda_, views, sample_count())
-                                    : std::vector<ray_sample>{});
+        return traced(views, verification(views));
     }
 
     const plan& chosen() const { return chosen_; }
@@ -503,12 +640,29 @@ class projector {
     }
     double build_seconds() const { return build_s_; }
 
-    /// The planning views' images, measured on the lattices the plan was made with.
-    drr_result planning_drrs() const { return traced(planning_views_, samples_); }
+    /// The planning views' images, as drrs(): a lossy one measured on random rays drawn apart
+    /// from the lattices the partition was calibrated on.
+    drr_result planning_drrs() const { return drrs(planning_views_); }
 
   private:
-    /// A structure's path integrals on the backend it was placed on.
-    using tracer = std::function<std::vector<float>(std::span<const ray>)>;
+    using shell_variant =
+        std::variant<std::shared_ptr<const shell_structure<density, paper_layout>>,
+                     std::shared_ptr<const shell_structure<density, narrow_layout>>>;
+
+    static shell_variant built(const shell::partition<density>& parts, const std::string& layout) {
+        if (layout == narrow_layout::name)
+            return std::make_shared<const shell_structure<density, narrow_layout>>(
+                build_shell<density, narrow_layout>(parts));
+        return std::make_shared<const shell_structure<density>>(build_shell(parts));
+    }
+
+    /// Exact rays of each view to measure its images on: none for the DDA; the lattice a lossless
+    /// Shell is checked on; random rays drawn apart from the calibration's for a lossy one.
+    std::vector<ray_sample> verification(std::span<const drr_view> views) const {
+        if (!shell_) return {};
+        if (q_.tolerance == 0.0) return sample_views(*dda_, views, 256);
+        return random_samples(*dda_, views, q_.verify_per_view, q_.seed);
+    }
 
     /// Held by pointer: a structure on a device pool moves but does not copy.
     template <class On>
@@ -518,19 +672,22 @@ class projector {
         };
     }
 
-    /// Rays per view measured: the request's for a tolerance, a few for a lossless Shell.
-    std::size_t sample_count() const { return q_.tolerance > 0.0 ? q_.samples_per_view : 256; }
-
-    /// Traces the views and measures the images on `samples` (one per view, or none: exact).
+    /// Traces the views, certifies them (certified check) and measures the images on `samples`
+    /// (one per view, or none: exact).
     drr_result traced(std::span<const drr_view> views,
                       const std::vector<ray_sample>& samples) const {
         drr_result out;
         out.chosen = chosen_;
         out.regions = regions_;
         out.build_s = build_s_;
+        out.certified = certified_;
         const auto start = std::chrono::steady_clock::now();
         for (const drr_view& view : views) {
-            out.images.push_back(trace_(drr_rays(view)));
+            const std::vector<ray> rays = drr_rays(view);
+            out.images.push_back(trace_(rays));
+            if (certified_)
+                out.certificate.add(
+                    certify(out.images.back(), bound_(rays), rays, q_.tolerance, exact_));
         }
         out.trace_s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -546,10 +703,11 @@ class projector {
     request q_;
     std::shared_ptr<const dda_structure<density>> dda_;
     std::vector<drr_view> planning_views_;
-    std::optional<std::variant<std::shared_ptr<const shell_structure<density, paper_layout>>,
-                               std::shared_ptr<const shell_structure<density, narrow_layout>>>>
-        shell_;
+    std::optional<shell_variant> shell_;
+    bool certified_ = false;
     tracer trace_;
+    tracer bound_; ///< certified check: the bound's Shell
+    tracer exact_; ///< certified check: the exact DDA, for the pixels a bound does not prove
     std::vector<ray_sample> samples_; ///< the planning views' exact lattices
     plan chosen_;
     std::size_t regions_ = 0;

@@ -422,6 +422,28 @@ if(TARGET shellrt)
                         --layout compressed --max-memory 100M --hu-conversion none)
         shellrt_refuses(unknown_layout "zigzag not in"
                         build ${real_ct} -o ${shellrt_scratch}/l.shell --layout zigzag)
+        # A tolerance, each check: what it proved and measured, in the printed line and --json.
+        add_test(NAME shellrt.tolerance.certified
+                 COMMAND shellrt drr ${real_ct} -O ${shellrt_scratch}/certified- -r "64 64"
+                         --structure shell --tolerance 0.01 --force)
+        set_tests_properties(shellrt.tolerance.certified PROPERTIES PASS_REGULAR_EXPRESSION
+            "tolerance 1%: certified on every body pixel \\(largest certified bound of a pixel kept [0-9.e-]+%\\); [0-9]+ of [0-9]+ possible body pixels \\([0-9.e-]+%\\) retraced exactly.*measured on [0-9]+ random body rays \\(seed 1,")
+        add_test(NAME shellrt.tolerance.certified_json
+                 COMMAND shellrt drr ${real_ct} -O ${shellrt_scratch}/certified- -r "64 64"
+                         --structure shell --tolerance 0.01 --force --json)
+        set_tests_properties(shellrt.tolerance.certified_json PROPERTIES PASS_REGULAR_EXPRESSION
+            "\"certificate\": {[^}]*\"retraced\": [0-9]+,[^}]*\"worst_bound\": [0-9.e-]+.*\"tolerance_check\": \"certified\"")
+        add_test(NAME shellrt.tolerance.sampled
+                 COMMAND shellrt drr ${real_ct} -O ${shellrt_scratch}/sampled- -r "64 64"
+                         --structure shell --tolerance 0.01 --tolerance-check sampled --seed 7
+                         --force)
+        set_tests_properties(shellrt.tolerance.sampled PROPERTIES PASS_REGULAR_EXPRESSION
+            "seed 7,.*tolerance 1%, sampled check: worst of [0-9]+ independent random body rays [0-9.e-]+%; with 95% confidence at most [0-9.e-]+% of body pixels exceed 1%")
+        set_tests_properties(shellrt.tolerance.sampled PROPERTIES FAIL_REGULAR_EXPRESSION
+            "certified on every body pixel")
+        shellrt_refuses(unknown_tolerance_check "--tolerance-check: hopeful not in"
+                        drr ${real_ct} -O ${shellrt_scratch}/u --tolerance 0.01
+                        --tolerance-check hopeful)
         add_test(NAME shellrt.info_json COMMAND shellrt info ${real_ct} --json)
         set_tests_properties(shellrt.info_json PROPERTIES PASS_REGULAR_EXPRESSION "\"voxel_type\": \"int16\"")
     endif()

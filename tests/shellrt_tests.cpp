@@ -695,27 +695,41 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
     check_against_oracle(q, mu, 1e-5);
     q.hu_conversion = "auto";
 
-    // A tolerance through Shell: calibrated, measured on the samples, and kept on every body
-    // pixel of the images written (against the exact images above).
-    for (const double tolerance : {0.02, 0.005}) {
-        CAPTURE(tolerance);
-        q.structure = "shell";
-        q.tolerance = tolerance;
-        q.prefix = scratch("tolerance-").string();
-        const rt::drr_summary s = rt::run_drr(q);
-        CHECK(s.measured);
-        CHECK(s.error.worst <= tolerance);
-        CHECK(s.error.body_rays > 0);
-        CHECK(s.partition.find("calibrated") != std::string::npos);
-        CHECK(s.regions < mu.grid.voxel_count());
-        for (std::size_t k = 0; k < s.files.size(); ++k) {
-            const std::vector<float> image = read_raw(s.files[k], 48 * 40),
-                                     truth = read_raw(exact.files[k], 48 * 40);
-            CHECK(relative_error(image, truth).worst <= tolerance);
+    // A tolerance through Shell, each check: calibrated, measured on random rays, and kept on
+    // every body pixel of the images written (against the exact images above); certified, with
+    // its bound and retrace stated.
+    for (const auto check :
+         {planner::tolerance_check::certified, planner::tolerance_check::sampled})
+        for (const double tolerance : {0.02, 0.005}) {
+            CAPTURE(tolerance);
+            CAPTURE(planner::name(check));
+            q.structure = "shell";
+            q.tolerance = tolerance;
+            q.check = check;
+            q.prefix = scratch("tolerance-").string();
+            const rt::drr_summary s = rt::run_drr(q);
+            CHECK(s.measured);
+            CHECK(s.error.worst <= tolerance);
+            CHECK(s.error.body_rays > 0);
+            CHECK(s.partition.find("calibrated") != std::string::npos);
+            CHECK(s.regions < mu.grid.voxel_count());
+            CHECK(s.bounded == (check == planner::tolerance_check::certified));
+            if (s.bounded) {
+                CHECK(s.certificate.pixels == 2u * 48u * 40u);
+                CHECK(s.certificate.candidates > 0);
+                CHECK(s.certificate.worst_bound <= tolerance);
+            }
+            for (std::size_t k = 0; k < s.files.size(); ++k) {
+                const std::vector<float> image = read_raw(s.files[k], 48 * 40),
+                                         truth = read_raw(exact.files[k], 48 * 40);
+                CHECK(relative_error(image, truth).worst <= tolerance);
+            }
         }
-    }
+    q.check = planner::tolerance_check::certified;
 
-    // A lossy partition without a tolerance states its measured error too.
+    // A lossy partition without a tolerance states its measured error and its largest
+    // deviation, which bounds every pixel's error by that times its chord (at most the volume's
+    // diagonal).
     q.tolerance = 0.0;
     q.criterion = 60.0;
     q.bounded = false;
@@ -723,6 +737,19 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
     const rt::drr_summary lossy = rt::run_drr(q);
     CHECK(lossy.measured);
     CHECK(lossy.error.worst > 0.0);
+    CHECK(!lossy.bounded);
+    CHECK(lossy.max_deviation > 0.0);
+    double diagonal = 0.0;
+    for (int a = 0; a < 3; ++a) diagonal += std::pow(mu.grid.dims[a] * mu.grid.spacing[a], 2.0);
+    diagonal = std::sqrt(diagonal);
+    for (std::size_t k = 0; k < lossy.files.size(); ++k) {
+        const std::vector<float> image = read_raw(lossy.files[k], 48 * 40),
+                                 truth = read_raw(exact.files[k], 48 * 40);
+        double worst = 0.0;
+        for (std::size_t i = 0; i < image.size(); ++i)
+            worst = std::max(worst, std::fabs(double(image[i]) - truth[i]));
+        CHECK(worst <= lossy.max_deviation * diagonal * 1.0001);
+    }
 
     // Raw HU through a lossy partition: integrals of air are negative, so a view may have no
     // body to measure; the run says so rather than failing.
@@ -806,4 +833,18 @@ TEST_CASE("shellrt drr: -e PNGs of a real CT spread the body over the grey level
     q.format = "png";
     q.window = std::array<double, 2>{1.0, 0.0};
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--window needs LO below HI"));
+}
+
+TEST_CASE("shellrt drr: a sampled check refuses a view one of its random rays finds beyond it") {
+    planner::ray_sample sample;
+    sample.indices = {0, 1, 2};
+    sample.exact = {10.0f, 10.0f, 10.0f};
+    const std::vector<float> within{10.0f, 10.05f, 9.95f}, beyond{10.0f, 10.2f, 10.0f};
+    CHECK(rt::detail::measured(within, sample, 0.01, "view 0").worst ==
+          doctest::Approx(0.005).epsilon(1e-3));
+    CHECK_THROWS_WITH(rt::detail::measured(beyond, sample, 0.01, "view 3"),
+                      doctest::Contains("view 3: sampled body rays up to 2%"));
+    // Without a tolerance (a certified one, or none) nothing is refused, only measured.
+    CHECK(rt::detail::measured(beyond, sample, 0.0, "view 3").worst ==
+          doctest::Approx(0.02).epsilon(1e-3));
 }

@@ -72,7 +72,17 @@ class DRRResult:
     exact structure)."""
     error_mean: Optional[float] = None
     body_rays: Optional[int] = None
-    """Sampled body rays the error is over; None where nothing was measured."""
+    """Random body rays the error is measured on; None where nothing was measured."""
+    tolerance_check: str = "certified"
+    """How a tolerance is kept: 'certified' (every body pixel, by construction) or 'sampled'."""
+    certified_bound: Optional[float] = None
+    """A certified lossy image: the largest certified relative bound of a pixel kept (every body
+    pixel within the tolerance); None where no bound was traced."""
+    retraced: Optional[int] = None
+    """A certified lossy image: pixels whose bound did not prove the tolerance, traced again
+    exactly; of retrace_candidates, the pixels that may be body pixels."""
+    retrace_candidates: Optional[int] = None
+    retrace_s: Optional[float] = None
     regions: int = 0
     """Regions of the partition traced (voxels for the DDA)."""
     build_s: float = 0.0
@@ -91,6 +101,9 @@ class DRRResult:
         if self.measured:
             fields += [f"error_worst={self.error_worst:.3g}", f"error_mean={self.error_mean:.3g}",
                        f"body_rays={self.body_rays}"]
+        if self.certified_bound is not None:
+            fields += [f"certified_bound={self.certified_bound:.3g}",
+                       f"retraced={self.retraced}"]
         fields += [f"regions={self.regions}", f"build_s={self.build_s:.3g}",
                    f"trace_s={self.trace_s:.3g}"]
         return f"DRRResult({', '.join(fields)})"

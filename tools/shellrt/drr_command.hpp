@@ -103,10 +103,12 @@ struct accuracy_report {
     std::uint64_t seed = 1; ///< of the random rays `error` is measured on
     bool measured = false;  ///< whether `error` was measured (a lossy result)
     ray_error error;        ///< over random body rays, drawn apart from the calibration's
-    /// Whether `certificate` is there (a lossy partition of a volume): with a certified
-    /// tolerance every body pixel within it; without a tolerance, the largest certified bound.
+    /// Whether `certificate` is there (a certified tolerance): every body pixel within it.
     bool bounded = false;
     planner::certification certificate;
+    /// A lossy partition of a volume: the largest |voxel - region value|, so a ray is off by at
+    /// most that times its chord through the volume; 0 where none is known (exact, or a scene).
+    double max_deviation = 0.0;
 };
 
 struct drr_summary : accuracy_report {
@@ -116,9 +118,10 @@ struct drr_summary : accuracy_report {
     std::size_t regions = 0;
     double voxels_per_region = 1.0;
     std::size_t structure_bytes = 0;
-    double read_s = 0.0;  ///< reading the volume or the scene, converting its values
-    double plan_s = 0.0;  ///< exact samples and the planner
-    double build_s = 0.0; ///< partition and structure (and its upload)
+    std::size_t bound_bytes = 0; ///< of the certified bound's structure, beside it
+    double read_s = 0.0;         ///< reading the volume or the scene, converting its values
+    double plan_s = 0.0;         ///< exact samples and the planner
+    double build_s = 0.0;        ///< partition and structure (and its upload)
     double trace_s = 0.0;
     std::size_t rays = 0;
     std::string device;
@@ -300,14 +303,16 @@ inline constexpr const char* layouts_by_speed[] = {"paper", "faces", "compressed
 template <class F>
 void with_fitting_layout(const shell::partition<density>& parts, const scene_request& q,
                          const opencl::device_info* device, std::vector<std::string>& explain,
-                         F&& f) {
+                         F&& f, int copies = 1) {
+    // A certified tolerance builds the same Shell twice: over the values and over the bound's.
+    const std::string also = copies > 1 ? " and its certified bound's" : "";
     if (!q.layout.empty() || (!q.max_memory && !device)) {
         with_layout(q.layout.empty() ? "paper" : q.layout, [&](auto tag) {
             using L = typename decltype(tag)::type;
             const shell_plan<L> plan = plan_shell<L>(parts);
             check_fits("the " + std::string(L::name) + "-layout Shell of " +
-                           std::to_string(parts.regions()) + " regions",
-                       plan.bytes(), q, device);
+                           std::to_string(parts.regions()) + " regions" + also,
+                       std::uint64_t(copies) * plan.bytes(), q, device);
             f(tag, plan);
         });
         return;
@@ -317,18 +322,19 @@ void with_fitting_layout(const shell::partition<density>& parts, const scene_req
         const bool fits = with_layout(name, [&](auto tag) {
             using L = typename decltype(tag)::type;
             const shell_plan<L> plan = plan_shell<L>(parts);
+            const std::uint64_t bytes = std::uint64_t(copies) * plan.bytes();
             try {
                 check_fits("the " + std::string(L::name) + "-layout Shell of " +
-                               std::to_string(parts.regions()) + " regions",
-                           plan.bytes(), q, device);
+                               std::to_string(parts.regions()) + " regions" + also,
+                           bytes, q, device);
             } catch (const std::invalid_argument& e) {
-                explain.push_back(std::string("layout ") + name + ": planned " +
-                                  megabytes(plan.bytes()) + ", does not fit");
+                explain.push_back(std::string("layout ") + name + ": planned " + megabytes(bytes) +
+                                  ", does not fit");
                 refused = e.what();
                 return false;
             }
-            explain.push_back(std::string("layout ") + name + ": planned " +
-                              megabytes(plan.bytes()) + ", fits: chosen");
+            explain.push_back(std::string("layout ") + name + ": planned " + megabytes(bytes) +
+                              ", fits: chosen");
             f(tag, plan);
             return true;
         });
@@ -727,11 +733,11 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         summary.structure_bytes = built.bytes();
         trace = on_backend(std::move(built));
     };
-    // A lossy partition's certified bound: the same structure over the regions' deviations.
+    // A certified tolerance's bound: the same structure over the regions' deviations.
     auto serve_bound = [&](auto built, const std::string& what) {
-        check_fits(what + " of the certified bound", summary.structure_bytes + built.bytes(), q,
-                   device);
-        summary.structure_bytes += built.bytes();
+        check_fits(what + " and " + what + " of its certified bound",
+                   summary.structure_bytes + built.bytes(), q, device);
+        summary.bound_bytes = built.bytes();
         bound = on_backend(std::move(built));
     };
     report(progress, "building the " + structure + " structure");
@@ -754,41 +760,45 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         const shell::partition<density>& parts = c.parts;
         summary.regions = parts.regions();
         summary.voxels_per_region = parts.mean_voxels_per_region();
-        // The bound is walked unless a sampled check was asked for: certified, it keeps the
-        // tolerance; without a tolerance, a lossy partition states it.
-        const bool with_bound =
-            !c.deviations.empty() && q.check == planner::tolerance_check::certified;
-        const bool certified = with_bound && q.tolerance > 0.0;
+        // A certified tolerance walks the bound beside the image; any lossy partition states the
+        // largest deviation of a voxel from its region's value.
+        const bool certified = q.tolerance > 0.0 && q.check == planner::tolerance_check::certified;
+        if (!c.deviations.empty())
+            summary.max_deviation = *std::max_element(c.deviations.begin(), c.deviations.end());
         if (structure == "shell") {
-            with_fitting_layout(parts, q, device, summary.explain, [&](auto tag, const auto& p) {
-                using M = typename decltype(tag)::type;
-                shell_structure<density, M> built = build_shell<density, M>(parts, p);
-                if (plan)
-                    planner::recheck(*plan, built, samples, costs, certified ? 2.0 : 1.0,
-                                     certified ? c.unproved : 0.0);
-                if (plan && plan->structure == "dda") {
-                    structure = summary.structure = "dda";
-                    summary.plan = plan->why;
-                    summary.regions = v.grid.voxel_count();
-                    summary.voxels_per_region = 1.0;
-                    serve(std::move(*exact));
-                    exact.reset();
-                } else {
-                    summary.layout = M::name;
-                    serve(std::move(built));
-                    if (with_bound)
-                        serve_bound(build_shell<density, M>(planner::revalued(parts, c.deviations)),
-                                    "the Shell");
-                }
-            });
+            with_fitting_layout(
+                parts, q, device, summary.explain,
+                [&](auto tag, const auto& p) {
+                    using M = typename decltype(tag)::type;
+                    shell_structure<density, M> built = build_shell<density, M>(parts, p);
+                    if (plan)
+                        planner::recheck(*plan, built, samples, costs, certified ? 2.0 : 1.0,
+                                         certified ? c.unproved : 0.0);
+                    if (plan && plan->structure == "dda") {
+                        structure = summary.structure = "dda";
+                        summary.plan = plan->why;
+                        summary.regions = v.grid.voxel_count();
+                        summary.voxels_per_region = 1.0;
+                        serve(std::move(*exact));
+                        exact.reset();
+                    } else {
+                        summary.layout = M::name;
+                        serve(std::move(built));
+                        if (certified)
+                            serve_bound(
+                                build_shell<density, M>(planner::revalued(parts, c.deviations)),
+                                "the Shell");
+                    }
+                },
+                certified ? 2 : 1);
         } else {
             serve(build_kdrope(parts, c.regions.tree));
-            if (with_bound)
+            if (certified)
                 serve_bound(build_kdrope(planner::revalued(parts, c.deviations), c.regions.tree),
                             "the Kd-rope");
         }
         // The exact DDA retraces the pixels a certified bound does not prove.
-        if (bound && certified) retrace = on_backend(exact ? std::move(*exact) : build_dda(v));
+        if (certified) retrace = on_backend(exact ? std::move(*exact) : build_dda(v));
     }
     summary.build_s = seconds_since(phase);
 
@@ -807,7 +817,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
         std::vector<float> image = trace(rays);
         if (bound)
             summary.certificate.add(
-                planner::certify(image, bound(rays), rays, retrace ? q.tolerance : 0.0, retrace));
+                planner::certify(image, bound(rays), rays, q.tolerance, retrace));
         summary.trace_s += seconds_since(traced);
         summary.rays += rays.size();
         if (summary.measured)
@@ -827,7 +837,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
                 std::sqrt(view.v[0] * view.v[0] + view.v[1] * view.v[1] + view.v[2] * view.v[2]);
             io::write_mha_2d(file, w, h, {du, dv}, image.data());
         } else {
-            io::write_png(file, w, h, png_pixels(image, q.exponential));
+            io::write_png(file, w, h, png_pixels(image, q.exponential, q.window));
         }
         report(progress, "view " + std::to_string(k + 1) + "/" + std::to_string(all.size()));
     }

@@ -27,7 +27,6 @@
 #include <cstdio>
 #include <iostream>
 #include <limits>
-#include <map>
 #include <sstream>
 #include <string>
 
@@ -139,14 +138,16 @@ std::string plural(std::size_t n, const char* noun) {
 
 /// --tolerance-check and --seed, for drr and trace.
 void add_tolerance_check(CLI::App& app, shell::rt::scene_request& q) {
-    static const std::map<std::string, shell::planner::tolerance_check> checks{
-        {"certified", shell::planner::tolerance_check::certified},
-        {"sampled", shell::planner::tolerance_check::sampled}};
-    app.add_option("--tolerance-check", q.check,
-                   "certified: every body pixel within the tolerance by construction (a "
-                   "certified bound per pixel, exact retrace where it does not prove it); "
-                   "sampled: checked on random exact rays, a statistical claim")
-        ->transform(CLI::CheckedTransformer(checks, CLI::ignore_case))
+    app.add_option_function<std::string>(
+           "--tolerance-check",
+           [&q](const std::string& check) {
+               q.check = check == "sampled" ? shell::planner::tolerance_check::sampled
+                                            : shell::planner::tolerance_check::certified;
+           },
+           "certified: every body pixel within the tolerance by construction (a certified "
+           "bound per pixel, exact retrace where it does not prove it); sampled: checked on "
+           "random exact rays, a statistical claim")
+        ->check(CLI::IsMember({"certified", "sampled"}))
         ->default_str("certified");
     app.add_option("--seed", q.seed, "of the random exact rays a lossy result is measured on")
         ->capture_default_str();
@@ -168,10 +169,10 @@ void print_accuracy(const shell::rt::accuracy_report& a, const std::string& note
                     100.0 * a.tolerance, 100.0 * c.worst_bound, c.retraced, c.candidates,
                     c.candidates ? 100.0 * double(c.retraced) / double(c.candidates) : 0.0,
                     c.retrace_s);
-    else if (a.bounded)
-        std::printf("lossy partition, no tolerance: certified bound of every body pixel at most "
-                    "%.3g%%\n",
-                    100.0 * c.worst_bound);
+    if (a.max_deviation > 0.0 && a.tolerance == 0.0)
+        std::printf("lossy partition, no tolerance: every voxel within %.3g of its region's value, "
+                    "so a ray is off by at most that times its chord through the volume\n",
+                    a.max_deviation);
     if (!a.measured) return;
     std::printf("measured on %zu random body rays (seed %llu, apart from the calibration's): worst "
                 "%.3g%%, mean %.3g%% off the exact DDA\n",
@@ -198,9 +199,9 @@ void accuracy_json(nlohmann::json& out, const shell::rt::accuracy_report& a,
                                {"seed", a.seed}};
     else
         out["sample_error"] = nullptr;
+    out["max_deviation"] = a.max_deviation;
     if (a.bounded)
-        out["certificate"] = {{"certified", a.tolerance > 0.0},
-                              {"worst_bound", a.certificate.worst_bound},
+        out["certificate"] = {{"worst_bound", a.certificate.worst_bound},
                               {"candidates", a.certificate.candidates},
                               {"retraced", a.certificate.retraced},
                               {"retrace_s", a.certificate.retrace_s}};
@@ -677,6 +678,7 @@ int main(int argc, char** argv) {
                                {"regions", s.regions},
                                {"voxels_per_region", s.voxels_per_region},
                                {"structure_bytes", s.structure_bytes},
+                               {"bound_bytes", s.bound_bytes},
                                {"read_s", s.read_s},
                                {"plan_s", s.plan_s},
                                {"build_s", s.build_s},
@@ -691,13 +693,16 @@ int main(int argc, char** argv) {
             std::cout << out.dump(2) << "\n";
         } else {
             const std::size_t views = s.files.size();
-            std::printf("%s -> %s%s; %s%s%s over %zu %s (%.2f voxels/region, %.1f MB); read %.2f "
-                        "s, plan %.2f s, build %.2f s, %s in %.3f s (%.3g rays/s) on %s%s\n",
+            char bound[64] = "";
+            if (s.bound_bytes)
+                std::snprintf(bound, sizeof bound, " + %.1f MB its bound's", s.bound_bytes / 1e6);
+            std::printf("%s -> %s%s; %s%s%s over %zu %s (%.2f voxels/region, %.1f MB%s); read "
+                        "%.2f s, plan %.2f s, build %.2f s, %s in %.3f s (%.3g rays/s) on %s%s\n",
                         plural(views, "view").c_str(), s.files.front().c_str(),
                         views > 1 ? (" ... " + s.files.back()).c_str() : "", s.structure.c_str(),
                         s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions,
                         s.structure == "dda" ? "voxels" : "regions", s.voxels_per_region,
-                        s.structure_bytes / 1e6, s.read_s, s.plan_s, s.build_s,
+                        s.structure_bytes / 1e6, bound, s.read_s, s.plan_s, s.build_s,
                         plural(s.rays, "ray").c_str(), s.trace_s, double(s.rays) / s.trace_s,
                         q.backend.c_str(), s.device.empty() ? "" : (" (" + s.device + ")").c_str());
             print_accuracy(s, s.note, explain);

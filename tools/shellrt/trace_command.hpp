@@ -173,16 +173,17 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
                 partition_for(q, v, criterion, planned, samples, summary);
             built = planned_shell<L>(c.parts, q, device);
             summary.regions = c.parts.regions();
-            // A lossy partition's certified bound, unless a sampled check was asked for.
-            const bool with_bound = !c.deviations.empty() &&
-                                    q.check == planner::tolerance_check::certified &&
-                                    q.query == "integrals";
-            certified = with_bound && q.tolerance > 0.0;
+            // A certified tolerance walks the bound beside the integrals; any lossy partition
+            // states the largest deviation of a voxel from its region's value.
+            certified = q.tolerance > 0.0 && q.check == planner::tolerance_check::certified &&
+                        q.query == "integrals";
+            if (!c.deviations.empty())
+                summary.max_deviation = *std::max_element(c.deviations.begin(), c.deviations.end());
             // The regions the built Shell makes the sampled rays cross, against the estimate.
             if (plan)
                 planner::recheck(*plan, *built, samples, costs, certified ? 2.0 : 1.0,
                                  certified ? c.unproved : 0.0);
-            if (with_bound && !(plan && plan->structure == "dda")) {
+            if (certified && !(plan && plan->structure == "dda")) {
                 bound = planned_shell<L>(planner::revalued(c.parts, c.deviations), q, device);
                 check_fits("the Shell and the Shell of its certified bound",
                            built->bytes() + bound->bytes(), q, device);
@@ -212,8 +213,7 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
                 };
                 summary.bounded = true;
                 summary.certificate = planner::certify(out, on_bound.path_integrals(rays), rays,
-                                                       certified ? q.tolerance : 0.0,
-                                                       certified ? retrace : planner::tracer{});
+                                                       q.tolerance, retrace);
                 summary.trace_s += seconds_since(start);
                 exact = build_dda(v); // for the measurement below
             }

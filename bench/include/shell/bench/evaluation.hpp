@@ -188,9 +188,12 @@ inline std::vector<shell::drr_view> drr_views(const shell::grid& g, const option
     return out;
 }
 
-/// The partition a criterion asks for, with its split tree.
+/// The partition a criterion asks for, with its split tree; a tolerance's is calibrated for its
+/// certified check (shell/planner/certify.hpp), whose share of unproved calibration rays goes to
+/// `unproved`.
 inline shell::hierarchical_partition partition(const options::criterion& k,
-                                               const shell::volume<float>& mu, const options& opt) {
+                                               const shell::volume<float>& mu, const options& opt,
+                                               double& unproved) {
     namespace p = shell::partitioners;
     if (k.partitioner == "tolerance") {
         if (opt.views < 1)
@@ -199,7 +202,10 @@ inline shell::hierarchical_partition partition(const options::criterion& k,
         const auto samples = planner::sample_views(dda, drr_views(mu.grid, opt), 16384);
         planner::request q;
         q.tolerance = k.hu;
-        return planner::calibrate(mu, samples, q, planner::starting_deviation(mu, k.hu)).regions;
+        planner::calibrated_partition c = planner::calibrate(
+            mu, samples, q, planner::starting_deviation(mu, k.hu, q.check));
+        unproved = c.unproved;
+        return std::move(c.regions);
     }
     const double bound = shell::attenuation_difference(k.hu);
     if (k.partitioner == "bsp")
@@ -250,7 +256,8 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
     std::vector<std::unique_ptr<candidate>> candidates;
     for (const options::criterion& k : opt.criteria) {
         auto start = std::chrono::steady_clock::now();
-        const auto hp = partition(k, mu, opt);
+        double unproved = 0.0;
+        const auto hp = partition(k, mu, opt, unproved);
         const auto parts = shell::make_partition<shell::density>(mu, hp.boxes);
         const double partition_s = seconds_since(start);
         const double vpr = parts.mean_voxels_per_region();
@@ -281,6 +288,16 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
                 });
         }
         add("Kd-rope", "", [&] { return shell::build_kdrope(parts, hp.tree); });
+        // A certified tolerance walks its bound beside the image: the paper-layout Shell over the
+        // regions' deviations, timed on the same rays.
+        if (k.partitioner == "tolerance") {
+            add("Shell bound", "", [&] {
+                return shell::build_shell(
+                    planner::revalued(parts, planner::region_deviations(mu, parts)));
+            });
+            say(out, "| (calibration: %.2f%% of the body rays' bounds unproved, retraced) |\n",
+                100.0 * unproved);
+        }
     }
     const auto dda = std::make_shared<const shell::dda_structure<>>(shell::build_dda(mu));
     candidates.push_back(
@@ -342,7 +359,8 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
                         kernel_of(r, [](const candidate& c) { return c.layout == "paper"; }) /
                         r.kernel_s;
             }
-            if (!rc.drr) continue;
+            // A bound is no image: its error against the DDA means nothing.
+            if (!rc.drr || r.structure->name == "Shell bound") continue;
             // Error against the exact 3D-DDA over the body rays (shell/accuracy.hpp).
             const ray_error e = relative_error(images[k], images.back());
             r.drr_max = e.worst;

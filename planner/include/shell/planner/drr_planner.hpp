@@ -104,10 +104,13 @@ inline std::vector<ray_sample> random_samples(const dda_structure<density>& dda,
         std::mt19937_64 rng(seed + 0x9e3779b97f4a7c15ull * (k + 1));
         std::uniform_int_distribution<std::uint64_t> pick(0, pixels - 1);
         ray_sample s;
-        for (std::size_t i = 0; i < std::min<std::uint64_t>(count, pixels); ++i)
-            s.indices.push_back(std::uint32_t(pick(rng)));
-        std::sort(s.indices.begin(), s.indices.end());
-        s.indices.erase(std::unique(s.indices.begin(), s.indices.end()), s.indices.end());
+        if (count >= pixels) { // a small view: every pixel
+            for (std::uint64_t i = 0; i < pixels; ++i) s.indices.push_back(std::uint32_t(i));
+        } else {
+            for (std::size_t i = 0; i < count; ++i) s.indices.push_back(std::uint32_t(pick(rng)));
+            std::sort(s.indices.begin(), s.indices.end());
+            s.indices.erase(std::unique(s.indices.begin(), s.indices.end()), s.indices.end());
+        }
         for (const std::uint32_t i : s.indices) s.rays.push_back(drr_ray(view, i));
         s.exact = scalar::path_integrals(dda, s.rays);
         out.push_back(std::move(s));

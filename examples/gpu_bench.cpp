@@ -150,11 +150,14 @@ void export_views(shell::volume<float> mu, const options& opt, const std::string
         const std::string exact = "exact-" + std::to_string(v) + ".raw";
         write_raw(dir + "/" + exact, image);
         const shell::drr_view& w = views[v];
+        // The pixel the detector's centre lies on, resolved (a negative one means the middle).
+        const double c0 = w.center_px[0] < 0.0 ? 0.5 * (w.resolution[0] - 1) : w.center_px[0];
+        const double r0 = w.center_px[1] < 0.0 ? 0.5 * (w.resolution[1] - 1) : w.center_px[1];
         json << (v ? "," : "") << "\n  {\"source\": " << json_vec(w.source)
              << ", \"center\": " << json_vec(w.center) << ", \"u\": " << json_vec(w.u)
              << ", \"v\": " << json_vec(w.v) << ", \"resolution\": [" << w.resolution[0] << ", "
-             << w.resolution[1] << "], \"center_px\": [" << w.center_px[0] << ", " << w.center_px[1]
-             << "], \"exact\": \"" << exact << "\", \"ours_kernel_s\": " << median(kernel)
+             << w.resolution[1] << "], \"center_px\": [" << c0 << ", " << r0 << "], \"exact\": \""
+             << exact << "\", \"ours_kernel_s\": " << median(kernel)
              << ", \"ours_total_s\": " << median(total) << "}";
         std::printf("view %zu: 3D-DDA kernel %.3f ms, geometry to host image %.3f ms\n", v,
                     median(kernel) * 1e3, median(total) * 1e3);

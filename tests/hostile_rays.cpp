@@ -215,7 +215,8 @@ int main(int argc, char** argv) {
     for (const backend_kind kind : kinds) {
         // The simd backend on the widest instruction set this CPU has, as shellrt places it.
         const backend_choice chosen(kind, device, nullptr, shellrt::widest_packet_walks());
-        if (chosen.devices()) devices = "; OpenCL: " + chosen.description();
+        if (chosen.devices()) devices += "; OpenCL: " + chosen.description();
+        if (kind == backend_kind::simd) devices += "; " + chosen.description();
         auto place = [&](const auto& st) {
             return chosen.place(std::make_shared<const std::decay_t<decltype(st)>>(st));
         };

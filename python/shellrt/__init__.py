@@ -126,14 +126,15 @@ def _pair(value, name: str) -> tuple:
 
 def _request(sad, sid, resolution, size, normal, vup, center, isocenter, angles, start_angle,
              angle_step, tolerance, structure, hu_conversion, mu_water, backend, device,
-             max_memory, samples_per_view):
+             max_memory, samples_per_view, tolerance_check="certified", seed=1):
     w, h = (int(v) for v in _pair(resolution, "resolution"))
     return _core._drr_request(
         float(sad), float(sid), tuple(normal), tuple(vup), (w, h), _pair(size, "size"),
         None if center is None else _pair(center, "center"),
         None if isocenter is None else tuple(isocenter), int(angles), float(start_angle),
         None if angle_step is None else float(angle_step), float(tolerance), structure,
-        hu_conversion, float(mu_water), backend, device, int(max_memory), int(samples_per_view))
+        hu_conversion, float(mu_water), backend, device, int(max_memory), int(samples_per_view),
+        tolerance_check, int(seed))
 
 
 def drr(
@@ -159,6 +160,8 @@ def drr(
     device: str = "",
     max_memory: int = 0,
     samples_per_view: int = 16384,
+    tolerance_check: str = "certified",
+    seed: int = 1,
 ) -> DRRResult:
     """Cone-beam DRRs of a volume or a scene, with plastimatch's geometry (shellrt drr).
 
@@ -169,7 +172,10 @@ def drr(
     every angle_step degrees (default 360 / angles).
 
     A Volume is planned by shell::planner::drrs: tolerance E (relative, on body rays; 0 exact)
-    and structure 'auto' (the planner's choice), 'shell' or 'dda'. A Scene is traced through its
+    and structure 'auto' (the planner's choice), 'shell' or 'dda'. tolerance_check 'certified'
+    keeps E on every body pixel by construction (a certified bound per pixel, exact retrace of
+    each pixel it does not prove: certified_bound, retraced); 'sampled' checks it on random exact
+    rays drawn from seed and raises RuntimeError where one of them is beyond E. A Scene is traced through its
     own Shell ('shell', or 'kdrope' or 'dda' over its regions). Either is traced on backend
     'simd' (float packets of rays on every core, the default), 'scalar' (double, the reference)
     or 'opencl' (device: an index or text of devices()).
@@ -180,7 +186,7 @@ def drr(
     """
     request = _request(sad, sid, resolution, size, normal, vup, center, isocenter, angles,
                        start_angle, angle_step, tolerance, structure, hu_conversion, mu_water,
-                       backend, device, max_memory, samples_per_view)
+                       backend, device, max_memory, samples_per_view, tolerance_check, seed)
     if isinstance(source, Scene):
         out = _core._drr_scene(source, request, bool(exponential))
     elif isinstance(source, Volume):
@@ -199,15 +205,17 @@ class Projector:
     volume's centre), weighing the build against ``expected_drrs`` images of that size. Then
     ``projector.drr(...)`` traces any views through what it built: the same geometry keywords,
     each defaulting to the planning geometry's (one view, at start_angle 0).
-    With a tolerance, each call's images are measured on a lattice of their own pixels traced
-    exactly and refused (RuntimeError) beyond it, as drr's are. The images are traced on
+    With a tolerance, each call's images are certified on every body pixel (tolerance_check
+    'certified') or measured on random exact rays of their own and refused (RuntimeError) beyond
+    it ('sampled'), as drr's are. The images are traced on
     ``backend`` ('simd', 'scalar' or 'opencl', with ``device``), as drr's.
     """
 
     def __init__(self, volume: Volume, *, tolerance: float = 0.0, structure: str = "auto",
                  hu_conversion: str = "auto", mu_water: float = MU_WATER, max_memory: int = 0,
                  samples_per_view: int = 16384, expected_drrs: int = 100, backend: str = "simd",
-                 device: str = "", **planning_views):
+                 device: str = "", tolerance_check: str = "certified", seed: int = 1,
+                 **planning_views):
         if not isinstance(volume, Volume):
             raise TypeError("Projector takes a shellrt.Volume "
                             "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
@@ -217,7 +225,8 @@ class Projector:
         request = _request(**geometry, tolerance=tolerance, structure=structure,
                            hu_conversion=hu_conversion, mu_water=mu_water, backend=backend,
                            device=device, max_memory=max_memory,
-                           samples_per_view=samples_per_view)
+                           samples_per_view=samples_per_view, tolerance_check=tolerance_check,
+                           seed=seed)
         self._core = _core._projector(volume, request, int(expected_drrs))
 
     structure = property(lambda self: self._core.structure, doc="'dda' or 'shell'.")

@@ -190,17 +190,21 @@ nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& values,
     return nb::ndarray<nb::numpy, T>(held->data(), shape, owner);
 }
 
-rt::drr_request drr_request_of(double sad, double sid, const vec3& normal, const vec3& vup,
-                               const std::array<int, 2>& resolution,
-                               const std::array<double, 2>& size,
-                               const std::optional<std::array<double, 2>>& center,
-                               const std::optional<vec3>& isocenter, int angles, double start_angle,
-                               const std::optional<double>& angle_step, double tolerance,
-                               const std::string& structure, const std::string& hu_conversion,
-                               double mu_water, const std::string& backend,
-                               const std::string& device, std::uint64_t max_memory,
-                               std::size_t samples_per_view) {
+rt::drr_request drr_request_of(
+    double sad, double sid, const vec3& normal, const vec3& vup,
+    const std::array<int, 2>& resolution, const std::array<double, 2>& size,
+    const std::optional<std::array<double, 2>>& center, const std::optional<vec3>& isocenter,
+    int angles, double start_angle, const std::optional<double>& angle_step, double tolerance,
+    const std::string& structure, const std::string& hu_conversion, double mu_water,
+    const std::string& backend, const std::string& device, std::uint64_t max_memory,
+    std::size_t samples_per_view, const std::string& tolerance_check, std::uint64_t seed) {
     rt::drr_request q;
+    if (tolerance_check != "certified" && tolerance_check != "sampled")
+        throw std::invalid_argument("tolerance_check must be 'certified' or 'sampled', not '" +
+                                    tolerance_check + "'");
+    q.check = tolerance_check == "sampled" ? shell::planner::tolerance_check::sampled
+                                           : shell::planner::tolerance_check::certified;
+    q.seed = seed;
     q.geometry.sad = sad;
     q.geometry.sid = sid;
     q.geometry.normal = normal;
@@ -293,7 +297,8 @@ shell::planner::request planner_request(const rt::drr_request& q) {
 /// What planned DRRs chose and measured; refuses images whose sampled body rays are beyond the
 /// tolerance (0: none), as shellrt drr refuses a view.
 rt::accuracy_report planned_report(const shell::planner::drr_result& r, double tolerance,
-                                   const std::string& backend) {
+                                   const std::string& backend,
+                                   const shell::planner::request& asked) {
     // A certified image holds on every body pixel; a sampled one is refused as shellrt drr
     // refuses a view.
     if (tolerance > 0.0 && !r.certified && r.error.worst > tolerance) {
@@ -311,6 +316,8 @@ rt::accuracy_report planned_report(const shell::planner::drr_result& r, double t
     report.measured = r.chosen.structure != "dda";
     report.error = r.error;
     report.bounded = r.certified;
+    report.check = asked.check;
+    report.seed = asked.seed;
     report.certificate = r.certificate;
     return report;
 }
@@ -350,7 +357,7 @@ nb::dict drr_volume(const py_volume& in, const rt::drr_request& q, bool exponent
         count = views.size();
         const planned_backend on(q);
         r = shell::planner::drrs(*c.voxels, views, planner_request(q), on.costs, on.place());
-        report = planned_report(r, q.tolerance, on.costs.backend);
+        report = planned_report(r, q.tolerance, on.costs.backend, planner_request(q));
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, r.build_s, r.trace_s, note);
@@ -361,7 +368,8 @@ struct py_projector {
     std::shared_ptr<const shell::planner::projector> planned;
     shell::grid grid;
     double tolerance = 0.0;
-    std::string backend; ///< what it traces on, as its cost model names it
+    shell::planner::request asked; ///< what it was planned for: its check and seed
+    std::string backend;           ///< what it traces on, as its cost model names it
     std::string note;
 };
 
@@ -375,6 +383,7 @@ py_projector make_projector(const py_volume& in, const rt::drr_request& q,
     rt::detail::check_tolerance(q, false);
     py_projector out;
     out.tolerance = q.tolerance;
+    out.asked = planner_request(q);
     nb::gil_scoped_release unlocked;
     const converted c = convert(in, q);
     out.note = c.note;
@@ -401,7 +410,7 @@ nb::dict projector_drr(const py_projector& in, const rt::drr_request& q, bool ex
         const std::vector<shell::drr_view> views = checked_views(q, in.grid);
         count = views.size();
         r = in.planned->drrs(views);
-        report = planned_report(r, in.tolerance, in.backend);
+        report = planned_report(r, in.tolerance, in.backend, in.asked);
         pixels = stacked(r.images, exponential);
     }
     return drr_result(std::move(pixels), q, count, report, r.regions, 0.0, r.trace_s, in.note);
@@ -924,7 +933,8 @@ NB_MODULE(_core, m) {
     m.def("_drr_request", &drr_request_of, "sad"_a, "sid"_a, "normal"_a, "vup"_a, "resolution"_a,
           "size"_a, "center"_a.none(), "isocenter"_a.none(), "angles"_a, "start_angle"_a,
           "angle_step"_a.none(), "tolerance"_a, "structure"_a, "hu_conversion"_a, "mu_water"_a,
-          "backend"_a, "device"_a, "max_memory"_a, "samples_per_view"_a);
+          "backend"_a, "device"_a, "max_memory"_a, "samples_per_view"_a, "tolerance_check"_a,
+          "seed"_a);
     m.def("_drr_volume", &drr_volume, "volume"_a, "request"_a, "exponential"_a);
     m.def("_drr_scene", &drr_scene, "scene"_a, "request"_a, "exponential"_a);
     nb::class_<py_projector>(m, "_Projector")

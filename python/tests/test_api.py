@@ -75,6 +75,24 @@ def test_error_fields_are_none_where_nothing_was_measured(phantom):
     assert lossy.measured and 0.0 < lossy.error_worst <= 0.02 and lossy.body_rays > 0
 
 
+def test_tolerance_is_certified_by_default_or_checked_on_random_rays(phantom):
+    kw = dict(resolution=(24, 16), sad=400, sid=700, size=300, structure="shell", tolerance=0.02)
+    certified = shellrt.drr(phantom, **kw)
+    assert certified.tolerance_check == "certified"
+    assert 0.0 < certified.certified_bound <= 0.02
+    assert 0 <= certified.retraced <= certified.retrace_candidates <= 24 * 16
+    assert "certified_bound=" in repr(certified)
+    sampled = shellrt.drr(phantom, tolerance_check="sampled", seed=5, **kw)
+    assert sampled.tolerance_check == "sampled" and sampled.certified_bound is None
+    assert sampled.measured and sampled.error_worst <= 0.02
+    projector = shellrt.Projector(phantom, tolerance_check="sampled", angles=1,
+                                  **{k: v for k, v in kw.items() if k != "structure"},
+                                  structure="shell")
+    assert projector.drr().tolerance_check == "sampled"
+    with pytest.raises(ValueError, match="tolerance_check must be 'certified' or 'sampled'"):
+        shellrt.drr(phantom, tolerance_check="hopeful", **kw)
+
+
 def test_version_and_names():
     from importlib.metadata import version
 

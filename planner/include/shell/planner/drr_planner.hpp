@@ -622,6 +622,7 @@ class projector {
         trace_ = shell_ ? std::visit([&](const auto& s) { return tracing(place(s)); }, *shell_)
                         : tracing(place(dda_));
         if (bound) {
+            bound_bytes_ = std::visit([](const auto& s) { return s->bytes(); }, *bound);
             bound_ = std::visit([&](const auto& s) { return tracing(place(s)); }, *bound);
             exact_ = tracing(place(dda_));
         }
@@ -636,9 +637,10 @@ class projector {
 
     const plan& chosen() const { return chosen_; }
     std::size_t regions() const { return regions_; }
-    /// Bytes of what it traces with, and of the exact DDA it keeps to measure lossy images.
+    /// Bytes of what it traces with (a certified tolerance's bound's Shell too), and of the exact
+    /// DDA it keeps to measure lossy images.
     std::size_t bytes() const {
-        return dda_->bytes() +
+        return dda_->bytes() + bound_bytes_ +
                (shell_ ? std::visit([](const auto& s) { return s->bytes(); }, *shell_) : 0);
     }
     double build_seconds() const { return build_s_; }
@@ -708,6 +710,7 @@ class projector {
     std::vector<drr_view> planning_views_;
     std::optional<shell_variant> shell_;
     bool certified_ = false;
+    std::size_t bound_bytes_ = 0;
     tracer trace_;
     tracer bound_; ///< certified check: the bound's Shell
     tracer exact_; ///< certified check: the exact DDA, for the pixels a bound does not prove

@@ -723,6 +723,7 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
     phase = clock::now();
     // Each tracer owns its structure on the backend.
     planner::tracer trace, bound, retrace;
+    std::vector<planner::ray_sample> verify;
     auto on_backend = [&](auto built) -> planner::tracer {
         using S = decltype(built);
         auto on =
@@ -797,19 +798,19 @@ void trace_views(const drr_request& q, bool scene_input, drr_summary& summary,
                 serve_bound(build_kdrope(planner::revalued(parts, c.deviations), c.regions.tree),
                             "the Kd-rope");
         }
-        // The exact DDA retraces the pixels a certified bound does not prove.
+        // A lossy image is measured on random exact rays drawn apart from the calibration's
+        // lattice, traced through the exact DDA before it goes to the backend, where it retraces
+        // the pixels a certified bound does not prove.
+        if (exact && structure != "dda")
+            verify = planner::random_samples(*exact, all, q.verify_per_view, q.seed);
         if (certified) retrace = on_backend(exact ? std::move(*exact) : build_dda(v));
     }
     summary.build_s = seconds_since(phase);
 
-    // A lossy image is measured on random exact rays drawn apart from the calibration's lattice.
     summary.measured = structure != "dda" && !samples.empty();
     summary.bounded = bool(bound);
     summary.check = q.check;
     summary.seed = q.seed;
-    const std::vector<planner::ray_sample> verify =
-        summary.measured ? planner::random_samples(build_dda(v), all, q.verify_per_view, q.seed)
-                         : std::vector<planner::ray_sample>{};
     for (std::size_t k = 0; k < all.size(); ++k) {
         const drr_view& view = all[k];
         const std::vector<ray> rays = drr_rays(view);

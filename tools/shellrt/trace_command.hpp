@@ -129,21 +129,18 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
     // Random rays, not every k-th: a file of interleaved detectors would otherwise be
     // calibrated (and measured) on one of them.
     auto random_rays = [&](std::size_t count, std::uint64_t seed) {
-        std::mt19937_64 rng(seed);
-        std::uniform_int_distribution<std::size_t> pick(0, rays.size() - 1);
         planner::ray_sample s;
-        for (std::size_t i = 0; i < std::min(count, rays.size()); ++i)
-            s.indices.push_back(std::uint32_t(pick(rng)));
-        std::sort(s.indices.begin(), s.indices.end());
-        s.indices.erase(std::unique(s.indices.begin(), s.indices.end()), s.indices.end());
+        s.indices = planner::random_indices(rays.size(), count, seed);
         for (const std::uint32_t i : s.indices) s.rays.push_back(rays[i]);
         s.exact = scalar::path_integrals(*exact, s.rays);
         return s;
     };
+    planner::ray_sample verify; // a lossy result's measurement
     if (sampled) {
         exact = build_dda(v);
         // The calibration's stream is apart from the measurement's (seed + 1, seed).
         samples.push_back(random_rays(q.samples_per_view, q.seed + 1));
+        verify = random_rays(4096, q.seed);
     }
     const bool planned = structure == "auto";
     const planner::cost_model costs = costs_of(chosen);
@@ -215,7 +212,6 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
                 summary.certificate = planner::certify(out, on_bound.path_integrals(rays), rays,
                                                        q.tolerance, retrace);
                 summary.trace_s += seconds_since(start);
-                exact = build_dda(v); // for the measurement below
             }
         }
     }
@@ -226,8 +222,8 @@ trace_summary trace_in(const trace_request& q, const std::vector<ray>& rays, boo
     summary.seed = q.seed;
     if (summary.measured)
         summary.error =
-            measured(out, random_rays(4096, q.seed),
-                     q.check == planner::tolerance_check::sampled ? q.tolerance : 0.0, "the rays");
+            measured(out, verify, q.check == planner::tolerance_check::sampled ? q.tolerance : 0.0,
+                     "the rays");
     if (q.query == "integrals") write_integrals(q.output, out);
     return summary;
 }

@@ -65,10 +65,19 @@ inline volume<float> painted(const partition<density>& parts, std::span<const fl
     return out;
 }
 
+/// A traced value's bound, with its rounding allowance, over what the tolerance allows it: at
+/// most 1 where the bound proves the tolerance (0 for an exact value, infinite where nothing is
+/// allowed).
+inline double bound_ratio(double traced, double bound, double tolerance) {
+    const double slack = bound + rounding * (std::fabs(traced) + bound);
+    const double allowed = tolerance * (traced - slack);
+    if (slack == 0.0) return allowed >= 0.0 ? 0.0 : std::numeric_limits<double>::infinity();
+    return allowed > 0.0 ? slack / allowed : std::numeric_limits<double>::infinity();
+}
+
 /// Whether a traced value and its bound prove the tolerance.
 inline bool proves(double traced, double bound, double tolerance) {
-    const double slack = bound + rounding * (std::fabs(traced) + bound);
-    return slack <= tolerance * (traced - slack);
+    return bound_ratio(traced, bound, tolerance) <= 1.0;
 }
 
 /// What certification did to the images of a run.

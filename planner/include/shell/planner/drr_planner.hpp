@@ -92,6 +92,23 @@ inline std::vector<ray_sample> sample_views(const dda_structure<density>& dda,
     return out;
 }
 
+/// About `count` distinct random indices below `n`, in order, drawn from `seed`; every index where
+/// `count` reaches `n`.
+inline std::vector<std::uint32_t> random_indices(std::uint64_t n, std::size_t count,
+                                                 std::uint64_t seed) {
+    std::vector<std::uint32_t> out;
+    if (count >= n) {
+        for (std::uint64_t i = 0; i < n; ++i) out.push_back(std::uint32_t(i));
+        return out;
+    }
+    std::mt19937_64 rng(seed);
+    std::uniform_int_distribution<std::uint64_t> pick(0, n - 1);
+    for (std::size_t i = 0; i < count; ++i) out.push_back(std::uint32_t(pick(rng)));
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+}
+
 /// About `count` random pixels of each view, drawn from `seed` (each view its own stream), traced
 /// exactly: a sample independent of the lattice a partition was calibrated on.
 inline std::vector<ray_sample> random_samples(const dda_structure<density>& dda,
@@ -100,17 +117,9 @@ inline std::vector<ray_sample> random_samples(const dda_structure<density>& dda,
     std::vector<ray_sample> out;
     for (std::size_t k = 0; k < views.size(); ++k) {
         const drr_view& view = views[k];
-        const std::uint64_t pixels = std::uint64_t(view.resolution[0]) * view.resolution[1];
-        std::mt19937_64 rng(seed + 0x9e3779b97f4a7c15ull * (k + 1));
-        std::uniform_int_distribution<std::uint64_t> pick(0, pixels - 1);
         ray_sample s;
-        if (count >= pixels) { // a small view: every pixel
-            for (std::uint64_t i = 0; i < pixels; ++i) s.indices.push_back(std::uint32_t(i));
-        } else {
-            for (std::size_t i = 0; i < count; ++i) s.indices.push_back(std::uint32_t(pick(rng)));
-            std::sort(s.indices.begin(), s.indices.end());
-            s.indices.erase(std::unique(s.indices.begin(), s.indices.end()), s.indices.end());
-        }
+        s.indices = random_indices(std::uint64_t(view.resolution[0]) * view.resolution[1], count,
+                                   seed + 0x9e3779b97f4a7c15ull * (k + 1));
         for (const std::uint32_t i : s.indices) s.rays.push_back(drr_ray(view, i));
         s.exact = scalar::path_integrals(dda, s.rays);
         out.push_back(std::move(s));
@@ -436,22 +445,20 @@ inline calibrated_partition partition_at(const volume<float>& v,
     const dda_structure<density> through = build_dda(painted(c.parts, c.parts.values));
     const dda_structure<density> bounds = build_dda(painted(c.parts, c.deviations));
     std::vector<std::vector<float>> traced;
-    std::vector<double> scores; // the bound over what the tolerance allows, per body ray
-    std::size_t unproved = 0;
+    std::vector<double> scores; // bound_ratio per body ray: above 1 is unproved
     for (const ray_sample& s : samples) {
         traced.push_back(scalar::path_integrals(through, s.rays));
         const std::vector<float> bound = scalar::path_integrals(bounds, s.rays);
         const float largest = *std::max_element(s.exact.begin(), s.exact.end());
-        for (std::size_t i = 0; i < s.rays.size(); ++i) {
-            if (!(s.exact[i] >= body_fraction * largest)) continue;
-            const double b = bound[i], allowed = q.tolerance * (double(traced.back()[i]) - b);
-            unproved += !proves(traced.back()[i], b, q.tolerance);
-            scores.push_back(b == 0.0 ? 0.0 : allowed > 0.0 ? b / allowed : 1e30);
-        }
+        for (std::size_t i = 0; i < s.rays.size(); ++i)
+            if (s.exact[i] >= body_fraction * largest)
+                scores.push_back(bound_ratio(traced.back()[i], bound[i], q.tolerance));
     }
     c.error = sample_error(samples, traced);
     if (!scores.empty()) {
-        c.unproved = double(unproved) / double(scores.size());
+        c.unproved =
+            double(std::count_if(scores.begin(), scores.end(), [](double r) { return r > 1.0; })) /
+            double(scores.size());
         const auto at =
             scores.begin() + std::ptrdiff_t((1.0 - q.retrace_share) * double(scores.size() - 1));
         std::nth_element(scores.begin(), at, scores.end());

@@ -150,6 +150,42 @@ if(ITK_FOUND AND TARGET CGAL::CGAL_ImageIO AND ZLIB_FOUND AND TARGET shell_image
     install(EXPORT shellIOTargets NAMESPACE shell:: DESTINATION ${SHELL_CMAKE_DIR})
 endif()
 
+# The pipeline (pipeline/): the one path from a typed request to traced rays (sample, plan,
+# partition, build, place, trace, verify) that shellrt, the Python module and the benchmarks call;
+# header-only. Beside it, the simd backend's packet walks compiled once per instruction set
+# (shell_simd_dispatch, pipeline/src): the library's walks are templates over the instruction
+# set, and these instantiate them under their flags so that one binary uses AVX-512 where the CPU
+# has it. A static library, linked after its user's own objects, so that the linker keeps those
+# objects' baseline copies of the inline functions every instruction set uses. GCC 12's AVX-512
+# intrinsics headers raise a false -Wmaybe-uninitialized in xsimd's gathers, and a false
+# -Wuninitialized (their undefined source registers) once a walk inlines many of them.
+if(TARGET shell_opencl AND CGAL_FOUND AND ZLIB_FOUND)
+    add_library(shell_pipeline INTERFACE)
+    add_library(shell::pipeline ALIAS shell_pipeline)
+    target_include_directories(shell_pipeline INTERFACE
+        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/pipeline/include>
+        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/io/include>)
+    target_link_libraries(shell_pipeline INTERFACE shell_planner shell_opencl
+                          shell_cgal_partitioners ZLIB::ZLIB)
+    target_include_directories(shell_pipeline INTERFACE
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+    set_target_properties(shell_pipeline PROPERTIES EXPORT_NAME pipeline)
+    # simd_dispatch.hpp declares what shell_simd_dispatch compiles, which is not installed.
+    install(DIRECTORY pipeline/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+            PATTERN simd_dispatch.hpp EXCLUDE)
+    install(TARGETS shell_pipeline EXPORT shellTargets)
+endif()
+if(TARGET shell_simd)
+    add_library(shell_simd_dispatch STATIC pipeline/src/simd_avx2.cpp pipeline/src/simd_avx512.cpp)
+    add_library(shell::simd_dispatch ALIAS shell_simd_dispatch)
+    target_include_directories(shell_simd_dispatch PUBLIC ${PROJECT_SOURCE_DIR}/pipeline/include)
+    target_link_libraries(shell_simd_dispatch PUBLIC shell_simd)
+    set_target_properties(shell_simd_dispatch PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    set_source_files_properties(pipeline/src/simd_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+    set_source_files_properties(pipeline/src/simd_avx512.cpp PROPERTIES COMPILE_OPTIONS
+        "-mavx512f;-mavx512cd;-mavx512dq;-mavx512bw;-mavx512vl;-mfma;-Wno-maybe-uninitialized;-Wno-uninitialized")
+endif()
+
 # Mesh files (OFF, OBJ, PLY, STL) through CGAL's IO, for graphics scenes; no ITK.
 add_library(shell_mesh_io INTERFACE)
 add_library(shell::mesh_io ALIAS shell_mesh_io)
@@ -215,7 +251,7 @@ set(shell_tool_warnings -Wall -Wextra -Wpedantic $<$<BOOL:${SHELL_WARNINGS_AS_ER
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
     list(APPEND shell_tool_warnings -Wno-restrict) # GCC bug 105651, see tests/CMakeLists.txt
 endif()
-if(TARGET shell_io AND TARGET shell_images AND TARGET shell_opencl AND CGAL_FOUND)
+if(TARGET shell_io AND TARGET shell_images AND TARGET shell_pipeline)
     add_subdirectory(tools)
 endif()
 

@@ -4,18 +4,15 @@ find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
 execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                 OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE COMMAND_ERROR_IS_FATAL ANY)
 find_package(nanobind CONFIG REQUIRED)
-if(NOT (TARGET shell_io AND TARGET shell_opencl AND CGAL_FOUND))
+if(NOT (TARGET shell_io AND TARGET shell_pipeline))
     message(FATAL_ERROR "the Python package needs ITK, CGAL and OpenCL, as shellrt does (Debian: scripts/install-deps installs them)")
 endif()
 
-# The shellrt commands' per-instruction-set packet walks (tools/CMakeLists.txt), last.
-set_source_files_properties(${shellrt_simd_avx2} PROPERTIES COMPILE_OPTIONS "${shellrt_avx2_flags}")
-set_source_files_properties(${shellrt_simd_avx512} PROPERTIES COMPILE_OPTIONS
-                            "${shellrt_avx512_flags}")
-nanobind_add_module(_core NB_STATIC src/module.cpp ${shellrt_simd_avx2} ${shellrt_simd_avx512})
+nanobind_add_module(_core NB_STATIC src/module.cpp)
+# render_command.hpp: shellrt render's tracing, which Python's render shares.
 target_include_directories(_core PRIVATE ${PROJECT_SOURCE_DIR}/tools/shellrt)
-target_link_libraries(_core PRIVATE shell::io shell::images shell::planner shell::opencl
-                      shell::cgal_partitioners shell::mesh_io)
+target_link_libraries(_core PRIVATE shell::io shell::images shell::pipeline shell::simd_dispatch
+                      shell::mesh_io)
 target_compile_options(_core PRIVATE ${shell_tool_warnings})
 install(TARGETS _core LIBRARY DESTINATION shellrt COMPONENT python)
 # The module's signatures and docstrings as a stub, from the module itself once installed.

@@ -18,11 +18,6 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
     list(APPEND shell_warnings -Wno-restrict)
 endif()
 
-# shellrt's per-instruction-set packet walks keep their flags here too (tools/CMakeLists.txt).
-set_source_files_properties(${shellrt_simd_avx2} PROPERTIES COMPILE_OPTIONS "${shellrt_avx2_flags}")
-set_source_files_properties(${shellrt_simd_avx512} PROPERTIES COMPILE_OPTIONS
-                            "${shellrt_avx512_flags}")
-
 add_executable(shell_tests
     main.cpp
     layout_tests.cpp
@@ -32,14 +27,11 @@ add_executable(shell_tests
     conformance_tests.cpp
     opencl_tests.cpp
     multi_device_tests.cpp
-    planner_tests.cpp
-    # shellrt's per-instruction-set packet walks (tools/CMakeLists.txt), last: the conformance
-    # suite runs the simd backend on the widest this CPU has.
-    ${shellrt_simd_avx2} ${shellrt_simd_avx512})
-target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
-                           ${PROJECT_SOURCE_DIR}/tools/shellrt)
-target_link_libraries(shell_tests PRIVATE shell::testing shell::cgal_partitioners shell::opencl
-                      shell::planner doctest::doctest)
+    planner_tests.cpp)
+target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# The conformance suite runs the simd backend on the widest instruction set this CPU has.
+target_link_libraries(shell_tests PRIVATE shell::testing shell::pipeline shell::simd_dispatch
+                      doctest::doctest)
 target_compile_definitions(shell_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                            SHELL_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
 target_compile_options(shell_tests PRIVATE ${shell_warnings})
@@ -63,15 +55,13 @@ if(EXISTS ${SHELL_MESH_DIR}/bunny00.off)
 endif()
 
 if(TARGET shellrt)
-    # The shellrt commands' per-instruction-set packet walks, last.
-    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp
-                   ${shellrt_simd_avx2} ${shellrt_simd_avx512})
+    add_executable(shell_io_tests main.cpp io_tests.cpp shellrt_tests.cpp fuzz_tests.cpp)
     target_include_directories(shell_io_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
                                ${PROJECT_SOURCE_DIR}/tools/shellrt)
     target_compile_definitions(shell_io_tests PRIVATE SHELL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
                                SHELL_SCRATCH_DIR="${CMAKE_CURRENT_BINARY_DIR}/scratch")
     target_link_libraries(shell_io_tests PRIVATE shell::io shell::images shell::evaluation
-                          shell::testing doctest::doctest)
+                          shell::pipeline shell::simd_dispatch shell::testing doctest::doctest)
     target_compile_options(shell_io_tests PRIVATE ${shell_warnings})
     doctest_discover_tests(shell_io_tests)
 endif()
@@ -85,7 +75,9 @@ file(GLOB_RECURSE shell_public_headers RELATIVE ${PROJECT_SOURCE_DIR}
     ${PROJECT_SOURCE_DIR}/testing/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/backends/opencl/include/shell/*.hpp
     ${PROJECT_SOURCE_DIR}/io/include/shell/*.hpp
-    ${PROJECT_SOURCE_DIR}/bench/include/shell/*.hpp)
+    ${PROJECT_SOURCE_DIR}/bench/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/planner/include/shell/*.hpp
+    ${PROJECT_SOURCE_DIR}/pipeline/include/shell/*.hpp)
 set(header_sources)
 foreach(header ${shell_public_headers})
     string(REGEX REPLACE "^(.*/)?include/" "" include_name ${header})
@@ -103,7 +95,7 @@ if(NOT SHELL_EMBREE_INCLUDE_DIR)
 endif()
 add_library(shell_header_check OBJECT ${header_sources})
 target_link_libraries(shell_header_check PRIVATE shell::testing shell::cgal_partitioners
-                      shell::opencl shell::evaluation doctest::doctest)
+                      shell::opencl shell::evaluation shell::pipeline doctest::doctest)
 if(TARGET shell_io)
     target_link_libraries(shell_header_check PRIVATE shell::io shell::images)
 endif()
@@ -415,7 +407,7 @@ if(TARGET shellrt)
                         drr ${real_ct} -O ${shellrt_scratch}/s --sad 10)
         shellrt_refuses(zero_detector "detector size must be positive"
                         drr ${real_ct} -O ${shellrt_scratch}/z -z "0 0")
-        shellrt_refuses(unknown_structure "unknown structure"
+        shellrt_refuses(unknown_structure "--structure: unknown structure octopus \\(auto, shell, kdrope or dda\\)"
                         drr ${real_ct} -O ${shellrt_scratch}/u --structure octopus)
         shellrt_refuses(max_memory "compressed-layout Shell of ${real_ct_shell}, more than --max-memory 104857600 bytes"
                         build ${real_ct} -o ${shellrt_scratch}/big.shell --threshold 60
@@ -441,7 +433,7 @@ if(TARGET shellrt)
             "seed 7,.*tolerance 1%, sampled check: worst of [0-9]+ independent random body rays [0-9.e-]+%; with 95% confidence at most [0-9.e-]+% of body pixels exceed 1%")
         set_tests_properties(shellrt.tolerance.sampled PROPERTIES FAIL_REGULAR_EXPRESSION
             "certified on every body pixel")
-        shellrt_refuses(unknown_tolerance_check "--tolerance-check: hopeful not in"
+        shellrt_refuses(unknown_tolerance_check "--tolerance-check: unknown tolerance check hopeful"
                         drr ${real_ct} -O ${shellrt_scratch}/u --tolerance 0.01
                         --tolerance-check hopeful)
         add_test(NAME shellrt.info_json COMMAND shellrt info ${real_ct} --json)
@@ -452,10 +444,9 @@ endif()
 # Hostile rays against the oracle on every structure and backend (scalar, OpenCL on PoCL here);
 # docs/reliability.md holds the long runs.
 # The simd backend as shellrt runs it: on the widest instruction set this CPU has.
-add_executable(shell_hostile_rays hostile_rays.cpp ${shellrt_simd_avx2} ${shellrt_simd_avx512})
-target_include_directories(shell_hostile_rays PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}
-                           ${PROJECT_SOURCE_DIR}/tools/shellrt)
+add_executable(shell_hostile_rays hostile_rays.cpp)
+target_include_directories(shell_hostile_rays PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(shell_hostile_rays PRIVATE shell::testing shell::cgal_partitioners
-                      shell::opencl)
+                      shell::opencl shell::simd_dispatch)
 target_compile_options(shell_hostile_rays PRIVATE ${shell_warnings})
 add_test(NAME hostile_rays.every_backend COMMAND shell_hostile_rays --rays 200000 --backend all)

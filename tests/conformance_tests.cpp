@@ -11,7 +11,7 @@
 #include "shell/testing/opencl_backend.hpp"
 #include "shell/testing/simd_backend.hpp"
 
-#include "simd_dispatch.hpp"
+#include "shell/pipeline/simd_dispatch.hpp"
 
 #include <cmath>
 #include <limits>
@@ -79,7 +79,7 @@ struct guillotine_boxes {
 
 /// The simd backend as shellrt runs it: on the widest instruction set this CPU has.
 struct widest_walks {
-    static shell::simd::packet_walks walks() { return shellrt::widest_packet_walks(); }
+    static shell::simd::packet_walks walks() { return shell::pipeline::widest_packet_walks(); }
 };
 
 namespace hana = boost::hana;
@@ -107,7 +107,7 @@ namespace {
 template <class L, attribute A>
 void check_shell_packets(const testing::scene<A>& s) {
     using structure = shell_structure<A, L>;
-    const simd::packet_walks walks = shellrt::widest_packet_walks();
+    const simd::packet_walks walks = shell::pipeline::widest_packet_walks();
     const auto shell = std::make_shared<const structure>(build_shell<A, L>(s.parts));
     const simd::resident<structure> packets(shell, walks.template of<structure>());
     const simd::resident<structure> one_by_one(shell, simd::packet_walk<structure>{});

@@ -14,7 +14,7 @@
 #include "shell/backends/choice.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
-#include "simd_dispatch.hpp"
+#include "shell/pipeline/simd_dispatch.hpp"
 
 #include <chrono>
 #include <cstdio>
@@ -214,7 +214,7 @@ int main(int argc, char** argv) {
     std::string devices;
     for (const backend_kind kind : kinds) {
         // The simd backend on the widest instruction set this CPU has, as shellrt places it.
-        const backend_choice chosen(kind, device, nullptr, shellrt::widest_packet_walks());
+        const backend_choice chosen(kind, device, nullptr, shell::pipeline::widest_packet_walks());
         if (chosen.devices()) devices += "; OpenCL: " + chosen.description();
         if (kind == backend_kind::simd) devices += "; " + chosen.description();
         auto place = [&](const auto& st) {

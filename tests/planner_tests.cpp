@@ -7,6 +7,7 @@
 #include "shell/oracle.hpp"
 #include "shell/partitioners/voxels.hpp"
 #include "shell/phantom.hpp"
+#include "shell/pipeline/job.hpp"
 #include "shell/planner/drr_planner.hpp"
 
 #include <doctest/doctest.h>
@@ -155,14 +156,14 @@ TEST_CASE("tolerance: a calibrated partition keeps every body pixel within it, b
             CAPTURE(s.name);
             CAPTURE(tolerance);
             const std::vector<drr_view> views = views_of(s.v);
-            planner::request q;
-            q.structure = "shell";
+            pipeline::request q;
+            q.structure = pipeline::structure_kind::shell;
             q.tolerance = tolerance;
             q.samples_per_view = 512; // every third row and column: most pixels are not sampled
-            const planner::drr_result r = planner::drrs(s.v, views, q);
-            CHECK(r.regions < s.v.grid.voxel_count()); // a partition, not the voxels
-            CHECK(r.error.worst <= tolerance);
-            CHECK(r.error.body_rays > 0);
+            const pipeline::drr_result r = pipeline::drrs(s.v, views, q);
+            CHECK(r.chosen.regions < s.v.grid.voxel_count()); // a partition, not the voxels
+            CHECK(r.chosen.error.worst <= tolerance);
+            CHECK(r.chosen.error.body_rays > 0);
             CHECK(worst_against_oracle(s.v, views, r.images) <= tolerance);
         }
 }
@@ -182,24 +183,31 @@ TEST_CASE("tolerance: certified, a plate between the calibration's rows stays wi
             for (int y = 6; y < 42; ++y)
                 for (int x = 5; x < 59; ++x) v.at(x, y, height) *= float(1.0 + 1.5 * tolerance);
             const std::vector<drr_view> views = views_of(v);
-            planner::request q;
-            q.structure = "shell";
+            pipeline::request q;
+            q.structure = pipeline::structure_kind::shell;
             q.tolerance = tolerance;
             q.samples_per_view = 64;
-            const planner::drr_result r = planner::drrs(v, views, q);
-            CHECK(r.certified);
-            CHECK(r.regions < v.grid.voxel_count());
-            CHECK(r.certificate.pixels == views.size() * 64 * 64);
-            CHECK(r.certificate.candidates > 0);
-            CHECK(r.certificate.worst_bound <= tolerance);
+            const pipeline::drr_result r = pipeline::drrs(v, views, q);
+            const planner::certification& c = r.chosen.certificate;
+            CHECK(r.chosen.bounded);
+            CHECK(r.chosen.regions < v.grid.voxel_count());
+            CHECK(c.pixels == views.size() * 64 * 64);
+            CHECK(c.candidates > 0);
+            CHECK(c.worst_bound <= tolerance);
             CHECK(worst_against_oracle(v, views, r.images) <= tolerance);
-            // The same partition checked by sampling only (as every check was before).
+            // The same partition checked by sampling only: its random rays may find the plate
+            // (and the run is refused), or not (and pixels beyond the tolerance are written).
             q.check = planner::tolerance_check::sampled;
-            const planner::drr_result sampled = planner::drrs(v, views, q);
-            CHECK(!sampled.certified);
-            sampled_broke |= worst_against_oracle(v, views, sampled.images) > tolerance;
+            try {
+                const pipeline::drr_result sampled = pipeline::drrs(v, views, q);
+                CHECK(!sampled.chosen.bounded);
+                sampled_broke |= worst_against_oracle(v, views, sampled.images) > tolerance;
+            } catch (const std::runtime_error& e) {
+                CHECK(std::string(e.what()).find("beyond the tolerance") != std::string::npos);
+                sampled_broke = true;
+            }
         }
-    // The input is hostile enough: sampling alone let a pixel beyond the tolerance through.
+    // The input is hostile enough: a partition calibrated on the lattice merged the plate.
     CHECK(sampled_broke);
 }
 
@@ -241,13 +249,13 @@ TEST_CASE("planner: exact means the DDA on a noisy CT, and its images equal the 
         return v;
     }();
     const std::vector<drr_view> views = views_of(ct);
-    const planner::drr_result r = planner::drrs(ct, views, {});
-    CHECK(r.chosen.structure == "dda");
-    CHECK(r.error.worst < 1e-5);
+    const pipeline::drr_result r = pipeline::drrs(ct, views, {});
+    CHECK(r.chosen.structure == pipeline::structure_kind::dda);
+    CHECK(!r.chosen.measured);
     CHECK(worst_against_oracle(ct, views, r.images) < 1e-5);
 
     // A tolerance far below the phantom's noise floor leaves no partition worth building.
-    planner::request tight;
+    pipeline::request tight;
     tight.tolerance = 0.1 * [&] {
         const dda_structure<density> dda = build_dda(ct);
         const auto samples = planner::sample_views(dda, views, 1024);
@@ -256,9 +264,9 @@ TEST_CASE("planner: exact means the DDA on a noisy CT, and its images equal the 
         return planner::choose(ct, dda, samples, 64 * 64 * 5, probe, planner::scalar_costs())
             .noise_floor;
     }();
-    const planner::drr_result t = planner::drrs(ct, views, tight);
-    CHECK(t.chosen.structure == "dda");
-    CHECK(t.chosen.why.find("noise") != std::string::npos);
+    const pipeline::drr_result t = pipeline::drrs(ct, views, tight);
+    CHECK(t.chosen.structure == pipeline::structure_kind::dda);
+    CHECK(t.chosen.plan.find("noise") != std::string::npos);
 }
 
 TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choice") {
@@ -270,7 +278,7 @@ TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choi
     const auto samples = planner::sample_views(dda, views, 1024);
     const planner::plan p =
         planner::choose(steps, dda, samples, std::size_t(1e9), {}, planner::scalar_costs());
-    CHECK(p.structure == "shell");
+    CHECK(p.structure == planner::structure_kind::shell);
     REQUIRE(p.compared.size() == 2);
     CHECK(p.compared[1].total_s() < p.compared[0].total_s());
     CHECK(p.layout == "paper");
@@ -289,28 +297,31 @@ TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choi
     if (narrow.compared[1].bytes > double(limited.max_memory)) {
         const planner::plan m = planner::choose(steps, dda, samples, std::size_t(1e9), limited,
                                                 planner::scalar_costs());
-        CHECK(m.structure == "dda");
+        CHECK(m.structure == planner::structure_kind::dda);
     }
-    // Exact through Shell: the lossless partition's images equal the oracle, in the paper layout
-    // and in the narrow one a memory limit asks for.
-    planner::request exact;
-    exact.structure = "shell";
-    const planner::drr_result r = planner::drrs(steps, views, exact);
-    CHECK(r.regions < steps.grid.voxel_count() / 100);
+    // Exact through Shell: the lossless BSP's images equal the oracle, in the paper layout and
+    // in a smaller one a memory limit below the paper layout's bytes asks for.
+    pipeline::request exact;
+    exact.structure = pipeline::structure_kind::shell;
+    exact.partitioner = pipeline::partitioner_kind::bsp;
+    const pipeline::drr_result r = pipeline::drrs(steps, views, exact);
+    CHECK(r.chosen.layout == "paper");
+    CHECK(r.chosen.regions < steps.grid.voxel_count() / 100);
     CHECK(worst_against_oracle(steps, views, r.images) < 1e-5);
-    exact.max_memory = std::uint64_t(p.compared[1].bytes * 0.99);
-    const planner::drr_result in_narrow = planner::drrs(steps, views, exact);
-    CHECK(in_narrow.chosen.layout == "narrow");
-    CHECK(worst_against_oracle(steps, views, in_narrow.images) < 1e-5);
+    exact.max_memory = r.chosen.structure_bytes - 1;
+    const pipeline::drr_result smaller = pipeline::drrs(steps, views, exact);
+    CHECK(smaller.chosen.layout != "paper");
+    CHECK(smaller.chosen.structure_bytes <= exact.max_memory);
+    CHECK(worst_against_oracle(steps, views, smaller.images) < 1e-5);
     // Out-of-range tolerances are refused.
-    planner::request bad;
+    pipeline::request bad;
     bad.tolerance = 1.5;
-    CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
+    CHECK_THROWS_AS(pipeline::drrs(steps, views, bad), std::invalid_argument);
     bad.tolerance = -0.1;
-    CHECK_THROWS_AS(planner::drrs(steps, views, bad), std::invalid_argument);
+    CHECK_THROWS_AS(pipeline::drrs(steps, views, bad), std::invalid_argument);
 }
 
-TEST_CASE("planner: a projector planned once traces other poses, each measured on its own") {
+TEST_CASE("pipeline: a job planned once traces other poses, each measured on its own") {
     // Noise over a thin plate: a lossy Shell; the poses traced are not those it was planned on.
     const volume<float> v =
         noise(with_bone([](int x, int, int) { return x == 30; }), 0.02 * mu_water);
@@ -324,60 +335,58 @@ TEST_CASE("planner: a projector planned once traces other poses, each measured o
         g.size_mm = {160.0, 140.0};
         poses.push_back(view_of(g, v.grid));
     }
-    planner::request q;
-    q.structure = "shell";
+    pipeline::request q;
+    q.structure = pipeline::structure_kind::shell;
     q.tolerance = 0.005;
     q.samples_per_view = 640; // every third row and column
-    const planner::projector p(v, planned, q, 64 * 64 * 100);
-    CHECK(p.chosen().structure == "shell");
-    CHECK(p.regions() < v.grid.voxel_count());
+    const backend_choice scalar(backend_kind::scalar);
+    const pipeline::job p(v, pipeline::view_sets(planned), 64 * 64 * 100, q, scalar);
+    CHECK(p.chosen().structure == pipeline::structure_kind::shell);
+    CHECK(p.chosen().regions < v.grid.voxel_count());
     CHECK(p.bytes() > build_dda(v).bytes());
-    const planner::drr_result r = p.drrs(poses);
+    const pipeline::drr_result r = pipeline::trace_views(p, poses);
     REQUIRE(r.images.size() == poses.size());
-    CHECK(r.error.body_rays > 0);
-    CHECK(r.error.worst <= q.tolerance);
+    CHECK(r.chosen.error.body_rays > 0);
+    CHECK(r.chosen.error.worst <= q.tolerance);
     CHECK(worst_against_oracle(v, poses, r.images) <= q.tolerance);
     // Its planning views come out as the one call's, bit for bit.
-    const planner::drr_result once = planner::drrs(v, planned, q);
-    CHECK(p.planning_drrs().images == once.images);
+    const pipeline::drr_result once = pipeline::drrs(v, planned, q);
+    CHECK(pipeline::trace_views(p, planned).images == once.images);
 
     // Exact: the DDA, the same images as the one call's, nothing to measure.
-    const planner::projector exact(v, planned, {}, 64 * 64 * 5);
-    CHECK(exact.chosen().structure == "dda");
-    const planner::drr_result e = exact.drrs(poses);
-    CHECK(e.error.body_rays == 0);
-    CHECK(e.images == planner::drrs(v, poses, {}).images);
+    const pipeline::job exact(v, pipeline::view_sets(planned), 64 * 64 * 5, {}, scalar);
+    CHECK(exact.chosen().structure == pipeline::structure_kind::dda);
+    const pipeline::drr_result e = pipeline::trace_views(exact, poses);
+    CHECK(e.chosen.error.body_rays == 0);
+    CHECK(e.images == pipeline::drrs(v, poses, {}).images);
     CHECK(worst_against_oracle(v, poses, e.images) < 1e-5);
-    planner::request unknown;
-    unknown.structure = "octree";
-    CHECK_THROWS_AS(planner::projector(v, planned, unknown, 1), std::invalid_argument);
+    // Names are parsed once, at the edge: an unknown one is refused there, naming the choices.
+    CHECK_THROWS_WITH_AS(parse<pipeline::structure_kind>("octree"),
+                         "unknown structure octree (auto, shell, kdrope or dda)",
+                         std::invalid_argument);
 }
 
-TEST_CASE("planner: a projector traces its images on the backend it places them on") {
+TEST_CASE("pipeline: a job traces its images on the backend it places them on") {
     const volume<float> v =
         noise(with_bone([](int x, int, int) { return x == 30; }), 0.02 * mu_water);
     const std::vector<drr_view> views = views_of(v);
-    const auto on_simd = []<class S>(std::shared_ptr<const S> s) {
-        return simd::resident<S>(std::move(s));
-    };
-    const planner::cost_model costs = planner::simd_costs("simd");
+    const backend_choice on_simd(backend_kind::simd);
     // Exact: the DDA's packets, within float rounding of the scalar walk in double.
-    const planner::drr_result scalar_exact = planner::drrs(v, views, {});
-    const planner::drr_result simd_exact = planner::drrs(v, views, {}, costs, on_simd);
-    CHECK(simd_exact.chosen.structure == "dda");
+    const pipeline::drr_result scalar_exact = pipeline::drrs(v, views, {});
+    const pipeline::drr_result simd_exact = pipeline::drrs(v, views, {}, on_simd);
+    CHECK(simd_exact.chosen.structure == pipeline::structure_kind::dda);
     REQUIRE(simd_exact.images.size() == views.size());
     CHECK(simd_exact.images != scalar_exact.images); // float lanes, not the double walk
     CHECK(worst_against_oracle(v, views, simd_exact.images) < 1e-5);
     // Lossy: the Shell the plan built, measured on its lattices and held to the tolerance.
-    planner::request q;
-    q.structure = "shell";
+    pipeline::request q;
+    q.structure = pipeline::structure_kind::shell;
     q.tolerance = 0.005;
     q.samples_per_view = 640;
-    const planner::projector p(v, views, q, 64 * 64 * 100, costs, on_simd);
-    const planner::drr_result r = p.planning_drrs();
-    CHECK(r.chosen.structure == "shell");
-    CHECK(r.error.body_rays > 0);
-    CHECK(r.error.worst <= q.tolerance);
+    const pipeline::drr_result r = pipeline::drrs(v, views, q, on_simd);
+    CHECK(r.chosen.structure == pipeline::structure_kind::shell);
+    CHECK(r.chosen.error.body_rays > 0);
+    CHECK(r.chosen.error.worst <= q.tolerance);
     CHECK(worst_against_oracle(v, views, r.images) <= q.tolerance);
 }
 
@@ -388,18 +397,18 @@ TEST_CASE("planner: the built Shell's measured crossings can turn a plan back to
     const auto samples = planner::sample_views(dda, views_of(steps), 1024);
     const planner::plan chosen =
         planner::choose(steps, dda, samples, std::size_t(1e9), {}, planner::scalar_costs());
-    REQUIRE(chosen.structure == "shell");
+    REQUIRE(chosen.structure == planner::structure_kind::shell);
     // The lossless partition: few regions per ray, so the plan stands.
     const auto lossless = build_shell(make_partition<density>(
         steps, partitioners::bsp(partitioners::max_deviation(0.0)).partition(steps)));
     planner::plan kept = chosen;
     planner::recheck(kept, lossless, samples, planner::scalar_costs());
-    CHECK(kept.structure == "shell");
+    CHECK(kept.structure == planner::structure_kind::shell);
     CHECK(kept.why == chosen.why);
     // A Shell of single voxels crosses as many regions as the DDA steps voxels, each dearer.
     const auto voxels = build_shell(make_partition<density>(steps, partitioners::voxels{}));
     planner::plan turned = chosen;
     planner::recheck(turned, voxels, samples, planner::scalar_costs());
-    CHECK(turned.structure == "dda");
+    CHECK(turned.structure == planner::structure_kind::dda);
     CHECK(turned.why.find("regions per ray") != std::string::npos);
 }

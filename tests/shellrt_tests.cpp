@@ -82,7 +82,7 @@ std::vector<float> read_raw(const std::string& path, std::size_t count) {
 /// (float rays, float images).
 void check_against_oracle(const rt::drr_request& q, const volume<float>& v, double tolerance) {
     const rt::drr_summary s = rt::run_drr(q);
-    const std::vector<drr_view> views = rt::views(q, v.grid);
+    const std::vector<drr_view> views = pipeline::views(q, v.grid);
     REQUIRE(s.files.size() == views.size());
     const oracle::raw_grid raw{
         {v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]}, v.grid.spacing, v.grid.origin, v.values};
@@ -193,8 +193,8 @@ TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the or
     write_volume(v, path);
     rt::drr_request q;
     q.volume = path.string();
-    q.hu_conversion = "none"; // the oracle integrates the HU as they are
-    q.format = "raw";
+    q.hu_conversion = pipeline::hu_conversion::none; // the oracle integrates the HU as they are
+    q.format = pipeline::image_format::raw;
     q.force = true;
     q.geometry.resolution = {48, 40};
     q.geometry.size_mm = {160.0, 120.0};
@@ -204,8 +204,8 @@ TEST_CASE("shellrt: DRRs of the phantom through lossless partitions equal the or
         for (const char* backend : {"scalar", "simd", "opencl"}) {
             const std::string label = std::string(structure) + " on " + backend;
             INFO(label);
-            q.structure = structure;
-            q.backend = backend;
+            q.structure = parse<pipeline::structure_kind>(structure);
+            q.backend = parse<backend_kind>(backend);
             q.prefix =
                 (scratch("phantom-") += std::string(structure) + "-" + backend + "-").string();
             // Float walks of rays from a source a metre away carry about 1e-4 mm per boundary in
@@ -223,9 +223,9 @@ TEST_CASE("shellrt: a DRR of a real CT at threshold 0 equals the oracle per pixe
     MESSAGE("on the ", ct->name, " CT, ", ct->path);
     rt::drr_request q;
     q.volume = ct->path;
-    q.hu_conversion = "none"; // the oracle integrates the HU as they are
-    q.structure = "shell";
-    q.format = "raw";
+    q.hu_conversion = pipeline::hu_conversion::none; // the oracle integrates the HU as they are
+    q.structure = pipeline::structure_kind::shell;
+    q.format = pipeline::image_format::raw;
     q.force = true;
     q.prefix = scratch(ct->name + "-").string();
     q.bounded = false; // the paper's std-dev threshold, at 0: lossless
@@ -241,7 +241,7 @@ TEST_CASE("shellrt: outputs are refused before any work when they cannot be writ
     rt::drr_request q;
     q.volume = path.string();
     q.prefix = scratch("exists-").string();
-    q.format = "raw";
+    q.format = pipeline::image_format::raw;
     q.force = true;
     rt::run_drr(q);
     q.force = false;
@@ -280,7 +280,7 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
 
     rt::drr_request q;
     static_cast<rt::scene_request&>(q) = b;
-    q.format = "raw";
+    q.format = pipeline::image_format::raw;
     q.force = true;
     q.geometry.resolution = {40, 32};
     q.geometry.size_mm = {150.0, 120.0};
@@ -291,7 +291,7 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
     const rt::drr_summary saved = rt::run_drr(q);
     CHECK(saved.regions == direct.regions);
     CHECK(read_raw(saved.files[0], 40 * 32) == read_raw(direct.files[0], 40 * 32));
-    q.structure = "kdrope";
+    q.structure = pipeline::structure_kind::kdrope;
     q.prefix = scratch("from-scene-kd-").string();
     const rt::drr_summary kd = rt::run_drr(q);
     const std::vector<float> a = read_raw(kd.files[0], 40 * 32),
@@ -318,7 +318,7 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
     rt::drr_request q;
     q.volume = path.string();
     q.criterion = 20.0;
-    q.format = "raw";
+    q.format = pipeline::image_format::raw;
     q.force = true;
     q.geometry.resolution = {40, 32};
     q.geometry.size_mm = {150.0, 120.0};
@@ -586,8 +586,9 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
 
     rt::trace_request q;
     q.volume = path.string();
-    q.hu_conversion = "none";
-    q.structure = "shell";
+    q.hu_conversion = pipeline::hu_conversion::none;
+    q.structure = pipeline::structure_kind::shell;
+    q.backend = backend_kind::scalar; // the double walk, bit for bit the one below
     q.rays = scratch("rays.bin").string();
     q.output = scratch("integrals.raw").string();
     q.force = true;
@@ -598,8 +599,8 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
     CHECK(read_raw(q.output, rays.size()) == expected);
 
     // The simd backend's DDA packets trace the same rays, within float rounding of the brightest.
-    q.structure = "dda";
-    q.backend = "simd";
+    q.structure = pipeline::structure_kind::dda;
+    q.backend = backend_kind::simd;
     q.output = scratch("integrals-simd.raw").string();
     rt::run_trace(q);
     const std::vector<float> packets = read_raw(q.output, rays.size());
@@ -610,10 +611,10 @@ TEST_CASE("shellrt: trace reads CSV and binary rays, starting inside too, and re
     for (std::size_t i = 0; i < rays.size(); ++i)
         off += std::fabs(packets[i] - exact[i]) > 1e-4f * brightest;
     CHECK(off == 0);
-    q.structure = "shell";
-    q.backend = "scalar";
+    q.structure = pipeline::structure_kind::shell;
+    q.backend = backend_kind::scalar;
 
-    q.query = "regions";
+    q.query = pipeline::query_kind::regions;
     q.rays = scratch("rays.csv").string();
     q.output = scratch("regions.csv").string();
     rt::run_trace(q);
@@ -677,7 +678,7 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
     to_attenuation(mu);
     rt::drr_request q;
     q.volume = path.string();
-    q.format = "raw";
+    q.format = pipeline::image_format::raw;
     q.force = true;
     q.geometry.resolution = {48, 40};
     q.geometry.size_mm = {160.0, 120.0};
@@ -687,13 +688,13 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
     q.prefix = scratch("auto-").string();
     const rt::drr_summary exact = rt::run_drr(q);
     CHECK(exact.note.find("values in HU") != std::string::npos);
-    CHECK(exact.structure == "dda");
+    CHECK(exact.structure == pipeline::structure_kind::dda);
     CHECK(exact.plan.find("exact 3D-DDA") != std::string::npos);
     CHECK(exact.explain.size() == 3);
     CHECK(!exact.measured);
-    q.hu_conversion = "linear";
+    q.hu_conversion = pipeline::hu_conversion::linear;
     check_against_oracle(q, mu, 1e-5);
-    q.hu_conversion = "auto";
+    q.hu_conversion = pipeline::hu_conversion::automatic;
 
     // A tolerance through Shell, each check: calibrated, measured on random rays, and kept on
     // every body pixel of the images written (against the exact images above); certified, with
@@ -702,8 +703,8 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
          {planner::tolerance_check::certified, planner::tolerance_check::sampled})
         for (const double tolerance : {0.02, 0.005}) {
             CAPTURE(tolerance);
-            CAPTURE(planner::name(check));
-            q.structure = "shell";
+            CAPTURE(shell::name(check));
+            q.structure = pipeline::structure_kind::shell;
             q.tolerance = tolerance;
             q.check = check;
             q.prefix = scratch("tolerance-").string();
@@ -753,7 +754,7 @@ TEST_CASE("shellrt drr: HU recognised and converted, auto plans, a tolerance is 
 
     // Raw HU through a lossy partition: integrals of air are negative, so a view may have no
     // body to measure; the run says so rather than failing.
-    q.hu_conversion = "none";
+    q.hu_conversion = pipeline::hu_conversion::none;
     q.prefix = scratch("lossy-raw-").string();
     const rt::drr_summary raw = rt::run_drr(q);
     CHECK(raw.measured);
@@ -800,9 +801,9 @@ TEST_CASE("shellrt drr: -e PNGs of a real CT spread the body over the grey level
     q.geometry.resolution = {128, 128};
     q.geometry.size_mm = {800.0, 800.0}; // the whole body, with air about it
     q.prefix = scratch("window-" + ct->name + "-").string();
-    q.format = "raw";
+    q.format = pipeline::image_format::raw;
     const std::vector<float> transmitted = read_raw(rt::run_drr(q).files[0], 128 * 128);
-    q.format = "png";
+    q.format = pipeline::image_format::png;
     const std::vector<std::uint8_t> png = read_png(rt::run_drr(q).files[0]);
     REQUIRE(png.size() == transmitted.size());
 
@@ -828,9 +829,9 @@ TEST_CASE("shellrt drr: -e PNGs of a real CT spread the body over the grey level
         off += std::abs(int(fixed[i]) - int(std::lround(grey))) > 1;
     }
     CHECK(off == 0);
-    q.format = "mha";
+    q.format = pipeline::image_format::mha;
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--window sets a PNG's grey levels"));
-    q.format = "png";
+    q.format = pipeline::image_format::png;
     q.window = std::array<double, 2>{1.0, 0.0};
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--window needs LO below HI"));
 }
@@ -840,11 +841,11 @@ TEST_CASE("shellrt drr: a sampled check refuses a view one of its random rays fi
     sample.indices = {0, 1, 2};
     sample.exact = {10.0f, 10.0f, 10.0f};
     const std::vector<float> within{10.0f, 10.05f, 9.95f}, beyond{10.0f, 10.2f, 10.0f};
-    CHECK(rt::detail::measured(within, sample, 0.01, "view 0").worst ==
+    CHECK(pipeline::measured(within, sample, 0.01, "view 0").worst ==
           doctest::Approx(0.005).epsilon(1e-3));
-    CHECK_THROWS_WITH(rt::detail::measured(beyond, sample, 0.01, "view 3"),
+    CHECK_THROWS_WITH(pipeline::measured(beyond, sample, 0.01, "view 3"),
                       doctest::Contains("view 3: sampled body rays up to 2%"));
     // Without a tolerance (a certified one, or none) nothing is refused, only measured.
-    CHECK(rt::detail::measured(beyond, sample, 0.0, "view 3").worst ==
+    CHECK(pipeline::measured(beyond, sample, 0.0, "view 3").worst ==
           doctest::Approx(0.02).epsilon(1e-3));
 }

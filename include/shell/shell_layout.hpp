@@ -73,8 +73,10 @@
 #include <array>
 #include <concepts>
 #include <cstdint>
+#include <optional>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace shell {
 
@@ -338,5 +340,55 @@ concept shell_layout = requires(const grid& g, const box& b,
     { L::read_unit(&u, 0u) } -> std::same_as<shell_unit>;
     { L::one_face() } -> std::convertible_to<int>;
 };
+
+/// The layouts, listed once, fastest first (the paper layout, then each smaller one, the narrow
+/// layout the smallest last): what a scene file may hold, what --layout may name, what a Shell
+/// of a volume falls back to under a memory limit.
+template <shell_layout... L>
+struct layout_list {};
+using layouts = layout_list<paper_layout, faces_layout, compressed_layout, narrow_layout>;
+
+/// "paper, faces, compressed or narrow".
+inline std::string layout_names() {
+    return []<class... L>(layout_list<L...>) {
+        std::string out;
+        std::size_t k = 0;
+        ((out += (k++ == 0 ? "" : (k == sizeof...(L) ? " or " : ", ")) + std::string(L::name)),
+         ...);
+        return out;
+    }(layouts{});
+}
+
+/// Calls f(std::type_identity<L>{}) with the layout `name` names; throws std::invalid_argument
+/// naming the layouts for any other name.
+template <class F>
+decltype(auto) with_layout(const std::string& name, F&& f) {
+    return [&]<class First, class... Rest>(layout_list<First, Rest...>) -> decltype(auto) {
+        using R = decltype(f(std::type_identity<First>{}));
+        if constexpr (std::is_void_v<R>) {
+            const bool found =
+                ((name == First::name && (f(std::type_identity<First>{}), true)) || ... ||
+                 (name == Rest::name && (f(std::type_identity<Rest>{}), true)));
+            if (!found)
+                throw std::invalid_argument("unknown layout " + name + " (" + layout_names() + ")");
+        } else {
+            std::optional<R> out;
+            ((name == First::name && (out.emplace(f(std::type_identity<First>{})), true)) || ... ||
+             (name == Rest::name && (out.emplace(f(std::type_identity<Rest>{})), true)));
+            if (!out)
+                throw std::invalid_argument("unknown layout " + name + " (" + layout_names() + ")");
+            return R(std::move(*out));
+        }
+    }(layouts{});
+}
+
+/// Calls f(std::type_identity<L>{}) for each layout, fastest first, until it returns true;
+/// returns whether one did.
+template <class F>
+bool any_layout(F&& f) {
+    return [&]<class... L>(layout_list<L...>) {
+        return (f(std::type_identity<L>{}) || ...);
+    }(layouts{});
+}
 
 } // namespace shell

@@ -171,12 +171,13 @@ def drr(
     (default the volume's centre). angles views rotate the normal about vup from start_angle,
     every angle_step degrees (default 360 / angles).
 
-    A Volume is planned by shell::planner::drrs: tolerance E (relative, on body rays; 0 exact)
-    and structure 'auto' (the planner's choice), 'shell' or 'dda'. tolerance_check 'certified'
+    A Volume runs the job shellrt drr runs (shell::pipeline): tolerance E (relative, on body
+    rays; 0 exact) and structure 'auto' (the planner's choice), 'shell', 'kdrope' (over the
+    lossless BSP, or the partition a tolerance calibrates) or 'dda'. tolerance_check 'certified'
     keeps E on every body pixel by construction (a certified bound per pixel, exact retrace of
     each pixel it does not prove: certified_bound, retraced); 'sampled' checks it on random exact
-    rays drawn from seed and raises RuntimeError where one of them is beyond E. A Scene is traced through its
-    own Shell ('shell', or 'kdrope' or 'dda' over its regions). Either is traced on backend
+    rays drawn from seed and raises RuntimeError where one of them is beyond E. A Scene is
+    traced through its own Shell ('shell', or 'kdrope' or 'dda' over its regions). Either is traced on backend
     'simd' (float packets of rays on every core, the default), 'scalar' (double, the reference)
     or 'opencl' (device: an index or text of devices()).
 

@@ -60,8 +60,10 @@ def phantom_file(tmp_path_factory, phantom):
 
 @pytest.fixture(scope="session")
 def head_ct():
-    """data/head-ct.mha (scripts/fetch-data), or the shared lung CT; skipped when neither."""
-    for path in (ROOT / "data" / "head-ct.mha", Path("/work/shared/data/lung-t0.mha")):
-        if path.is_file():
-            return str(path)
-    pytest.skip("no real CT (scripts/fetch-data writes data/head-ct.mha)")
+    """data/head-ct.mha (scripts/fetch-data); skipped without it. Only the head CT: the tests'
+    geometry (a detector 300 mm from the isocenter) is the head's, and would lie inside a
+    larger CT."""
+    path = ROOT / "data" / "head-ct.mha"
+    if not path.is_file():
+        pytest.skip("no real CT (scripts/fetch-data writes data/head-ct.mha)")
+    return str(path)

@@ -89,7 +89,7 @@ def test_tolerance_is_certified_by_default_or_checked_on_random_rays(phantom):
                                   **{k: v for k, v in kw.items() if k != "structure"},
                                   structure="shell")
     assert projector.drr().tolerance_check == "sampled"
-    with pytest.raises(ValueError, match="tolerance_check must be 'certified' or 'sampled'"):
+    with pytest.raises(ValueError, match="unknown tolerance check"):
         shellrt.drr(phantom, tolerance_check="hopeful", **kw)
 
 

@@ -41,7 +41,6 @@ def test_corrupt_files_are_input_errors(tmp_path, phantom):
     (dict(sad=-1), {"--sad": "-1"}),
     (dict(size=0), {"-z": "0 0"}),
     (dict(tolerance=1.5), {"--tolerance": "1.5"}),
-    (dict(hu_conversion="log"), {"--hu-conversion": "log"}),
     (dict(sad=10), {"--sad": "10"}),
     (dict(isocenter=(5000, 0, 0)), {"-o": "5000 0 0"}),
 ])
@@ -52,6 +51,21 @@ def test_geometry_errors_match_the_cli(cli, tmp_path, phantom_file, python, flag
     with pytest.raises(ValueError) as e:
         shellrt.drr(shellrt.read_volume(phantom_file), **{**KW, **python})
     assert str(e.value) == expected
+
+
+@pytest.mark.parametrize("keyword, flag, value, message", [
+    ("hu_conversion", "--hu-conversion", "log", "unknown HU conversion log (auto, none or linear)"),
+    ("structure", "--structure", "octree", "unknown structure octree (auto, shell, kdrope or dda)"),
+    ("backend", "--backend", "cuda", "unknown backend cuda (scalar, simd or opencl)"),
+])
+def test_unknown_choices_are_named_as_the_cli_names_them(cli, tmp_path, phantom_file, keyword,
+                                                         flag, value, message):
+    # The CLI refuses them while parsing its command line (exit status 2), in the same words.
+    p = cli("drr", phantom_file, "-O", tmp_path / "x-", flag, value, check=False)
+    assert p.returncode == 2 and f"{flag}: {message}" in p.stderr
+    with pytest.raises(ValueError) as e:
+        shellrt.drr(shellrt.read_volume(phantom_file), **{**KW, keyword: value})
+    assert str(e.value) == message
 
 
 def test_scene_refuses_a_tolerance(phantom):
@@ -92,7 +106,7 @@ def test_bad_rays_raise_value_error(phantom):
         shellrt.trace(phantom, np.zeros((3, 7), dtype=np.float32))
     with pytest.raises(ValueError, match="ray 0 is invalid"):
         shellrt.trace(phantom, np.zeros((1, 6), dtype=np.float32))
-    with pytest.raises(ValueError, match="--query"):
+    with pytest.raises(ValueError, match="unknown query"):
         shellrt.trace(phantom, np.ones((1, 6)), query="hits")
 
 

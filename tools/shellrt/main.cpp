@@ -10,7 +10,9 @@
 //
 // Every failure is one line on stderr and exit status 1, or 2 for a malformed command line.
 #include "drr_command.hpp"
+#include "options.hpp"
 #include "render_command.hpp"
+#include "summaries.hpp"
 #include "trace_command.hpp"
 
 #include "shell/bench/evaluation.hpp"
@@ -21,203 +23,13 @@
 #include <unistd.h>
 
 #include <array>
-#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
 #include <iostream>
-#include <limits>
-#include <sstream>
 #include <string>
 
-namespace {
-
-/// `text` as a whole number in decimal from lo to hi, rewritten without leading zeros; or what
-/// is wrong with it ("is out of range (LO to HI)").
-template <class T>
-std::string whole_number(std::string& text, T lo, T hi) {
-    const std::size_t sign = !text.empty() && text[0] == '-' ? 1 : 0;
-    if (text.size() == sign || text.find_first_not_of("0123456789", sign) != std::string::npos)
-        return text + " is not a whole number";
-    T value{};
-    const char* end = text.data() + text.size();
-    const auto [stop, error] = std::from_chars(text.data(), end, value);
-    if (error != std::errc{} || stop != end || value < lo || value > hi)
-        return text + " is out of range (" + std::to_string(lo) + " to " + std::to_string(hi) + ")";
-    text = std::to_string(value);
-    return {};
-}
-
-/// A whole number from lo to hi, checked and rewritten before CLI11 converts it: CLI11 reads
-/// "010" as octal, turns "-1" into the largest value of an unsigned option, and saturates a
-/// number past 64 bits. A transform, so that it runs before any other check of the option.
-template <class T>
-CLI::Validator whole(T lo = std::numeric_limits<T>::min(), T hi = std::numeric_limits<T>::max()) {
-    return CLI::Validator([lo, hi](std::string& text) { return whole_number(text, lo, hi); }, "");
-}
-
-/// --max-memory's number before its unit (512M), checked and rewritten as whole() does it, for
-/// the same reasons.
-CLI::Validator byte_count() {
-    return CLI::Validator(
-        [](std::string& text) -> std::string {
-            const std::size_t unit = std::min(text.find_first_not_of("-0123456789"), text.size());
-            std::string number = text.substr(0, unit);
-            if (number.empty()) return text + " is not a byte count (bytes, or 512M, 4G)";
-            const std::string problem =
-                whole_number<std::uint64_t>(number, 0, std::numeric_limits<std::uint64_t>::max());
-            if (!problem.empty()) return text + problem.substr(number.size());
-            text = number + text.substr(unit);
-            return {};
-        },
-        "");
-}
-
-/// --layout and --max-memory, the same on build, drr and trace.
-void add_memory_options(CLI::App* command, shell::rt::scene_request& q) {
-    command
-        ->add_option("--layout", q.layout,
-                     "Shell unit layout: paper (faces, edges, corners), faces (faces only), "
-                     "compressed (a face with one region beyond it in one unit) or narrow "
-                     "(compressed, in 4-byte words naming a table of regions); a scene keeps "
-                     "its own (default paper)")
-        ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}));
-    command
-        ->add_option("--max-memory", q.max_memory,
-                     "refuse, before building, a structure larger than this, and before "
-                     "reading, a request whose images and rays would take more (bytes, or with "
-                     "a unit: 512M, 4G; K/M/G are powers of 1024)")
-        ->transform(CLI::AsSizeValue(false))
-        ->transform(byte_count()); // transforms run last added first: this one before the units
-}
-
-/// N numbers from one argument ("512 512", "0 0 1"; commas also separate), as plastimatch takes
-/// them.
-template <std::size_t N>
-std::array<double, N> numbers(const std::string& option, const std::string& text) {
-    std::string spaced = text;
-    for (char& c : spaced)
-        if (c == ',') c = ' ';
-    std::istringstream in(spaced);
-    std::array<double, N> out{};
-    for (std::size_t i = 0; i < N; ++i)
-        if (!(in >> out[i]))
-            throw std::invalid_argument(option + " needs " + std::to_string(N) +
-                                        " numbers, not \"" + text + "\"");
-    std::string rest;
-    if (in >> rest)
-        throw std::invalid_argument(option + " needs " + std::to_string(N) + " numbers, not \"" +
-                                    text + "\"");
-    return out;
-}
-
-/// Two pixel counts from one argument ("512 512"), each whole and within an int: a larger count
-/// would wrap into a small or negative one.
-std::array<int, 2> pixel_counts(const std::string& option, const std::string& text) {
-    const auto wh = numbers<2>(option, text);
-    std::array<int, 2> out{};
-    for (std::size_t i = 0; i < 2; ++i) {
-        if (wh[i] != std::floor(wh[i]))
-            throw std::invalid_argument(option + " needs whole pixel counts, not \"" + text + "\"");
-        if (!(wh[i] >= 1 && wh[i] <= std::numeric_limits<int>::max())) {
-            char value[32];
-            std::snprintf(value, sizeof value, "%.17g", wh[i]);
-            throw std::invalid_argument(option + ": " + value + " is out of range (1 to " +
-                                        std::to_string(std::numeric_limits<int>::max()) +
-                                        " pixels)");
-        }
-        out[i] = int(wh[i]);
-    }
-    return out;
-}
-
-/// "1 view", "16 views".
-std::string plural(std::size_t n, const char* noun) {
-    return std::to_string(n) + " " + noun + (n == 1 ? "" : "s");
-}
-
-/// --tolerance-check and --seed, for drr and trace.
-void add_tolerance_check(CLI::App& app, shell::rt::scene_request& q) {
-    app.add_option_function<std::string>(
-           "--tolerance-check",
-           [&q](const std::string& check) {
-               q.check = check == "sampled" ? shell::planner::tolerance_check::sampled
-                                            : shell::planner::tolerance_check::certified;
-           },
-           "certified: every body pixel within the tolerance by construction (a certified "
-           "bound per pixel, exact retrace where it does not prove it); sampled: checked on "
-           "random exact rays, a statistical claim")
-        ->check(CLI::IsMember({"certified", "sampled"}))
-        ->default_str("certified");
-    app.add_option("--seed", q.seed, "of the random exact rays a lossy result is measured on")
-        ->capture_default_str();
-}
-
-/// The planner's choice and what a lossy result proved and measured, as drr and trace print them.
-void print_accuracy(const shell::rt::accuracy_report& a, const std::string& note, bool explain) {
-    if (!note.empty()) std::printf("note: %s\n", note.c_str());
-    if (!a.plan.empty()) std::printf("planner: %s\n", a.plan.c_str());
-    if (explain)
-        for (const std::string& line : a.explain) std::printf("  %s\n", line.c_str());
-    if (!a.partition.empty() && a.structure != "dda")
-        std::printf("partition: %s\n", a.partition.c_str());
-    const shell::planner::certification& c = a.certificate;
-    if (a.bounded && a.tolerance > 0.0)
-        std::printf("tolerance %g%%: certified on every body pixel (largest certified bound of a "
-                    "pixel kept %.3g%%); %zu of %zu possible body pixels (%.2g%%) retraced "
-                    "exactly, %.2f s\n",
-                    100.0 * a.tolerance, 100.0 * c.worst_bound, c.retraced, c.candidates,
-                    c.candidates ? 100.0 * double(c.retraced) / double(c.candidates) : 0.0,
-                    c.retrace_s);
-    if (a.max_deviation > 0.0 && a.tolerance == 0.0)
-        std::printf("lossy partition, no tolerance: every voxel within %.3g of its region's value, "
-                    "so a ray is off by at most that times its chord through the volume\n",
-                    a.max_deviation);
-    if (!a.measured) return;
-    std::printf("measured on %zu random body rays (seed %llu, apart from the calibration's): worst "
-                "%.3g%%, mean %.3g%% off the exact DDA\n",
-                a.error.body_rays, static_cast<unsigned long long>(a.seed), 100.0 * a.error.worst,
-                100.0 * a.error.mean());
-    if (a.tolerance > 0.0 && !a.bounded)
-        std::printf("tolerance %g%%, sampled check: %s\n", 100.0 * a.tolerance,
-                    shell::planner::sampled_claim(a.error, a.tolerance).c_str());
-}
-
-void accuracy_json(nlohmann::json& out, const shell::rt::accuracy_report& a,
-                   const std::string& note) {
-    out["tolerance"] = a.tolerance;
-    out["plan"] = a.plan;
-    out["explain"] = a.explain;
-    out["partition"] = a.partition;
-    out["note"] = note;
-    out["tolerance_check"] = shell::planner::name(a.check);
-    if (a.measured)
-        out["sample_error"] = {{"worst", a.error.worst},
-                               {"mean", a.error.mean()},
-                               {"body_rays", a.error.body_rays},
-                               {"rays", a.error.rays},
-                               {"seed", a.seed}};
-    else
-        out["sample_error"] = nullptr;
-    out["max_deviation"] = a.max_deviation;
-    if (a.bounded)
-        out["certificate"] = {{"worst_bound", a.certificate.worst_bound},
-                              {"candidates", a.certificate.candidates},
-                              {"retraced", a.certificate.retraced},
-                              {"retrace_s", a.certificate.retrace_s}};
-    else
-        out["certificate"] = nullptr;
-}
-
-nlohmann::json info_json(const shell::io::volume_info& i) {
-    return {{"format", i.format},    {"voxel_type", i.voxel_type},
-            {"dims", i.dims},        {"spacing_mm", i.spacing},
-            {"origin_mm", i.origin}, {"flipped_axes", i.flipped},
-            {"min", i.min},          {"max", i.max},
-            {"slices", i.slices}};
-}
-
-} // namespace
+using namespace shellrt_cli;
 
 int main(int argc, char** argv) {
     CLI::App app{
@@ -243,16 +55,15 @@ int main(int argc, char** argv) {
     build->add_option("VOLUME", b.volume, "the CT")->required();
     build->add_option("-o,--output", scene_path, "the scene file to write")->required();
     build->add_flag("--force", build_force, "overwrite an existing scene file");
-    build->add_option("--partitioner", b.partitioner, "octree, kdtree, bsp or voxels")
-        ->capture_default_str();
+    add_choice(build, "--partitioner", b.partitioner, "how the volume is cut into regions");
     auto* bt =
         build->add_option("--threshold", build_threshold, "std-dev split criterion, input units");
     build
         ->add_option("--max-deviation", build_max_deviation,
                      "bound on |voxel - region value|, input units (default 0: lossless)")
         ->excludes(bt);
-    build->add_option("--hu-conversion", b.hu_conversion, "none or linear (HU to mu first)")
-        ->capture_default_str();
+    add_choice(build, "--hu-conversion", b.hu_conversion,
+               "auto (linear for a volume in HU), none or linear (HU to mu first)");
     build->add_option("--mu-water", b.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
     add_memory_options(build, b);
@@ -264,7 +75,6 @@ int main(int argc, char** argv) {
     // Traces run on the simd backend unless asked otherwise, as DRRs do: its path integrals walk
     // as packets (the DDA ~11x the scalar backend's); region lists walk ray by ray there, as fast
     // as on the scalar backend. Renders stay on the scalar one, whose first hits are as fast.
-    tr.backend = "simd";
     std::optional<double> trace_threshold, trace_max_deviation;
     CLI::App* trace = app.add_subcommand("trace", "your rays to path integrals or region lists");
     trace->add_option("INPUT", tr.volume, "a scene saved by shellrt build, or a CT")->required();
@@ -277,11 +87,9 @@ int main(int argc, char** argv) {
         ->add_option("-o,--output", tr.output,
                      "integrals: .csv, or float32 (.raw, .f32, .bin); regions: CSV")
         ->required();
-    trace->add_option("--query", tr.query, "integrals or regions")->capture_default_str();
-    trace
-        ->add_option("--structure", tr.structure,
-                     "auto (the planner's choice), shell or dda (region lists: voxels)")
-        ->capture_default_str();
+    add_choice(trace, "--query", tr.query, "path integrals, or region lists");
+    add_choice(trace, "--structure", tr.structure,
+               "auto (the planner's choice), shell or dda (region lists: voxels)");
     trace
         ->add_option("--tolerance", tr.tolerance,
                      "for a CT: relative error every body ray may have")
@@ -289,20 +97,16 @@ int main(int argc, char** argv) {
     add_tolerance_check(*trace, tr);
     bool trace_explain = false;
     trace->add_flag("--explain", trace_explain, "print the planner's estimates");
-    trace->add_option("--backend", tr.backend, "scalar, simd or opencl")->capture_default_str();
+    add_choice(trace, "--backend", tr.backend, "where the rays are traced");
     trace->add_option("--device", tr.device, "OpenCL device: index or name");
     trace->add_flag("--force", tr.force, "overwrite an existing output");
-    auto* tp = trace
-                   ->add_option("--partitioner", tr.partitioner,
-                                "for a CT: octree, kdtree, bsp "
-                                "or voxels")
-                   ->capture_default_str();
+    auto* tp =
+        add_choice(trace, "--partitioner", tr.partitioner, "for a CT: how it is cut into regions");
     auto* tt = trace->add_option("--threshold", trace_threshold, "for a CT: std-dev criterion");
     auto* tm =
         trace->add_option("--max-deviation", trace_max_deviation, "for a CT: max-deviation bound")
             ->excludes(tt);
-    trace->add_option("--hu-conversion", tr.hu_conversion, "for a CT: auto, none or linear")
-        ->capture_default_str();
+    add_choice(trace, "--hu-conversion", tr.hu_conversion, "for a CT: how its values convert");
     add_memory_options(trace, tr);
     trace->add_flag("--json", json, "print a JSON summary");
 
@@ -320,7 +124,7 @@ int main(int argc, char** argv) {
                       "tolerances on the DRR views' body rays, calibrated (repeatable)");
     bench
         ->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed, narrow")
-        ->check(CLI::IsMember({"paper", "faces", "compressed", "narrow"}))
+        ->check(CLI::IsMember(layout_choices()))
         ->capture_default_str();
     bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)")
         ->transform(whole<std::size_t>(1));
@@ -343,9 +147,6 @@ int main(int argc, char** argv) {
     bench->add_flag("--json", json, "print every row as JSON instead of tables");
 
     shell::rt::drr_request q;
-    // DRRs trace on the simd backend unless asked otherwise: its exact DDA is ~8x the scalar
-    // one's (docs/benchmarks.md); the scalar backend stays the double-precision reference.
-    q.backend = "simd";
     std::string resolution = "512 512", size = "400 400", center, isocenter, normal = "0 -1 0",
                 vup = "0 0 1", source, detector, u_step, v_step;
     std::optional<double> threshold, max_deviation;
@@ -354,8 +155,7 @@ int main(int argc, char** argv) {
     drr->add_option("-O,--output-prefix", q.prefix,
                     "outputs are PREFIX0000.EXT, PREFIX0001.EXT, ...")
         ->required();
-    drr->add_option("-t,--format", q.format, "raw (float32, row 0 first), mha, or png (windowed)")
-        ->capture_default_str();
+    add_choice(drr, "-t,--format", q.format, "raw (float32, row 0 first), mha, or png (windowed)");
     drr->add_flag("--force", q.force, "overwrite existing outputs");
     drr->add_option("--sad", q.geometry.sad, "source to isocenter, mm")->capture_default_str();
     drr->add_option("--sid", q.geometry.sid, "source to detector, mm")->capture_default_str();
@@ -379,11 +179,10 @@ int main(int argc, char** argv) {
     drr->add_option("--detector-center", detector, "explicit view: detector centre \"x y z\" mm");
     drr->add_option("--u-step", u_step, "explicit view: world step to the next pixel in a row");
     drr->add_option("--v-step", v_step, "explicit view: world step to the next row");
-    drr->add_option("--hu-conversion", q.hu_conversion,
-                    "auto: linear for a volume in HU (signed, minimum about -1000), else none; "
-                    "none: pixels are the line integral in value x mm; linear: HU to "
-                    "mu = mu_water (1 + HU/1000) >= 0")
-        ->capture_default_str();
+    add_choice(drr, "--hu-conversion", q.hu_conversion,
+               "auto: linear for a volume in HU (signed, minimum about -1000), else none; "
+               "none: pixels are the line integral in value x mm; linear: HU to "
+               "mu = mu_water (1 + HU/1000) >= 0");
     drr->add_option("--mu-water", q.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
     drr->add_flag("-e,--exponential", q.exponential, "write exp(-integral) instead");
@@ -399,20 +198,18 @@ int main(int argc, char** argv) {
         ->capture_default_str();
     add_tolerance_check(*drr, q);
     auto* drr_partitioner =
-        drr->add_option("--partitioner", q.partitioner, "octree, kdtree, bsp or voxels")
-            ->capture_default_str();
+        add_choice(drr, "--partitioner", q.partitioner, "how the volume is cut into regions");
     auto* t = drr->add_option("--threshold", threshold, "std-dev split criterion, input units");
     auto* drr_bound =
         drr->add_option("--max-deviation", max_deviation,
                         "bound on |voxel - region value|, input units (default 0: lossless)")
             ->excludes(t);
-    drr->add_option("--structure", q.structure,
-                    "auto (the fastest that keeps the tolerance, by the planner), shell, kdrope "
-                    "or dda")
-        ->capture_default_str();
+    add_choice(drr, "--structure", q.structure,
+               "auto (the fastest that keeps the tolerance, by the planner), shell, kdrope "
+               "or dda");
     bool explain = false;
     drr->add_flag("--explain", explain, "print the planner's estimates");
-    drr->add_option("--backend", q.backend, "scalar, simd or opencl")->capture_default_str();
+    add_choice(drr, "--backend", q.backend, "where the rays are traced");
     drr->add_option("--device", q.device,
                     "OpenCL device(s): index or name, a comma-separated list, all, or all:TEXT "
                     "(every device whose name holds TEXT); default $SHELL_OPENCL_DEVICES, "
@@ -441,8 +238,8 @@ int main(int argc, char** argv) {
     render->add_option("--fov", rq.fov, "vertical field of view, degrees")->capture_default_str();
     render->add_option("--light", render_light, "direction towards the light")
         ->capture_default_str();
-    render->add_option("--structure", rq.structure, "shell or kdrope")->capture_default_str();
-    render->add_option("--backend", rq.backend, "scalar, simd or opencl")->capture_default_str();
+    add_choice(render, "--structure", rq.structure, "shell or kdrope: the walk over object lists");
+    add_choice(render, "--backend", rq.backend, "where the rays are traced");
     render->add_option("--device", rq.device,
                        "OpenCL device(s): index or name, a comma-separated list, all, or "
                        "all:TEXT");
@@ -602,8 +399,8 @@ int main(int argc, char** argv) {
                             "built in %.2f s; %s on %s: %.2f Mrays/s primary (%zu rays), %.2f "
                             "Mrays/s shadow (%zu rays)\n",
                             rq.output.c_str(), s.triangles, s.grid[0], s.grid[1], s.grid[2],
-                            s.regions, s.lists, s.build_s, rq.structure.c_str(), s.device.c_str(),
-                            primary, s.primary_rays, shadow, s.shadow_rays);
+                            s.regions, s.lists, s.build_s, shell::name(rq.structure),
+                            s.device.c_str(), primary, s.primary_rays, shadow, s.shadow_rays);
             return 0;
         }
         if (*trace) {
@@ -613,7 +410,7 @@ int main(int argc, char** argv) {
             const shell::rt::trace_summary s = shell::rt::run_trace(tr);
             if (json) {
                 nlohmann::json out{{"output", tr.output},  {"rays", s.rays},
-                                   {"regions", s.regions}, {"structure", s.structure},
+                                   {"regions", s.regions}, {"structure", shell::name(s.structure)},
                                    {"read_s", s.read_s},   {"plan_s", s.plan_s},
                                    {"build_s", s.build_s}, {"trace_s", s.trace_s}};
                 accuracy_json(out, s, s.note);
@@ -621,10 +418,11 @@ int main(int argc, char** argv) {
             } else {
                 std::printf("%s -> %s (%s) through %s over %zu %s; read %.2f s, plan %.2f s, "
                             "build %.2f s, trace %.3f s on %s\n",
-                            plural(s.rays, "ray").c_str(), tr.output.c_str(), tr.query.c_str(),
-                            s.structure.c_str(), s.regions,
-                            s.structure == "dda" ? "voxels" : "regions", s.read_s, s.plan_s,
-                            s.build_s, s.trace_s, tr.backend.c_str());
+                            plural(s.rays, "ray").c_str(), tr.output.c_str(), shell::name(tr.query),
+                            shell::name(s.structure), s.regions,
+                            s.structure == shell::pipeline::structure_kind::dda ? "voxels"
+                                                                                : "regions",
+                            s.read_s, s.plan_s, s.build_s, s.trace_s, shell::name(tr.backend));
                 print_accuracy(s, s.note, trace_explain);
             }
             return 0;
@@ -685,9 +483,9 @@ int main(int argc, char** argv) {
                                {"trace_s", s.trace_s},
                                {"rays", s.rays},
                                {"rays_per_s", double(s.rays) / s.trace_s},
-                               {"structure", s.structure},
+                               {"structure", shell::name(s.structure)},
                                {"layout", s.layout},
-                               {"backend", q.backend},
+                               {"backend", shell::name(q.backend)},
                                {"device", s.device}};
             accuracy_json(out, s, s.note);
             std::cout << out.dump(2) << "\n";
@@ -696,15 +494,16 @@ int main(int argc, char** argv) {
             char bound[64] = "";
             if (s.bound_bytes)
                 std::snprintf(bound, sizeof bound, " + %.1f MB its bound's", s.bound_bytes / 1e6);
-            std::printf("%s -> %s%s; %s%s%s over %zu %s (%.2f voxels/region, %.1f MB%s); read "
-                        "%.2f s, plan %.2f s, build %.2f s, %s in %.3f s (%.3g rays/s) on %s%s\n",
-                        plural(views, "view").c_str(), s.files.front().c_str(),
-                        views > 1 ? (" ... " + s.files.back()).c_str() : "", s.structure.c_str(),
-                        s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions,
-                        s.structure == "dda" ? "voxels" : "regions", s.voxels_per_region,
-                        s.structure_bytes / 1e6, bound, s.read_s, s.plan_s, s.build_s,
-                        plural(s.rays, "ray").c_str(), s.trace_s, double(s.rays) / s.trace_s,
-                        q.backend.c_str(), s.device.empty() ? "" : (" (" + s.device + ")").c_str());
+            std::printf(
+                "%s -> %s%s; %s%s%s over %zu %s (%.2f voxels/region, %.1f MB%s); read "
+                "%.2f s, plan %.2f s, build %.2f s, %s in %.3f s (%.3g rays/s) on %s%s\n",
+                plural(views, "view").c_str(), s.files.front().c_str(),
+                views > 1 ? (" ... " + s.files.back()).c_str() : "", shell::name(s.structure),
+                s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions,
+                s.structure == shell::pipeline::structure_kind::dda ? "voxels" : "regions",
+                s.voxels_per_region, s.structure_bytes / 1e6, bound, s.read_s, s.plan_s, s.build_s,
+                plural(s.rays, "ray").c_str(), s.trace_s, double(s.rays) / s.trace_s,
+                shell::name(q.backend), s.device.empty() ? "" : (" (" + s.device + ")").c_str());
             print_accuracy(s, s.note, explain);
         }
         return 0;

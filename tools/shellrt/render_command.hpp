@@ -10,10 +10,10 @@
 #include "shell/io/mesh.hpp"
 #include "shell/mesh.hpp"
 #include "shell/partitioners/mesh_voxels.hpp"
+#include "shell/pipeline/job.hpp"
+#include "shell/pipeline/simd_dispatch.hpp"
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
-#include "simd_dispatch.hpp"
-#include "timing.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -27,6 +27,11 @@
 
 namespace shell::rt {
 
+namespace detail {
+using pipeline::clock;
+using pipeline::seconds_since;
+} // namespace detail
+
 struct render_request {
     std::string mesh;
     std::string output;
@@ -37,9 +42,11 @@ struct render_request {
     vec3 from{0.3, 0.2, 1.0}; ///< without --eye: the direction the camera looks from
     vec3 up{0.0, 1.0, 0.0};
     double fov = 40.0;
-    vec3 light{0.5, 1.0, 0.8};       ///< towards the light
-    std::string structure = "shell"; ///< shell | kdrope
-    std::string backend = "scalar";  ///< scalar | simd | opencl
+    vec3 light{0.5, 1.0, 0.8}; ///< towards the light
+    /// shell or kdrope: the walks over object lists (no DDA: a mesh has no voxels to step).
+    pipeline::structure_kind structure = pipeline::structure_kind::shell;
+    /// The scalar backend by default: its first hits are as fast as the packets'.
+    backend_kind backend = backend_kind::scalar;
     std::string device;
 };
 
@@ -60,8 +67,8 @@ template <class Structure>
 void trace_render(const render_request& q, Structure&& structure, const mesh_scene& scene,
                   std::span<const ray> primary, std::vector<hit>& hits, std::vector<ray>& shadow,
                   std::vector<hit>& shadow_hits, double offset, render_summary& summary) {
-    const backend_choice chosen(parse_backend(q.backend), q.device, nullptr,
-                                shellrt::widest_packet_walks());
+    const backend_choice chosen(q.backend, q.device, nullptr,
+                                shell::pipeline::widest_packet_walks());
     summary.device = chosen.description();
     auto on = chosen.place(std::make_shared<const std::decay_t<Structure>>(std::move(structure)));
     // One device: its kernel time; several: the batch's wall-clock time, transfers in; the
@@ -81,16 +88,16 @@ void trace_render(const render_request& q, Structure&& structure, const mesh_sce
 
 } // namespace detail
 
-inline render_summary run_render(const render_request& q) {
-    if (q.structure != "shell" && q.structure != "kdrope")
-        throw std::invalid_argument("unknown structure " + q.structure + " (shell or kdrope)");
-    parse_backend(q.backend);
+/// The shaded image `q` asks for (primary and shadow rays through the mesh's object lists), with
+/// what was built and traced in `summary`; writes nothing.
+inline std::vector<std::uint8_t> render_image(const render_request& q, render_summary& summary) {
+    if (q.structure != pipeline::structure_kind::shell &&
+        q.structure != pipeline::structure_kind::kdrope)
+        throw std::invalid_argument(std::string("unknown structure ") + name(q.structure) +
+                                    " for render (shell or kdrope)");
+    if (q.width < 1 || q.height < 1)
+        throw std::invalid_argument("the image size must be at least 1 pixel a side");
     shell::detail::unit(q.light); // a zero light is refused before any work
-    if (std::filesystem::path(q.output).extension() != ".png")
-        throw std::invalid_argument(q.output + ": render writes PNG; name the image .png");
-    io::check_writable(q.output, q.force);
-
-    render_summary summary;
     const triangle_mesh m = io::read_mesh(q.mesh);
     const auto bounds = mesh_bounds(m);
     camera cam = framing(bounds, q.from, q.up, q.width, q.height, q.fov);
@@ -109,7 +116,7 @@ inline render_summary run_render(const render_request& q) {
     const double offset = 1e-4 * diagonal; // shadow rays start this far off their surface
     std::vector<hit> hits, shadow_hits;
     std::vector<ray> shadow;
-    if (q.structure == "shell") {
+    if (q.structure == pipeline::structure_kind::shell) {
         auto s = build_shell(vm.parts);
         summary.build_s = detail::seconds_since(start);
         detail::trace_render(q, std::move(s), vm.scene, primary, hits, shadow, shadow_hits, offset,
@@ -123,8 +130,17 @@ inline render_summary run_render(const render_request& q) {
     summary.primary_rays = primary.size();
     summary.shadow_rays = shadow.size();
     for (const hit& h : hits) summary.hits += h.found();
-    io::write_png(q.output, q.width, q.height,
-                  shade(vm.scene, primary, hits, shadow_hits, q.light));
+    return shade(vm.scene, primary, hits, shadow_hits, q.light);
+}
+
+/// `shellrt render`: the image, written as a PNG.
+inline render_summary run_render(const render_request& q) {
+    if (std::filesystem::path(q.output).extension() != ".png")
+        throw std::invalid_argument(q.output + ": render writes PNG; name the image .png");
+    io::check_writable(q.output, q.force);
+    render_summary summary;
+    const std::vector<std::uint8_t> pixels = render_image(q, summary);
+    io::write_png(q.output, q.width, q.height, pixels);
     return summary;
 }
 

@@ -202,8 +202,8 @@ inline shell::hierarchical_partition partition(const options::criterion& k,
         const auto samples = planner::sample_views(dda, drr_views(mu.grid, opt), 16384);
         planner::request q;
         q.tolerance = k.hu;
-        planner::calibrated_partition c = planner::calibrate(
-            mu, samples, q, planner::starting_deviation(mu, k.hu, q.check));
+        planner::calibrated_partition c =
+            planner::calibrate(mu, samples, q, planner::starting_deviation(mu, k.hu, q.check));
         unproved = c.unproved;
         return std::move(c.regions);
     }
@@ -235,9 +235,7 @@ struct evaluation {
 inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, const options& opt,
                            std::FILE* out) {
     for (const std::string& layout : opt.layouts)
-        if (layout != "paper" && layout != "faces" && layout != "compressed" && layout != "narrow")
-            throw std::invalid_argument("unknown layout \"" + layout +
-                                        "\" (paper, faces, compressed or narrow)");
+        shell::with_layout(layout, [](auto) {}); // refuses an unknown one before any work
     shell::to_attenuation(mu);
     const shell::grid& g = mu.grid;
 
@@ -272,21 +270,14 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
                 k.label().c_str(), parts.regions(), vpr, s->bytes() / 1e6, partition_s, build_s,
                 candidates.back()->upload_s);
         };
-        for (const std::string& layout : opt.layouts) {
-            if (layout == "paper")
-                add("Shell", layout, [&] { return shell::build_shell(parts); });
-            else if (layout == "faces")
-                add("Shell faces", layout,
-                    [&] { return shell::build_shell<shell::density, shell::faces_layout>(parts); });
-            else if (layout == "compressed")
-                add("Shell compressed", layout, [&] {
-                    return shell::build_shell<shell::density, shell::compressed_layout>(parts);
-                });
-            else
-                add("Shell narrow", layout, [&] {
-                    return shell::build_shell<shell::density, shell::narrow_layout>(parts);
-                });
-        }
+        for (const std::string& layout : opt.layouts)
+            shell::with_layout(layout, [&](auto tag) {
+                using L = typename decltype(tag)::type;
+                // The paper layout's rows are "Shell", as the paper names its structure.
+                const std::string name = std::string("Shell") +
+                                         (layout == shell::paper_layout::name ? "" : " " + layout);
+                add(name, layout, [&] { return shell::build_shell<shell::density, L>(parts); });
+            });
         add("Kd-rope", "", [&] { return shell::build_kdrope(parts, hp.tree); });
         // A certified tolerance walks its bound beside the image: the paper-layout Shell over the
         // regions' deviations, timed on the same rays.

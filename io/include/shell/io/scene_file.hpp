@@ -49,20 +49,16 @@ struct saved_scene {
     shell_structure<A, L> shell;
 };
 
-/// The layouts a scene file may hold, by their SHELL_LAYOUT_* id.
+/// The layout a scene file's SHELL_LAYOUT_* id names (shell::layouts), or what is wrong with it.
 inline std::string layout_name(std::uint32_t id) {
-    switch (id) {
-    case SHELL_LAYOUT_PAPER:
-        return paper_layout::name;
-    case SHELL_LAYOUT_FACES:
-        return faces_layout::name;
-    case SHELL_LAYOUT_COMPRESSED:
-        return compressed_layout::name;
-    case SHELL_LAYOUT_NARROW:
-        return narrow_layout::name;
-    default:
-        return "unknown layout " + std::to_string(id);
-    }
+    std::string out = "unknown layout " + std::to_string(id);
+    any_layout([&](auto tag) {
+        using L = typename decltype(tag)::type;
+        if (std::uint32_t(L::id) != id) return false;
+        out = L::name;
+        return true;
+    });
+    return out;
 }
 
 namespace detail {

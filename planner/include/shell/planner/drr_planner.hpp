@@ -16,24 +16,23 @@
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/drr.hpp"
+#include "shell/named.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/planner/certify.hpp"
 #include "shell/planner/cost_model.hpp"
 #include "shell/shell.hpp"
 
 #include <algorithm>
-#include <chrono>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
-#include <functional>
-#include <memory>
 #include <optional>
 #include <random>
 #include <span>
 #include <stdexcept>
 #include <string>
-#include <variant>
+#include <utility>
 #include <vector>
 
 namespace shell::planner {
@@ -48,14 +47,43 @@ enum class tolerance_check {
     sampled,
 };
 
-inline const char* name(tolerance_check c) {
-    return c == tolerance_check::certified ? "certified" : "sampled";
-}
+} // namespace shell::planner
+
+template <>
+struct shell::names_of<shell::planner::tolerance_check> {
+    static constexpr const char* what = "tolerance check";
+    static constexpr std::array<std::pair<planner::tolerance_check, const char*>, 2> table{
+        {{planner::tolerance_check::certified, "certified"},
+         {planner::tolerance_check::sampled, "sampled"}}};
+};
+
+namespace shell::planner {
+
+/// The structures a run may trace through; the planner chooses between the exact DDA and Shell.
+enum class structure_kind {
+    automatic, ///< the planner's choice
+    shell,
+    kdrope,
+    dda, ///< the exact 3D-DDA over the voxels
+};
+
+} // namespace shell::planner
+
+template <>
+struct shell::names_of<shell::planner::structure_kind> {
+    static constexpr const char* what = "structure";
+    static constexpr std::array<std::pair<planner::structure_kind, const char*>, 4> table{
+        {{planner::structure_kind::automatic, "auto"},
+         {planner::structure_kind::shell, "shell"},
+         {planner::structure_kind::kdrope, "kdrope"},
+         {planner::structure_kind::dda, "dda"}}};
+};
+
+namespace shell::planner {
 
 /// What a run asks of the planner.
 struct request {
-    std::string structure = "auto"; ///< auto (the planner's choice) | shell | dda
-    double tolerance = 0.0;         ///< relative, on body rays; 0: exact
+    double tolerance = 0.0; ///< relative, on body rays; 0: exact
     tolerance_check check = tolerance_check::certified;
     std::uint64_t max_memory = 0;         ///< bytes a structure may take; 0: no limit
     std::size_t samples_per_view = 16384; ///< rays of each view traced exactly to calibrate
@@ -179,8 +207,8 @@ struct estimate {
 
 /// The planner's choice and what it compared.
 struct plan {
-    std::string structure = "dda"; ///< dda | shell
-    std::string layout = "paper";  ///< Shell's: the fastest whose estimate fits --max-memory
+    structure_kind structure = structure_kind::dda; ///< dda | shell
+    std::string layout = "paper"; ///< Shell's: the fastest whose estimate fits --max-memory
     double tolerance = 0.0;
     double dda_steps_per_ray = 0.0;
     double noise_sigma = 0.0; ///< per voxel, in the volume's units
@@ -351,7 +379,7 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
         const bool certified = q.check == tolerance_check::certified;
         p.noise_floor = detail::noise_floor(dda, samples, p.noise_sigma, body, certified);
         const double x = p.noise_floor > 0.0 ? q.tolerance / p.noise_floor : 1e9;
-        shell.criterion = std::string("max-deviation, calibrated, ") + name(q.check);
+        shell.criterion = std::string("max-deviation, calibrated, ") + shell::name(q.check);
         if (!model.feasible(x)) {
             shell.feasible = false;
             shell.note = detail::format("the CT's noise alone costs a ray %.2f%% (1 sd, p99): a "
@@ -384,7 +412,7 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
     if (!shell.layout.empty()) p.layout = shell.layout;
 
     const bool use_shell = shell.feasible && (!exact.feasible || shell.total_s() < exact.total_s());
-    p.structure = use_shell ? "shell" : "dda";
+    p.structure = use_shell ? structure_kind::shell : structure_kind::dda;
     if (!use_shell && !exact.feasible)
         throw std::invalid_argument("no structure fits --max-memory: the exact DDA needs " +
                                     detail::format("%.0f bytes", exact.bytes));
@@ -535,7 +563,7 @@ void recheck(plan& p, const Structure& built, const std::vector<ray_sample>& sam
              const cost_model& costs, double walks = 1.0, double retraced = 0.0) {
     const double per_ray = scalar::count_walks(built, detail::some_rays(samples)).regions_per_ray();
     if (!dda_faster(p, per_ray, costs, walks, retraced)) return;
-    p.structure = "dda";
+    p.structure = structure_kind::dda;
     p.why = detail::format("the exact 3D-DDA: the Shell built crosses %.0f regions per ray against "
                            "the DDA's %.0f voxel steps, slower to trace",
                            per_ray, p.dda_steps_per_ray);
@@ -543,200 +571,6 @@ void recheck(plan& p, const Structure& built, const std::vector<ray_sample>& sam
         p.why += detail::format(" with its certified bound (%.0f walks a ray, %.1f%% of the rays "
                                 "retraced exactly)",
                                 walks, 100.0 * retraced);
-}
-
-/// DRRs within a tolerance: the one call of the C++ API.
-struct drr_result {
-    std::vector<std::vector<float>> images; ///< one per view, row 0 first
-    plan chosen;
-    /// Measured on exact rays of the images returned: random ones drawn apart from the
-    /// calibration's (sampled check, and any lossy image), the calibration's own lattice for a
-    /// lossless Shell.
-    ray_error error;
-    bool certified = false;    ///< whether `certificate` holds (a lossy image, certified check)
-    certification certificate; ///< every body pixel within the tolerance, and what it cost
-    std::size_t regions = 0;   ///< of the partition (voxels for the DDA)
-    double build_s = 0.0;      ///< sampling, planning, partition and structure
-    double trace_s = 0.0;
-};
-
-/// Places a structure on the scalar backend: a projector's default.
-struct on_scalar {
-    template <class Structure>
-    scalar::resident<Structure> operator()(std::shared_ptr<const Structure> s) const {
-        return scalar::resident<Structure>(std::move(s));
-    }
-};
-
-/// A volume planned and built once, then traced for any views within the tolerance: the
-/// projector of a registration loop, which asks for many poses of one CT. The plan weighs the
-/// build against `expected_rays` to trace and is calibrated on `planning_views`; each call's
-/// images through a lossy structure are measured on a lattice of their own pixels traced exactly
-/// (the structure is not trusted off the views it was calibrated on).
-///
-/// The images are traced on the backend `place` puts the chosen structure on (a callable from
-/// std::shared_ptr<const S> to a model of shell::backend, for the DDA and each Shell layout), and
-/// `costs` should be that backend's. The planner's own evidence, the exact lattices and the walk
-/// counts, is traced on the scalar backend in double whatever the images' backend is.
-class projector {
-  public:
-    template <class Place = on_scalar>
-    projector(const volume<float>& v, std::span<const drr_view> planning_views, const request& q,
-              std::size_t expected_rays, const cost_model& costs = scalar_costs(), Place place = {})
-        : q_(q), planning_views_(planning_views.begin(), planning_views.end()) {
-        const auto start = std::chrono::steady_clock::now();
-        if (q.structure != "auto" && q.structure != "shell" && q.structure != "dda")
-            throw std::invalid_argument("unknown structure " + q.structure +
-                                        " (auto, shell or dda)");
-        dda_ = std::make_shared<const dda_structure<density>>(build_dda(v));
-        // The planner needs a few rays of each view; a lossy partition is calibrated on many.
-        samples_ = sample_views(*dda_, planning_views, 256);
-        chosen_ = choose(v, *dda_, samples_, expected_rays, q, costs);
-        if (q.structure != "auto") {
-            chosen_.structure = q.structure;
-            chosen_.why = "asked for";
-        }
-        regions_ = v.grid.voxel_count();
-        std::optional<shell_variant> bound;
-        if (chosen_.structure == "shell") {
-            if (q.tolerance > 0.0)
-                samples_ = sample_views(*dda_, planning_views, q.samples_per_view);
-            calibrated_partition c;
-            if (q.tolerance == 0.0)
-                c.parts = make_partition<density>(
-                    v, partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(v).boxes);
-            else
-                c = calibrate(v, samples_, q, starting_deviation(v, q.tolerance, q.check));
-            certified_ = q.tolerance > 0.0 && q.check == tolerance_check::certified;
-            // In the layout the plan sized: the paper's, or the narrow one under a memory limit.
-            shell_ = built(c.parts, chosen_.layout);
-            if (certified_) bound = built(revalued(c.parts, c.deviations), chosen_.layout);
-            regions_ = c.parts.regions();
-            if (q.structure == "auto")
-                std::visit(
-                    [&](const auto& s) {
-                        recheck(chosen_, *s, samples_, costs, certified_ ? 2.0 : 1.0,
-                                certified_ ? c.unproved : 0.0);
-                    },
-                    *shell_);
-            if (chosen_.structure == "dda") {
-                shell_.reset();
-                bound.reset();
-                certified_ = false;
-                regions_ = v.grid.voxel_count();
-            }
-        }
-        trace_ = shell_ ? std::visit([&](const auto& s) { return tracing(place(s)); }, *shell_)
-                        : tracing(place(dda_));
-        if (bound) {
-            bound_bytes_ = std::visit([](const auto& s) { return s->bytes(); }, *bound);
-            bound_ = std::visit([&](const auto& s) { return tracing(place(s)); }, *bound);
-            exact_ = tracing(place(dda_));
-        }
-        build_s_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    }
-
-    /// The views' images, each lossy one certified (certified check) and measured on random
-    /// exact rays of its own.
-    drr_result drrs(std::span<const drr_view> views) const {
-        return traced(views, verification(views));
-    }
-
-    const plan& chosen() const { return chosen_; }
-    std::size_t regions() const { return regions_; }
-    /// Bytes of what it traces with (a certified tolerance's bound's Shell too), and of the exact
-    /// DDA it keeps to measure lossy images.
-    std::size_t bytes() const {
-        return dda_->bytes() + bound_bytes_ +
-               (shell_ ? std::visit([](const auto& s) { return s->bytes(); }, *shell_) : 0);
-    }
-    double build_seconds() const { return build_s_; }
-
-    /// The planning views' images, as drrs(): a lossy one measured on random rays drawn apart
-    /// from the lattices the partition was calibrated on.
-    drr_result planning_drrs() const { return drrs(planning_views_); }
-
-  private:
-    using shell_variant =
-        std::variant<std::shared_ptr<const shell_structure<density, paper_layout>>,
-                     std::shared_ptr<const shell_structure<density, narrow_layout>>>;
-
-    static shell_variant built(const shell::partition<density>& parts, const std::string& layout) {
-        if (layout == narrow_layout::name)
-            return std::make_shared<const shell_structure<density, narrow_layout>>(
-                build_shell<density, narrow_layout>(parts));
-        return std::make_shared<const shell_structure<density>>(build_shell(parts));
-    }
-
-    /// Exact rays of each view to measure its images on: none for the DDA; the lattice a lossless
-    /// Shell is checked on; random rays drawn apart from the calibration's for a lossy one.
-    std::vector<ray_sample> verification(std::span<const drr_view> views) const {
-        if (!shell_) return {};
-        if (q_.tolerance == 0.0) return sample_views(*dda_, views, 256);
-        return random_samples(*dda_, views, q_.verify_per_view, q_.seed);
-    }
-
-    /// Held by pointer: a structure on a device pool moves but does not copy.
-    template <class On>
-    static tracer tracing(On on) {
-        return [on = std::make_shared<On>(std::move(on))](std::span<const ray> r) {
-            return on->path_integrals(r);
-        };
-    }
-
-    /// Traces the views, certifies them (certified check) and measures the images on `samples`
-    /// (one per view, or none: exact).
-    drr_result traced(std::span<const drr_view> views,
-                      const std::vector<ray_sample>& samples) const {
-        drr_result out;
-        out.chosen = chosen_;
-        out.regions = regions_;
-        out.build_s = build_s_;
-        out.certified = certified_;
-        const auto start = std::chrono::steady_clock::now();
-        for (const drr_view& view : views) {
-            const std::vector<ray> rays = drr_rays(view);
-            out.images.push_back(trace_(rays));
-            if (certified_)
-                out.certificate.add(
-                    certify(out.images.back(), bound_(rays), rays, q_.tolerance, exact_));
-        }
-        out.trace_s =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        // Without a tolerance, a view whose exact integrals are nowhere positive (raw HU through
-        // air) counts no body rays, as shellrt drr's; with one, relative_error refuses it.
-        for (std::size_t k = 0; k < samples.size(); ++k)
-            if (q_.tolerance > 0.0 || std::any_of(samples[k].exact.begin(), samples[k].exact.end(),
-                                                  [](float x) { return x > 0.0f; }))
-                out.error.add(image_error(out.images[k], samples[k]));
-        return out;
-    }
-
-    request q_;
-    std::shared_ptr<const dda_structure<density>> dda_;
-    std::vector<drr_view> planning_views_;
-    std::optional<shell_variant> shell_;
-    bool certified_ = false;
-    std::size_t bound_bytes_ = 0;
-    tracer trace_;
-    tracer bound_; ///< certified check: the bound's Shell
-    tracer exact_; ///< certified check: the exact DDA, for the pixels a bound does not prove
-    std::vector<ray_sample> samples_; ///< the planning views' exact lattices
-    plan chosen_;
-    std::size_t regions_ = 0;
-    double build_s_ = 0.0;
-};
-
-/// The views of `v` (in attenuation, or any non-negative quantity) within relative tolerance
-/// `q.tolerance` on every body ray (0: exact), through the structure the planner picks for the
-/// backend `place` puts it on (the scalar one by default; see projector): a projector planned on
-/// these views, measured on the lattices it planned with.
-template <class Place = on_scalar>
-drr_result drrs(const volume<float>& v, std::span<const drr_view> views, const request& q,
-                const cost_model& costs = scalar_costs(), Place place = {}) {
-    std::size_t rays = 0;
-    for (const drr_view& view : views) rays += std::size_t(view.resolution[0]) * view.resolution[1];
-    return projector(v, views, q, rays, costs, std::move(place)).planning_drrs();
 }
 
 } // namespace shell::planner

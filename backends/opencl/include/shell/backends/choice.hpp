@@ -11,9 +11,11 @@
 #include "shell/backends/multi_device.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/backends/simd.hpp"
+#include "shell/named.hpp"
 #include "shell/parallel.hpp"
 
 #include <algorithm>
+#include <array>
 #include <memory>
 #include <ostream>
 #include <span>
@@ -21,6 +23,7 @@
 #include <string>
 #include <string_view>
 #include <type_traits>
+#include <utility>
 #include <variant>
 #include <vector>
 
@@ -33,14 +36,19 @@ enum class backend_kind {
     opencl, ///< one or several OpenCL devices, in float
 };
 
+template <>
+struct names_of<backend_kind> {
+    static constexpr const char* what = "backend";
+    static constexpr std::array<std::pair<backend_kind, const char*>, 3> table{
+        {{backend_kind::scalar, "scalar"},
+         {backend_kind::simd, "simd"},
+         {backend_kind::opencl, "opencl"}}};
+};
+
 /// The backend `name` means: "scalar", "simd" or "opencl". Throws std::invalid_argument naming
 /// them for anything else.
 inline backend_kind parse_backend(std::string_view name) {
-    if (name == "scalar") return backend_kind::scalar;
-    if (name == "simd") return backend_kind::simd;
-    if (name == "opencl") return backend_kind::opencl;
-    throw std::invalid_argument("unknown backend " + std::string(name) +
-                                " (scalar, simd or opencl)");
+    return parse<backend_kind>(name);
 }
 
 /// A structure on the backend a user chose: a model of shell::backend.

@@ -15,7 +15,7 @@
 /// The packet walks are templates over the xsimd architecture: by default a resident's run on the
 /// instruction set its translation unit is compiled for; a program built for a baseline ISA picks
 /// a wider one at run time from a translation unit compiled for it (packet_walks::on<Arch>;
-/// tools/shellrt/simd_dispatch.hpp does), which links nothing.
+/// shell/pipeline/simd_dispatch.hpp does), which links nothing.
 #pragma once
 
 #include "shell/backend.hpp"
@@ -386,7 +386,7 @@ void shell_packet(const shell_structure<A, L>& s, const shell_ray_record* record
 }
 
 /// A structure's packet walk as compiled for one instruction set; a program picks one at run
-/// time from those its translation units were compiled for (tools/shellrt/simd_dispatch.hpp).
+/// time from those its translation units were compiled for (shell/pipeline/simd_dispatch.hpp).
 /// An empty one (walk null) walks ray by ray.
 template <class Structure>
 struct packet_walk {

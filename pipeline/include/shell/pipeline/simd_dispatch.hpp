@@ -1,7 +1,8 @@
-// The simd backend's packet walks on the widest instruction set this CPU runs, of those shellrt is
-// compiled for: the library's packet walks are templates over the instruction set, and each of
-// simd_avx2.cpp and simd_avx512.cpp instantiates them under its own flags (tools/CMakeLists.txt),
-// so that one shellrt binary runs on any x86-64 and uses AVX-512 where there is one.
+/// The simd backend's packet walks on the widest instruction set this CPU runs, of those
+/// shell::simd_dispatch is compiled for: the library's packet walks are templates over the
+/// instruction set, and each of pipeline/src/simd_avx2.cpp and simd_avx512.cpp instantiates them
+/// under its own flags (the top CMakeLists.txt), so that one binary (shellrt, the Python module)
+/// runs on any x86-64 and uses AVX-512 where there is one.
 #pragma once
 
 #include "shell/backends/simd.hpp"
@@ -10,14 +11,14 @@
 #include <stdexcept>
 #include <string>
 
-namespace shellrt {
+namespace shell::pipeline {
 
-shell::simd::packet_walks avx2_packet_walks();
-shell::simd::packet_walks avx512_packet_walks();
+simd::packet_walks avx2_packet_walks();
+simd::packet_walks avx512_packet_walks();
 
 /// $SHELL_SIMD_ISA (avx512, avx2 or sse2) caps the choice, so that a test run takes each narrower
 /// path on a CPU that has the wider ones (scripts/test runs the simd tests under each cap).
-inline shell::simd::packet_walks widest_packet_walks() {
+inline simd::packet_walks widest_packet_walks() {
     const auto cpu = xsimd::available_architectures();
     const char* env = std::getenv("SHELL_SIMD_ISA");
     const std::string cap = env ? env : "";
@@ -29,4 +30,4 @@ inline shell::simd::packet_walks widest_packet_walks() {
     return {};
 }
 
-} // namespace shellrt
+} // namespace shell::pipeline

@@ -1,0 +1,128 @@
+/// What a run of the pipeline may be asked, typed: each choice an enum with one table of the
+/// names users write (shell/named.hpp), parsed once by a front end (the CLI's options, the
+/// Python module's arguments) and compared nowhere as text after that.
+#pragma once
+
+#include "shell/backends/choice.hpp"
+#include "shell/named.hpp"
+#include "shell/planner/drr_planner.hpp"
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <utility>
+
+namespace shell::pipeline {
+
+using planner::structure_kind;
+using planner::tolerance_check;
+
+/// How a volume is cut into regions when a run names its partition.
+enum class partitioner_kind { octree, kdtree, bsp, voxels };
+
+/// How a volume's values become what a ray integrates.
+enum class hu_conversion {
+    automatic, ///< linear for a volume in HU (signed, minimum about air), else none
+    none,      ///< integrate the values as they are
+    linear,    ///< HU to mu = mu_water (1 + HU / 1000) >= 0
+};
+
+/// How a DRR is written.
+enum class image_format { raw, mha, png };
+
+/// What a ray set is traced to.
+enum class query_kind { integrals, regions };
+
+} // namespace shell::pipeline
+
+template <>
+struct shell::names_of<shell::pipeline::partitioner_kind> {
+    static constexpr const char* what = "partitioner";
+    static constexpr std::array<std::pair<pipeline::partitioner_kind, const char*>, 4> table{
+        {{pipeline::partitioner_kind::octree, "octree"},
+         {pipeline::partitioner_kind::kdtree, "kdtree"},
+         {pipeline::partitioner_kind::bsp, "bsp"},
+         {pipeline::partitioner_kind::voxels, "voxels"}}};
+};
+
+template <>
+struct shell::names_of<shell::pipeline::hu_conversion> {
+    static constexpr const char* what = "HU conversion";
+    static constexpr std::array<std::pair<pipeline::hu_conversion, const char*>, 3> table{
+        {{pipeline::hu_conversion::automatic, "auto"},
+         {pipeline::hu_conversion::none, "none"},
+         {pipeline::hu_conversion::linear, "linear"}}};
+};
+
+template <>
+struct shell::names_of<shell::pipeline::image_format> {
+    static constexpr const char* what = "output format";
+    static constexpr std::array<std::pair<pipeline::image_format, const char*>, 3> table{
+        {{pipeline::image_format::raw, "raw"},
+         {pipeline::image_format::mha, "mha"},
+         {pipeline::image_format::png, "png"}}};
+};
+
+template <>
+struct shell::names_of<shell::pipeline::query_kind> {
+    static constexpr const char* what = "query";
+    static constexpr std::array<std::pair<pipeline::query_kind, const char*>, 2> table{
+        {{pipeline::query_kind::integrals, "integrals"},
+         {pipeline::query_kind::regions, "regions"}}};
+};
+
+namespace shell::pipeline {
+
+/// What a run asks of the pipeline, past the values it traces (a source, shell/pipeline/job.hpp)
+/// and the rays (ray sets).
+struct request {
+    structure_kind structure = structure_kind::automatic;
+    /// The partition a Shell or Kd-rope of a volume is built on, when the run names one.
+    partitioner_kind partitioner = partitioner_kind::octree;
+    bool bounded = true;           ///< max-deviation (true) or std-dev threshold
+    double criterion = 0.0;        ///< in the traced values' units (converted, for a CT in HU)
+    double stated_criterion = 0.0; ///< as the user gave it (in the input's units), for the report
+    bool criterion_given = false;  ///< the run named its partition: auto means Shell over it
+    /// Shell's unit layout by name (shell/shell_layout.hpp); empty: the fastest that fits.
+    std::string layout;
+    std::uint64_t max_memory = 0; ///< bytes a structure may take; 0: no limit
+    /// The relative error body rays may have (docs/design.md §10); 0: exact.
+    double tolerance = 0.0;
+    tolerance_check check = tolerance_check::certified;
+    std::size_t samples_per_view = 16384; ///< rays of each set traced exactly to calibrate
+    std::size_t verify_per_view = 4096;   ///< random rays of each set traced exactly to measure
+    /// Rays of each set the planner estimates from, before any calibration: a few suffice.
+    std::size_t planning_rays = 256;
+    std::uint64_t seed = 1; ///< of the random rays
+    query_kind query = query_kind::integrals;
+
+    /// Whether the partition may differ from the volume: a criterion above 0 or a tolerance.
+    bool lossy() const { return criterion > 0.0 || tolerance > 0.0; }
+    /// Whether the run names its partition (a partitioner or a criterion).
+    bool names_partition() const { return criterion_given || criterion > 0.0; }
+    /// The planner's request for this tolerance and its check.
+    planner::request planner_request() const {
+        planner::request r;
+        r.tolerance = tolerance;
+        r.check = check;
+        r.max_memory = max_memory;
+        r.samples_per_view = samples_per_view;
+        r.verify_per_view = verify_per_view;
+        r.seed = seed;
+        return r;
+    }
+};
+
+/// The cost model of the backend a run traces on. An OpenCL device other than a GPU (PoCL on
+/// the CPU) is weighed at the scalar backend's costs, under its own name.
+inline planner::cost_model costs_of(const backend_choice& chosen) {
+    const opencl::device_info* device = chosen.smallest_device();
+    if (device && device->gpu) return planner::gpu_costs(device->name);
+    if (chosen.kind() == backend_kind::simd) return planner::simd_costs(chosen.description());
+    planner::cost_model costs = planner::scalar_costs();
+    costs.backend = chosen.description();
+    return costs;
+}
+
+} // namespace shell::pipeline

@@ -214,8 +214,8 @@ if(TARGET shellrt)
     shellrt_refuses(corrupt_volume "garbage.mha: " info ${shellrt_scratch}/garbage.mha)
     shellrt_refuses(unknown_format "main.cpp: not a volume shellrt reads"
                     info ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
-    shellrt_refuses(missing_output_folder "does not exist"
-                    drr ${shellrt_scratch}/garbage.mha -O ${shellrt_scratch}/nowhere/x)
+    shellrt_refuses(unmakeable_output_folder "the output folder cannot be made"
+                    drr ${shellrt_scratch}/tiny.mha -O ${shellrt_scratch}/existing0000.mha/x/y-)
     shellrt_refuses(unknown_option "The following argument was not expected|not expected"
                     drr x -O y --no-such-option)
     shellrt_refuses(bad_resolution "-r needs 2 numbers"
@@ -232,6 +232,21 @@ if(TARGET shellrt)
                     drr ${tiny} -O ${shellrt_scratch}/n- --tolerance 2)
     shellrt_refuses(tolerance_with_criterion "--tolerance chooses the partition itself"
                     drr ${tiny} -O ${shellrt_scratch}/n- --tolerance 0.01 --threshold 5)
+    # plastimatch's options in its meanings, and where shellrt offers no equivalent, why.
+    shellrt_refuses(plastimatch_uniform "uniform is plastimatch's sampled algorithm"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -i uniform)
+    shellrt_refuses(plastimatch_cuda "shellrt has no CUDA backend"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -A cuda)
+    shellrt_refuses(no_input "drr needs an input"
+                    drr -O ${shellrt_scratch}/n-)
+    shellrt_refuses(autoscale_png "--autoscale rescales raw and mha images"
+                    drr ${tiny} -O ${shellrt_scratch}/n- -t png --autoscale)
+    add_test(NAME shellrt.plastimatch_options
+             COMMAND shellrt drr -I ${tiny} -O ${shellrt_scratch}/made/by/drr- -P none -y 30
+                     -N 90 -a 2 -i exact -A cpu -s 0.1 --autoscale -t raw -r "8 8" -z "40 40"
+                     --force)
+    set_tests_properties(shellrt.plastimatch_options PROPERTIES
+        PASS_REGULAR_EXPRESSION "2 views -> .*made/by/drr-0000.raw .* on simd")
     shellrt_refuses(missing_input_first "nope.mha: no such file"
                     drr ${shellrt_scratch}/nope.mha -O ${shellrt_scratch}/existing)
     shellrt_refuses(render_not_png "render writes PNG"
@@ -399,6 +414,16 @@ if(TARGET shellrt)
     else()
         message(STATUS "tests: no real CT (scripts/fetch-data writes data/head-ct.mha): "
                        "the shellrt tests on one are left out")
+    endif()
+    # plastimatch (Debian; scripts/install-deps installs it) on the head CT, with its options.
+    find_program(SHELL_PLASTIMATCH plastimatch)
+    if(SHELL_PLASTIMATCH AND EXISTS ${head_ct})
+        add_test(NAME shellrt.same_drr_as_plastimatch
+                 COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/support/compare_plastimatch.py
+                         ${SHELL_PLASTIMATCH} $<TARGET_FILE:shellrt> ${head_ct}
+                         ${shellrt_scratch}/plastimatch)
+        set_tests_properties(shellrt.same_drr_as_plastimatch PROPERTIES
+            PASS_REGULAR_EXPRESSION "plastimatch: same DRR")
     endif()
     if(DEFINED real_ct)
         shellrt_refuses(existing_output "exists \\(use --force"

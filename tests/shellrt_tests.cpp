@@ -836,6 +836,42 @@ TEST_CASE("shellrt drr: -e PNGs of a real CT spread the body over the grey level
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--window needs LO below HI"));
 }
 
+TEST_CASE("shellrt drr: plastimatch's -s and --autoscale, and an output folder made") {
+    const volume<float> v = thorax_phantom({32, 24, 20});
+    const fs::path path = scratch("plastimatch-phantom.mha");
+    write_volume(v, path);
+    rt::drr_request q;
+    q.volume = path.string();
+    q.format = pipeline::image_format::raw;
+    q.force = true;
+    q.geometry.resolution = {24, 20};
+    q.geometry.size_mm = {200.0, 160.0};
+    fs::remove_all(scratch("made"));
+    q.prefix = scratch("made/plain-").string();
+    const std::vector<float> plain = read_raw(rt::run_drr(q).files[0], 24 * 20);
+    CHECK(fs::is_directory(scratch("made")));
+    // -s: the integrals times the scale, before -e.
+    q.intensity_scale = 0.1;
+    q.exponential = true;
+    q.prefix = scratch("made/scaled-").string();
+    const std::vector<float> scaled = read_raw(rt::run_drr(q).files[0], 24 * 20);
+    for (std::size_t i = 0; i < plain.size(); ++i)
+        CHECK(scaled[i] == doctest::Approx(std::exp(-0.1 * plain[i])).epsilon(1e-6));
+    // --autoscale: each image's own range onto 0..255 (or the range given), linearly.
+    q.intensity_scale = 1.0;
+    q.exponential = false;
+    q.autoscale = std::array<double, 2>{0.0, 255.0};
+    q.prefix = scratch("made/autoscaled-").string();
+    const std::vector<float> autoscaled = read_raw(rt::run_drr(q).files[0], 24 * 20);
+    const auto [lo, hi] = std::minmax_element(plain.begin(), plain.end());
+    REQUIRE(*hi > *lo);
+    for (std::size_t i = 0; i < plain.size(); ++i)
+        CHECK(autoscaled[i] ==
+              doctest::Approx(255.0 * (plain[i] - *lo) / (*hi - *lo)).epsilon(1e-5).scale(255.0));
+    q.intensity_scale = -1.0;
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("the intensity scale must be positive"));
+}
+
 TEST_CASE("shellrt drr: a sampled check refuses a view one of its random rays finds beyond it") {
     planner::ray_sample sample;
     sample.indices = {0, 1, 2};

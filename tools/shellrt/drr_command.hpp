@@ -54,7 +54,11 @@ struct drr_request : scene_request, pipeline::view_request {
     std::string prefix = "out";
     pipeline::image_format format = pipeline::image_format::mha;
     bool force = false;
-    bool exponential = false; ///< write exp(-integral)
+    bool exponential = false;     ///< write exp(-integral)
+    double intensity_scale = 1.0; ///< the integrals times this, before exp (plastimatch's -s)
+    /// raw, mha: each image's values mapped linearly from their own range onto this one
+    /// (plastimatch's --autoscale), after the scale and exp.
+    std::optional<std::array<double, 2>> autoscale;
     /// PNG: the integrals spread over the grey levels (with -e too); unset: the 1st to 99th
     /// percentile of the view's body pixels.
     std::optional<std::array<double, 2>> window;
@@ -301,8 +305,16 @@ png_pixels(const std::vector<float>& image, bool exponential,
 /// Writes one view's image in the request's format.
 inline void write_image(const drr_request& q, const drr_view& view, const std::string& file,
                         std::vector<float>& image) {
+    if (q.intensity_scale != 1.0)
+        for (float& p : image) p = float(p * q.intensity_scale);
     if (q.exponential)
         for (float& p : image) p = std::exp(-p);
+    if (q.autoscale) {
+        const auto [lo, hi] = std::minmax_element(image.begin(), image.end());
+        const double from = *lo, span = *hi - *lo;
+        const double to = (*q.autoscale)[0], scale = (*q.autoscale)[1] - (*q.autoscale)[0];
+        for (float& p : image) p = float(to + (span > 0.0 ? (p - from) / span : 0.0) * scale);
+    }
     const int w = view.resolution[0], h = view.resolution[1];
     switch (q.format) {
     case pipeline::image_format::raw:
@@ -386,6 +398,14 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     if (q.window && !((*q.window)[0] < (*q.window)[1] && std::isfinite((*q.window)[0]) &&
                       std::isfinite((*q.window)[1])))
         throw std::invalid_argument("--window needs LO below HI, both finite");
+    if (!(std::isfinite(q.intensity_scale) && q.intensity_scale > 0.0))
+        throw std::invalid_argument("-s: the intensity scale must be positive");
+    if (q.autoscale && q.format == pipeline::image_format::png)
+        throw std::invalid_argument("--autoscale rescales raw and mha images; a PNG's grey levels "
+                                    "are set by --window");
+    if (q.autoscale && !((*q.autoscale)[0] < (*q.autoscale)[1] &&
+                         std::isfinite((*q.autoscale)[0]) && std::isfinite((*q.autoscale)[1])))
+        throw std::invalid_argument("--autoscale-range needs LO below HI, both finite");
     if (q.prefix.empty())
         throw std::invalid_argument("-O: the output prefix is empty (outputs are PREFIX0000.EXT; "
                                     "-O views/drr- writes views/drr-0000." +
@@ -399,6 +419,15 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
                                    std::to_string(w) + " x " + std::to_string(h) + " pixels",
                                detail::drr_request_bytes(q, count), q);
     drr_summary summary;
+    // A missing output folder is made, as plastimatch makes it.
+    if (const std::filesystem::path folder = std::filesystem::path(q.prefix).parent_path();
+        !folder.empty() && !std::filesystem::exists(folder)) {
+        std::error_code made;
+        std::filesystem::create_directories(folder, made);
+        if (made)
+            throw io::output_error(folder.string() + ": the output folder cannot be made (" +
+                                   made.message() + ")");
+    }
     for (std::size_t k = 0; k < count; ++k) {
         summary.files.push_back(output_name(q, k));
         io::check_writable(summary.files.back(), q.force);

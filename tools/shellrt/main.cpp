@@ -151,7 +151,10 @@ int main(int argc, char** argv) {
                 vup = "0 0 1", source, detector, u_step, v_step;
     std::optional<double> threshold, max_deviation;
     CLI::App* drr = app.add_subcommand("drr", "cone-beam DRRs, one image per view");
-    drr->add_option("INPUT", q.volume, "the CT, or a scene saved by shellrt build")->required();
+    auto* drr_input =
+        drr->add_option("INPUT", q.volume, "the CT, or a scene saved by shellrt build");
+    drr->add_option("-I,--input", q.volume, "the input, as plastimatch names it")
+        ->excludes(drr_input);
     drr->add_option("-O,--output-prefix", q.prefix,
                     "outputs are PREFIX0000.EXT, PREFIX0001.EXT, ...")
         ->required();
@@ -171,7 +174,8 @@ int main(int argc, char** argv) {
     drr->add_option("-a,--angles", q.angles, "number of views, rotating the normal about vup")
         ->transform(whole<int>(1))
         ->capture_default_str();
-    drr->add_option("--start-angle", q.start_angle, "first view's angle, degrees")
+    drr->add_option("--start-angle,-y,--gantry-angle", q.start_angle,
+                    "first view's angle, degrees (plastimatch's -y)")
         ->capture_default_str();
     drr->add_option("-N,--angle-step", q.angle_step,
                     "degrees between views (default 360 / angles)");
@@ -186,6 +190,47 @@ int main(int argc, char** argv) {
     drr->add_option("--mu-water", q.mu_water, "per mm, for --hu-conversion linear")
         ->capture_default_str();
     drr->add_flag("-e,--exponential", q.exponential, "write exp(-integral) instead");
+    drr->add_option("-s,--intensity-scale", q.intensity_scale,
+                    "multiply the line integrals by this before -e (plastimatch's -s; 0.1 gives "
+                    "its per-cm values)")
+        ->capture_default_str();
+    std::optional<std::string> autoscale_range;
+    bool autoscale = false;
+    drr->add_flag("--autoscale", autoscale,
+                  "raw, mha: each image's values rescaled linearly from its own range to 0..255 "
+                  "(or --autoscale-range), as plastimatch does");
+    drr->add_option("--autoscale-range", autoscale_range, "with --autoscale: the range, \"LO HI\"");
+    // plastimatch's -P, -i and -A, in its words, mapped onto ours.
+    drr->add_option_function<std::string>(
+           "-P",
+           [&q](const std::string& how) {
+               q.hu_conversion = how == "none" ? shell::pipeline::hu_conversion::none
+                                               : shell::pipeline::hu_conversion::linear;
+           },
+           "plastimatch's HU conversion: preprocess or inline (HU to mu: --hu-conversion "
+           "linear), none")
+        ->check(CLI::IsMember({"preprocess", "inline", "none"}));
+    drr->add_option_function<std::string>(
+           "-i,--algorithm",
+           [](const std::string& how) {
+               if (how == "uniform")
+                   throw CLI::ValidationError(
+                       "-i", "uniform is plastimatch's sampled algorithm; shellrt traces "
+                             "exactly (-i exact, the default) or within --tolerance");
+           },
+           "plastimatch's algorithm: exact (what shellrt does)")
+        ->check(CLI::IsMember({"exact", "uniform"}));
+    drr->add_option_function<std::string>(
+           "-A,--threading",
+           [&q](const std::string& how) {
+               if (how == "cuda")
+                   throw CLI::ValidationError("-A", "cuda: shellrt has no CUDA backend; -A "
+                                                    "opencl runs on an NVIDIA GPU through its "
+                                                    "OpenCL driver");
+               q.backend = how == "cpu" ? shell::backend_kind::simd : shell::backend_kind::opencl;
+           },
+           "plastimatch's threading: cpu (--backend simd) or opencl")
+        ->check(CLI::IsMember({"cpu", "cuda", "opencl"}));
     std::vector<std::string> window;
     drr->add_option("--window", window,
                     "PNG: the line integrals spread over the grey levels, \"LO HI\" (-e too: "
@@ -426,6 +471,14 @@ int main(int argc, char** argv) {
                 print_accuracy(s, s.note, trace_explain);
             }
             return 0;
+        }
+        if (q.volume.empty()) throw std::invalid_argument("drr needs an input: INPUT, or -I INPUT");
+        if (autoscale || autoscale_range) {
+            q.autoscale = std::array<double, 2>{0.0, 255.0};
+            if (autoscale_range) {
+                const auto lh = numbers<2>("--autoscale-range", *autoscale_range);
+                q.autoscale = std::array<double, 2>{lh[0], lh[1]};
+            }
         }
         const auto r2 = pixel_counts("-r", resolution);
         q.geometry.resolution = {r2[0], r2[1]};

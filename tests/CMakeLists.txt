@@ -224,6 +224,8 @@ if(TARGET shellrt)
     set(tiny ${shellrt_scratch}/tiny.mha)
     shellrt_refuses(detector_before_isocenter "--sid must exceed --sad"
                     drr ${tiny} -O ${shellrt_scratch}/n- --sad 1500 --sid 1000)
+    shellrt_refuses(sad_not_a_number "--sad and --sid must be positive distances in mm \\(--sad nan"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --sad nan)
     shellrt_refuses(rays_miss_volume "no pixel's ray crosses the volume"
                     drr ${tiny} -O ${shellrt_scratch}/n- -c "10000 10000")
     shellrt_refuses(negative_mu_water "--mu-water must be a positive"

@@ -337,6 +337,10 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
         if (built.layout != "paper") CHECK(built.structure_bytes < paper_bytes);
         if (built.layout == "narrow") narrow_bytes = built.structure_bytes;
         CHECK(io::layout_name(io::scene_layout(scene.string())) == layout);
+        // The file holds the partition beside the Shell: both sizes are reported, and agree.
+        CHECK(built.file_bytes == fs::file_size(scene));
+        CHECK(built.file_bytes > built.structure_bytes);
+        CHECK(rt::read_scene_info(scene.string()).file_bytes == built.file_bytes);
         for (const std::string& input : {path.string(), scene.string()}) {
             rt::drr_request d = q;
             d.volume = input;

@@ -183,6 +183,8 @@ struct build_summary {
     double voxels_per_region = 0.0;
     std::size_t structure_bytes = 0;
     std::size_t volume_bytes = 0; ///< the input's voxels at their stored width
+    /// The scene file's: the Shell, and the partition's boxes, values and split tree beside it.
+    std::uintmax_t file_bytes = 0;
     double build_s = 0.0;
 };
 
@@ -215,6 +217,7 @@ inline build_summary run_build(const scene_request& q, const std::string& output
     const std::string& type = c.in.info.voxel_type;
     const std::size_t width = type == "uint8" ? 1 : (type == "float" ? 4 : 2);
     out.volume_bytes = v.grid.voxel_count() * width;
+    out.file_bytes = std::filesystem::file_size(output);
     out.build_s = detail::seconds_since(start);
     return out;
 }
@@ -226,7 +229,8 @@ struct scene_info {
     std::size_t regions = 0;
     double voxels_per_region = 0.0;
     std::size_t structure_bytes = 0;
-    float min = 0.0f, max = 0.0f; ///< of the region values
+    std::uintmax_t file_bytes = 0; ///< the Shell, and the partition and tree beside it
+    float min = 0.0f, max = 0.0f;  ///< of the region values
 };
 
 inline scene_info read_scene_info(const std::string& path) {
@@ -243,6 +247,7 @@ inline scene_info read_scene_info(const std::string& path) {
             out.max = *hi;
         },
         *pipeline::load_scene(path));
+    out.file_bytes = std::filesystem::file_size(path);
     return out;
 }
 

@@ -40,7 +40,7 @@ int main(int argc, char** argv) {
 
     std::string info_path;
     CLI::App* info = app.add_subcommand(
-        "info", "dims, spacing, origin, orientation, value range; a scene's regions and layout");
+        "info", "dims, spacing, origin, flipped axes, value range; a scene's regions and layout");
     info->add_option("INPUT", info_path,
                      "a .mha/.mhd, .nrrd, .nii[.gz], .inr[.gz], DICOM folder, or saved scene")
         ->required();
@@ -316,6 +316,7 @@ int main(int argc, char** argv) {
                                                 {"regions", i.regions},
                                                 {"voxels_per_region", i.voxels_per_region},
                                                 {"structure_bytes", i.structure_bytes},
+                                                {"file_bytes", i.file_bytes},
                                                 {"min", i.min},
                                                 {"max", i.max}}
                                      .dump(2)
@@ -323,13 +324,14 @@ int main(int argc, char** argv) {
                 else
                     std::printf("%s: shell scene, %d x %d x %d voxels, spacing %g x %g x %g mm, "
                                 "origin (%g, %g, %g) mm, %s (%.2f voxels/region), "
-                                "%s-layout Shell %.1f MB, region values [%g, %g]\n",
+                                "%s-layout Shell %.1f MB (file %.1f MB with the partition), "
+                                "region values [%g, %g]\n",
                                 info_path.c_str(), i.grid.dims[0], i.grid.dims[1], i.grid.dims[2],
                                 i.grid.spacing[0], i.grid.spacing[1], i.grid.spacing[2],
                                 i.grid.origin[0], i.grid.origin[1], i.grid.origin[2],
                                 plural(i.regions, "region").c_str(), i.voxels_per_region,
-                                i.layout.c_str(), i.structure_bytes / 1e6, double(i.min),
-                                double(i.max));
+                                i.layout.c_str(), i.structure_bytes / 1e6,
+                                double(i.file_bytes) / 1e6, double(i.min), double(i.max));
                 return 0;
             }
             const shell::io::volume_info i = shell::io::read_volume(info_path).info;
@@ -359,15 +361,17 @@ int main(int argc, char** argv) {
                                             {"voxels_per_region", s.voxels_per_region},
                                             {"structure_bytes", s.structure_bytes},
                                             {"volume_bytes", s.volume_bytes},
+                                            {"file_bytes", s.file_bytes},
                                             {"build_s", s.build_s}}
                                  .dump(2)
                           << "\n";
             else
                 std::printf("%s: %zu regions, %.2f voxels/region, %s-layout Shell %.1f MB = %.1fx "
-                            "the volume's %.1f MB, built in %.2f s\n",
+                            "the volume's %.1f MB (the file %.1f MB, with the partition), built "
+                            "in %.2f s\n",
                             scene_path.c_str(), s.regions, s.voxels_per_region, s.layout.c_str(),
                             s.structure_bytes / 1e6, double(s.structure_bytes) / s.volume_bytes,
-                            s.volume_bytes / 1e6, s.build_s);
+                            s.volume_bytes / 1e6, double(s.file_bytes) / 1e6, s.build_s);
             return 0;
         }
         if (*bench) {

@@ -8,9 +8,11 @@
 #include "shell/ray.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <optional>
 #include <span>
 #include <stdexcept>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -84,16 +86,26 @@ inline void require_outside(const grid& g, const drr_view& v) {
                                     "detector size");
 }
 
+/// A request's number as the user wrote it (1500, 0.5, nan).
+inline std::string number(double x) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%g", x);
+    return text;
+}
+
 /// The views a request asks for on grid `g`, in explicit form, unchecked.
 inline std::vector<drr_view> views(const view_request& q, const grid& g) {
     if (q.explicit_view) return {*q.explicit_view};
     if (q.angles < 1) throw std::invalid_argument("-a needs at least one angle");
     const drr_geometry& base = q.geometry;
-    if (!(base.sad > 0.0) || !(base.sid > 0.0))
-        throw std::invalid_argument("--sad and --sid must be positive");
+    if (!(base.sad > 0.0 && std::isfinite(base.sad)) ||
+        !(base.sid > 0.0 && std::isfinite(base.sid)))
+        throw std::invalid_argument("--sad and --sid must be positive distances in mm (--sad " +
+                                    number(base.sad) + ", --sid " + number(base.sid) + ")");
     if (!(base.sid > base.sad))
-        throw std::invalid_argument("--sid must exceed --sad: the detector lies beyond the "
-                                    "isocenter, seen from the source");
+        throw std::invalid_argument("--sid must exceed --sad: the detector must lie beyond the "
+                                    "isocenter, seen from the source (--sad " +
+                                    number(base.sad) + ", --sid " + number(base.sid) + ")");
     if (!(base.size_mm[0] > 0.0) || !(base.size_mm[1] > 0.0))
         throw std::invalid_argument("-z: the detector size must be positive");
     const double step = q.angle_step < 0.0 ? 360.0 / q.angles : q.angle_step;

@@ -211,6 +211,34 @@ TEST_CASE("tolerance: certified, a plate between the calibration's rows stays wi
     CHECK(sampled_broke);
 }
 
+TEST_CASE("tolerance: certified, the pixels a coarse partition gets wrong are retraced") {
+    // Slabs of +1.5 E in water, and a calibration that lets the bounds of most
+    // of its rays fail to prove E (retrace_share 0.9): the partition merges plates, so the
+    // pixels through them are up to 1.5 E off and only the retrace keeps the images within E.
+    // With certify's retrace (or the bound's proof) broken, the oracle check below fails.
+    const double tolerance = 0.01;
+    volume<float> plates = body();
+    // Slabs three slices thick, so that rows of every side view run inside them, edge-on.
+    for (const int base : {9, 19, 29})
+        for (int z = base; z < base + 3; ++z)
+            for (int y = 6; y < 42; ++y)
+                for (int x = 5; x < 59; ++x) plates.at(x, y, z) *= float(1.0 + 1.5 * tolerance);
+    // A little noise, so that every partition has deviations to bound and the calibration
+    // coarsens it until most of its rays' bounds are spent.
+    const volume<float> v = noise(plates, 0.002 * mu_water);
+    const std::vector<drr_view> views = views_of(v);
+    pipeline::request q;
+    q.structure = pipeline::structure_kind::shell;
+    q.tolerance = tolerance;
+    q.samples_per_view = 256;
+    q.retrace_share = 0.9;
+    const pipeline::drr_result r = pipeline::drrs(v, views, q);
+    REQUIRE(r.chosen.bounded);
+    CHECK(r.chosen.regions < v.grid.voxel_count());
+    CHECK(r.chosen.certificate.retraced > 0);
+    CHECK(worst_against_oracle(v, views, r.images) <= tolerance);
+}
+
 TEST_CASE("tolerance: certify retraces exactly the pixels whose bound does not prove it") {
     // Four pixels of one view: far from the tolerance, just within it, just beyond it, and one
     // too faint to be a body pixel whatever its bound.

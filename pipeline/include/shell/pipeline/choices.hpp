@@ -95,6 +95,9 @@ struct request {
     /// Rays of each set the planner estimates from, before any calibration: a few suffice.
     std::size_t planning_rays = 256;
     std::uint64_t seed = 1; ///< of the random rays
+    /// Certified check: the share of the calibration's body rays whose bound may fail to prove
+    /// the tolerance (each such pixel of the images is retraced exactly): planner::request's.
+    double retrace_share = planner::request{}.retrace_share;
     query_kind query = query_kind::integrals;
 
     /// Whether the partition may differ from the volume: a criterion above 0 or a tolerance.
@@ -110,6 +113,7 @@ struct request {
         r.samples_per_view = samples_per_view;
         r.verify_per_view = verify_per_view;
         r.seed = seed;
+        r.retrace_share = retrace_share;
         return r;
     }
 };

@@ -246,8 +246,13 @@ TEST_CASE("shellrt: outputs are refused before any work when they cannot be writ
     rt::run_drr(q);
     q.force = false;
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("exists (use --force"));
+    // A missing folder is made, as plastimatch makes it; one that cannot be (under a file) is
+    // refused before anything is read.
+    fs::remove_all(scratch("missing-folder"));
     q.prefix = (scratch("missing-folder") / "x").string();
-    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("does not exist"));
+    CHECK(fs::exists(rt::run_drr(q).files[0]));
+    q.prefix = (scratch("exists-0000.raw") / "x").string();
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("the output folder cannot be made"));
     q.prefix = scratch("inside-").string();
     q.geometry.sad = 1.0;
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("source lies inside"));

@@ -426,9 +426,12 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     drr_summary summary;
     // A missing output folder is made, as plastimatch makes it.
     if (const std::filesystem::path folder = std::filesystem::path(q.prefix).parent_path();
-        !folder.empty() && !std::filesystem::exists(folder)) {
+        !folder.empty() && !std::filesystem::is_directory(folder)) {
         std::error_code made;
-        std::filesystem::create_directories(folder, made);
+        if (std::filesystem::exists(folder))
+            made = std::make_error_code(std::errc::not_a_directory);
+        else
+            std::filesystem::create_directories(folder, made);
         if (made)
             throw io::output_error(folder.string() + ": the output folder cannot be made (" +
                                    made.message() + ")");

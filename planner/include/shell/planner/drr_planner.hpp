@@ -137,24 +137,6 @@ inline std::vector<std::uint32_t> random_indices(std::uint64_t n, std::size_t co
     return out;
 }
 
-/// About `count` random pixels of each view, drawn from `seed` (each view its own stream), traced
-/// exactly: a sample independent of the lattice a partition was calibrated on.
-inline std::vector<ray_sample> random_samples(const dda_structure<density>& dda,
-                                              std::span<const drr_view> views, std::size_t count,
-                                              std::uint64_t seed) {
-    std::vector<ray_sample> out;
-    for (std::size_t k = 0; k < views.size(); ++k) {
-        const drr_view& view = views[k];
-        ray_sample s;
-        s.indices = random_indices(std::uint64_t(view.resolution[0]) * view.resolution[1], count,
-                                   seed + 0x9e3779b97f4a7c15ull * (k + 1));
-        for (const std::uint32_t i : s.indices) s.rays.push_back(drr_ray(view, i));
-        s.exact = scalar::path_integrals(dda, s.rays);
-        out.push_back(std::move(s));
-    }
-    return out;
-}
-
 /// What a sampled check that found none of `body_rays` independent random body rays beyond the
 /// tolerance supports: with 95 % confidence, at most 3 / body_rays of the body pixels exceed it
 /// (the rule of three; the sample is random, the pixels are not all checked).

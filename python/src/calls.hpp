@@ -53,13 +53,11 @@ struct converted {
 
 converted convert(const py_volume& in, const pipeline::request& q, pipeline::hu_conversion how,
                   double mu_water) {
-    const pipeline::conversion c = pipeline::conversion_of(stored(in), how, mu_water, q.criterion);
+    pipeline::conversion c = pipeline::conversion_of(stored(in), how, mu_water, q);
     converted out;
     out.voxels = &in.voxels;
-    out.job = q;
-    out.job.criterion = c.criterion;
-    out.job.stated_criterion = q.criterion;
-    out.note = c.note;
+    out.job = std::move(c.job);
+    out.note = std::move(c.note);
     if (!c.linear) return out;
     out.owned = in.voxels;
     shell::to_attenuation(*out.owned, mu_water);
@@ -142,9 +140,7 @@ std::vector<float> stacked(const std::vector<std::vector<float>>& images, bool e
     return out;
 }
 
-using traced_views = pipeline::drr_result;
-
-nb::dict drr_result(const traced_views& t, const py_request& q, bool exponential,
+nb::dict drr_result(const pipeline::drr_result& t, const py_request& q, bool exponential,
                     const std::string& note) {
     const auto [w, h] = q.views.resolution();
     const pipeline::report& r = t.chosen;
@@ -187,16 +183,6 @@ nb::dict drr_result(const traced_views& t, const py_request& q, bool exponential
     return d;
 }
 
-/// Refuses what a tolerance cannot be combined with (shellrt drr's rule: Python names no
-/// partition, so only the range and a scene's lack of a CT).
-void check_tolerance(double tolerance, bool scene) {
-    if (!(tolerance >= 0.0 && tolerance < 1.0))
-        throw std::invalid_argument("--tolerance must be at least 0 and below 1 (0.005 is 0.5 %)");
-    if (scene && tolerance > 0.0)
-        throw std::invalid_argument("a saved scene holds no CT to verify --tolerance against: "
-                                    "give the CT instead");
-}
-
 /// A volume planned and built once for DRRs of many poses: a job of the pipeline.
 struct py_projector {
     std::shared_ptr<const pipeline::job> planned;
@@ -209,7 +195,7 @@ struct py_projector {
 /// their size.
 py_projector make_projector(const py_volume& in, const py_request& q, std::size_t expected_drrs) {
     if (expected_drrs == 0) throw std::invalid_argument("expected_drrs must be at least 1");
-    check_tolerance(q.job.tolerance, false);
+    pipeline::check_tolerance(q.job, false);
     py_projector out;
     nb::gil_scoped_release unlocked;
     const converted c = convert(in, q.job, q.hu, q.mu_water);
@@ -227,7 +213,7 @@ py_projector make_projector(const py_volume& in, const py_request& q, std::size_
 
 /// DRRs of a volume: a projector planned on the request's views, traced once.
 nb::dict drr_volume(const py_volume& in, const py_request& q, bool exponential) {
-    traced_views t;
+    pipeline::drr_result t;
     std::string note;
     {
         const py_projector p = make_projector(in, q, 1);
@@ -241,7 +227,7 @@ nb::dict drr_volume(const py_volume& in, const py_request& q, bool exponential) 
 /// The DRRs of the request's views (its geometry only) through a projector; a call's build
 /// time is none.
 nb::dict projector_drr(const py_projector& in, const py_request& q, bool exponential) {
-    traced_views t;
+    pipeline::drr_result t;
     {
         nb::gil_scoped_release unlocked;
         t = pipeline::trace_views(*in.planned, pipeline::checked_views(q.views, in.grid));
@@ -257,11 +243,9 @@ pipeline::job scene_job(const py_scene& in, const pipeline::request& job, const 
 
 /// DRRs of a saved or built scene, as shellrt drr does with a scene.
 nb::dict drr_scene(const py_scene& in, const py_request& q, bool exponential) {
-    check_tolerance(q.job.tolerance, true);
-    if (q.hu == pipeline::hu_conversion::linear)
-        throw std::invalid_argument("a scene's values were converted when it was built: drop "
-                                    "--hu-conversion with a scene");
-    traced_views t;
+    pipeline::check_tolerance(q.job, true);
+    pipeline::check_scene_conversion(q.hu);
+    pipeline::drr_result t;
     {
         nb::gil_scoped_release unlocked;
         const shell::grid g = visit(in, [](const auto& s) { return s.parts.grid; });
@@ -332,10 +316,7 @@ nb::dict trace_scene(const py_scene& in, const ray_array& a, const std::string& 
     pipeline::request job;
     const py_request q = trace_request(query, backend, device, job);
     job.structure = shell::parse<pipeline::structure_kind>(structure);
-    if (job.structure == pipeline::structure_kind::dda)
-        throw std::invalid_argument("a saved scene holds no voxels for the DDA: give the CT");
-    if (job.structure == pipeline::structure_kind::kdrope)
-        throw std::invalid_argument("unknown structure kdrope for trace (auto, shell or dda)");
+    pipeline::check_trace(job, true);
     const ray_input r = rays_of(a);
     return trace_through([&] { return scene_job(in, job, q); }, r.rays, job.query);
 }

@@ -100,15 +100,11 @@ struct converted_volume {
 };
 
 inline converted_volume read_converted(const scene_request& q) {
-    converted_volume c{io::read_volume(q.volume), q, {}};
-    const pipeline::conversion how =
-        pipeline::conversion_of({c.in.info.voxel_type, c.in.info.min, c.in.info.max},
-                                q.hu_conversion, q.mu_water, q.criterion);
-    if (how.linear) to_attenuation(c.in.voxels, q.mu_water);
-    c.job.criterion = how.criterion;
-    c.job.stated_criterion = q.criterion;
-    c.note = how.note;
-    return c;
+    io::loaded_volume in = io::read_volume(q.volume);
+    pipeline::conversion how = pipeline::conversion_of(
+        {in.info.voxel_type, in.info.min, in.info.max}, q.hu_conversion, q.mu_water, q);
+    if (how.linear) to_attenuation(in.voxels, q.mu_water);
+    return {std::move(in), std::move(how.job), std::move(how.note)};
 }
 
 /// Refuses an explicit --layout that a scene's own does not match.
@@ -129,31 +125,12 @@ inline backend_choice open_backend(const scene_request& q) {
     return backend_choice(q.backend, q.device, nullptr, pipeline::widest_packet_walks());
 }
 
-/// Refuses what a tolerance cannot be combined with, before any work.
-inline void check_tolerance(const scene_request& q, bool scene_input) {
-    if (!(q.tolerance >= 0.0 && q.tolerance < 1.0))
-        throw std::invalid_argument("--tolerance must be at least 0 and below 1 (0.005 is 0.5 %)");
-    if (scene_input && q.criterion_given)
-        throw std::invalid_argument("--partitioner, --threshold and --max-deviation build a "
-                                    "partition; a saved scene has its own");
-    if (q.tolerance == 0.0) return;
-    if (scene_input)
-        throw std::invalid_argument("a saved scene holds no CT to verify --tolerance against: "
-                                    "give the CT instead");
-    if (q.criterion_given)
-        throw std::invalid_argument("--tolerance chooses the partition itself (BSP, calibrated "
-                                    "on exact rays): drop --partitioner, --threshold and "
-                                    "--max-deviation");
-}
-
 /// The pipeline's job on a request's input: a saved scene, or a volume read and converted and
 /// planned on `sets` (`sets_of` makes them once the volume's grid is known) for `rays` rays.
 template <class SetsOf>
 pipeline::job input_job(const scene_request& q, bool scene_input, run_summary& summary,
                         SetsOf&& sets_of, const progress_report& progress) {
-    if (scene_input && q.hu_conversion == pipeline::hu_conversion::linear)
-        throw std::invalid_argument("a scene's values were converted when it was built: drop "
-                                    "--hu-conversion with a scene");
+    if (scene_input) pipeline::check_scene_conversion(q.hu_conversion);
     const auto start = clock::now();
     pipeline::report_phase(progress, "reading " + q.volume);
     backend_choice on = open_backend(q);
@@ -397,7 +374,7 @@ inline double drr_request_bytes(const drr_request& q, std::size_t views) {
 inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
     detail::require_input(q.volume);
     const bool scene_input = detail::is_scene(q.volume);
-    detail::check_tolerance(q, scene_input);
+    pipeline::check_tolerance(q, scene_input);
     if (q.window && q.format != pipeline::image_format::png)
         throw std::invalid_argument("--window sets a PNG's grey levels: add -t png");
     if (q.window && !((*q.window)[0] < (*q.window)[1] && std::isfinite((*q.window)[0]) &&

@@ -63,8 +63,6 @@ inline void write_regions(const std::string& output,
 } // namespace detail
 
 inline trace_summary run_trace(const trace_request& q) {
-    if (q.structure == structure_kind::kdrope)
-        throw std::invalid_argument("unknown structure kdrope for trace (auto, shell or dda)");
     if (q.query == pipeline::query_kind::integrals && !io::is_csv(q.output) &&
         !detail::is_float32_name(q.output))
         throw std::invalid_argument(q.output + ": integrals are written as .csv or as float32 "
@@ -72,9 +70,8 @@ inline trace_summary run_trace(const trace_request& q) {
     detail::require_input(q.volume);
     detail::require_input(q.rays);
     const bool scene_input = detail::is_scene(q.volume);
-    detail::check_tolerance(q, scene_input);
-    if (scene_input && q.structure == structure_kind::dda)
-        throw std::invalid_argument("a saved scene holds no voxels for the DDA: give the CT");
+    pipeline::check_trace(q, scene_input);
+    pipeline::check_tolerance(q, scene_input);
     io::check_writable(q.output, q.force);
     // A float32 ray file's size says how many rays it holds, so a file of more than the memory
     // holds is refused before it is read; a CSV file's count is known only once it is parsed.

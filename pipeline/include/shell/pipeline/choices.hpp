@@ -118,6 +118,34 @@ struct request {
     }
 };
 
+/// Refuses, before any work, what a tolerance cannot be combined with: a tolerance out of range;
+/// with a saved scene (`scene`), a partition named or a tolerance (it holds no CT to verify one
+/// against); a tolerance with a partition named (it chooses its own).
+inline void check_tolerance(const request& q, bool scene) {
+    if (!(q.tolerance >= 0.0 && q.tolerance < 1.0))
+        throw std::invalid_argument("--tolerance must be at least 0 and below 1 (0.005 is 0.5 %)");
+    if (scene && q.criterion_given)
+        throw std::invalid_argument("--partitioner, --threshold and --max-deviation build a "
+                                    "partition; a saved scene has its own");
+    if (q.tolerance == 0.0) return;
+    if (scene)
+        throw std::invalid_argument("a saved scene holds no CT to verify --tolerance against: "
+                                    "give the CT instead");
+    if (q.criterion_given)
+        throw std::invalid_argument("--tolerance chooses the partition itself (BSP, calibrated "
+                                    "on exact rays): drop --partitioner, --threshold and "
+                                    "--max-deviation");
+}
+
+/// Refuses what a trace of the user's rays cannot be: through the Kd-rope (a DRR's structure
+/// only), or through the DDA of a saved scene (`scene`), which holds no voxels.
+inline void check_trace(const request& q, bool scene) {
+    if (q.structure == structure_kind::kdrope)
+        throw std::invalid_argument("unknown structure kdrope for trace (auto, shell or dda)");
+    if (scene && q.structure == structure_kind::dda)
+        throw std::invalid_argument("a saved scene holds no voxels for the DDA: give the CT");
+}
+
 /// The cost model of the backend a run traces on. An OpenCL device other than a GPU (PoCL on
 /// the CPU) is weighed at the scalar backend's costs, under its own name.
 inline planner::cost_model costs_of(const backend_choice& chosen) {

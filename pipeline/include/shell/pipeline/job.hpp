@@ -185,7 +185,6 @@ class job {
 
     /// What was chosen and built (no trace's results: those come with each trace).
     const report& chosen() const { return chosen_; }
-    const backend_choice& backend() const { return on_; }
 
     /// Bytes of what it traces with (a certified bound's structure too), and of the exact DDA it
     /// keeps to measure lossy results.
@@ -324,7 +323,7 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
     };
     if (v && (structure == structure_kind::automatic ||
               (structure != structure_kind::dda && q.lossy()))) {
-        report_phase(progress, "tracing a lattice of each view's pixels exactly");
+        report_phase(progress, "tracing each ray set's calibration rays exactly");
         exact = std::make_shared<const dda_structure<density>>(build_dda(*v));
         sample(structure == structure_kind::automatic ? q.planning_rays : q.samples_per_view);
     }

@@ -27,30 +27,39 @@ inline bool holds_hounsfield_units(const stored_values& s) {
            s.max <= 32767.0f;
 }
 
-/// How a conversion applies to a volume, and what it makes of the request's criterion.
+/// How a conversion applies to a volume, and the request it makes: its criterion in the
+/// integrated values' units, the criterion as given kept for the report.
 struct conversion {
-    bool linear = false;    ///< whether the values are converted from HU
-    double criterion = 0.0; ///< the criterion in the integrated values' units
-    std::string note;       ///< what --hu-conversion auto recognised, if it converted
+    bool linear = false; ///< whether the values are converted from HU
+    request job;
+    std::string note; ///< what --hu-conversion auto recognised, if it converted
 };
 
-/// How `how` applies to values stored as `stored`, with the criterion `criterion` in their units.
+/// How `how` applies to values stored as `stored`, for request `q` (its criterion in their units).
 inline conversion conversion_of(const stored_values& stored, hu_conversion how, double mu_water,
-                                double criterion) {
+                                const request& q) {
     if (!(mu_water > 0.0) || !std::isfinite(mu_water))
         throw std::invalid_argument("--mu-water must be a positive attenuation per mm");
     conversion c{how == hu_conversion::linear ||
                      (how == hu_conversion::automatic && holds_hounsfield_units(stored)),
-                 criterion,
+                 q,
                  {}};
+    c.job.stated_criterion = q.criterion;
     if (!c.linear) return c;
-    c.criterion = attenuation_difference(criterion, mu_water);
+    c.job.criterion = attenuation_difference(q.criterion, mu_water);
     if (how == hu_conversion::automatic)
         c.note = "values in HU (" + stored.voxel_type + ", minimum " +
                  std::to_string(int(stored.min)) +
                  "): converted to attenuation, mu = mu_water (1 + HU/1000); "
                  "--hu-conversion none keeps them";
     return c;
+}
+
+/// Refuses a conversion asked of a saved scene: its values were converted when it was built.
+inline void check_scene_conversion(hu_conversion how) {
+    if (how == hu_conversion::linear)
+        throw std::invalid_argument("a scene's values were converted when it was built: drop "
+                                    "--hu-conversion with a scene");
 }
 
 } // namespace shell::pipeline

@@ -5,12 +5,14 @@
 //                   | --tolerance E]...
 //                   [--rays N ...] [--drr-size N] [--views N] [--repeat R] [--sample N]
 //                   [--device D] [--csv FILE] [--work-group N] [--upsample K]
-//                   [--layout paper|faces|compressed|narrow ...] [--export DIR]
+//                   [--layout paper|faces|compressed|narrow ...] [--export DIR] [--labels]
 // --upsample K repeats every voxel K times in x and y (512x512x128 from the lung CT); --layout
 // (repeatable, default paper and narrow) picks Shell's unit layouts. --export DIR writes, instead
 // of the evaluation, what scripts/gpu-peers.py needs to run the GPU peers on the same volume and
 // views: the attenuation volume, each view's explicit geometry, its exact image (the 3D-DDA on
-// the device) and our per-view times.
+// the device) and our per-view times. --labels takes the volume for a label map and times, instead,
+// its per-label chord lengths (every label present) on the views: Shell over its lossless BSP in
+// the paper and narrow layouts against the 3D-DDA over its voxels.
 #include "upsample.hpp"
 
 #include "shell/bench/evaluation.hpp"
@@ -18,6 +20,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -32,6 +35,7 @@ using shell::bench::options;
 struct command {
     options o;
     std::string export_dir;
+    bool labels = false;
 };
 
 command parse(int argc, char** argv) {
@@ -94,6 +98,8 @@ command parse(int argc, char** argv) {
             o.work_group = std::size_t(number(0, 1024));
         else if (a == "--export")
             parsed.export_dir = value();
+        else if (a == "--labels")
+            parsed.labels = true;
         else
             throw std::invalid_argument("unknown argument " + a);
     }
@@ -166,6 +172,82 @@ void export_views(shell::volume<float> mu, const options& opt, const std::string
     if (!json) throw std::runtime_error("cannot write " + dir + "/views.json");
 }
 
+/// Per-label chord lengths on the device: each view's kernel time (median of `repeat` after a
+/// warm-up) through the 3D-DDA and through Shell in two layouts over the same labels, each
+/// structure's lengths against the DDA's (equal bit for bit by construction), and the DDA's
+/// against the scalar backend's on a sample of rays. Returns whether everything agreed.
+bool label_views(const shell::volume<float>& labels, const options& opt) {
+    namespace p = shell::partitioners;
+    using shell::label;
+    const std::vector<std::uint32_t> chosen = shell::label_values(labels);
+    const shell::volume<float> channels = shell::label_channels(labels, chosen);
+    const auto count = std::uint32_t(chosen.size());
+    const shell::grid& g = channels.grid;
+    const auto start = std::chrono::steady_clock::now();
+    const shell::hierarchical_partition hp = p::bsp(p::max_deviation(0.0)).partition_tree(channels);
+    const shell::partition<label> parts = shell::make_partition<label>(channels, hp.boxes);
+    const double build_s = shell::bench::seconds_since(start);
+    shell::opencl::context gpu(opt.device);
+    gpu.set_work_group_size(opt.work_group);
+    const auto dda_structure =
+        std::make_shared<const shell::dda_structure<label>>(shell::build_dda<label>(channels));
+    auto dda = gpu.upload(dda_structure);
+    auto paper = gpu.upload(shell::build_shell<label, shell::paper_layout>(parts));
+    auto narrow = gpu.upload(shell::build_shell<label, shell::narrow_layout>(parts));
+    std::printf("device: %s\nlabels: %zu (%s), %dx%dx%d voxels (%.1f MB as uint8); lossless BSP: "
+                "%zu regions (%.1f voxels each) in %.2f s on the host\n\n",
+                gpu.device().description().c_str(), chosen.size(),
+                shell::listed_labels(chosen).c_str(), g.dims[0], g.dims[1], g.dims[2],
+                double(g.voxel_count()) / 1e6, parts.regions(), parts.mean_voxels_per_region(),
+                build_s);
+    std::printf("| view | structure | MB | kernel ms | vs 3D-DDA | lengths differing from the "
+                "DDA's |\n|---|---|---:|---:|---:|---:|\n");
+    bool agreed = true;
+    const std::vector<shell::drr_view> views = shell::bench::drr_views(g, opt);
+    for (std::size_t v = 0; v < views.size(); ++v) {
+        const std::vector<shell::ray> rays = shell::drr_rays(views[v]);
+        const auto uploaded = gpu.upload(rays, g);
+        auto timed = [&](auto& on, std::vector<float>& lengths) {
+            std::vector<double> kernel;
+            for (int r = 0; r <= opt.repeat; ++r) {
+                lengths = on.label_lengths(uploaded, count);
+                if (r > 0) kernel.push_back(on.last_timing().kernel_s);
+            }
+            return median(kernel);
+        };
+        std::vector<float> exact, lengths;
+        const double dda_s = timed(dda, exact);
+        std::printf("| %zu | 3D-DDA | %.1f | %.3f | 1 | |\n", v, dda.bytes() / 1e6, dda_s * 1e3);
+        auto row = [&](const char* name, auto& on) {
+            const double s = timed(on, lengths);
+            std::size_t differ = 0;
+            for (std::size_t i = 0; i < exact.size(); ++i) differ += lengths[i] != exact[i];
+            agreed = agreed && differ == 0;
+            std::printf("| %zu | %s | %.1f | %.3f | %.2fx | %zu of %zu |\n", v, name,
+                        on.bytes() / 1e6, s * 1e3, dda_s / s, differ, exact.size());
+        };
+        row("Shell", paper);
+        row("Shell narrow", narrow);
+        // The device's DDA against the scalar backend's, on every 257th ray.
+        std::vector<shell::ray> some;
+        for (std::size_t i = 0; i < rays.size(); i += 257) some.push_back(rays[i]);
+        const std::vector<float> scalar = shell::scalar::label_lengths(*dda_structure, some, count);
+        double worst = 0.0;
+        for (std::size_t k = 0; k < some.size(); ++k)
+            for (std::uint32_t c = 0; c < count; ++c)
+                worst = std::max(
+                    worst, std::fabs(double(scalar[k * count + c]) - exact[k * 257 * count + c]) /
+                               (1.0 + scalar[k * count + c]));
+        agreed = agreed && worst < 1e-3;
+        std::fflush(stdout);
+        if (v + 1 == views.size())
+            std::printf("\nlargest difference of the device's DDA from the scalar backend's on the "
+                        "sampled rays: %.2e (relative to 1 mm + the length)\n",
+                        worst);
+    }
+    return agreed;
+}
+
 } // namespace
 
 int main(int argc, char** argv) try {
@@ -174,6 +256,11 @@ int main(int argc, char** argv) try {
     if (opt.volume.empty()) throw std::invalid_argument("--volume CT.mha is required");
     auto volume =
         shell::examples::upsampled_xy(shell::io::read_metaimage(opt.volume), opt.upsample);
+    if (c.labels) {
+        if (label_views(shell::io::read_metaimage(opt.volume), opt)) return 0;
+        std::fprintf(stderr, "shell_gpu_bench: label lengths disagree\n");
+        return 2;
+    }
     if (!c.export_dir.empty()) {
         export_views(std::move(volume), opt, c.export_dir);
         return 0;

@@ -201,6 +201,10 @@ if(TARGET shellrt)
     string(REPEAT "A" 64 tiny_voxels)
     file(WRITE ${shellrt_scratch}/tiny.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\n"
          "ElementType = MET_UCHAR\nElementDataFile = LOCAL\n${tiny_voxels}")
+    # The same as 4x4x4 floats (each 0x41414141, about 12.08): not a label map.
+    string(REPEAT "A" 256 tiny_float_voxels)
+    file(WRITE ${shellrt_scratch}/tiny-float.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\n"
+         "ElementType = MET_FLOAT\nElementDataFile = LOCAL\n${tiny_float_voxels}")
     file(MAKE_DIRECTORY ${shellrt_scratch}/no-opencl-vendors)
     # shellrt_refuses(NAME MESSAGE ARGS...): exit status non-zero and MESSAGE on stderr.
     function(shellrt_refuses name message)
@@ -241,6 +245,20 @@ if(TARGET shellrt)
                     drr ${tiny} -O ${shellrt_scratch}/n- -A cuda)
     shellrt_refuses(no_input "drr needs an input"
                     drr -O ${shellrt_scratch}/n-)
+    shellrt_refuses(labels_missing "nope-labels.mha: no such file"
+                    drr --labels ${shellrt_scratch}/nope-labels.mha -O ${shellrt_scratch}/n-)
+    shellrt_refuses(label_values_alone "--label-values chooses labels of --labels LABELS"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --label-values 1,2)
+    shellrt_refuses(labels_and_ct "per-label DRRs of a CT are not built yet"
+                    drr ${tiny} --labels ${tiny} -O ${shellrt_scratch}/n-)
+    shellrt_refuses(labels_of_floats "a label map holds integers"
+                    drr --labels ${shellrt_scratch}/tiny-float.mha -O ${shellrt_scratch}/n-)
+    shellrt_refuses(label_not_in_map "label 7 is not in the label map \\(its labels: 65\\)"
+                    drr --labels ${tiny} --label-values 7 -O ${shellrt_scratch}/n-)
+    add_test(NAME shellrt.labels COMMAND shellrt drr --labels ${tiny} -O ${shellrt_scratch}/lab-
+             -t raw -r "8 8" -z "40 40" --force)
+    set_tests_properties(shellrt.labels PROPERTIES
+        PASS_REGULAR_EXPRESSION "1 view -> [^ ]*lab-0000-label65.raw; ")
     shellrt_refuses(autoscale_png "--autoscale rescales raw and mha images"
                     drr ${tiny} -O ${shellrt_scratch}/n- -t png --autoscale)
     add_test(NAME shellrt.plastimatch_options

@@ -2,6 +2,9 @@
 // partitioners on every backend: scalar, simd, one OpenCL device, a pool of them.
 #include "support/custom_partitions.hpp"
 
+#include "shell/baselines/dda.hpp"
+#include "shell/baselines/kdrope.hpp"
+#include "shell/labels.hpp"
 #include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/custom.hpp"
 #include "shell/partitioners/kdtree.hpp"
@@ -160,4 +163,89 @@ TEST_CASE("simd: Shell walks as packets in every layout, a partial last packet i
     check_shell_packets<faces_layout>(labels);
     check_shell_packets<compressed_layout>(labels);
     check_shell_packets<narrow_layout>(labels);
+}
+
+namespace {
+
+/// Label lengths of layout L's Shell over the BSP of `channels`, against the 3D-DDA's over the
+/// voxels, on one backend: equal bit for bit (both add, per run of one channel, the same
+/// difference of the same plane crossings; on the CPU the sums are double, so only the device's
+/// float sums would show a per-region sum).
+template <class L, class Place>
+void check_channels_bit_exact(const volume<float>& channels, std::uint32_t count,
+                              std::span<const ray> rays, Place place) {
+    const hierarchical_partition hp =
+        partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(channels);
+    const partition<label> parts = make_partition<label>(channels, hp.boxes);
+    const std::vector<float> shell = place(build_shell<label, L>(parts)).label_lengths(rays, count);
+    const std::vector<float> kdrope =
+        place(build_kdrope(parts, hp.tree)).label_lengths(rays, count);
+    const std::vector<float> dda = place(build_dda<label>(channels)).label_lengths(rays, count);
+    INFO("layout ", std::string(L::name));
+    REQUIRE(shell.size() == dda.size());
+    std::size_t differ = 0, kdrope_off = 0;
+    double largest = 0.0;
+    for (std::size_t i = 0; i < dda.size(); ++i) {
+        differ += shell[i] != dda[i];
+        kdrope_off += std::fabs(kdrope[i] - dda[i]) > 1e-4 * (1.0 + dda[i]);
+        largest = std::max(largest, double(dda[i]));
+    }
+    CHECK(differ == 0);
+    CHECK(kdrope_off == 0);
+    CHECK(largest > 0.0);
+}
+
+} // namespace
+
+TEST_CASE("labels: Shell's per-label lengths equal the 3D-DDA's bit for bit, a label left out") {
+    const volume<float> labels = testing::suite_volume<label>();
+    CHECK(label_values(labels) == std::vector<std::uint32_t>{0, 1, 2});
+    // Channels 0 and 1 are labels 2 and 0; label 1 is left out and counts nowhere.
+    const std::vector<std::uint32_t> chosen{2, 0};
+    const volume<float> channels = label_channels(labels, chosen);
+    std::vector<ray> rays = testing::adversarial_rays(labels.grid);
+    for (const ray& r : testing::inside_rays(labels.grid, 200, 5)) rays.push_back(r);
+    for (const ray& r : testing::random_rays(labels.grid, 400, 6)) rays.push_back(r);
+    auto scalar = [](auto s) { return scalar::resident(std::move(s)); };
+    auto simd = [](auto s) {
+        using S = decltype(s);
+        return simd::resident<S>(std::move(s), pipeline::widest_packet_walks().of<S>());
+    };
+    check_channels_bit_exact<paper_layout>(channels, 2, rays, scalar);
+    check_channels_bit_exact<narrow_layout>(channels, 2, rays, scalar);
+    check_channels_bit_exact<paper_layout>(channels, 2, rays, simd);
+    check_channels_bit_exact<compressed_layout>(channels, 2, rays, simd);
+    // In float (a device), where adding per region rather than per run would round differently.
+    auto device = [](auto s) { return testing::opencl_backend::device().upload(std::move(s)); };
+    check_channels_bit_exact<paper_layout>(channels, 2, rays, device);
+    check_channels_bit_exact<narrow_layout>(channels, 2, rays, device);
+
+    // The channels hold the chosen labels' lengths: label 1's voxels are channel 2 (none).
+    const std::vector<float> lengths =
+        scalar::resident(build_dda<label>(channels)).label_lengths(rays, 2);
+    const std::vector<float> all =
+        scalar::resident(
+            build_dda<label>(label_channels(labels, std::vector<std::uint32_t>{0, 1, 2})))
+            .label_lengths(rays, 3);
+    std::size_t wrong = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i)
+        wrong += lengths[2 * i] != all[3 * i + 2] || lengths[2 * i + 1] != all[3 * i];
+    CHECK(wrong == 0);
+}
+
+TEST_CASE("labels: a label map refuses values that are not labels, and a label chosen twice") {
+    volume<float> labels(grid{{2, 2, 1}, {1, 1, 1}, {0, 0, 0}});
+    labels.values = {0, 1, 1, 3};
+    CHECK(label_channels(labels, std::vector<std::uint32_t>{3}).values ==
+          std::vector<float>{1, 1, 1, 0});
+    CHECK_THROWS_WITH_AS(label_channels(labels, std::vector<std::uint32_t>{1, 1}),
+                         "label 1 is chosen twice", std::invalid_argument);
+    CHECK_THROWS_AS(label_channels(labels, std::vector<std::uint32_t>{}), std::invalid_argument);
+    labels.values[2] = 1.5f;
+    CHECK_THROWS_WITH_AS(label_values(labels),
+                         "label map voxel 2 holds 1.500000, not a label (an integer from 0 to "
+                         "16777215)",
+                         std::invalid_argument);
+    labels.values[2] = -1.0f;
+    CHECK_THROWS_AS(label_values(labels), std::invalid_argument);
 }

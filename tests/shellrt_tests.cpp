@@ -21,6 +21,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <map>
 
 using namespace shell;
 namespace fs = std::filesystem;
@@ -31,24 +32,26 @@ fs::path scratch(const std::string& name) {
     return test::scratch_file("shell-shellrt-tests", name);
 }
 
-/// Writes a float volume as MetaImage through ITK (an independent writer).
+/// Writes a volume as MetaImage through ITK (an independent writer), its voxels as Pixel.
+template <class Pixel = float>
 void write_volume(const volume<float>& v, const fs::path& path) {
     io::register_itk_formats();
-    using image = itk::Image<float, 3>;
+    using image = itk::Image<Pixel, 3>;
     auto out = image::New();
-    image::SizeType size;
-    image::SpacingType spacing;
-    image::PointType origin;
+    typename image::SizeType size;
+    typename image::SpacingType spacing;
+    typename image::PointType origin;
     for (int a = 0; a < 3; ++a) {
         size[a] = std::size_t(v.grid.dims[a]);
         spacing[a] = v.grid.spacing[a];
         origin[a] = v.grid.origin[a];
     }
-    out->SetRegions(image::RegionType(size));
+    out->SetRegions(typename image::RegionType(size));
     out->SetSpacing(spacing);
     out->SetOrigin(origin);
     out->Allocate();
-    std::copy(v.values.begin(), v.values.end(), out->GetBufferPointer());
+    std::transform(v.values.begin(), v.values.end(), out->GetBufferPointer(),
+                   [](float x) { return Pixel(x); });
     auto writer = itk::ImageFileWriter<image>::New();
     writer->SetInput(out);
     writer->SetFileName(path.string());
@@ -893,4 +896,108 @@ TEST_CASE("shellrt drr: a sampled check refuses a view one of its random rays fi
     // Without a tolerance (a certified one, or none) nothing is refused, only measured.
     CHECK(pipeline::measured(beyond, sample, 0.0, "view 3").worst ==
           doctest::Approx(0.02).epsilon(1e-3));
+}
+
+TEST_CASE("shellrt drr --labels: per-label chord lengths equal the oracle's, Shell's the DDA's") {
+    // Labels 0 (air), 3 (soft tissue), 7 (bone) of the noise-free phantom, as uint8.
+    const volume<float> clean = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5}, 0.0);
+    volume<float> labels = clean;
+    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const fs::path path = scratch("labels.mha");
+    write_volume<std::uint8_t>(labels, path);
+    rt::drr_request q;
+    q.labels = path.string();
+    q.format = pipeline::image_format::raw;
+    q.force = true;
+    q.angles = 2;
+    q.geometry.resolution = {24, 20};
+    q.geometry.size_mm = {200.0, 160.0};
+    q.prefix = scratch("labels-auto-").string();
+    const rt::drr_summary all = rt::run_drr(q);
+    REQUIRE(all.labels == std::vector<std::uint32_t>{0, 3, 7});
+    REQUIRE(all.files.size() == 6);
+    CHECK(all.files[4] == scratch("labels-auto-0001-label3.raw").string());
+
+    // Every pixel's channels against the oracle's voxel walk over the label map.
+    const std::vector<drr_view> views = pipeline::views(q, labels.grid);
+    const oracle::raw_grid raw{{labels.grid.dims[0], labels.grid.dims[1], labels.grid.dims[2]},
+                               labels.grid.spacing,
+                               labels.grid.origin,
+                               labels.values};
+    std::size_t failures = 0;
+    double longest = 0.0;
+    for (std::size_t k = 0; k < views.size(); ++k) {
+        const std::vector<ray> rays = drr_rays(views[k]);
+        std::vector<std::vector<float>> images;
+        for (std::size_t c = 0; c < 3; ++c)
+            images.push_back(read_raw(all.files[k * 3 + c], rays.size()));
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            const ray& r = rays[i];
+            const oracle::ray o{{r.origin[0], r.origin[1], r.origin[2]},
+                                {r.direction[0], r.direction[1], r.direction[2]},
+                                r.t_min,
+                                r.t_max};
+            const double scale =
+                std::sqrt(o.direction[0] * o.direction[0] + o.direction[1] * o.direction[1] +
+                          o.direction[2] * o.direction[2]);
+            std::map<float, double> exact;
+            double length = 0.0;
+            for (const oracle::voxel_segment& seg : oracle::voxel_walk(raw, o)) {
+                const double l = (seg.t_exit - seg.t_enter) * scale;
+                exact[labels.at(int(seg.voxel[0]), int(seg.voxel[1]), int(seg.voxel[2]))] += l;
+                length += l;
+            }
+            longest = std::max(longest, exact[7.0f]);
+            const float label_of_channel[3] = {0.0f, 3.0f, 7.0f};
+            for (std::size_t c = 0; c < 3; ++c)
+                if (std::fabs(images[c][i] - exact[label_of_channel[c]]) > 1e-5 * length + 1e-6 &&
+                    ++failures <= 3) {
+                    INFO("view ", k, " pixel ", i, " channel ", c);
+                    CHECK(images[c][i] == doctest::Approx(exact[label_of_channel[c]]));
+                }
+        }
+    }
+    CHECK(failures == 0);
+    CHECK(longest > 1.0); // the bone channel is not empty
+
+    // Shell and the DDA write the same channels bit for bit; a subset is those channels.
+    auto files_of = [&](const std::string& prefix, pipeline::structure_kind structure) {
+        rt::drr_request r = q;
+        r.prefix = scratch(prefix).string();
+        r.structure = structure;
+        return rt::run_drr(r);
+    };
+    const rt::drr_summary shell = files_of("labels-shell-", pipeline::structure_kind::shell);
+    const rt::drr_summary dda = files_of("labels-dda-", pipeline::structure_kind::dda);
+    CHECK(shell.structure == pipeline::structure_kind::shell);
+    CHECK(shell.regions < dda.regions / 2);
+    for (std::size_t f = 0; f < all.files.size(); ++f) {
+        CHECK(read_raw(shell.files[f], 24 * 20) == read_raw(dda.files[f], 24 * 20));
+        CHECK(read_raw(all.files[f], 24 * 20) == read_raw(dda.files[f], 24 * 20));
+    }
+    q.label_values = {7, 3};
+    q.prefix = scratch("labels-some-").string();
+    const rt::drr_summary some = rt::run_drr(q);
+    REQUIRE(some.files.size() == 4);
+    CHECK(some.files[0] == scratch("labels-some-0000-label7.raw").string());
+    CHECK(read_raw(some.files[0], 24 * 20) == read_raw(all.files[2], 24 * 20));
+    CHECK(read_raw(some.files[3], 24 * 20) == read_raw(all.files[4], 24 * 20));
+
+    // What labels cannot be asked.
+    q.label_values = {5};
+    CHECK_THROWS_WITH(rt::run_drr(q), "label 5 is not in the label map (its labels: 0, 3, 7)");
+    q.label_values.clear();
+    q.tolerance = 0.01;
+    CHECK_THROWS_WITH(rt::run_drr(q), "label lengths are exact: drop --tolerance");
+    q.tolerance = 0.0;
+    q.exponential = true;
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--labels writes chord lengths"));
+    q.exponential = false;
+    q.volume = path.string();
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("per-label DRRs of a CT are not built"));
+    q.volume.clear();
+    const fs::path ct = scratch("labels-as-float.mha");
+    write_volume(labels, ct);
+    q.labels = ct.string();
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("a label map holds integers"));
 }

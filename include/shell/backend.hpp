@@ -20,6 +20,10 @@ template <class B>
 concept backend = requires(B& b, std::span<const ray> rays, const mesh_scene& scene) {
     /// Sum of attribute x length in world units per ray (a DRR's line integrals).
     { b.path_integrals(rays) } -> std::same_as<std::vector<float>>;
+    /// Per ray, `channels` chord lengths in world units (ray-major: ray i's channel c at
+    /// i * channels + c), over a structure whose attribute is a label naming the channel
+    /// (shell::label_length); a region of a channel at or above `channels` counts nowhere.
+    { b.label_lengths(rays, 1u) } -> std::same_as<std::vector<float>>;
     /// The regions each ray crosses with positive length, in region ids, with their intervals.
     { b.region_lists(rays) } -> std::same_as<std::vector<std::vector<region_segment>>>;
     /// The closest hit (any = false) or some hit (any = true) on a mesh scene whose object lists

@@ -21,6 +21,34 @@ struct path_integral {
     float result(const ray& r) const { return float(sum * world_length(r)); }
 };
 
+/// Chord lengths per channel in world units, over a structure whose attribute is a label naming
+/// the channel (shell/labels.hpp maps label values to channels): a projected mask per label. A
+/// region of a channel at or above `channels` counts nowhere.
+struct label_length {
+    std::uint32_t channels = 0;
+    std::vector<double> sums; ///< per channel, in the ray's parameter
+    shell_channel_run run = shell_channel_open();
+
+    explicit label_length(std::uint32_t channel_count)
+        : channels(channel_count), sums(channel_count, 0.0) {}
+
+    bool visit(const region_visit& v) {
+        shell_channel_run ended;
+        if (shell_channel_visit(&run, v, channels, &ended))
+            sums[ended.channel] += ended.t_end - ended.t_start;
+        return true;
+    }
+    /// The lengths with the last run closed, in world units.
+    std::vector<float> result(const ray& r) const {
+        std::vector<double> total = sums;
+        if (run.channel < channels) total[run.channel] += run.t_end - run.t_start;
+        const double length = world_length(r);
+        std::vector<float> out(channels);
+        for (std::uint32_t c = 0; c < channels; ++c) out[c] = float(total[c] * length);
+        return out;
+    }
+};
+
 /// One entry of the paper's output L.
 struct region_segment {
     std::uint32_t region; ///< region id (index into the partition's boxes)

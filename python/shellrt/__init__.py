@@ -33,6 +33,7 @@ __all__ = [
     "backends",
     "devices",
     "drr",
+    "label_drr",
     "phantom",
     "read_volume",
     "render",
@@ -89,6 +90,8 @@ class DRRResult:
     trace_s: float = 0.0
     note: str = ""
     """What was recognised in the input (HU converted), as shellrt prints it."""
+    labels: Optional[list] = None
+    """label_drr: the label of each channel of images (views, labels, rows, cols)."""
 
     def __array__(self, dtype=None, copy=None):
         return self.images if dtype is None else self.images.astype(dtype)
@@ -104,9 +107,46 @@ class DRRResult:
         if self.certified_bound is not None:
             fields += [f"certified_bound={self.certified_bound:.3g}",
                        f"retraced={self.retraced}"]
+        if self.labels is not None:
+            fields += [f"labels={self.labels}"]
         fields += [f"regions={self.regions}", f"build_s={self.build_s:.3g}",
                    f"trace_s={self.trace_s:.3g}"]
         return f"DRRResult({', '.join(fields)})"
+
+
+def label_drr(
+    labels: Volume,
+    *,
+    label_values: Optional[Sequence[int]] = None,
+    structure: str = "auto",
+    backend: str = "simd",
+    device: str = "",
+    max_memory: int = 0,
+    **views,
+) -> DRRResult:
+    """Projected masks of a label map (a segmentation), as shellrt drr --labels makes them: for
+    each view and label, every ray's chord length in mm through the voxels of that label, exact.
+
+    labels: a Volume of integer labels (0 to 2^24 - 1). label_values: the labels to project, one
+    channel each (default every label present, ascending); a label the map does not hold raises
+    ValueError. The geometry keywords are drr's (sad, sid, resolution, size, normal, vup, center,
+    isocenter, angles, start_angle, angle_step). structure 'auto' lets the planner choose between
+    the exact 3D-DDA and a Shell over the label map's lossless BSP (few, large regions: a
+    segmentation is the case Shell is built for); 'shell', 'kdrope' and 'dda' force one. Every
+    structure gives the same lengths (Shell's equal the DDA's bit for bit on the CPU).
+
+    Returns a DRRResult whose images are (views, labels, rows, cols) float32 and whose labels
+    list each channel's label.
+    """
+    geometry = {**_GEOMETRY, **_views(views)}
+    request = _request(**geometry, tolerance=0.0, structure=structure, hu_conversion="none",
+                       mu_water=MU_WATER, backend=backend, device=device,
+                       max_memory=max_memory, samples_per_view=16384)
+    if not isinstance(labels, Volume):
+        raise TypeError("label_drr takes a shellrt.Volume of labels "
+                        "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
+    asked = [] if label_values is None else [int(v) for v in label_values]
+    return DRRResult(**_core._drr_labels(labels, request, asked))
 
 
 def backends() -> list:

@@ -14,6 +14,7 @@
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/vector.h>
 
 #include <cmath>
 #include <functional>
@@ -209,6 +210,39 @@ py_projector make_projector(const py_volume& in, const py_request& q, std::size_
         *c.voxels, pipeline::view_sets(views), expected_drrs * std::size_t(w) * std::size_t(h),
         c.job, std::move(on));
     return out;
+}
+
+/// Projected masks of a label map, as shellrt drr --labels makes them: per view and label, each
+/// ray's chord length through the label, exact; images (views, labels, rows, cols).
+nb::dict drr_labels(const py_volume& in, const py_request& q,
+                    const std::vector<std::uint32_t>& asked) {
+    pipeline::drr_result t;
+    std::vector<std::uint32_t> chosen;
+    {
+        nb::gil_scoped_release unlocked;
+        chosen = shell::chosen_labels(in.voxels, asked);
+        const shell::volume<float> channels = shell::label_channels(in.voxels, chosen);
+        pipeline::request job = q.job;
+        job.channels = std::uint32_t(chosen.size());
+        pipeline::check_tolerance(job, false);
+        pipeline::check_labels(job, false);
+        t = pipeline::drrs(channels, pipeline::checked_views(q.views, channels.grid), job,
+                           q.open());
+    }
+    // Ray-major lengths (a pixel's channels together) to one image per label.
+    const auto [w, h] = q.views.resolution();
+    const std::size_t pixels = std::size_t(w) * std::size_t(h), c = chosen.size();
+    std::vector<float> images(t.images.size() * c * pixels);
+    for (std::size_t v = 0; v < t.images.size(); ++v)
+        for (std::size_t k = 0; k < c; ++k)
+            for (std::size_t i = 0; i < pixels; ++i)
+                images[(v * c + k) * pixels + i] = t.images[v][i * c + k];
+    const std::size_t views = t.images.size();
+    t.images.clear();
+    nb::dict d = drr_result(t, q, false, "labels " + shell::listed_labels(chosen) + " as channels");
+    d["images"] = to_numpy(std::move(images), {views, c, std::size_t(h), std::size_t(w)});
+    d["labels"] = chosen;
+    return d;
 }
 
 /// DRRs of a volume: a projector planned on the request's views, traced once.

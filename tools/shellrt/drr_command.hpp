@@ -48,6 +48,10 @@ struct scene_request : pipeline::request {
     /// The backend: simd by default (its exact DDA ~8x the scalar one's, docs/benchmarks.md);
     /// the scalar backend stays the double-precision reference.
     backend_kind backend = backend_kind::simd;
+    /// A label map: each ray's chord length through each label (projected masks) instead of
+    /// line integrals; `volume` stays empty.
+    std::string labels;
+    std::vector<std::uint32_t> label_values; ///< the labels, one channel each; empty: all present
 };
 
 struct drr_request : scene_request, pipeline::view_request {
@@ -66,9 +70,10 @@ struct drr_request : scene_request, pipeline::view_request {
 
 /// What a run chose, built and measured (the pipeline's report), and what it read.
 struct run_summary : pipeline::report {
-    std::string note;    ///< what was recognised in the input (HU converted)
-    double read_s = 0.0; ///< reading the volume or the scene, converting its values
-    std::string device;  ///< what a float backend runs on
+    std::string note;                  ///< what was recognised in the input (HU converted)
+    std::vector<std::uint32_t> labels; ///< the channels' labels, for a label map
+    double read_s = 0.0;               ///< reading the volume or the scene, converting its values
+    std::string device;                ///< what a float backend runs on
 };
 
 struct drr_summary : run_summary {
@@ -107,6 +112,22 @@ inline converted_volume read_converted(const scene_request& q) {
     return {std::move(in), std::move(how.job), std::move(how.note)};
 }
 
+/// A label map's channel volume for the request's labels (all present, ascending, by default);
+/// refuses a label the map does not hold, naming those it does.
+struct label_input {
+    volume<float> channels;
+    std::vector<std::uint32_t> labels;
+};
+
+inline label_input read_labels(const scene_request& q) {
+    const io::loaded_volume in = io::read_volume(q.labels);
+    if (in.info.voxel_type == "float")
+        throw std::invalid_argument(q.labels + ": a label map holds integers; this one holds "
+                                               "floats");
+    std::vector<std::uint32_t> chosen = chosen_labels(in.voxels, q.label_values);
+    return {label_channels(in.voxels, chosen), std::move(chosen)};
+}
+
 /// Refuses an explicit --layout that a scene's own does not match.
 inline void require_scene_layout(const scene_request& q, const pipeline::any_scene& scene) {
     const std::string held = std::visit(
@@ -132,10 +153,22 @@ pipeline::job input_job(const scene_request& q, bool scene_input, run_summary& s
                         SetsOf&& sets_of, const progress_report& progress) {
     if (scene_input) pipeline::check_scene_conversion(q.hu_conversion);
     const auto start = clock::now();
-    pipeline::report_phase(progress, "reading " + q.volume);
+    pipeline::report_phase(progress, "reading " + (q.labels.empty() ? q.volume : q.labels));
     backend_choice on = open_backend(q);
     // A float backend names what it runs on (the devices, the simd backend's instruction set).
     if (on.kind() != backend_kind::scalar) summary.device = on.description();
+    if (!q.labels.empty()) {
+        label_input in = read_labels(q);
+        summary.labels = in.labels;
+        summary.note = std::to_string(in.labels.size()) + " label channel" +
+                       (in.labels.size() == 1 ? "" : "s") + " (" + listed_labels(in.labels) +
+                       "), chord lengths in mm";
+        pipeline::request job = q;
+        job.channels = std::uint32_t(in.labels.size());
+        const auto [sets, rays] = sets_of(in.channels.grid);
+        summary.read_s = seconds_since(start);
+        return pipeline::job(in.channels, sets, rays, job, std::move(on), progress);
+    }
     if (scene_input) {
         std::shared_ptr<const pipeline::any_scene> scene = pipeline::load_scene(q.volume);
         require_scene_layout(q, *scene);
@@ -228,10 +261,13 @@ inline scene_info read_scene_info(const std::string& path) {
     return out;
 }
 
-inline std::string output_name(const drr_request& q, std::size_t view) {
+/// PREFIX0000.EXT; with labels, one file per view and label: PREFIX0000-label85.EXT.
+inline std::string output_name(const drr_request& q, std::size_t view,
+                               std::optional<std::uint32_t> label = {}) {
     char index[24];
     std::snprintf(index, sizeof index, "%04zu", view);
-    return q.prefix + index + "." + name(q.format);
+    const std::string channel = label ? "-label" + std::to_string(*label) : "";
+    return q.prefix + index + channel + "." + name(q.format);
 }
 
 namespace detail {
@@ -372,9 +408,24 @@ inline double drr_request_bytes(const drr_request& q, std::size_t views) {
 
 /// Runs the whole command.
 inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
-    detail::require_input(q.volume);
-    const bool scene_input = detail::is_scene(q.volume);
+    const bool labelled = !q.labels.empty();
+    if (labelled && !q.volume.empty())
+        throw std::invalid_argument("--labels " + q.labels + " and INPUT " + q.volume +
+                                    ": per-label DRRs of a CT are not built yet; --labels alone "
+                                    "projects the masks (chord lengths in mm)");
+    if (!labelled && !q.label_values.empty())
+        throw std::invalid_argument("--label-values chooses labels of --labels LABELS");
+    detail::require_input(labelled ? q.labels : q.volume);
+    const bool scene_input = !labelled && detail::is_scene(q.volume);
     pipeline::check_tolerance(q, scene_input);
+    if (labelled) {
+        pipeline::request labels = q;
+        labels.channels = 1;
+        pipeline::check_labels(labels, detail::is_scene(q.labels));
+        if (q.exponential)
+            throw std::invalid_argument("-e makes transmission of line integrals; --labels writes "
+                                        "chord lengths");
+    }
     if (q.window && q.format != pipeline::image_format::png)
         throw std::invalid_argument("--window sets a PNG's grey levels: add -t png");
     if (q.window && !((*q.window)[0] < (*q.window)[1] && std::isfinite((*q.window)[0]) &&
@@ -413,15 +464,23 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
             throw io::output_error(folder.string() + ": the output folder cannot be made (" +
                                    made.message() + ")");
     }
-    for (std::size_t k = 0; k < count; ++k) {
-        summary.files.push_back(output_name(q, k));
-        io::check_writable(summary.files.back(), q.force);
-    }
+    // A view's files: one, or one per label (known once the label map is read, before any
+    // structure is built).
+    auto name_outputs = [&] {
+        for (std::size_t k = 0; k < count; ++k) {
+            if (!labelled) summary.files.push_back(output_name(q, k));
+            for (std::uint32_t label : summary.labels)
+                summary.files.push_back(output_name(q, k, label));
+        }
+        for (const std::string& file : summary.files) io::check_writable(file, q.force);
+    };
+    if (!labelled) name_outputs();
     std::vector<drr_view> all;
     std::vector<pipeline::ray_set> sets;
     const pipeline::job job = detail::input_job(
         q, scene_input, summary,
         [&](const grid& g) {
+            if (labelled) name_outputs();
             all = pipeline::checked_views(q, g);
             sets = pipeline::view_sets(all);
             std::size_t rays = 0;
@@ -430,10 +489,17 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         },
         progress);
     static_cast<pipeline::report&>(summary) = job.chosen();
+    const std::size_t channels = summary.labels.size();
     for (std::size_t k = 0; k < sets.size(); ++k) {
         pipeline::traced t = job.trace(sets[k], "view " + std::to_string(k));
         pipeline::add(summary, t, sets[k].size());
-        detail::write_image(q, all[k], summary.files[k], t.values);
+        if (!labelled) detail::write_image(q, all[k], summary.files[k], t.values);
+        // Label lengths come ray-major (a pixel's channels together): one image per label.
+        for (std::size_t c = 0; c < channels; ++c) {
+            std::vector<float> image(sets[k].size());
+            for (std::size_t i = 0; i < image.size(); ++i) image[i] = t.values[i * channels + c];
+            detail::write_image(q, all[k], summary.files[k * channels + c], image);
+        }
         pipeline::report_phase(progress,
                                "view " + std::to_string(k + 1) + "/" + std::to_string(all.size()));
     }

@@ -155,6 +155,14 @@ int main(int argc, char** argv) {
         drr->add_option("INPUT", q.volume, "the CT, or a scene saved by shellrt build");
     drr->add_option("-I,--input", q.volume, "the input, as plastimatch names it")
         ->excludes(drr_input);
+    drr->add_option("--labels", q.labels,
+                    "a label map (segmentation, integer voxels) instead of INPUT: each view "
+                    "writes, per label, the chord length in mm of every ray through it "
+                    "(projected masks, exact), as PREFIX0000-labelL.EXT");
+    drr->add_option("--label-values", q.label_values,
+                    "with --labels: the labels to project, e.g. 1,2,5 (default: every label "
+                    "present)")
+        ->delimiter(',');
     drr->add_option("-O,--output-prefix", q.prefix,
                     "outputs are PREFIX0000.EXT, PREFIX0001.EXT, ...")
         ->required();
@@ -476,7 +484,8 @@ int main(int argc, char** argv) {
             }
             return 0;
         }
-        if (q.volume.empty()) throw std::invalid_argument("drr needs an input: INPUT, or -I INPUT");
+        if (q.volume.empty() && q.labels.empty())
+            throw std::invalid_argument("drr needs an input: INPUT, -I INPUT or --labels LABELS");
         if (autoscale || autoscale_range) {
             q.autoscale = std::array<double, 2>{0.0, 255.0};
             if (autoscale_range) {
@@ -530,6 +539,7 @@ int main(int argc, char** argv) {
         const shell::rt::drr_summary s = shell::rt::run_drr(q, progress);
         if (json) {
             nlohmann::json out{{"files", s.files},
+                               {"labels", s.labels},
                                {"regions", s.regions},
                                {"voxels_per_region", s.voxels_per_region},
                                {"structure_bytes", s.structure_bytes},
@@ -547,7 +557,7 @@ int main(int argc, char** argv) {
             accuracy_json(out, s, s.note);
             std::cout << out.dump(2) << "\n";
         } else {
-            const std::size_t views = s.files.size();
+            const std::size_t views = s.files.size() / std::max<std::size_t>(1, s.labels.size());
             char bound[64] = "";
             if (s.bound_bytes)
                 std::snprintf(bound, sizeof bound, " + %.1f MB its bound's", s.bound_bytes / 1e6);
@@ -555,8 +565,8 @@ int main(int argc, char** argv) {
                 "%s -> %s%s; %s%s%s over %zu %s (%.2f voxels/region, %.1f MB%s); read "
                 "%.2f s, plan %.2f s, build %.2f s, %s in %.3f s (%.3g rays/s) on %s%s\n",
                 plural(views, "view").c_str(), s.files.front().c_str(),
-                views > 1 ? (" ... " + s.files.back()).c_str() : "", shell::name(s.structure),
-                s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions,
+                s.files.size() > 1 ? (" ... " + s.files.back()).c_str() : "",
+                shell::name(s.structure), s.layout.empty() ? "" : " ", s.layout.c_str(), s.regions,
                 s.structure == shell::pipeline::structure_kind::dda ? "voxels" : "regions",
                 s.voxels_per_region, s.structure_bytes / 1e6, bound, s.read_s, s.plan_s, s.build_s,
                 plural(s.rays, "ray").c_str(), s.trace_s, double(s.rays) / s.trace_s,

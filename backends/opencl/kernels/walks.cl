@@ -1,5 +1,6 @@
-// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in four modes (path
-// integrals, per-ray counts, region lists, first hits on a mesh scene's object lists). The walks
+// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in five modes (path
+// integrals, per-ray counts, region lists, first hits on a mesh scene's object lists, per-label
+// chord lengths). The walks
 // themselves are shell/device/walks.h, the scalar backend's, compiled here in float; what this
 // file adds is the sink the walks feed (the query visit steps of shell/device/queries.h) and the
 // kernels around them. Rays arrive in index space (shell_ray_record); a path integral is scaled
@@ -15,6 +16,7 @@
 #define SHELL_MODE_COUNTS 1
 #define SHELL_MODE_VISITS 2
 #define SHELL_MODE_HITS 3
+#define SHELL_MODE_CHANNELS 4
 
 /// What a walk feeds while it runs; its mode is a constant at every call, so the unused parts
 /// fold away.
@@ -28,6 +30,10 @@ typedef struct {
     __global const shell_u32* list_items;
     int any;
     shell_hit_state hit;
+    shell_channel_run run;
+    shell_u32 channels;
+    __global float* lengths; ///< this ray's channels
+    shell_real scale;        ///< from the ray's parameter to world units
 } shell_sink;
 typedef shell_sink shell_sink_t;
 
@@ -43,7 +49,16 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
     s.list_offsets = 0;
     s.list_items = 0;
     s.any = 0;
+    s.run = shell_channel_open();
+    s.channels = 0;
+    s.lengths = 0;
+    s.scale = 0;
     return s;
+}
+
+/// A run of one channel ended: its length goes to the ray's channel.
+SHELL_FN void shell_sink_add_run(shell_sink* s, shell_channel_run r) {
+    s->lengths[r.channel] += (float)((r.t_end - r.t_start) * s->scale);
 }
 
 /// Feeds one region to the sink; returns 0 where the walk stops.
@@ -59,6 +74,10 @@ SHELL_FN int shell_sink_visit(shell_sink* s, shell_region_visit v) {
         r.t_exit = (float)v.t_exit;
         r.attribute = v.attribute;
         s->visits[s->visit_at++] = r;
+    }
+    if (s->mode == SHELL_MODE_CHANNELS) {
+        shell_channel_run ended;
+        if (shell_channel_visit(&s->run, v, s->channels, &ended)) shell_sink_add_run(s, ended);
     }
     if (s->mode == SHELL_MODE_HITS)
         return shell_hit_visit(&s->hit, s->triangles, s->list_offsets, s->list_items, s->any, v);
@@ -118,8 +137,8 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         if (raised) atomic_or(flags, raised);                                                      \
     }
 
-/// The four entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits,
-/// NAME_hits. Their parameters stand in the order of opencl::kernel_arg (opencl.hpp), which the
+/// The five entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits,
+/// NAME_hits, NAME_channels. Their parameters stand in the order of opencl::kernel_arg (opencl.hpp), which the
 /// host binds them by: the structure's two buffers, the rays, their count, the grid's size and
 /// spacing, the flag word, the output, then the inputs of the mode.
 #define SHELL_WALK_PREFIX(NAME)                                                                    \
@@ -174,6 +193,21 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         h.u = h.triangle == SHELL_NO_TRIANGLE ? 0.0f : (float)s.hit.best.u;                        \
         h.v = h.triangle == SHELL_NO_TRIANGLE ? 0.0f : (float)s.hit.best.v;                        \
         hits[i] = h;                                                                               \
+    }                                                                                              \
+    __kernel void NAME##_channels(SHELL_WALK_PREFIX(NAME), __global float* lengths,                \
+                                  uint channels) {                                                 \
+        uint i = get_global_id(0);                                                                 \
+        if (i >= n) return;                                                                        \
+        shell_sink s = shell_sink_open(SHELL_MODE_CHANNELS, i, 0, 0);                              \
+        s.channels = channels;                                                                     \
+        s.lengths = lengths + (size_t)i * channels;                                                \
+        for (uint k = 0; k < channels; ++k) s.lengths[k] = 0.0f;                                   \
+        shell_ray_record r = rays[i];                                                              \
+        float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;     \
+        s.scale = length(world);                                                                   \
+        shell_walk_counts c = {0, 0, 0, 0};                                                        \
+        SHELL_RUN_WALK(NAME, r, &s, &c)                                                            \
+        if (s.run.channel < channels) shell_sink_add_run(&s, s.run);                               \
     }
 
 SHELL_WALK_KERNELS(shell)

@@ -44,7 +44,7 @@ SHELL_FN dda_state dda_start(shell_index_ray r, shell_i32 x, shell_i32 y, shell_
 
 SHELL_LANES_TEMPLATE
 SHELL_FN shell_real dda_exit_of(shell_real tx, shell_real ty, shell_real tz) {
-    return fmin(tx, fmin(ty, tz));
+    return shell_min(tx, shell_min(ty, tz));
 }
 
 SHELL_FN shell_real dda_exit_t(dda_state s) {
@@ -66,8 +66,7 @@ SHELL_FN SHELL_MASK(shell_real)
     *v = shell_select(on, *v + shell_select(up, (shell_i32)1, (shell_i32)-1), *v);
     *t_axis = shell_select(on, *t_after, *t_axis);
     *t_after = shell_select(
-        on, ((shell_real)(*v + shell_select(up, (shell_i32)2, (shell_i32)-1)) - o) * inv,
-        *t_after);
+        on, ((shell_real)(*v + shell_select(up, (shell_i32)2, (shell_i32)-1)) - o) * inv, *t_after);
     return on;
 }
 

@@ -27,6 +27,44 @@ SHELL_FN shell_real shell_path_add(shell_real sum, shell_real value, shell_real 
     return sum + value * (t_exit - t_enter);
 }
 
+/// The channel of a region's attribute that counts no length (a label outside the chosen set).
+#define SHELL_NO_CHANNEL 0xFFFFFFFFu
+
+/// Per-channel chord lengths (a label's attribute is its channel): the run of consecutive regions
+/// of one channel the walk is in, from t_start to t_end. Lengths are added per run, as the run's
+/// end minus its start, so every structure over the same labels adds the same differences of the
+/// same plane crossings: a Shell's channels equal the 3D-DDA's bit for bit.
+typedef struct {
+    shell_u32 channel;
+    shell_real t_start;
+    shell_real t_end;
+} shell_channel_run;
+
+SHELL_FN shell_channel_run shell_channel_open(void) {
+    shell_channel_run r;
+    r.channel = SHELL_NO_CHANNEL;
+    r.t_start = 0;
+    r.t_end = 0;
+    return r;
+}
+
+/// Feeds one region to the run; returns 1 where a run of a channel below `channels` ended, which
+/// *ended then holds. A zero-length pass through an edge or a corner (which some structures make
+/// and others step over) neither ends a run nor starts one.
+SHELL_FN int shell_channel_visit(shell_channel_run* run, shell_region_visit v, shell_u32 channels,
+                                 shell_channel_run* ended) {
+    if (!(v.t_exit > v.t_enter)) return 0;
+    if (v.attribute == run->channel) {
+        run->t_end = v.t_exit;
+        return 0;
+    }
+    *ended = *run;
+    run->channel = v.attribute;
+    run->t_start = v.t_enter;
+    run->t_end = v.t_exit;
+    return ended->channel < channels;
+}
+
 /// A first-hit query's state: the ray prepared for the triangle test, the best hit so far, the
 /// start of the ray's interval and the triangles already tested.
 typedef struct {

@@ -30,6 +30,7 @@ typedef float shell_real;
 #define SHELL_I32_LANES_TEMPLATE
 #define SHELL_MASK(real) int
 #define shell_select(c, a, b) ((c) ? (a) : (b))
+#define shell_min fmin
 #else
 #include <cmath>
 #include <cstdint>
@@ -82,6 +83,17 @@ inline auto shell_select_of(C c, A&& a, B&& b) {
         return select(c, a(), b());
 }
 #define shell_select(c, a, b) shell_select_of((c), [&] { return (a); }, [&] { return (b); })
+
+/// The smaller of two parameters that are never NaN (plane crossings, +inf where parallel): a
+/// compare on one ray, where std::fmin is a call into libm (it must order NaNs too, which no
+/// exit meets); fmin over lanes, and on a device.
+template <class T>
+[[gnu::always_inline]] inline T shell_min(T a, T b) {
+    if constexpr (std::is_arithmetic_v<T>)
+        return b < a ? b : a;
+    else
+        return fmin(a, b);
+}
 #endif
 
 /// +inf in any real type of a SHELL_LANES_TEMPLATE function (numeric_limits knows no batch).
@@ -502,7 +514,7 @@ SHELL_STEP_FN shell_real shell_exit_voxel(const shell_real* o, const shell_real*
     shell_real tx = shell_axis_exit(o[0], d[0], inv[0], c[0], c[3]);
     shell_real ty = shell_axis_exit(o[1], d[1], inv[1], c[1], c[4]);
     shell_real tz = shell_axis_exit(o[2], d[2], inv[2], c[2], c[5]);
-    shell_real t = fmin(tx, fmin(ty, tz));
+    shell_real t = shell_min(tx, shell_min(ty, tz));
     SHELL_MASK(shell_real) on_x = tx == t;
     SHELL_MASK(shell_real) on_y = ty == t;
     SHELL_MASK(shell_real) on_z = tz == t;

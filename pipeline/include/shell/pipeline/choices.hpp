@@ -99,6 +99,9 @@ struct request {
     /// the tolerance (each such pixel of the images is retraced exactly): planner::request's.
     double retrace_share = planner::request{}.retrace_share;
     query_kind query = query_kind::integrals;
+    /// Label lengths: the volume is a channel volume (shell/labels.hpp) and each ray gets this
+    /// many chord lengths, one per chosen label, exact; 0: path integrals.
+    std::uint32_t channels = 0;
 
     /// Whether the partition may differ from the volume: a criterion above 0 or a tolerance.
     bool lossy() const { return criterion > 0.0 || tolerance > 0.0; }
@@ -137,6 +140,18 @@ inline void check_tolerance(const request& q, bool scene) {
                                     "--max-deviation");
 }
 
+/// Refuses what label lengths cannot be combined with: they are exact, over the label map's own
+/// regions (a lossless partition), and a saved scene (`scene`) holds densities, not labels.
+inline void check_labels(const request& q, bool scene) {
+    if (q.channels == 0) return;
+    if (scene)
+        throw std::invalid_argument("--labels needs the label map itself, not a saved scene");
+    if (q.tolerance > 0.0) throw std::invalid_argument("label lengths are exact: drop --tolerance");
+    if (q.criterion > 0.0)
+        throw std::invalid_argument("label lengths are exact: a label region holds one label, so "
+                                    "--threshold and --max-deviation have nothing to merge");
+}
+
 /// Refuses what a trace of the user's rays cannot be: through the Kd-rope (a DRR's structure
 /// only), or through the DDA of a saved scene (`scene`), which holds no voxels.
 inline void check_trace(const request& q, bool scene) {
@@ -154,6 +169,16 @@ inline planner::cost_model costs_of(const backend_choice& chosen) {
     if (chosen.kind() == backend_kind::simd) return planner::simd_costs(chosen.description());
     planner::cost_model costs = planner::scalar_costs();
     costs.backend = chosen.description();
+    return costs;
+}
+
+/// The cost model of the backend a request traces on: label lengths walk ray by ray on the CPU
+/// backends (no packet carries per-lane channels), so the simd backend weighs them at the scalar
+/// backend's costs, under its own name.
+inline planner::cost_model costs_of(const backend_choice& chosen, const request& q) {
+    if (q.channels == 0 || chosen.devices()) return costs_of(chosen);
+    planner::cost_model costs = planner::scalar_costs();
+    costs.backend = chosen.description() + "; label lengths ray by ray";
     return costs;
 }
 

@@ -52,8 +52,8 @@ shell_structure<density, L> planned_shell(const shell::partition<density>& parts
 /// fastest (shell::layouts, fastest first) whose plan of `parts`, `copies` times over, fits
 /// `max_memory` and the device (planned one by one, nothing built), adding a line to `explain` for
 /// each layout planned. Throws, with the numbers, if none fits.
-template <class F>
-void with_fitting_layout(const shell::partition<density>& parts, const std::string& layout,
+template <attribute A, class F>
+void with_fitting_layout(const shell::partition<A>& parts, const std::string& layout,
                          std::uint64_t max_memory, const opencl::device_info* device,
                          std::vector<std::string>& explain, F&& f, int copies = 1) {
     // A certified tolerance builds the same Shell twice: over the values and over the bound's.

@@ -1,6 +1,7 @@
 /// The pipeline: the one path from a volume or a saved scene and a typed request to traced rays.
 /// A job samples, plans, partitions, builds and places its structure once (its constructor), then
-/// traces any ray set through it (trace: integrals, certified and measured; region_lists), so the
+/// traces any ray set through it (trace: integrals, certified and measured, or over a label map's
+/// channel volume each ray's per-label lengths, exact; region_lists), so the
 /// same job serves a CLI run of many views, a trace of the user's rays and the Python projector
 /// of a registration loop that asks for many poses of one CT.
 ///
@@ -226,12 +227,18 @@ class job {
   private:
     using lister = std::function<std::vector<std::vector<region_segment>>(std::span<const ray>)>;
 
-    /// The structure on the backend, as the job traces it.
+    /// The structure on the backend, as the job traces it: path integrals, or over a label
+    /// attribute the request's channels of label lengths.
     template <class S>
     planner::tracer placed_tracer(std::shared_ptr<const S> s, lister* lists = nullptr) const {
         auto on = std::make_shared<placed<S>>(on_.place(std::move(s)));
         if (lists) *lists = [on](std::span<const ray> r) { return on->region_lists(r); };
-        return [on](std::span<const ray> r) { return on->path_integrals(r); };
+        if constexpr (std::is_same_v<typename S::attribute_type, label>)
+            return [on, channels = q_.channels](std::span<const ray> r) {
+                return on->label_lengths(r, channels);
+            };
+        else
+            return [on](std::span<const ray> r) { return on->path_integrals(r); };
     }
     template <class S>
     void serve(std::shared_ptr<const S> s) {
@@ -304,7 +311,7 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
     r.check = q.check;
     r.seed = q.seed;
     const opencl::device_info* device = on_.smallest_device();
-    const planner::cost_model costs = costs_of(on_);
+    const planner::cost_model costs = costs_of(on_, q);
 
     // The structure, asked for or planned. The planner, and any lossy partition, need each set's
     // calibration rays traced exactly.
@@ -353,6 +360,10 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
         r.layout.clear();
         check_fits("the 3D-DDA grid", g.voxel_count() * sizeof(std::uint32_t), q.max_memory,
                    device);
+        if (q.channels) {
+            serve(std::make_shared<const dda_structure<label>>(build_dda<label>(*v)));
+            return;
+        }
         if (!exact)
             exact = std::make_shared<const dda_structure<density>>(build_dda(
                 v ? *v
@@ -388,46 +399,56 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
         // Any lossy partition states the largest deviation of a voxel from its region's value.
         if (!c.deviations.empty())
             r.max_deviation = *std::max_element(c.deviations.begin(), c.deviations.end());
-        if (structure == structure_kind::shell) {
-            with_fitting_layout(
-                parts, q.layout, q.max_memory, device, r.explain,
-                [&](auto tag, const auto& layout_plan) {
-                    using L = typename decltype(tag)::type;
-                    shell_structure<density, L> built = build_shell<density, L>(parts, layout_plan);
-                    // The regions the built Shell makes the sampled rays cross, against the
-                    // estimate: the DDA where that traces faster after all.
-                    if (plan)
-                        planner::recheck(*plan, built, samples, costs, certified ? 2.0 : 1.0,
-                                         certified ? c.unproved : 0.0);
-                    if (plan && plan->structure == structure_kind::dda) {
-                        r.plan = plan->why;
-                        use_dda();
-                        return;
-                    }
-                    r.layout = L::name;
-                    serve(std::make_shared<const shell_structure<density, L>>(std::move(built)));
-                    if (certified)
-                        serve_bound(build_shell<density, L>(planner::revalued(parts, c.deviations)),
-                                    "the Shell", device);
-                },
-                certified ? 2 : 1);
-        } else {
-            serve(std::make_shared<const kdrope_structure<density>>(
-                build_kdrope(parts, c.regions.tree)));
-            if (certified)
-                serve_bound(build_kdrope(planner::revalued(parts, c.deviations), c.regions.tree),
-                            "the Kd-rope", device);
-        }
+        // Over the values, or (label lengths) over the same regions' labels.
+        auto build_over = [&](const auto& over) {
+            using A = typename std::decay_t<decltype(over)>::attribute_type;
+            if (structure == structure_kind::shell) {
+                with_fitting_layout(
+                    over, q.layout, q.max_memory, device, r.explain,
+                    [&](auto tag, const auto& layout_plan) {
+                        using L = typename decltype(tag)::type;
+                        shell_structure<A, L> built = build_shell<A, L>(over, layout_plan);
+                        // The regions the built Shell makes the sampled rays cross, against the
+                        // estimate: the DDA where that traces faster after all.
+                        if (plan)
+                            planner::recheck(*plan, built, samples, costs, certified ? 2.0 : 1.0,
+                                             certified ? c.unproved : 0.0);
+                        if (plan && plan->structure == structure_kind::dda) {
+                            r.plan = plan->why;
+                            use_dda();
+                            return;
+                        }
+                        r.layout = L::name;
+                        serve(std::make_shared<const shell_structure<A, L>>(std::move(built)));
+                        if (certified)
+                            serve_bound(
+                                build_shell<density, L>(planner::revalued(parts, c.deviations)),
+                                "the Shell", device);
+                    },
+                    certified ? 2 : 1);
+            } else {
+                serve(std::make_shared<const kdrope_structure<A>>(
+                    build_kdrope(over, c.regions.tree)));
+                if (certified)
+                    serve_bound(
+                        build_kdrope(planner::revalued(parts, c.deviations), c.regions.tree),
+                        "the Kd-rope", device);
+            }
+        };
+        if (q.channels)
+            build_over(make_partition<label>(*v, c.regions.boxes));
+        else
+            build_over(parts);
         // The exact DDA stays for what a lossy result is measured against, and goes to the
         // backend where a certified bound leaves pixels to retrace.
-        if (r.structure != structure_kind::dda && exact) exact_ = exact;
+        if (r.structure != structure_kind::dda && exact && q.channels == 0) exact_ = exact;
         if (bound_)
             retrace_ = placed_tracer(
                 exact ? exact : std::make_shared<const dda_structure<density>>(build_dda(*v)));
     }
     r.build_s = seconds_since(phase);
-    r.measured =
-        r.structure != structure_kind::dda && !samples.empty() && q.query == query_kind::integrals;
+    r.measured = r.structure != structure_kind::dda && !samples.empty() &&
+                 q.query == query_kind::integrals && q.channels == 0;
     r.bounded = bool(bound_);
 }
 

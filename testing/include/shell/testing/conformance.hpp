@@ -140,8 +140,8 @@ using combinations_of =
 template <partitioner_policy... Partitioners>
 using conformance_suite = combinations_of<boost::hana::tuple<boost::hana::type<Partitioners>...>>;
 
-/// One combination: builds its scene, checks path integrals, region lists and walk counts
-/// against the oracle, and path integrals against Shell's on the same partition.
+/// One combination: builds its scene, checks path integrals, region lists, walk counts and (for
+/// labels) per-label chord lengths against the oracle, and path integrals against Shell's on the same partition.
 template <class C>
 void check_combination() {
     using P = typename C::partitioner;
@@ -173,6 +173,7 @@ void check_combination() {
     check_path_integrals<B>(s, *structure, rays, P::epsilon);
     check_region_lists<B>(s, *structure, rays);
     check_walk_counts(s, *structure, rays);
+    if constexpr (std::is_same_v<A, label>) check_label_lengths<B>(s, *structure, rays);
     if constexpr (requires { B::as_walked(*structure, std::span<const ray>(rays)); })
         check_device_counts<B>(s, *structure, rays);
 

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <type_traits>
@@ -45,6 +46,11 @@ struct through_backend {
     static std::vector<shell_walk_counts> walk_counts(const Structure& s,
                                                       std::span<const ray> rays) {
         return Policy::place(s).walk_counts(rays);
+    }
+    template <class Structure>
+    static std::vector<float> label_lengths(const Structure& s, std::span<const ray> rays,
+                                            std::uint32_t channels) {
+        return Policy::place(s).label_lengths(rays, channels);
     }
 };
 
@@ -157,6 +163,40 @@ void check_path_integrals(const scene<A>& s, const Structure& structure, std::sp
             CHECK(shell[i] == doctest::Approx(exact.value).epsilon(Backend::tolerance));
             CHECK(bound_ok);
         }
+    }
+    CHECK(failures == 0);
+}
+
+/// Per-label chord lengths equal the oracle's (its voxel walk over the label map, each voxel's
+/// length added to its label's channel) within the backend's tolerance of the ray's length. Two
+/// of the suite's three labels are channels, so the third must count nowhere.
+template <class Backend = scalar_backend, class Structure>
+void check_label_lengths(const scene<label>& s, const Structure& structure,
+                         std::span<const ray> rays) {
+    constexpr std::uint32_t channels = 2;
+    const std::vector<float> mine = Backend::label_lengths(structure, rays, channels);
+    REQUIRE(mine.size() == rays.size() * channels);
+    const oracle::raw_grid g = Backend::oracle_grid(s.original);
+    std::size_t failures = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        const judged_ray r = Backend::judged(s.original.grid, rays[i]);
+        const auto& d = r.ray.direction;
+        const double scale = r.scale * std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        double exact[channels] = {0.0, 0.0}, length = 0.0;
+        for (const oracle::voxel_segment& v : oracle::voxel_walk(g, r.ray)) {
+            const std::size_t at = std::size_t(v.voxel[0]) +
+                                   std::size_t(g.dims[0]) * (std::size_t(v.voxel[1]) +
+                                                             std::size_t(g.dims[1]) * v.voxel[2]);
+            const double l = (v.t_exit - v.t_enter) * scale;
+            length += l;
+            if (g.values[at] < float(channels)) exact[std::size_t(g.values[at])] += l;
+        }
+        for (std::uint32_t c = 0; c < channels; ++c)
+            if (std::fabs(mine[i * channels + c] - exact[c]) > Backend::tolerance * length + 1e-6 &&
+                ++failures <= 5) {
+                INFO("ray ", i, " channel ", c);
+                CHECK(mine[i * channels + c] == doctest::Approx(exact[c]));
+            }
     }
     CHECK(failures == 0);
 }

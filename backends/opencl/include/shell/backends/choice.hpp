@@ -65,6 +65,9 @@ class placed {
     std::vector<std::vector<region_segment>> region_lists(std::span<const ray> rays) {
         return std::visit([&](auto& on) { return on.region_lists(rays); }, on_);
     }
+    std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) {
+        return std::visit([&](auto& on) { return on.label_lengths(rays, channels); }, on_);
+    }
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
         return std::visit([&](auto& on) { return on.first_hits(rays, scene, any); }, on_);
     }

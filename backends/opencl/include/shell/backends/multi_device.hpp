@@ -142,6 +142,15 @@ class pooled {
             });
     }
 
+    std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) {
+        std::vector<float> out(rays.size() * channels);
+        spread(rays, [&](std::size_t d, std::span<const ray> chunk, std::size_t first) {
+            const std::vector<float> part = residents_[d]->label_lengths(chunk, channels);
+            std::copy(part.begin(), part.end(), out.begin() + std::ptrdiff_t(first * channels));
+        });
+        return out;
+    }
+
     std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) {
         return gather<shell_walk_counts>(rays, [this](std::size_t d, std::span<const ray> chunk) {
             return residents_[d]->walk_counts(chunk);

@@ -392,6 +392,20 @@ class resident {
         return path_integrals(upload(rays));
     }
 
+    /// Per ray, `channels` chord lengths, ray-major (shell::backend's label_lengths).
+    std::vector<float> label_lengths(const device_rays& rays, std::uint32_t channels) {
+        std::vector<float> out(rays.size() * channels);
+        if (channels == 0) return out;
+        run<float>(
+            rays, "_channels", out.data(),
+            [&](cl::Kernel& k) { bind(k, kernel_arg::channel_count, cl_uint(channels)); },
+            channels);
+        return out;
+    }
+    std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) {
+        return label_lengths(upload(rays), channels);
+    }
+
     /// Per ray: regions visited, per-region reads and other reads (an instrumented run).
     std::vector<shell_walk_counts> walk_counts(const device_rays& rays) {
         std::vector<shell_walk_counts> out(rays.size());
@@ -520,10 +534,11 @@ class resident {
         last_.kernel_s += event_seconds(done);
     }
 
-    /// Runs the kernel `suffix` over every batch, each writing one T per ray into out; `inputs`
-    /// binds the mode's own inputs.
+    /// Runs the kernel `suffix` over every batch, each writing `per_ray` T per ray into out;
+    /// `inputs` binds the mode's own inputs.
     template <class T, class Inputs>
-    void run(const device_rays& rays, const char* suffix, T* out, Inputs&& inputs) {
+    void run(const device_rays& rays, const char* suffix, T* out, Inputs&& inputs,
+             std::size_t per_ray = 1) {
         const grid& g = structure_->grid;
         if (rays.grid().dims != g.dims || rays.grid().spacing != g.spacing ||
             rays.grid().origin != g.origin)
@@ -531,14 +546,15 @@ class resident {
         last_ = timing{rays.upload_seconds(), 0.0, 0.0};
         for (const auto& b : rays.batches_) {
             checked(std::string("running ") + traits::kernels + suffix, [&] {
-                cl::Buffer results = session_->allocate(b.count * sizeof(T), "results");
+                const std::size_t bytes = b.count * per_ray * sizeof(T);
+                cl::Buffer results = session_->allocate(bytes, "results");
                 cl::Kernel k = kernel(suffix, b);
                 bind(k, kernel_arg::output, results);
                 inputs(k);
                 launch(k, b.count);
                 cl::Event done;
-                session_->queue.enqueueReadBuffer(results, CL_TRUE, 0, b.count * sizeof(T),
-                                                  out + b.first, nullptr, &done);
+                session_->queue.enqueueReadBuffer(results, CL_TRUE, 0, bytes,
+                                                  out + b.first * per_ray, nullptr, &done);
                 last_.download_s += event_seconds(done);
             });
             check_flags();

@@ -13,6 +13,8 @@
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
 
+#include <algorithm>
+#include <cstdint>
 #include <memory>
 #include <span>
 #include <type_traits>
@@ -46,6 +48,20 @@ template <class Structure>
 std::vector<std::vector<region_segment>> region_lists(const Structure& s,
                                                       std::span<const ray> rays) {
     return trace(s, rays, region_list<Structure>{s});
+}
+
+/// Per ray, `channels` chord lengths (shell::backend's label_lengths), ray-major.
+template <class Structure>
+std::vector<float> label_lengths(const Structure& s, std::span<const ray> rays,
+                                 std::uint32_t channels) {
+    std::vector<float> out(rays.size() * channels);
+    for_each_valid_ray(rays, [&](std::size_t i) {
+        label_length q(channels);
+        count_walk(s, start_valid_walk(s.grid, rays[i], q), q);
+        const std::vector<float> lengths = q.result(rays[i]);
+        std::copy(lengths.begin(), lengths.end(), out.begin() + std::ptrdiff_t(i * channels));
+    });
+    return out;
 }
 
 /// The closest hit (any = false) or some hit (any = true) of every ray on a mesh scene.
@@ -97,6 +113,9 @@ class resident {
     }
     std::vector<std::vector<region_segment>> region_lists(std::span<const ray> rays) const {
         return scalar::region_lists(*structure_, rays);
+    }
+    std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) const {
+        return scalar::label_lengths(*structure_, rays, channels);
     }
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene,
                                 bool any) const {

@@ -519,6 +519,20 @@ class resident {
         return per_ray(rays, region_list<Structure>{*structure_});
     }
 
+    /// Label lengths walk ray by ray (in double, from each ray's float record, as region lists
+    /// do): no packet walk carries per-lane channels.
+    std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) const {
+        const std::vector<std::vector<float>> per = per_ray(rays, label_length(channels));
+        std::vector<float> out(rays.size() * channels);
+        parallel_for(
+            rays.size(),
+            [&](std::size_t i) {
+                std::copy(per[i].begin(), per[i].end(), out.begin() + std::ptrdiff_t(i * channels));
+            },
+            ray_chunk);
+        return out;
+    }
+
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene,
                                 bool any) const {
         return any ? per_ray(rays, any_hit(scene)) : per_ray(rays, closest_hit(scene));

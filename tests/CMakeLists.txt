@@ -23,6 +23,7 @@ add_executable(shell_tests
     layout_tests.cpp
     partition_tests.cpp
     walker_tests.cpp
+    gradient_tests.cpp
     lung_tests.cpp
     conformance_tests.cpp
     opencl_tests.cpp

@@ -16,12 +16,18 @@ namespace shell {
 
 /// A ray origin + t * direction for t in [t_min, t_max], in world units (mm). Lengths are
 /// reported in world units whatever the direction's length; t values in the ray's own parameter.
-struct ray {
-    std::array<float, 3> origin{0.0f, 0.0f, 0.0f};
-    std::array<float, 3> direction{0.0f, 0.0f, 1.0f};
-    float t_min = 0.0f;
-    float t_max = std::numeric_limits<float>::infinity();
+/// Rays are float (`ray`); a ray in double (`exact_ray`) is what the scalar backend's gradients
+/// are taken at, so that a finite-difference check can move it by less than a float's step.
+template <class T>
+struct basic_ray {
+    std::array<T, 3> origin{T(0), T(0), T(0)};
+    std::array<T, 3> direction{T(0), T(0), T(1)};
+    T t_min = T(0);
+    T t_max = std::numeric_limits<T>::infinity();
 };
+
+using ray = basic_ray<float>;
+using exact_ray = basic_ray<double>;
 
 /// A ray no walk can serve: NaN or infinite origin or direction, a zero direction, a NaN bound,
 /// or t_min > t_max.
@@ -30,12 +36,13 @@ struct invalid_ray : std::invalid_argument {
 };
 
 /// Why the ray is invalid, or nullptr if it is valid.
-inline const char* ray_problem(const ray& r) {
+template <class T>
+const char* ray_problem(const basic_ray<T>& r) {
     bool zero = true;
     for (int a = 0; a < 3; ++a) {
         if (!std::isfinite(r.origin[a])) return "origin is not finite";
         if (!std::isfinite(r.direction[a])) return "direction is not finite";
-        zero = zero && r.direction[a] == 0.0f;
+        zero = zero && r.direction[a] == T(0);
     }
     if (zero) return "direction is zero";
     if (std::isnan(r.t_min) || std::isnan(r.t_max)) return "t_min or t_max is NaN";
@@ -43,20 +50,27 @@ inline const char* ray_problem(const ray& r) {
     return nullptr;
 }
 
-inline void require_valid(const ray& r) {
+template <class T>
+void require_valid(const basic_ray<T>& r) {
     if (const char* problem = ray_problem(r))
         throw invalid_ray(std::string("invalid ray: ") + problem);
 }
 
 /// Throws invalid_ray naming the first ray no walk can serve.
-inline void require_valid(std::span<const ray> rays) {
+template <class T>
+void require_valid_rays(std::span<const basic_ray<T>> rays) {
     for (std::size_t i = 0; i < rays.size(); ++i)
         if (const char* problem = ray_problem(rays[i]))
             throw invalid_ray("ray " + std::to_string(i) + " is invalid: " + problem);
 }
 
+inline void require_valid(std::span<const ray> rays) {
+    require_valid_rays(rays);
+}
+
 /// Euclidean length of the world direction: the factor from the ray parameter to millimetres.
-inline double world_length(const ray& r) {
+template <class T>
+double world_length(const basic_ray<T>& r) {
     return std::sqrt(double(r.direction[0]) * r.direction[0] +
                      double(r.direction[1]) * r.direction[1] +
                      double(r.direction[2]) * r.direction[2]);
@@ -65,7 +79,8 @@ inline double world_length(const ray& r) {
 /// The ray in index space, same parameter t. Direction components too small for a finite inverse
 /// are treated as 0 (the ray is parallel to that axis at the walk's precision). Throws invalid_ray
 /// if nothing is left of the direction, or if the origin lies beyond float range in index space.
-inline shell_index_ray to_index_space(const grid& g, const ray& r) {
+template <class T>
+shell_index_ray to_index_space(const grid& g, const basic_ray<T>& r) {
     shell_real o[3], d[3], inv[3];
     bool zero = true;
     for (int a = 0; a < 3; ++a) {

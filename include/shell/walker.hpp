@@ -88,13 +88,17 @@ struct walk_start {
 
 /// The start of a ray already found valid (for_each_valid_ray): a backend checks each ray once,
 /// and a second check here was a twentieth of a mesh trace's time. A query that needs the ray's
-/// geometry (a first-hit test) is handed it here, through `begin(index_ray, ray)`, before any
+/// geometry (a first-hit test) is handed it here, through `begin(index_ray, ray)`, and one that
+/// needs to know how the ray meets the grid (a gradient) through `enter(entry)`, before any
 /// region.
-template <class Q>
-walk_start start_valid_walk(const grid& g, const ray& r, Q& q) {
+template <class Q, class T>
+walk_start start_valid_walk(const grid& g, const basic_ray<T>& r, Q& q) {
     const shell_index_ray ir = to_index_space(g, r);
     if constexpr (requires { q.begin(ir, r); }) q.begin(ir, r);
-    return {ir, shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], r.t_min, r.t_max)};
+    const shell_entry e =
+        shell_enter_grid(ir, g.dims[0], g.dims[1], g.dims[2], shell_real(r.t_min), r.t_max);
+    if constexpr (requires { q.enter(e); }) q.enter(e);
+    return {ir, e};
 }
 
 /// Lowers `first` to i (an atomic minimum): which of several rays a parallel pass names.
@@ -107,8 +111,8 @@ inline void lower_to(std::atomic<std::size_t>& first, std::size_t i) {
 /// require_valid(rays) throws where a ray is invalid (an invalid ray is not handed to f). Each ray
 /// is checked in the pass that walks it, where it is read anyway: a serial check of the whole set
 /// before the walks cost a mesh trace some 5 % of its time on two cores.
-template <class F>
-void for_each_valid_ray(std::span<const ray> rays, F&& f) {
+template <class T, class F>
+void for_each_valid_ray(std::span<const basic_ray<T>> rays, F&& f) {
     std::atomic<std::size_t> first_invalid{rays.size()};
     parallel_for(rays.size(), [&](std::size_t i) {
         if (ray_problem(rays[i]))
@@ -117,12 +121,12 @@ void for_each_valid_ray(std::span<const ray> rays, F&& f) {
             f(i);
     });
     // The rays before the first invalid one are valid: this names it as require_valid does.
-    if (first_invalid < rays.size()) require_valid(rays.first(first_invalid + 1));
+    if (first_invalid < rays.size()) require_valid_rays(rays.first(first_invalid + 1));
 }
 
 /// Throws invalid_ray for an invalid ray; see start_valid_walk.
-template <class Q>
-walk_start start_walk(const grid& g, const ray& r, Q& q) {
+template <class Q, class T>
+walk_start start_walk(const grid& g, const basic_ray<T>& r, Q& q) {
     require_valid(r);
     return start_valid_walk(g, r, q);
 }

@@ -27,6 +27,7 @@ __all__ = [
     "InputError",
     "MU_WATER",
     "OutputError",
+    "backproject",
     "Projector",
     "Scene",
     "Volume",
@@ -321,6 +322,28 @@ def _rays(rays) -> np.ndarray:
         raise ValueError("rays must be an (N, 6) array of ox,oy,oz,dx,dy,dz or an (N, 8) array "
                          f"with t_min,t_max; got shape {a.shape}")
     return a
+
+
+def backproject(rays, weights, shape: Sequence[int], spacing=(1.0, 1.0, 1.0),
+                origin=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The adjoint of exact path integrals: per voxel of a volume of ``shape`` (z, y, x), the
+    sum over rays of weight x the ray's length in the voxel (mm), float64 [z, y, x].
+
+    rays: (N, 8) origin, direction, t_min, t_max (float64 is taken as it is); weights: (N,).
+    With the path integrals of :func:`trace` over the exact 3D-DDA it is the matched pair a
+    reconstruction (SIRT, CGLS) needs: <A x, y> = <x, A^T y> to double rounding.
+    """
+    if len(shape) != 3 or any(int(n) < 1 for n in shape):
+        raise ValueError(f"shape must be (z, y, x) with at least one voxel each; got {tuple(shape)}")
+    a = np.ascontiguousarray(rays, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 8:
+        raise ValueError(f"rays must be an (N, 8) array of origin, direction, t_min, t_max; got "
+                         f"shape {a.shape}")
+    w = np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
+    if w.shape[0] != a.shape[0]:
+        raise ValueError(f"{w.shape[0]} weights for {a.shape[0]} rays")
+    grid = np.zeros(tuple(int(n) for n in shape), dtype=np.float32)
+    return _core._RayOperator(grid, tuple(spacing), tuple(origin)).back_project(a, w)
 
 
 def trace(

@@ -3,6 +3,7 @@
 // command run the same job and give the same images and the same one-line messages.
 #include "arrays.hpp"
 #include "calls.hpp"
+#include "operator.hpp"
 
 #include "shell/phantom.hpp"
 
@@ -93,6 +94,9 @@ std::string scene_repr(const py_scene& s) {
 } // namespace
 
 NB_MODULE(_core, m) {
+    // A _RayOperator lives on in PyTorch's autograd graphs and modules, whose reference cycles
+    // the interpreter may leave uncollected at exit: nanobind would report them as our leaks.
+    nb::set_leak_warnings(false);
     m.doc() = "The compiled core of shellrt; use the shellrt package's functions.";
     nb::exception<shell::io::io_error>(m, "InputError", PyExc_OSError);
     nb::exception<shell::io::output_error>(m, "OutputError", PyExc_OSError);
@@ -289,6 +293,11 @@ NB_MODULE(_core, m) {
           "backend"_a, "device"_a, "hu_conversion"_a, "mu_water"_a);
     m.def("_trace_scene", &trace_scene, "scene"_a, "rays"_a, "query"_a, "structure"_a, "backend"_a,
           "device"_a);
+    nb::class_<py_ray_operator>(m, "_RayOperator")
+        .def(nb::init<const nb::ndarray<nb::device::cpu>&, const vec3&, const vec3&>(), "volume"_a,
+             "spacing"_a, "origin"_a)
+        .def("trace", &py_ray_operator::trace, "rays"_a, "gradients"_a)
+        .def("back_project", &py_ray_operator::back_project, "rays"_a, "weights"_a);
     m.def("_render", &render, "mesh"_a, "size"_a, "resolution"_a, "eye"_a.none(),
           "look_at"_a.none(), "view_from"_a, "up"_a, "fov"_a, "light"_a, "structure"_a, "backend"_a,
           "device"_a);

@@ -54,13 +54,24 @@ inline int shell_sink_visit(Query* q, shell_region_visit v) {
 #endif
 
 SHELL_FN shell_region_visit shell_visit_of(shell_u32 base, shell_real t_enter, shell_real t_exit,
-                                           shell_u32 attribute) {
+                                           shell_u32 attribute, shell_u32 exit_axes) {
     shell_region_visit v;
     v.base = base;
     v.t_enter = t_enter;
     v.t_exit = t_exit;
     v.attribute = attribute;
+    v.exit_axes = exit_axes;
     return v;
+}
+
+/// The axes whose planes a ray crosses leaving box b into voxel (x,y,z) at t_exit (bit a for
+/// axis a: those on which the voxel lies outside the box), or 0 where the ray ends first, at
+/// t_end (its t_max).
+SHELL_FN shell_u32 shell_axes_left(shell_box b, shell_i32 x, shell_i32 y, shell_i32 z,
+                                   shell_real t_exit, shell_real t_end) {
+    if (t_exit > t_end) return 0u;
+    return (shell_u32)(x < b.lo_x || x > b.hi_x) | ((shell_u32)(y < b.lo_y || y > b.hi_y) << 1) |
+           ((shell_u32)(z < b.lo_z || z > b.hi_z) << 2);
 }
 
 SHELL_FN int shell_outside_grid(shell_i32 x, shell_i32 y, shell_i32 z, shell_i32 nx, shell_i32 ny,
@@ -148,7 +159,10 @@ SHELL_FN shell_u32 shell_walk(SHELL_GLOBAL const shell_unit* units, shell_index_
             ++c->passes;
         } else {
             ++c->regions;
-            if (!shell_sink_visit(sink, shell_visit_of(u.base, t, t_out, u.attribute))) return 0;
+            if (!shell_sink_visit(sink,
+                                  shell_visit_of(u.base, t, t_out, u.attribute,
+                                                 shell_axes_left(b, x.x, x.y, x.z, x.t, e.t_end))))
+                return 0;
         }
         if (x.t >= e.t_end) return 0;
         shell_unit next = SHELL_L(read_unit)(units, u.base + SHELL_L(next_offset)(u, b, x));
@@ -192,7 +206,10 @@ SHELL_FN shell_u32 kdrope_walk(SHELL_GLOBAL const kdrope_node* nodes,
         shell_exit x = shell_exit_box(r, b, vx, vy, vz);
         shell_real t_out = shell_step_end(x.t, t, e.t_end);
         if (++c->regions > bound) return SHELL_FLAG_STEP_BOUND;
-        if (!shell_sink_visit(sink, shell_visit_of(leaf, t, t_out, head.attribute))) return 0;
+        if (!shell_sink_visit(sink,
+                              shell_visit_of(leaf, t, t_out, head.attribute,
+                                             shell_axes_left(b, x.x, x.y, x.z, x.t, e.t_end))))
+            return 0;
         if (x.t >= e.t_end || shell_outside_grid(x.x, x.y, x.z, nx, ny, nz)) return 0;
         shell_u32 rope = leaves[leaf].rope[kdrope_face_towards(b, x.x, x.y, x.z)];
         vx = x.x;
@@ -220,7 +237,11 @@ SHELL_FN shell_u32 dda_walk(SHELL_GLOBAL const shell_u32* values, shell_index_ra
         ++c->regions;
         shell_real t_exit = dda_exit_t(state);
         shell_real t_out = shell_step_end(t_exit, t, e.t_end);
-        if (!shell_sink_visit(sink, shell_visit_of(index, t, t_out, value))) return 0;
+        shell_u32 axes = t_exit > e.t_end ? 0u
+                                          : (shell_u32)(state.tx == t_exit) |
+                                                ((shell_u32)(state.ty == t_exit) << 1) |
+                                                ((shell_u32)(state.tz == t_exit) << 2);
+        if (!shell_sink_visit(sink, shell_visit_of(index, t, t_out, value, axes))) return 0;
         if (t_exit >= e.t_end) return 0;
         dda_advance(r, &state);
         if (shell_outside_grid(state.x, state.y, state.z, nx, ny, nz)) return 0;

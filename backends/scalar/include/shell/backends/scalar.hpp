@@ -7,6 +7,8 @@
 #pragma once
 
 #include "shell/backend.hpp"
+#include "shell/baselines/dda.hpp"
+#include "shell/gradients.hpp"
 #include "shell/mesh.hpp"
 #include "shell/parallel.hpp"
 #include "shell/queries.hpp"
@@ -17,6 +19,8 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <stdexcept>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -28,8 +32,9 @@ using result_t =
 
 /// Walks every ray with a fresh copy of `prototype` and returns each ray's result, in order.
 /// Throws invalid_ray, as require_valid(rays) does, where a ray is invalid.
-template <class Structure, walk_query Q>
-std::vector<result_t<Q>> trace(const Structure& s, std::span<const ray> rays, const Q& prototype) {
+template <class Structure, walk_query Q, class T>
+std::vector<result_t<Q>> trace(const Structure& s, std::span<const basic_ray<T>> rays,
+                               const Q& prototype) {
     std::vector<result_t<Q>> results(rays.size());
     for_each_valid_ray(rays, [&](std::size_t i) {
         Q q = prototype;
@@ -37,6 +42,12 @@ std::vector<result_t<Q>> trace(const Structure& s, std::span<const ray> rays, co
         results[i] = q.result(rays[i]);
     });
     return results;
+}
+
+/// The same for float rays, as every caller but the gradients' holds them (a vector converts).
+template <class Structure, walk_query Q>
+std::vector<result_t<Q>> trace(const Structure& s, std::span<const ray> rays, const Q& prototype) {
+    return trace<Structure, Q, float>(s, rays, prototype);
 }
 
 template <class Structure>
@@ -48,6 +59,31 @@ template <class Structure>
 std::vector<std::vector<region_segment>> region_lists(const Structure& s,
                                                       std::span<const ray> rays) {
     return trace(s, rays, region_list<Structure>{s});
+}
+
+/// Per ray, the path integral and its derivatives with respect to the ray, in double
+/// (shell/gradients.hpp): rays in double (exact_ray) are taken as they are.
+template <class Structure, class T>
+std::vector<ray_gradient> path_gradients(const Structure& s, std::span<const basic_ray<T>> rays) {
+    return trace(s, rays, path_gradient<typename Structure::attribute_type>{});
+}
+
+/// The matched adjoint of path_integrals over the voxels of s: per voxel (x fastest), the sum over
+/// rays of weights[i] x ray i's length in the voxel, in world units. Rays run on every core and
+/// add into one volume (no copy per core); the order of the adds varies, so results agree to
+/// double rounding, not bit for bit.
+template <attribute A, class T>
+std::vector<double> back_project(const dda_structure<A>& s, std::span<const basic_ray<T>> rays,
+                                 std::span<const double> weights) {
+    if (weights.size() != rays.size())
+        throw std::invalid_argument("back_project: " + std::to_string(weights.size()) +
+                                    " weights for " + std::to_string(rays.size()) + " rays");
+    std::vector<double> out(s.values.size(), 0.0);
+    for_each_valid_ray(rays, [&](std::size_t i) {
+        back_projection q{out.data(), weights[i] * world_length(rays[i])};
+        count_walk(s, start_valid_walk(s.grid, rays[i], q), q);
+    });
+    return out;
 }
 
 /// Per ray, `channels` chord lengths (shell::backend's label_lengths), ray-major.

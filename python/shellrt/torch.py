@@ -1,0 +1,194 @@
+"""shellrt.torch: exact DRRs as a differentiable PyTorch operator (``pip install shellrt[torch]``).
+
+The forward is the exact line integral of the volume along each ray (the 3D-DDA of the scalar
+backend, in double). Its gradients are exact too, and taken in the same walk:
+
+- with respect to the volume, the matched adjoint: the back projection of the upstream gradient,
+  sum over rays of g_r x (length of ray r in voxel v);
+- with respect to each ray (origin, direction, t_min, t_max), a sum over the plane crossings the
+  walk makes, (value before - value after) x (how the crossing moves). Poses, source and detector
+  positions reach it by autograd through the ray construction (:func:`detector_rays`).
+
+The integral is not differentiable where a ray meets a voxel edge or corner or runs along a face
+(a set of rays of measure zero); there the gradient is one of its one-sided values. The volume is
+held in float32, as every backend holds it: the gradients are those of that float volume. Tensors
+on a GPU are traced on the CPU and the results come back to their device (the OpenCL GPU path of
+the issue is not built yet).
+
+Volumes are indexed ``[z, y, x]`` with ``spacing`` and ``origin`` in ``(x, y, z)`` order, mm, as
+everywhere in shellrt. Rays are ``(..., 8)``: origin, direction (world mm), t_min, t_max; the
+integral runs over t in [t_min, t_max] and is in value x mm.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+
+from . import _core, backproject
+
+__all__ = ["Projector", "back_project", "detector_rays", "project", "rigid_pose"]
+
+
+def _triple(value, name: str) -> tuple:
+    out = tuple(float(v) for v in value)
+    if len(out) != 3:
+        raise ValueError(f"{name} must have 3 numbers (x, y, z); got {len(out)}")
+    return out
+
+
+def _operator(volume: torch.Tensor, spacing, origin) -> "_core._RayOperator":
+    if volume.dim() != 3:
+        raise ValueError(
+            "the volume must be a 3-D tensor indexed [z, y, x] (or a 4-D batch of them); got "
+            f"shape {tuple(volume.shape)}"
+        )
+    values = volume.detach().to("cpu", torch.float32).contiguous().numpy()
+    return _core._RayOperator(values, _triple(spacing, "spacing"), _triple(origin, "origin"))
+
+
+def _flat_rays(rays: torch.Tensor) -> np.ndarray:
+    if rays.shape[-1] != 8:
+        raise ValueError(
+            "rays must have 8 numbers each (origin, direction, t_min, t_max); got shape "
+            f"{tuple(rays.shape)}"
+        )
+    return rays.detach().to("cpu", torch.float64).reshape(-1, 8).contiguous().numpy()
+
+
+class _Integrals(torch.autograd.Function):
+    """Path integrals of a volume along rays; backward: the adjoint and the ray derivatives."""
+
+    @staticmethod
+    def forward(ctx, volume, rays, operator):
+        flat = _flat_rays(rays)
+        values, derivatives = operator.trace(flat, ctx.needs_input_grad[1])
+        ctx.operator = operator
+        ctx.flat = flat
+        ctx.derivatives = derivatives
+        ctx.volume_meta = (volume.dtype, volume.device)
+        out_dtype = torch.promote_types(volume.dtype, rays.dtype)
+        return torch.from_numpy(values).reshape(rays.shape[:-1]).to(rays.device, out_dtype)
+
+    @staticmethod
+    def backward(ctx, grad):
+        grad_volume = grad_rays = None
+        g = grad.detach().to("cpu", torch.float64).reshape(-1).contiguous()
+        if ctx.needs_input_grad[0]:
+            dtype, device = ctx.volume_meta
+            adjoint = ctx.operator.back_project(ctx.flat, g.numpy())
+            grad_volume = torch.from_numpy(adjoint).to(device, dtype)
+        if ctx.needs_input_grad[1]:
+            d = torch.from_numpy(ctx.derivatives) * g[:, None]
+            grad_rays = d.reshape(grad.shape + (8,)).to(grad.device, grad.dtype)
+        return grad_volume, grad_rays, None
+
+
+def project(volume: torch.Tensor, rays: torch.Tensor, spacing, origin=(0.0, 0.0, 0.0)):
+    """The exact line integral of ``volume`` along each ray, shape ``rays.shape[:-1]``.
+
+    ``volume`` is (D, H, W), or a batch (B, D, H, W) whose volume b the rays ``rays[b]`` cross
+    (one grid: the same spacing and origin). Differentiable with respect to the volume (the
+    matched adjoint) and the rays. The volume's 3D-DDA is built on each call; :class:`Projector`
+    keeps it for a volume that does not change.
+    """
+    if volume.dim() == 4:
+        if rays.dim() < 2 or rays.shape[0] != volume.shape[0]:
+            raise ValueError(f"a batch of {volume.shape[0]} volumes needs rays of shape "
+                             f"({volume.shape[0]}, ..., 8); got {tuple(rays.shape)}")
+        return torch.stack([project(v, r, spacing, origin) for v, r in zip(volume, rays)])
+    return _Integrals.apply(volume, rays, _operator(volume, spacing, origin))
+
+
+def back_project(rays: torch.Tensor, weights: torch.Tensor, shape: Sequence[int], spacing,
+                 origin=(0.0, 0.0, 0.0)) -> torch.Tensor:
+    """The adjoint of :func:`project` for a volume of ``shape`` (z, y, x)
+    (:func:`shellrt.backproject`), float64 on the weights' device."""
+    out = backproject(_flat_rays(rays), weights.detach().to("cpu", torch.float64).numpy(), shape,
+                      _triple(spacing, "spacing"), _triple(origin, "origin"))
+    return torch.from_numpy(out).to(weights.device)
+
+
+def rigid_pose(rotation: torch.Tensor, translation: torch.Tensor) -> torch.Tensor:
+    """(B, 4, 4) rigid transforms from axis-angle rotations (B, 3), radians, and translations
+    (B, 3), mm; differentiable in both (Rodrigues' formula, with its series near 0)."""
+    rotation = torch.as_tensor(rotation)
+    translation = torch.as_tensor(translation, dtype=rotation.dtype)
+    if rotation.dim() == 1:
+        rotation = rotation[None]
+    if translation.dim() == 1:
+        translation = translation[None]
+    theta2 = (rotation * rotation).sum(-1, keepdim=True)[..., None]
+    small = theta2 < 1e-12
+    theta2_safe = torch.where(small, torch.ones_like(theta2), theta2)
+    theta = theta2_safe.sqrt()
+    a = torch.where(small, 1 - theta2 / 6, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24, (1 - torch.cos(theta)) / theta2_safe)
+    x, y, z = rotation.unbind(-1)
+    zero = torch.zeros_like(x)
+    k = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(-1, 3, 3)
+    eye = torch.eye(3, dtype=rotation.dtype, device=rotation.device).expand_as(k)
+    r = eye + a * k + b * (k @ k)
+    top = torch.cat([r, translation[..., None]], -1)
+    bottom = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=rotation.dtype, device=rotation.device)
+    return torch.cat([top, bottom.expand(top.shape[0], 1, 4)], -2)
+
+
+def detector_rays(pose: torch.Tensor, sdd, rows: int, cols: int, delx, dely=None, x0=0.0,
+                  y0=0.0) -> torch.Tensor:
+    """Rays (B, rows, cols, 8) from an X-ray source to the centres of a flat detector's pixels.
+
+    ``pose`` (B, 4, 4) maps the camera frame to the world (mm). In the camera frame the source is
+    at the origin and the detector is the plane z = ``sdd``, its pixel (r, c) centred at
+    x = (c - (cols - 1) / 2) * delx + x0, y = (r - (rows - 1) / 2) * dely + y0. Each ray runs from
+    the source (t = 0) to its pixel (t = 1). Differentiable in the pose, and in ``sdd``,
+    ``delx``, ``dely``, ``x0`` and ``y0`` where they are given as tensors.
+    """
+    pose = torch.as_tensor(pose)
+    if pose.dim() == 2:
+        pose = pose[None]
+    if pose.shape[-2:] != (4, 4):
+        raise ValueError(f"pose must be (B, 4, 4); got {tuple(pose.shape)}")
+    if rows < 1 or cols < 1:
+        raise ValueError(f"the detector needs at least one pixel; got {rows} x {cols}")
+    dely = delx if dely is None else dely
+    opts = dict(dtype=pose.dtype, device=pose.device)
+    u = (torch.arange(cols, **opts) - (cols - 1) / 2) * delx + x0
+    v = (torch.arange(rows, **opts) - (rows - 1) / 2) * dely + y0
+    vv, uu = torch.meshgrid(v, u, indexing="ij")
+    pixels = torch.stack([uu, vv, torch.zeros_like(uu) + sdd], -1)  # (rows, cols, 3)
+    r = pose[:, :3, :3]
+    t = pose[:, :3, 3]
+    direction = torch.einsum("bij,rcj->brci", r, pixels)
+    source = t[:, None, None, :].expand_as(direction)
+    bounds = torch.tensor([0.0, 1.0], **opts).expand(direction.shape[:-1] + (2,))
+    return torch.cat([source, direction, bounds], -1)
+
+
+class Projector(torch.nn.Module):
+    """DRRs of a fixed volume at camera poses, differentiable in the poses.
+
+    ``Projector(volume, spacing, origin, sdd=..., rows=..., cols=..., delx=...)(pose)`` gives
+    (B, 1, rows, cols) line integrals in value x mm; ``pose`` is (B, 4, 4) as in
+    :func:`detector_rays`. The volume's 3D-DDA is built once, here. For gradients with respect to
+    the volume too, call :func:`project` with :func:`detector_rays`.
+    """
+
+    def __init__(self, volume, spacing, origin=(0.0, 0.0, 0.0), *, sdd: float, rows: int,
+                 cols: Optional[int] = None, delx: float, dely: Optional[float] = None,
+                 x0: float = 0.0, y0: float = 0.0):
+        super().__init__()
+        volume = torch.as_tensor(volume)
+        self._operator = _operator(volume, spacing, origin)
+        # The operator holds the volume; autograd needs only a tensor in its place, of no size.
+        self.register_buffer("_volume", torch.empty(0, dtype=torch.float32), persistent=False)
+        self.sdd, self.rows, self.cols = float(sdd), int(rows), int(cols or rows)
+        self.delx, self.dely, self.x0, self.y0 = float(delx), dely, float(x0), float(y0)
+
+    def forward(self, pose: torch.Tensor) -> torch.Tensor:
+        rays = detector_rays(pose, self.sdd, self.rows, self.cols, self.delx, self.dely, self.x0,
+                             self.y0)
+        images = _Integrals.apply(self._volume, rays, self._operator)
+        return images[:, None]

@@ -1,0 +1,90 @@
+// shellrt._core's ray operator, behind shellrt.torch: path integrals of a volume along rays in
+// double, their derivatives with respect to each ray, and the matched adjoint (the back
+// projection), all walked by the scalar backend over the volume's 3D-DDA (shell/gradients.hpp).
+#pragma once
+
+#include "arrays.hpp"
+
+#include "shell/backends/scalar.hpp"
+#include "shell/baselines/dda.hpp"
+#include "shell/gradients.hpp"
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+
+#include <cstddef>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace shellrt_py {
+
+static_assert(sizeof(shell::exact_ray) == 8 * sizeof(double));
+static_assert(offsetof(shell::exact_ray, direction) == 3 * sizeof(double));
+static_assert(offsetof(shell::exact_ray, t_min) == 6 * sizeof(double));
+
+using exact_ray_array = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+using weight_array = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+/// The rays of an (N, 8) float64 array, in place: origin, direction, t_min, t_max.
+inline std::span<const shell::exact_ray> exact_rays_of(const exact_ray_array& a) {
+    if (a.shape(1) != 8)
+        throw std::invalid_argument("rays must be an (N, 8) array: origin, direction, t_min, "
+                                    "t_max; got " +
+                                    std::to_string(a.shape(1)) + " columns");
+    return {reinterpret_cast<const shell::exact_ray*>(a.data()), a.shape(0)};
+}
+
+/// A volume's 3D-DDA, built once and walked by every call.
+class py_ray_operator {
+  public:
+    py_ray_operator(const nb::ndarray<nb::device::cpu>& values, const vec3& spacing,
+                    const vec3& origin)
+        : dda_(shell::build_dda(volume_from_array(values, spacing, origin).voxels)) {}
+
+    /// Per ray, the path integral in value x mm and, where asked, its derivatives with respect
+    /// to the ray's 8 numbers, (N, 8).
+    nb::tuple trace(const exact_ray_array& a, bool gradients) const {
+        const std::span<const shell::exact_ray> rays = exact_rays_of(a);
+        const std::size_t n = rays.size();
+        std::vector<double> values(n);
+        std::vector<double> derivatives(gradients ? n * 8 : 0);
+        {
+            nb::gil_scoped_release unlocked;
+            const std::vector<shell::ray_gradient> g = shell::scalar::path_gradients(dda_, rays);
+            for (std::size_t i = 0; i < n; ++i) {
+                values[i] = g[i].value;
+                if (!gradients) continue;
+                double* d = derivatives.data() + 8 * i;
+                for (int k = 0; k < 3; ++k) {
+                    d[k] = g[i].d_origin[std::size_t(k)];
+                    d[3 + k] = g[i].d_direction[std::size_t(k)];
+                }
+                d[6] = g[i].d_t_min;
+                d[7] = g[i].d_t_max;
+            }
+        }
+        nb::object d = gradients ? nb::cast(to_numpy(std::move(derivatives), {n, 8})) : nb::none();
+        return nb::make_tuple(to_numpy(std::move(values), {n}), d);
+    }
+
+    /// The adjoint: per voxel, the sum over rays of weight x the ray's length in it, [z, y, x].
+    nb::ndarray<nb::numpy, double> back_project(const exact_ray_array& a,
+                                                const weight_array& w) const {
+        const std::span<const shell::exact_ray> rays = exact_rays_of(a);
+        std::vector<double> out;
+        {
+            nb::gil_scoped_release unlocked;
+            out = shell::scalar::back_project(dda_, rays,
+                                              std::span<const double>(w.data(), w.shape(0)));
+        }
+        const shell::index3 n = dda_.grid.dims;
+        return to_numpy(std::move(out), {std::size_t(n[2]), std::size_t(n[1]), std::size_t(n[0])});
+    }
+
+  private:
+    shell::dda_structure<> dda_;
+};
+
+} // namespace shellrt_py

@@ -128,9 +128,18 @@ double median(std::vector<double> x) {
     return x[x.size() / 2];
 }
 
+/// The medians of one timed operation's kernel seconds and whole-call seconds.
+struct timed {
+    std::vector<double> kernel, total;
+};
+
 // Our default exact path on the device, per view: the 3D-DDA's kernel time (profiling events),
 // and the whole call from the view's geometry to the image on the host (rays made and validated
-// on the host, uploaded, traced, read back), each the median of `repeat` after a warm-up.
+// on the host, uploaded, traced, read back), each the median of `repeat` after a warm-up. The
+// same for the ray gradients (shell/gradients.hpp: one walk gives the integrals and their
+// derivatives with respect to every ray, from which a pose's follow by the chain rule) and for
+// the adjoint (the back projection of one weight per pixel into the volume), with two checks on
+// the device's results: the gradients' integrals against the image, and <A x, y> = <x, A^T y>.
 void export_views(shell::volume<float> mu, const options& opt, const std::string& dir) {
     shell::to_attenuation(mu);
     const shell::grid& g = mu.grid;
@@ -144,15 +153,42 @@ void export_views(shell::volume<float> mu, const options& opt, const std::string
          << ",\n \"origin\": " << json_vec(g.origin) << ",\n \"mu\": \"mu.raw\",\n \"views\": [";
     const std::vector<shell::drr_view> views = shell::bench::drr_views(g, opt);
     for (std::size_t v = 0; v < views.size(); ++v) {
-        std::vector<float> image;
+        std::vector<float> image, adjoint;
+        std::vector<shell::ray_gradient> gradients;
         std::vector<double> kernel, total;
+        timed gradient, back;
+        const std::vector<shell::ray> rays = shell::drr_rays(views[v]);
+        std::vector<float> weights(rays.size());
+        for (std::size_t i = 0; i < weights.size(); ++i) weights[i] = 1.0f + float(i % 7) / 7.0f;
         for (int r = 0; r <= opt.repeat; ++r) {
-            const auto start = std::chrono::steady_clock::now();
+            auto start = std::chrono::steady_clock::now();
             image = dda.path_integrals(gpu.upload(shell::drr_rays(views[v]), g));
-            if (r == 0) continue; // the warm-up
-            total.push_back(shell::bench::seconds_since(start));
-            kernel.push_back(dda.last_timing().kernel_s);
+            if (r > 0) {
+                total.push_back(shell::bench::seconds_since(start));
+                kernel.push_back(dda.last_timing().kernel_s);
+            }
+            start = std::chrono::steady_clock::now();
+            gradients = dda.path_gradients(std::span<const shell::ray>(rays));
+            if (r > 0) {
+                gradient.total.push_back(shell::bench::seconds_since(start));
+                gradient.kernel.push_back(dda.last_timing().kernel_s);
+            }
+            start = std::chrono::steady_clock::now();
+            adjoint = dda.back_project(std::span<const shell::ray>(rays),
+                                       std::span<const float>(weights));
+            if (r > 0) {
+                back.total.push_back(shell::bench::seconds_since(start));
+                back.kernel.push_back(dda.last_timing().kernel_s);
+            }
         }
+        double worst = 0.0, left = 0.0, right = 0.0, magnitude = 0.0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            worst = std::max(worst, std::fabs(gradients[i].value - image[i]) /
+                                        std::max(1.0, std::fabs(double(image[i]))));
+            left += double(image[i]) * weights[i];
+            magnitude += std::fabs(double(image[i]) * weights[i]);
+        }
+        for (std::size_t k = 0; k < adjoint.size(); ++k) right += double(mu.values[k]) * adjoint[k];
         const std::string exact = "exact-" + std::to_string(v) + ".raw";
         write_raw(dir + "/" + exact, image);
         const shell::drr_view& w = views[v];
@@ -164,9 +200,17 @@ void export_views(shell::volume<float> mu, const options& opt, const std::string
              << ", \"v\": " << json_vec(w.v) << ", \"resolution\": [" << w.resolution[0] << ", "
              << w.resolution[1] << "], \"center_px\": [" << c0 << ", " << r0 << "], \"exact\": \""
              << exact << "\", \"ours_kernel_s\": " << median(kernel)
-             << ", \"ours_total_s\": " << median(total) << "}";
-        std::printf("view %zu: 3D-DDA kernel %.3f ms, geometry to host image %.3f ms\n", v,
-                    median(kernel) * 1e3, median(total) * 1e3);
+             << ", \"ours_total_s\": " << median(total)
+             << ", \"ours_gradient_kernel_s\": " << median(gradient.kernel)
+             << ", \"ours_gradient_total_s\": " << median(gradient.total)
+             << ", \"ours_adjoint_kernel_s\": " << median(back.kernel)
+             << ", \"ours_adjoint_total_s\": " << median(back.total) << "}";
+        std::printf("view %zu: 3D-DDA kernel %.3f ms, geometry to host image %.3f ms; gradients "
+                    "kernel %.3f ms, call %.3f ms (integrals within %.1e of the image); adjoint "
+                    "kernel %.3f ms, call %.3f ms (<Ax,y> - <x,A'y> = %.1e of |Ax||y|)\n",
+                    v, median(kernel) * 1e3, median(total) * 1e3, median(gradient.kernel) * 1e3,
+                    median(gradient.total) * 1e3, worst, median(back.kernel) * 1e3,
+                    median(back.total) * 1e3, std::fabs(left - right) / magnitude);
     }
     json << "\n]}\n";
     if (!json) throw std::runtime_error("cannot write " + dir + "/views.json");

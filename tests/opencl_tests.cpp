@@ -3,6 +3,9 @@
 // conformance suite (conformance_tests.cpp) and the lung tests.
 #include "shell/testing/opencl_backend.hpp"
 
+#include "shell/backends/scalar.hpp"
+#include "shell/gradients.hpp"
+#include "shell/hounsfield.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
 
@@ -10,10 +13,13 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <iterator>
 #include <limits>
+#include <random>
 #include <string>
 
 using namespace shell;
@@ -165,4 +171,87 @@ TEST_CASE("OpenCL: results do not depend on the work-group size or on batching")
     CHECK(chosen == grouped);
     CHECK(resident.last_timing().kernel_s > 0.0);
     testing::check_path_integrals<opencl_backend>(s, s.structure, rays, 30.0);
+}
+
+namespace {
+
+double gradient_component(const ray_gradient& g, int k) {
+    if (k < 3) return g.d_origin[std::size_t(k)];
+    if (k < 6) return g.d_direction[std::size_t(k - 3)];
+    return k == 6 ? g.d_t_min : g.d_t_max;
+}
+
+} // namespace
+
+TEST_CASE("OpenCL: ray gradients and the back projection equal the scalar backend's in float") {
+    // Attenuation (no cancelling signs), on a grid whose index space is the world scaled by
+    // powers of two: host and device walk the same rays, so a ray on a lattice plane (the
+    // adversarial ones) lies on it for both, and what differs is float arithmetic alone.
+    volume<float> mu = thorax_phantom({21, 17, 11}, {0.5, 1.0, 2.0});
+    mu.grid.origin = {0.25, 0.5, 1.0};
+    to_attenuation(mu);
+    const dda_structure<> dda = build_dda(mu);
+    std::vector<ray> rays = testing::random_rays(mu.grid, 1500, 31);
+    for (const ray& r : testing::inside_rays(mu.grid, 500, 32)) rays.push_back(r);
+    for (const ray& r : testing::adversarial_rays(mu.grid)) rays.push_back(r);
+    const std::span<const ray> span(rays);
+    auto resident = opencl_backend::device().upload(dda);
+
+    SUBCASE("gradients: the same plane crossings, summed in float") {
+        const std::vector<ray_gradient> host = scalar::path_gradients(dda, span);
+        const std::vector<ray_gradient> device = resident.path_gradients(span);
+        REQUIRE(device.size() == rays.size());
+        // A ray within float rounding of a voxel edge may cross its two planes in the other
+        // order on the device (a kink of the integral): its derivatives may differ there.
+        std::size_t differing = 0, moving = 0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            CHECK(device[i].value == doctest::Approx(host[i].value).epsilon(1e-5).scale(1e-2));
+            double scale = 0.0;
+            for (int k = 0; k < 8; ++k)
+                scale = std::max(scale, std::fabs(gradient_component(host[i], k)));
+            moving += scale > 1e-3 ? 1 : 0;
+            bool same = true;
+            for (int k = 0; k < 8; ++k) {
+                const double a = gradient_component(host[i], k);
+                const double b = gradient_component(device[i], k);
+                REQUIRE(std::isfinite(b));
+                if (std::fabs(a - b) > 1e-4 * scale + 1e-7) same = false;
+            }
+            differing += same ? 0 : 1;
+        }
+        MESSAGE(differing, " of ", rays.size(), " rays' derivatives differ beyond float rounding");
+        CHECK(moving * 2 > rays.size());
+        CHECK(differing * 100 <= rays.size());
+    }
+
+    SUBCASE("the back projection, and <A x, y> = <x, A^T y> in float") {
+        std::mt19937 rng(7);
+        std::normal_distribution<float> normal;
+        std::vector<float> y(rays.size());
+        for (float& w : y) w = normal(rng);
+        std::vector<double> wide(y.begin(), y.end()), magnitude(y.size());
+        for (std::size_t i = 0; i < y.size(); ++i) magnitude[i] = std::fabs(wide[i]);
+        const std::vector<double> host =
+            scalar::back_project(dda, span, std::span<const double>(wide));
+        const std::vector<double> scale =
+            scalar::back_project(dda, span, std::span<const double>(magnitude));
+        const std::vector<float> device = resident.back_project(span, std::span<const float>(y));
+        REQUIRE(device.size() == host.size());
+        const double largest = *std::max_element(scale.begin(), scale.end());
+        std::size_t wrong = 0;
+        for (std::size_t v = 0; v < host.size(); ++v)
+            wrong += std::fabs(host[v] - double(device[v])) > 1e-5 * scale[v] + 1e-7 * largest;
+        CHECK(largest > 1.0);
+        CHECK(wrong == 0);
+        const std::vector<float> ax = resident.path_integrals(rays);
+        double left = 0.0, right = 0.0, terms = 0.0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            left += double(ax[i]) * y[i];
+            terms += std::fabs(double(ax[i]) * y[i]);
+        }
+        for (std::size_t v = 0; v < device.size(); ++v) right += double(mu.values[v]) * device[v];
+        CHECK(std::fabs(left - right) <= 1e-5 * terms);
+        CHECK_THROWS_AS(resident.back_project(span, std::span<const float>(y).first(3)),
+                        std::invalid_argument);
+    }
 }

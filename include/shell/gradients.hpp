@@ -12,6 +12,7 @@
 
 #include "shell/attributes.hpp"
 #include "shell/baselines/dda.hpp"
+#include "shell/device/records.h"
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
 
@@ -32,6 +33,39 @@ struct ray_gradient {
     double d_t_max = 0.0;
 };
 
+/// The derivatives of a ray's integral from its walk's finished gradient state (the walk may have
+/// run on a device, in index space: t is the same parameter there). I = |d| S; a crossing of axis
+/// a's plane moves by -1/d_a with o_a and by -t/d_a with d_a, and |d| moves with d as d/|d|.
+template <class T>
+ray_gradient gradient_of(const shell_gradient_state& g, const basic_ray<T>& r) {
+    const double length = world_length(r);
+    ray_gradient out;
+    out.value = double(g.sum) * length;
+    for (int a = 0; a < 3; ++a) {
+        const double d = double(r.direction[a]);
+        // An axis with no crossing (among them one the ray runs along) adds nothing.
+        out.d_origin[a] = g.jump[a] == 0 ? 0.0 : -length * double(g.jump[a]) / d;
+        out.d_direction[a] = (g.jump_t[a] == 0 ? 0.0 : -length * double(g.jump_t[a]) / d) +
+                             double(g.sum) * d / length;
+    }
+    out.d_t_min = length * double(g.d_t_min);
+    out.d_t_max = length * double(g.d_t_max);
+    return out;
+}
+
+/// A device's gradient record (device/records.h) as the finished state it was written from.
+inline shell_gradient_state gradient_state_of(const shell_gradient_record& r) {
+    shell_gradient_state g{};
+    g.sum = r.sum;
+    for (int a = 0; a < 3; ++a) {
+        g.jump[a] = r.jump[a];
+        g.jump_t[a] = r.jump_t[a];
+    }
+    g.d_t_min = r.d_t_min;
+    g.d_t_max = r.d_t_max;
+    return g;
+}
+
 /// The walk query for ray_gradient: the path integral, and per axis the steps of value at the
 /// planes it crosses.
 template <attribute A = density>
@@ -43,25 +77,11 @@ struct path_gradient {
         shell_gradient_visit(&state, shell_real(A::decode(v.attribute)), v);
         return true;
     }
-    /// I = |d| S; a crossing of axis a's plane moves by -1/d_a with o_a and by -t/d_a with d_a,
-    /// and |d| moves with d as d/|d|.
     template <class T>
     ray_gradient result(const basic_ray<T>& r) const {
         shell_gradient_state g = state;
         shell_gradient_finish(&g);
-        const double length = world_length(r);
-        ray_gradient out;
-        out.value = g.sum * length;
-        for (int a = 0; a < 3; ++a) {
-            const double d = double(r.direction[a]);
-            // An axis with no crossing (among them one the ray runs along) adds nothing.
-            out.d_origin[a] = g.jump[a] == 0 ? 0.0 : -length * g.jump[a] / d;
-            out.d_direction[a] =
-                (g.jump_t[a] == 0 ? 0.0 : -length * g.jump_t[a] / d) + g.sum * d / length;
-        }
-        out.d_t_min = length * g.d_t_min;
-        out.d_t_max = length * g.d_t_max;
-        return out;
+        return gradient_of(g, r);
     }
 };
 

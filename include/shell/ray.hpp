@@ -100,7 +100,8 @@ shell_index_ray to_index_space(const grid& g, const basic_ray<T>& r) {
 /// computed in double and rounded once, so that a ray on an integer lattice plane, or with a
 /// direction of whole voxels, stays exactly so in float. Throws invalid_ray where float cannot
 /// carry it: a direction whose every component underflows, an origin beyond float's range.
-inline shell_ray_record float_record(const grid& g, const ray& r) {
+template <class T>
+shell_ray_record float_record(const grid& g, const basic_ray<T>& r) {
     shell_ray_record out;
     bool moves = false;
     for (int a = 0; a < 3; ++a) {
@@ -113,8 +114,8 @@ inline shell_ray_record float_record(const grid& g, const ray& r) {
     }
     if (!moves)
         throw invalid_ray("invalid ray: direction vanishes at the device's float precision");
-    out.t_min = r.t_min;
-    out.t_max = r.t_max;
+    out.t_min = float(r.t_min);
+    out.t_max = float(r.t_max);
     return out;
 }
 

@@ -11,9 +11,15 @@ backend, in double). Its gradients are exact too, and taken in the same walk:
 
 The integral is not differentiable where a ray meets a voxel edge or corner or runs along a face
 (a set of rays of measure zero); there the gradient is one of its one-sided values. The volume is
-held in float32, as every backend holds it: the gradients are those of that float volume. Tensors
-on a GPU are traced on the CPU and the results come back to their device (the OpenCL GPU path of
-the issue is not built yet).
+held in float32, as every backend holds it: the gradients are those of that float volume.
+
+Where the walks run: a volume on the CPU is walked by the scalar backend in double; a volume on a
+CUDA device by the same walks in float on the first OpenCL GPU (``opencl=`` names another OpenCL
+device, a GPU or PoCL's CPU device, for any volume). The volume stays resident on that device
+across calls; rays and results cross through host memory (CUDA and OpenCL share no buffers), and
+the results come back to the rays' device. In float the integrals and the adjoint agree with the
+double walks to float rounding, the ray derivatives too except for rays within float rounding of a
+voxel edge (where the derivative jumps).
 
 Volumes are indexed ``[z, y, x]`` with ``spacing`` and ``origin`` in ``(x, y, z)`` order, mm, as
 everywhere in shellrt. Rays are ``(..., 8)``: origin, direction (world mm), t_min, t_max; the
@@ -27,7 +33,7 @@ from typing import Optional, Sequence
 import numpy as np
 import torch
 
-from . import _core, backproject
+from . import _core, backproject, devices
 
 __all__ = ["Projector", "back_project", "detector_rays", "project", "rigid_pose"]
 
@@ -39,14 +45,31 @@ def _triple(value, name: str) -> tuple:
     return out
 
 
-def _operator(volume: torch.Tensor, spacing, origin) -> "_core._RayOperator":
+def _opencl_device(volume: torch.Tensor, opencl: Optional[str]) -> str:
+    """The OpenCL device a volume's walks run on: "" for the host."""
+    if opencl is not None:
+        if not str(opencl):
+            raise ValueError("opencl must name a device (an index or text of shellrt.devices())")
+        return str(opencl)
+    if volume.device.type != "cuda":
+        return ""
+    gpus = [d for d in devices() if d["gpu"]]
+    if not gpus:
+        raise RuntimeError("a volume on a CUDA device is walked on an OpenCL GPU, and OpenCL lists "
+                           "none (shellrt.devices()); move the volume to the CPU or pass opencl=")
+    return str(gpus[0]["index"])
+
+
+def _operator(volume: torch.Tensor, spacing, origin, opencl=None) -> "_core._RayOperator":
     if volume.dim() != 3:
         raise ValueError(
             "the volume must be a 3-D tensor indexed [z, y, x] (or a 4-D batch of them); got "
             f"shape {tuple(volume.shape)}"
         )
+    device = _opencl_device(volume, opencl)
     values = volume.detach().to("cpu", torch.float32).contiguous().numpy()
-    return _core._RayOperator(values, _triple(spacing, "spacing"), _triple(origin, "origin"))
+    return _core._RayOperator(values, _triple(spacing, "spacing"), _triple(origin, "origin"),
+                              device)
 
 
 def _flat_rays(rays: torch.Tensor) -> np.ndarray:
@@ -86,20 +109,23 @@ class _Integrals(torch.autograd.Function):
         return grad_volume, grad_rays, None
 
 
-def project(volume: torch.Tensor, rays: torch.Tensor, spacing, origin=(0.0, 0.0, 0.0)):
+def project(volume: torch.Tensor, rays: torch.Tensor, spacing, origin=(0.0, 0.0, 0.0), *,
+            opencl: Optional[str] = None):
     """The exact line integral of ``volume`` along each ray, shape ``rays.shape[:-1]``.
 
     ``volume`` is (D, H, W), or a batch (B, D, H, W) whose volume b the rays ``rays[b]`` cross
     (one grid: the same spacing and origin). Differentiable with respect to the volume (the
     matched adjoint) and the rays. The volume's 3D-DDA is built on each call; :class:`Projector`
-    keeps it for a volume that does not change.
+    keeps it for a volume that does not change. ``opencl`` names the OpenCL device to walk on
+    (module docstring).
     """
     if volume.dim() == 4:
         if rays.dim() < 2 or rays.shape[0] != volume.shape[0]:
             raise ValueError(f"a batch of {volume.shape[0]} volumes needs rays of shape "
                              f"({volume.shape[0]}, ..., 8); got {tuple(rays.shape)}")
-        return torch.stack([project(v, r, spacing, origin) for v, r in zip(volume, rays)])
-    return _Integrals.apply(volume, rays, _operator(volume, spacing, origin))
+        return torch.stack([project(v, r, spacing, origin, opencl=opencl)
+                            for v, r in zip(volume, rays)])
+    return _Integrals.apply(volume, rays, _operator(volume, spacing, origin, opencl))
 
 
 def back_project(rays: torch.Tensor, weights: torch.Tensor, shape: Sequence[int], spacing,
@@ -172,16 +198,17 @@ class Projector(torch.nn.Module):
 
     ``Projector(volume, spacing, origin, sdd=..., rows=..., cols=..., delx=...)(pose)`` gives
     (B, 1, rows, cols) line integrals in value x mm; ``pose`` is (B, 4, 4) as in
-    :func:`detector_rays`. The volume's 3D-DDA is built once, here. For gradients with respect to
-    the volume too, call :func:`project` with :func:`detector_rays`.
+    :func:`detector_rays`. The volume's 3D-DDA is built once, here, on the volume's device or
+    the OpenCL device ``opencl`` names (module docstring). For gradients with respect to the
+    volume too, call :func:`project` with :func:`detector_rays`.
     """
 
     def __init__(self, volume, spacing, origin=(0.0, 0.0, 0.0), *, sdd: float, rows: int,
                  cols: Optional[int] = None, delx: float, dely: Optional[float] = None,
-                 x0: float = 0.0, y0: float = 0.0):
+                 x0: float = 0.0, y0: float = 0.0, opencl: Optional[str] = None):
         super().__init__()
         volume = torch.as_tensor(volume)
-        self._operator = _operator(volume, spacing, origin)
+        self._operator = _operator(volume, spacing, origin, opencl)
         # The operator holds the volume; autograd needs only a tensor in its place, of no size.
         self.register_buffer("_volume", torch.empty(0, dtype=torch.float32), persistent=False)
         self.sdd, self.rows, self.cols = float(sdd), int(rows), int(cols or rows)
@@ -192,3 +219,13 @@ class Projector(torch.nn.Module):
                              self.y0)
         images = _Integrals.apply(self._volume, rays, self._operator)
         return images[:, None]
+
+    @property
+    def device(self) -> Optional[str]:
+        """The OpenCL device the walks run on, or None where they run on the host."""
+        return self._operator.device
+
+    def last_timing(self) -> Optional[dict]:
+        """The device seconds of the last walk's uploads, kernels and downloads (None on the
+        host)."""
+        return self._operator.last_timing()

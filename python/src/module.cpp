@@ -294,10 +294,13 @@ NB_MODULE(_core, m) {
     m.def("_trace_scene", &trace_scene, "scene"_a, "rays"_a, "query"_a, "structure"_a, "backend"_a,
           "device"_a);
     nb::class_<py_ray_operator>(m, "_RayOperator")
-        .def(nb::init<const nb::ndarray<nb::device::cpu>&, const vec3&, const vec3&>(), "volume"_a,
-             "spacing"_a, "origin"_a)
+        .def(nb::init<const nb::ndarray<nb::device::cpu>&, const vec3&, const vec3&,
+                      const std::string&>(),
+             "volume"_a, "spacing"_a, "origin"_a, "device"_a = "")
         .def("trace", &py_ray_operator::trace, "rays"_a, "gradients"_a)
-        .def("back_project", &py_ray_operator::back_project, "rays"_a, "weights"_a);
+        .def("back_project", &py_ray_operator::back_project, "rays"_a, "weights"_a)
+        .def_prop_ro("device", &py_ray_operator::device)
+        .def("last_timing", &py_ray_operator::last_timing);
     m.def("_render", &render, "mesh"_a, "size"_a, "resolution"_a, "eye"_a.none(),
           "look_at"_a.none(), "view_from"_a, "up"_a, "fov"_a, "light"_a, "structure"_a, "backend"_a,
           "device"_a);

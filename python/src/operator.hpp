@@ -1,10 +1,13 @@
-// shellrt._core's ray operator, behind shellrt.torch: path integrals of a volume along rays in
-// double, their derivatives with respect to each ray, and the matched adjoint (the back
-// projection), all walked by the scalar backend over the volume's 3D-DDA (shell/gradients.hpp).
+// shellrt._core's ray operator, behind shellrt.torch: path integrals of a volume along rays,
+// their derivatives with respect to each ray, and the matched adjoint (the back projection), all
+// walked over the volume's 3D-DDA (shell/gradients.hpp): by the scalar backend in double, or, where
+// an OpenCL device is named, by the same walks in float on that device, the volume resident there
+// across calls.
 #pragma once
 
 #include "arrays.hpp"
 
+#include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/gradients.hpp"
@@ -13,6 +16,8 @@
 #include <nanobind/ndarray.h>
 
 #include <cstddef>
+#include <memory>
+#include <optional>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -36,23 +41,35 @@ inline std::span<const shell::exact_ray> exact_rays_of(const exact_ray_array& a)
     return {reinterpret_cast<const shell::exact_ray*>(a.data()), a.shape(0)};
 }
 
-/// A volume's 3D-DDA, built once and walked by every call.
+/// A volume's 3D-DDA, built once and walked by every call, on the host or on one OpenCL device.
 class py_ray_operator {
   public:
     py_ray_operator(const nb::ndarray<nb::device::cpu>& values, const vec3& spacing,
-                    const vec3& origin)
-        : dda_(shell::build_dda(volume_from_array(values, spacing, origin).voxels)) {}
+                    const vec3& origin, const std::string& device)
+        : dda_(std::make_shared<const shell::dda_structure<>>(
+              shell::build_dda(volume_from_array(values, spacing, origin).voxels))) {
+        if (device.empty()) return;
+        context_ = std::make_unique<shell::opencl::context>(device);
+        resident_.emplace(context_->upload(dda_));
+    }
+
+    /// The OpenCL device's description, or None on the host.
+    nb::object device() const {
+        return context_ ? nb::cast(context_->device().description()) : nb::none();
+    }
 
     /// Per ray, the path integral in value x mm and, where asked, its derivatives with respect
     /// to the ray's 8 numbers, (N, 8).
-    nb::tuple trace(const exact_ray_array& a, bool gradients) const {
+    nb::tuple trace(const exact_ray_array& a, bool gradients) {
         const std::span<const shell::exact_ray> rays = exact_rays_of(a);
         const std::size_t n = rays.size();
         std::vector<double> values(n);
         std::vector<double> derivatives(gradients ? n * 8 : 0);
         {
             nb::gil_scoped_release unlocked;
-            const std::vector<shell::ray_gradient> g = shell::scalar::path_gradients(dda_, rays);
+            const std::vector<shell::ray_gradient> g =
+                resident_ ? resident_->path_gradients(rays)
+                          : shell::scalar::path_gradients(*dda_, rays);
             for (std::size_t i = 0; i < n; ++i) {
                 values[i] = g[i].value;
                 if (!gradients) continue;
@@ -69,22 +86,47 @@ class py_ray_operator {
         return nb::make_tuple(to_numpy(std::move(values), {n}), d);
     }
 
-    /// The adjoint: per voxel, the sum over rays of weight x the ray's length in it, [z, y, x].
-    nb::ndarray<nb::numpy, double> back_project(const exact_ray_array& a,
-                                                const weight_array& w) const {
+    /// The adjoint: per voxel, the sum over rays of weight x the ray's length in it, [z, y, x]:
+    /// float64 on the host, float32 (the device's sums) on a device.
+    nb::object back_project(const exact_ray_array& a, const weight_array& w) {
         const std::span<const shell::exact_ray> rays = exact_rays_of(a);
+        const std::span<const double> weights(w.data(), w.shape(0));
+        const shell::index3 n = dda_->grid.dims;
+        const std::initializer_list<std::size_t> shape{std::size_t(n[2]), std::size_t(n[1]),
+                                                       std::size_t(n[0])};
+        if (resident_) {
+            std::vector<float> out;
+            {
+                nb::gil_scoped_release unlocked;
+                const std::vector<float> narrow(weights.begin(), weights.end());
+                out = resident_->back_project(rays, std::span<const float>(narrow));
+            }
+            return nb::cast(to_numpy(std::move(out), shape));
+        }
         std::vector<double> out;
         {
             nb::gil_scoped_release unlocked;
-            out = shell::scalar::back_project(dda_, rays,
-                                              std::span<const double>(w.data(), w.shape(0)));
+            out = shell::scalar::back_project(*dda_, rays, weights);
         }
-        const shell::index3 n = dda_.grid.dims;
-        return to_numpy(std::move(out), {std::size_t(n[2]), std::size_t(n[1]), std::size_t(n[0])});
+        return nb::cast(to_numpy(std::move(out), shape));
+    }
+
+    /// The device seconds of the last call's transfers and kernels (profiling events); None on
+    /// the host.
+    nb::object last_timing() const {
+        if (!resident_) return nb::none();
+        const shell::opencl::timing& t = resident_->last_timing();
+        nb::dict out;
+        out["upload_s"] = t.upload_s;
+        out["kernel_s"] = t.kernel_s;
+        out["download_s"] = t.download_s;
+        return out;
     }
 
   private:
-    shell::dda_structure<> dda_;
+    std::shared_ptr<const shell::dda_structure<>> dda_;
+    std::unique_ptr<shell::opencl::context> context_;
+    std::optional<shell::opencl::resident<shell::dda_structure<>>> resident_;
 };
 
 } // namespace shellrt_py

@@ -148,11 +148,65 @@ def test_bad_input_is_refused_in_one_line():
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
 def test_cuda_tensors_come_back_on_their_device():
-    volume = noisy_volume().cuda()
+    """A CUDA volume is walked on the OpenCL GPU, in float; results and gradients come back to
+    the tensors' device."""
+    volume = noisy_volume().cuda().requires_grad_()
     rays = random_rays(20).cuda()
     out = project(volume, rays, SPACING, ORIGIN)
     assert out.device == rays.device
-    torch.testing.assert_close(out.cpu(), project(volume.cpu(), rays.cpu(), SPACING, ORIGIN))
+    out.sum().backward()
+    assert volume.grad.device == volume.device
+    host = noisy_volume().requires_grad_()
+    expected = project(host, rays.cpu(), SPACING, ORIGIN)
+    expected.sum().backward()
+    torch.testing.assert_close(out.cpu(), expected.detach(), rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(volume.grad.cpu(), host.grad, rtol=1e-5, atol=1e-5)
+
+
+OPENCL = [str(d["index"]) for d in shellrt.devices()]
+
+
+@pytest.mark.skipif(not OPENCL, reason="no OpenCL device")
+def test_opencl_walks_equal_the_hosts_to_float_rounding():
+    """The walks on an OpenCL device (PoCL's CPU device in CI): images, pose gradients and the
+    adjoint as the host's double walks give them, to float rounding."""
+    volume = noisy_volume(seed=4)
+    pose = rigid_pose(torch.tensor([[0.05, -0.04, 0.02]], dtype=torch.float64),
+                      torch.tensor([[-1.0, -1.5, -40.0]], dtype=torch.float64))
+    kwargs = dict(sdd=80.0, rows=9, cols=11, delx=1.7)
+    images, gradients = [], []
+    for device in (None, OPENCL[0]):
+        projector = Projector(volume, SPACING, ORIGIN, opencl=device, **kwargs)
+        assert (projector.device is None) == (device is None)
+        p = pose.clone().requires_grad_()
+        drr = projector(p)
+        drr.square().sum().backward()
+        images.append(drr.detach())
+        gradients.append(p.grad)
+        if device is not None:
+            timing = projector.last_timing()
+            assert timing["kernel_s"] > 0
+    assert float(images[0].abs().max()) > 1
+    torch.testing.assert_close(images[1], images[0], rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(gradients[1], gradients[0], rtol=1e-3, atol=1e-3)
+    rays = torch.cat([random_rays(200, seed=8), random_rays(100, seed=9, inside=True)])
+    y = torch.randn(300, dtype=torch.float64, generator=torch.Generator().manual_seed(3))
+    adjoints = []
+    for device in (None, OPENCL[0]):
+        v = volume.clone().requires_grad_()
+        project(v, rays, SPACING, ORIGIN, opencl=device).backward(y)
+        adjoints.append(v.grad)
+    assert adjoints[1].dtype == torch.float64
+    # The device walks the rays rounded to float in index space (origins some 30 voxels out, so
+    # chords some 2e-6 voxels off each) and sums terms of both signs: per voxel, errors within
+    # float rounding of the terms' magnitudes plus a few chords' rounding.
+    magnitude = back_project(rays, y.abs(), volume.shape, SPACING, ORIGIN)
+    assert float(magnitude.max()) > 1
+    assert bool(((adjoints[1] - adjoints[0]).abs() <= 1e-5 * magnitude + 1e-5).all())
+    with pytest.raises(ValueError, match="opencl must name"):
+        project(volume, rays, SPACING, ORIGIN, opencl="")
+    with pytest.raises(RuntimeError, match="OpenCL"):
+        project(volume, rays, SPACING, ORIGIN, opencl="no such device")
 
 
 def ncc(a, b):

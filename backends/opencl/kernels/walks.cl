@@ -1,6 +1,7 @@
-// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in five modes (path
+// The device walks of the OpenCL backend: Shell, Kd-rope and 3D-DDA, each in six modes (path
 // integrals, per-ray counts, region lists, first hits on a mesh scene's object lists, per-label
-// chord lengths). The walks
+// chord lengths, path integrals with their derivatives with respect to the ray), and the 3D-DDA's
+// back projection (the adjoint of its path integrals). The walks
 // themselves are shell/device/walks.h, the scalar backend's, compiled here in float; what this
 // file adds is the sink the walks feed (the query visit steps of shell/device/queries.h) and the
 // kernels around them. Rays arrive in index space (shell_ray_record); a path integral is scaled
@@ -17,6 +18,8 @@
 #define SHELL_MODE_VISITS 2
 #define SHELL_MODE_HITS 3
 #define SHELL_MODE_CHANNELS 4
+#define SHELL_MODE_GRADIENTS 5
+#define SHELL_MODE_BACK_PROJECT 6
 
 /// What a walk feeds while it runs; its mode is a constant at every call, so the unused parts
 /// fold away.
@@ -34,6 +37,9 @@ typedef struct {
     shell_u32 channels;
     __global float* lengths; ///< this ray's channels
     shell_real scale;        ///< from the ray's parameter to world units
+    shell_gradient_state gradient;
+    __global volatile uint* volume; ///< the back projection's float voxels, added to atomically
+    shell_real weight;              ///< the ray's weight x its world length per unit of t
 } shell_sink;
 typedef shell_sink shell_sink_t;
 
@@ -53,7 +59,20 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
     s.channels = 0;
     s.lengths = 0;
     s.scale = 0;
+    s.volume = 0;
+    s.weight = 0;
     return s;
+}
+
+/// *p += x on a float held as its bits: OpenCL 1.2 has no float atomics, so a compare-and-swap
+/// loop; rays that share a voxel at one time are few (they diverge from a source).
+SHELL_FN void shell_atomic_add_float(__global volatile uint* p, float x) {
+    uint seen = *p, old;
+    for (;;) {
+        old = atomic_cmpxchg(p, seen, as_uint(as_float(seen) + x));
+        if (old == seen) return;
+        seen = old;
+    }
 }
 
 /// A run of one channel ended: its length goes to the ray's channel.
@@ -79,6 +98,12 @@ SHELL_FN int shell_sink_visit(shell_sink* s, shell_region_visit v) {
         shell_channel_run ended;
         if (shell_channel_visit(&s->run, v, s->channels, &ended)) shell_sink_add_run(s, ended);
     }
+    if (s->mode == SHELL_MODE_GRADIENTS) {
+        shell_u32 bits = v.attribute;
+        shell_gradient_visit(&s->gradient, (shell_real)(SHELL_DECODE(bits)), v);
+    }
+    if (s->mode == SHELL_MODE_BACK_PROJECT && v.t_exit > v.t_enter)
+        shell_atomic_add_float(s->volume + v.base, (float)(s->weight * (v.t_exit - v.t_enter)));
     if (s->mode == SHELL_MODE_HITS)
         return shell_hit_visit(&s->hit, s->triangles, s->list_offsets, s->list_items, s->any, v);
     return 1;
@@ -111,10 +136,11 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
     if (st.ray.dx == 0 && st.ray.dy == 0 && st.ray.dz == 0) {
         atomic_or(flags, SHELL_FLAG_DEGENERATE_RAY);
         st.entry.status = SHELL_ENTRY_MISS;
-        return st;
+    } else {
+        if (s->mode == SHELL_MODE_HITS) s->hit = shell_hit_begin(st.ray, r.t_min, r.t_max);
+        st.entry = shell_enter_grid(st.ray, dims.x, dims.y, dims.z, r.t_min, r.t_max);
     }
-    if (s->mode == SHELL_MODE_HITS) s->hit = shell_hit_begin(st.ray, r.t_min, r.t_max);
-    st.entry = shell_enter_grid(st.ray, dims.x, dims.y, dims.z, r.t_min, r.t_max);
+    if (s->mode == SHELL_MODE_GRADIENTS) s->gradient = shell_gradient_begin(st.entry);
     return st;
 }
 
@@ -137,8 +163,8 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         if (raised) atomic_or(flags, raised);                                                      \
     }
 
-/// The five entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits,
-/// NAME_hits, NAME_channels. Their parameters stand in the order of opencl::kernel_arg (opencl.hpp), which the
+/// The six entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits,
+/// NAME_hits, NAME_channels, NAME_gradients. Their parameters stand in the order of opencl::kernel_arg (opencl.hpp), which the
 /// host binds them by: the structure's two buffers, the rays, their count, the grid's size and
 /// spacing, the flag word, the output, then the inputs of the mode.
 #define SHELL_WALK_PREFIX(NAME)                                                                    \
@@ -208,11 +234,43 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         shell_walk_counts c = {0, 0, 0, 0};                                                        \
         SHELL_RUN_WALK(NAME, r, &s, &c)                                                            \
         if (s.run.channel < channels) shell_sink_add_run(&s, s.run);                               \
+    }                                                                                              \
+    __kernel void NAME##_gradients(SHELL_WALK_PREFIX(NAME), __global shell_gradient_record* out) { \
+        uint i = get_global_id(0);                                                                 \
+        if (i >= n) return;                                                                        \
+        shell_sink s = shell_sink_open(SHELL_MODE_GRADIENTS, i, 0, 0);                             \
+        shell_walk_counts c = {0, 0, 0, 0};                                                        \
+        SHELL_RUN_WALK(NAME, rays[i], &s, &c)                                                      \
+        shell_gradient_finish(&s.gradient);                                                        \
+        shell_gradient_record g;                                                                   \
+        g.sum = (float)s.gradient.sum;                                                             \
+        for (int a = 0; a < 3; ++a) {                                                              \
+            g.jump[a] = (float)s.gradient.jump[a];                                                 \
+            g.jump_t[a] = (float)s.gradient.jump_t[a];                                             \
+        }                                                                                          \
+        g.d_t_min = (float)s.gradient.d_t_min;                                                     \
+        g.d_t_max = (float)s.gradient.d_t_max;                                                     \
+        out[i] = g;                                                                                \
     }
 
 SHELL_WALK_KERNELS(shell)
 SHELL_WALK_KERNELS(kdrope)
 SHELL_WALK_KERNELS(dda)
+
+/// The adjoint of dda_integrals: adds weights[i] x ray i's world length in each voxel into the
+/// float voxels of `volume` (x fastest; the DDA's handles are voxels), which the host zeroes.
+__kernel void dda_back_project(SHELL_WALK_PREFIX(dda), __global volatile uint* volume,
+                               __global const float* weights) {
+    uint i = get_global_id(0);
+    if (i >= n) return;
+    shell_sink s = shell_sink_open(SHELL_MODE_BACK_PROJECT, i, 0, 0);
+    shell_ray_record r = rays[i];
+    float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;
+    s.volume = volume;
+    s.weight = weights[i] * length(world);
+    shell_walk_counts c = {0, 0, 0, 0};
+    SHELL_RUN_WALK(dda, r, &s, &c)
+}
 
 /// Writes the device's sizes and offsets of every shared record, in SHELL_DEVICE_LAYOUT's order.
 #define SHELL_PROBE_SIZE(type) out[k++] = (uint)sizeof(type);

@@ -38,6 +38,16 @@ typedef struct SHELL_ALIGN(16) {
     shell_u32 attribute;
 } shell_visit_record;
 
+/// What a gradient walk writes per ray: its shell_gradient_state once finished (queries.h), from
+/// which the host takes the derivatives with respect to the world ray (shell/gradients.hpp).
+typedef struct SHELL_ALIGN(16) {
+    float sum;
+    float jump[3];
+    float jump_t[3];
+    float d_t_min;
+    float d_t_max;
+} shell_gradient_record;
+
 /// Bits of the flag word a device walk raises: a walk that exceeded its step bound (a bug), a ray
 /// whose direction vanishes at the device's precision (the host refuses those first).
 #define SHELL_FLAG_STEP_BOUND 1u
@@ -74,6 +84,12 @@ typedef struct SHELL_ALIGN(16) {
     FIELD(shell_visit_record, t_enter)                                                             \
     FIELD(shell_visit_record, t_exit)                                                              \
     FIELD(shell_visit_record, attribute)                                                           \
+    SIZE(shell_gradient_record)                                                                    \
+    FIELD(shell_gradient_record, sum)                                                              \
+    FIELD(shell_gradient_record, jump)                                                             \
+    FIELD(shell_gradient_record, jump_t)                                                           \
+    FIELD(shell_gradient_record, d_t_min)                                                          \
+    FIELD(shell_gradient_record, d_t_max)                                                          \
     SIZE(shell_triangle)                                                                           \
     FIELD(shell_triangle, v)                                                                       \
     SIZE(shell_hit_record)                                                                         \

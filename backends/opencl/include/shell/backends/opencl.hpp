@@ -6,6 +6,10 @@
 ///     std::vector<float> drr = resident.path_integrals(rays);
 ///     double kernel_s = resident.last_timing().kernel_s;  // from profiling events
 ///
+///     auto dda = gpu.upload(shell::build_dda(voxels));   // gradients and the adjoint:
+///     std::vector<shell::ray_gradient> g = dda.path_gradients(rays);
+///     std::vector<float> adjoint = dda.back_project(rays, weights);
+///
 ///     auto mesh = gpu.upload_mesh(scene);     // a mesh scene's triangles and object lists
 ///     std::vector<shell::hit> hits = resident.first_hits(rays, mesh, /*any=*/false);
 ///
@@ -22,6 +26,7 @@
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/device/records.h"
+#include "shell/gradients.hpp"
 #include "shell/mesh.hpp"
 #include "shell/parallel.hpp"
 #include "shell/queries.hpp"
@@ -151,9 +156,10 @@ struct session {
     }
 
     /// Validates the rays, takes them to the grid's index space and copies them to the device.
-    device_rays upload_rays(std::span<const ray> rays, const grid& g) {
+    template <class T>
+    device_rays upload_rays(std::span<const basic_ray<T>> rays, const grid& g) {
         const auto start = std::chrono::steady_clock::now();
-        require_valid(rays);
+        require_valid_rays(rays);
         std::vector<shell_ray_record> records(rays.size());
         std::atomic<std::size_t> first_bad{rays.size()};
         std::string problem;
@@ -406,6 +412,53 @@ class resident {
         return label_lengths(upload(rays), channels);
     }
 
+    /// Per ray, the path integral and its derivatives with respect to the ray (the scalar
+    /// backend's path_gradients), walked in float and taken to the world ray in double.
+    template <class T>
+    std::vector<ray_gradient> path_gradients(std::span<const basic_ray<T>> rays) {
+        std::vector<shell_gradient_record> records(rays.size());
+        run<shell_gradient_record>(upload(rays), "_gradients", records.data());
+        std::vector<ray_gradient> out(rays.size());
+        parallel_for(rays.size(), [&](std::size_t i) {
+            out[i] = gradient_of(gradient_state_of(records[i]), rays[i]);
+        });
+        return out;
+    }
+
+    /// The adjoint of path_integrals over a 3D-DDA's voxels (the scalar backend's back_project):
+    /// per voxel, x fastest, the sum over rays of weights[i] x ray i's length in it, in world
+    /// units, added in float by atomics (in no fixed order: results agree to float rounding).
+    template <class T>
+    std::vector<float> back_project(
+        std::span<const basic_ray<T>> rays,
+        std::span<const float> weights) requires std::is_same_v<Structure, dda_structure<A>> {
+        if (weights.size() != rays.size())
+            throw std::invalid_argument("back_project: " + std::to_string(weights.size()) +
+                                        " weights for " + std::to_string(rays.size()) + " rays");
+        const device_rays uploaded = upload(rays);
+        std::vector<float> out(structure_->values.size());
+        const std::size_t bytes = out.size() * sizeof(float);
+        last_ = timing{uploaded.upload_seconds(), 0.0, 0.0};
+        checked("running dda_back_project", [&] {
+            const cl::Buffer volume = session_->allocate(bytes, "the back projection");
+            session_->queue.enqueueFillBuffer(volume, cl_float(0), 0, bytes);
+            for (const auto& b : uploaded.batches_) {
+                const cl::Buffer batch_weights = session_->put(
+                    std::as_bytes(weights.subspan(b.first, b.count)), "weights", &last_.upload_s);
+                cl::Kernel k = kernel("_back_project", b);
+                bind(k, kernel_arg::output, volume);
+                bind(k, kernel_arg::weights, batch_weights);
+                launch(k, b.count);
+                check_flags();
+            }
+            cl::Event done;
+            session_->queue.enqueueReadBuffer(volume, CL_TRUE, 0, bytes, out.data(), nullptr,
+                                              &done);
+            last_.download_s += event_seconds(done);
+        });
+        return out;
+    }
+
     /// Per ray: regions visited, per-region reads and other reads (an instrumented run).
     std::vector<shell_walk_counts> walk_counts(const device_rays& rays) {
         std::vector<shell_walk_counts> out(rays.size());
@@ -503,7 +556,8 @@ class resident {
     device_mesh upload_mesh(const mesh_scene& scene) { return session_->upload_mesh(scene); }
 
   private:
-    device_rays upload(std::span<const ray> rays) {
+    template <class T>
+    device_rays upload(std::span<const basic_ray<T>> rays) {
         return session_->upload_rays(rays, structure_->grid);
     }
 

@@ -90,6 +90,7 @@ enum class kernel_arg : cl_uint {
     output = 7,
     visit_offsets = 8, ///< NAME_visits: where each ray's visits start
     channel_count = 8, ///< NAME_channels: lengths per ray
+    weights = 8,       ///< dda_back_project: one per ray (its output is the volume)
     triangles = 8,     ///< NAME_hits: the mesh's triangles, its object lists, any or closest
     list_offsets = 9,
     list_items = 10,

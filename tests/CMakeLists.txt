@@ -227,6 +227,14 @@ if(TARGET shellrt)
                     drr ${shellrt_scratch}/tiny.mha -O y -r "512")
     # Nonsense that would give an image of zeros, or be ignored, is refused with one line.
     set(tiny ${shellrt_scratch}/tiny.mha)
+    file(WRITE ${shellrt_scratch}/two-rays.csv "0,0,-5,0,0,1\n1,1,-5,0,0,1\n")
+    file(WRITE ${shellrt_scratch}/one-weight.csv "weight\n2\n")
+    shellrt_refuses(backproject_weights_short "holds 1 weight for the 2 rays"
+                    backproject ${tiny} --rays ${shellrt_scratch}/two-rays.csv
+                    --weights ${shellrt_scratch}/one-weight.csv -o ${shellrt_scratch}/bp.mha)
+    shellrt_refuses(backproject_not_metaimage "written as MetaImage"
+                    backproject ${tiny} --rays ${shellrt_scratch}/two-rays.csv
+                    --weights ${shellrt_scratch}/one-weight.csv -o ${shellrt_scratch}/bp.nii)
     shellrt_refuses(detector_before_isocenter "--sid must exceed --sad"
                     drr ${tiny} -O ${shellrt_scratch}/n- --sad 1500 --sid 1000)
     shellrt_refuses(sad_not_a_number "--sad and --sid must be positive distances in mm \\(--sad nan"

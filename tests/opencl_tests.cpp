@@ -238,9 +238,11 @@ TEST_CASE("OpenCL: ray gradients and the back projection equal the scalar backen
         const std::vector<float> device = resident.back_project(span, std::span<const float>(y));
         REQUIRE(device.size() == host.size());
         const double largest = *std::max_element(scale.begin(), scale.end());
+        // A float sum of n terms is within n x 2^-24 of their magnitudes: a voxel's hundreds of
+        // rays, added in whatever order the device's atomics take them.
         std::size_t wrong = 0;
         for (std::size_t v = 0; v < host.size(); ++v)
-            wrong += std::fabs(host[v] - double(device[v])) > 1e-5 * scale[v] + 1e-7 * largest;
+            wrong += std::fabs(host[v] - double(device[v])) > 1e-4 * scale[v] + 1e-7 * largest;
         CHECK(largest > 1.0);
         CHECK(wrong == 0);
         const std::vector<float> ax = resident.path_integrals(rays);

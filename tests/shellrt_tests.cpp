@@ -1,6 +1,7 @@
 // shellrt drr: the geometry equals an independent spelling of plastimatch's formulas, and the
 // images of the phantom and of a real CT (the lung CT, else the head CT of scripts/fetch-data)
 // through a lossless partition equal the exact oracle per pixel, on every structure and backend.
+#include "backproject_command.hpp"
 #include "drr_command.hpp"
 #include "support/lung.hpp"
 #include "support/scratch.hpp"
@@ -1000,4 +1001,74 @@ TEST_CASE("shellrt drr --labels: per-label chord lengths equal the oracle's, She
     write_volume(labels, ct);
     q.labels = ct.string();
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("a label map holds integers"));
+}
+
+TEST_CASE("shellrt backproject: trace's adjoint, read back through ITK, and bad input refused") {
+    const volume<float> v = thorax_phantom({17, 13, 11}, {1.3, 1.1, 2.0});
+    const fs::path path = scratch("backproject-volume.mha");
+    write_volume(v, path);
+    const std::vector<ray> rays = testing_rays(v.grid);
+    {
+        std::ofstream bin(scratch("backproject-rays.bin"), std::ios::binary);
+        for (const ray& r : rays) {
+            const float record[8] = {r.origin[0],    r.origin[1],    r.origin[2], r.direction[0],
+                                     r.direction[1], r.direction[2], r.t_min,     r.t_max};
+            bin.write(reinterpret_cast<const char*>(record), sizeof record);
+        }
+    }
+    // The weights: trace's own integrals of the volume, as its CSV, so <A x, A x> = <x, Aᵀ A x>.
+    rt::trace_request t;
+    t.volume = path.string();
+    t.hu_conversion = pipeline::hu_conversion::none;
+    t.structure = pipeline::structure_kind::dda;
+    t.backend = backend_kind::scalar;
+    t.rays = scratch("backproject-rays.bin").string();
+    t.output = scratch("backproject-integrals.raw").string();
+    t.force = true;
+    rt::run_trace(t);
+    const std::vector<float> ax = read_raw(t.output, rays.size());
+    t.output = scratch("backproject-weights.csv").string();
+    rt::run_trace(t);
+
+    rt::backproject_request q;
+    q.volume = path.string();
+    q.rays = t.rays;
+    q.weights = t.output;
+    q.output = scratch("backprojected.mha").string();
+    q.force = true;
+    const rt::backproject_summary s = rt::run_backproject(q);
+    CHECK(s.rays == rays.size());
+    const volume<float> out = io::read_volume(q.output).voxels;
+    CHECK(out.grid.dims == v.grid.dims);
+    CHECK(out.grid.spacing == v.grid.spacing);
+    CHECK(out.grid.origin == v.grid.origin);
+    double left = 0.0, right = 0.0, terms = 0.0;
+    for (float x : ax) {
+        left += double(x) * x;
+        terms += double(x) * x;
+    }
+    for (std::size_t k = 0; k < out.values.size(); ++k)
+        right += double(v.values[k]) * out.values[k];
+    CHECK(terms > 1e3);
+    CHECK(std::fabs(left - right) <= 1e-6 * terms);
+    // Equal, voxel for voxel, to the library's back projection of the same weights.
+    std::vector<double> weights(ax.begin(), ax.end());
+    const std::vector<double> expected = scalar::back_project(
+        build_dda(v), std::span<const ray>(rays), std::span<const double>(weights));
+    for (std::size_t k = 0; k < expected.size(); ++k)
+        CHECK(out.values[k] == doctest::Approx(expected[k]).epsilon(1e-6).scale(1.0));
+
+    // Refusals, one line each, the output untouched.
+    std::ofstream(scratch("backproject-short.csv")) << "weight\n1\n2\n";
+    q.weights = scratch("backproject-short.csv").string();
+    CHECK_THROWS_WITH(rt::run_backproject(q), doctest::Contains("2 weights for the 200 rays"));
+    std::ofstream(scratch("backproject-bad.csv")) << "weight\n1\nx\n";
+    q.weights = scratch("backproject-bad.csv").string();
+    CHECK_THROWS_WITH(rt::run_backproject(q), doctest::Contains("row 3 is not a number"));
+    q.weights = t.output;
+    q.force = false;
+    CHECK_THROWS_AS(rt::run_backproject(q), io::output_error);
+    q.output = scratch("backprojected.nii").string();
+    CHECK_THROWS_WITH(rt::run_backproject(q), doctest::Contains("MetaImage"));
+    CHECK(io::read_volume(scratch("backprojected.mha").string()).voxels.values == out.values);
 }

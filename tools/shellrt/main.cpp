@@ -5,10 +5,12 @@
 //                 [--layout paper|faces|compressed] [--max-memory SIZE] [--device D]
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
+//   shellrt backproject VOLUME --rays FILE --weights FILE -o OUT.mha
 //   shellrt bench VOLUME [--threshold HU ...] [--max-deviation HU ...] [--rays N ...] [--json]
 //   shellrt render MESH -o IMAGE.png [camera] [--resolution N] [--structure ...] [--backend ...]
 //
 // Every failure is one line on stderr and exit status 1, or 2 for a malformed command line.
+#include "backproject_command.hpp"
 #include "drr_command.hpp"
 #include "options.hpp"
 #include "render_command.hpp"
@@ -109,6 +111,20 @@ int main(int argc, char** argv) {
     add_choice(trace, "--hu-conversion", tr.hu_conversion, "for a CT: how its values convert");
     add_memory_options(trace, tr);
     trace->add_flag("--json", json, "print a JSON summary");
+
+    shell::rt::backproject_request bp;
+    CLI::App* backproject = app.add_subcommand(
+        "backproject", "one weight per ray spread over a volume's voxels (trace's adjoint)");
+    backproject->add_option("VOLUME", bp.volume, "the CT whose grid the result lies on")
+        ->required();
+    backproject->add_option("--rays", bp.rays, "ray file, as shellrt trace reads it")->required();
+    backproject
+        ->add_option("--weights", bp.weights,
+                     "one per ray: .csv (the last column; trace's output serves) or float32")
+        ->required();
+    backproject->add_option("-o,--output", bp.output, "the volume to write (.mha)")->required();
+    backproject->add_flag("--force", bp.force, "overwrite an existing output");
+    backproject->add_flag("--json", json, "print a JSON summary");
 
     shell::bench::options bo;
     std::string bench_partitioner = "octree", bench_csv;
@@ -458,6 +474,22 @@ int main(int argc, char** argv) {
                             rq.output.c_str(), s.triangles, s.grid[0], s.grid[1], s.grid[2],
                             s.regions, s.lists, s.build_s, shell::name(rq.structure),
                             s.device.c_str(), primary, s.primary_rays, shadow, s.shadow_rays);
+            return 0;
+        }
+        if (*backproject) {
+            const shell::rt::backproject_summary s = shell::rt::run_backproject(bp);
+            if (json) {
+                const nlohmann::json out{{"output", bp.output},
+                                         {"rays", s.rays},
+                                         {"dims", {s.dims[0], s.dims[1], s.dims[2]}},
+                                         {"read_s", s.read_s},
+                                         {"back_project_s", s.trace_s}};
+                std::cout << out.dump(2) << "\n";
+            } else {
+                std::printf("%s -> %s (%dx%dx%d); read %.2f s, back projection %.3f s\n",
+                            plural(s.rays, "ray").c_str(), bp.output.c_str(), s.dims[0], s.dims[1],
+                            s.dims[2], s.read_s, s.trace_s);
+            }
             return 0;
         }
         if (*trace) {

@@ -64,15 +64,21 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
     return s;
 }
 
-/// *p += x on a float held as its bits: OpenCL 1.2 has no float atomics, so a compare-and-swap
-/// loop; rays that share a voxel at one time are few (they diverge from a source).
+/// *p += x on a float held as its bits. OpenCL 1.2 has no float atomics: NVIDIA's compiler
+/// (which defines cl_nv_pragma_unroll) takes the PTX reduction inline, one fire-and-forget
+/// operation; elsewhere a compare-and-swap loop, whose retries are few since rays that share a
+/// voxel at one time are few (they diverge from a source).
 SHELL_FN void shell_atomic_add_float(__global volatile uint* p, float x) {
+#ifdef cl_nv_pragma_unroll
+    asm volatile("red.global.add.f32 [%0], %1;" ::"l"(p), "f"(x) : "memory");
+#else
     uint seen = *p, old;
     for (;;) {
         old = atomic_cmpxchg(p, seen, as_uint(as_float(seen) + x));
         if (old == seen) return;
         seen = old;
     }
+#endif
 }
 
 /// A run of one channel ended: its length goes to the ray's channel.

@@ -186,6 +186,8 @@ def test_opencl_walks_equal_the_hosts_to_float_rounding():
         if device is not None:
             timing = projector.last_timing()
             assert timing["kernel_s"] > 0
+            # A pose that needs no gradient: the device's integrals kernel alone.
+            torch.testing.assert_close(projector(pose), drr.detach(), rtol=1e-6, atol=1e-5)
     assert float(images[0].abs().max()) > 1
     torch.testing.assert_close(images[1], images[0], rtol=1e-5, atol=1e-4)
     torch.testing.assert_close(gradients[1], gradients[0], rtol=1e-3, atol=1e-3)

@@ -397,6 +397,10 @@ class resident {
     std::vector<float> path_integrals(std::span<const ray> rays) {
         return path_integrals(upload(rays));
     }
+    /// Rays in double, taken to index space in double as float rays are.
+    std::vector<float> path_integrals(std::span<const exact_ray> rays) {
+        return path_integrals(upload(rays));
+    }
 
     /// Per ray, `channels` chord lengths, ray-major (shell::backend's label_lengths).
     std::vector<float> label_lengths(const device_rays& rays, std::uint32_t channels) {

@@ -11,15 +11,12 @@
 #pragma once
 
 #include "shell/attributes.hpp"
-#include "shell/baselines/dda.hpp"
 #include "shell/device/records.h"
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
 
 #include <array>
 #include <atomic>
-#include <cstdint>
-#include <vector>
 
 namespace shell {
 

@@ -17,6 +17,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <map>
 #include <memory>
 #include <optional>
 #include <span>
@@ -42,6 +43,16 @@ inline std::span<const shell::exact_ray> exact_rays_of(const exact_ray_array& a)
     return {reinterpret_cast<const shell::exact_ray*>(a.data()), a.shape(0)};
 }
 
+/// The context of the OpenCL device `request` names, opened once for the process: its compiled
+/// walks serve every operator on that device (shellrt.torch.project builds an operator per call).
+inline shell::opencl::context& shared_context(const std::string& request) {
+    static std::map<std::size_t, std::unique_ptr<shell::opencl::context>> contexts;
+    const shell::opencl::device_info device = shell::opencl::select_device(request);
+    std::unique_ptr<shell::opencl::context>& c = contexts[device.index];
+    if (!c) c = shell::opencl::context::open(device);
+    return *c;
+}
+
 /// A volume's 3D-DDA, built once and walked by every call, on the host or on one OpenCL device.
 class py_ray_operator {
   public:
@@ -50,7 +61,7 @@ class py_ray_operator {
         : dda_(std::make_shared<const shell::dda_structure<>>(
               shell::build_dda(volume_from_array(values, spacing, origin).voxels))) {
         if (device.empty()) return;
-        context_ = std::make_unique<shell::opencl::context>(device);
+        context_ = &shared_context(device);
         resident_.emplace(context_->upload(dda_));
     }
 
@@ -133,7 +144,7 @@ class py_ray_operator {
 
   private:
     std::shared_ptr<const shell::dda_structure<>> dda_;
-    std::unique_ptr<shell::opencl::context> context_;
+    shell::opencl::context* context_ = nullptr; ///< shared_context's, where on a device
     std::optional<shell::opencl::resident<shell::dda_structure<>>> resident_;
 };
 

@@ -150,6 +150,12 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
     return st;
 }
 
+/// The factor from a ray's parameter to world units: |direction| once the index-space direction
+/// is scaled back by the grid's spacing.
+SHELL_FN float shell_world_length(shell_ray_record r, float4 spacing) {
+    return length((float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz);
+}
+
 /// Each structure's two buffers as kernel parameters (Shell and the DDA have one: the second is
 /// a placeholder, so that every kernel's arguments stand where opencl::kernel_arg says), and
 /// their names as a walk's arguments.
@@ -184,8 +190,7 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         shell_walk_counts c = {0, 0, 0, 0};                                                        \
         shell_ray_record r = rays[i];                                                              \
         SHELL_RUN_WALK(NAME, r, &s, &c)                                                            \
-        float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;     \
-        integrals[i] = (float)s.sum * length(world);                                               \
+        integrals[i] = (float)s.sum * shell_world_length(r, spacing);                              \
     }                                                                                              \
     __kernel void NAME##_counts(SHELL_WALK_PREFIX(NAME), __global shell_walk_counts* counts) {     \
         uint i = get_global_id(0);                                                                 \
@@ -235,8 +240,7 @@ SHELL_FN shell_device_start shell_device_start_walk(shell_ray_record r, int4 dim
         s.lengths = lengths + (size_t)i * channels;                                                \
         for (uint k = 0; k < channels; ++k) s.lengths[k] = 0.0f;                                   \
         shell_ray_record r = rays[i];                                                              \
-        float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;     \
-        s.scale = length(world);                                                                   \
+        s.scale = shell_world_length(r, spacing);                                                  \
         shell_walk_counts c = {0, 0, 0, 0};                                                        \
         SHELL_RUN_WALK(NAME, r, &s, &c)                                                            \
         if (s.run.channel < channels) shell_sink_add_run(&s, s.run);                               \
@@ -271,9 +275,8 @@ __kernel void dda_back_project(SHELL_WALK_PREFIX(dda), __global volatile uint* v
     if (i >= n) return;
     shell_sink s = shell_sink_open(SHELL_MODE_BACK_PROJECT, i, 0, 0);
     shell_ray_record r = rays[i];
-    float3 world = (float3)(r.direction[0], r.direction[1], r.direction[2]) * spacing.xyz;
     s.volume = volume;
-    s.weight = weights[i] * length(world);
+    s.weight = weights[i] * shell_world_length(r, spacing);
     shell_walk_counts c = {0, 0, 0, 0};
     SHELL_RUN_WALK(dda, r, &s, &c)
 }

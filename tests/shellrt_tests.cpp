@@ -1065,6 +1065,9 @@ TEST_CASE("shellrt backproject: trace's adjoint, read back through ITK, and bad 
     std::ofstream(scratch("backproject-bad.csv")) << "weight\n1\nx\n";
     q.weights = scratch("backproject-bad.csv").string();
     CHECK_THROWS_WITH(rt::run_backproject(q), doctest::Contains("row 3 is not a number"));
+    std::ofstream(scratch("backproject-trailing.csv")) << "weight\n1\n2x\n";
+    q.weights = scratch("backproject-trailing.csv").string();
+    CHECK_THROWS_WITH(rt::run_backproject(q), doctest::Contains("row 3 is not a number"));
     q.weights = t.output;
     q.force = false;
     CHECK_THROWS_AS(rt::run_backproject(q), io::output_error);

@@ -7,7 +7,7 @@
 /// Inputs: the volume whose grid the result lies on (its values are not used), a ray file
 /// (shell/io/ray_file.hpp), and one weight per ray: float32 (.raw, .f32, .bin, as `shellrt trace`
 /// writes integrals) or CSV (one number per row, the last column: `shellrt trace`'s `ray,integral`
-/// rows serve; a header row is skipped). Output: a MetaImage (.mha) on the volume's grid as
+/// rows serve; a header row and `#` comments are skipped, as in ray files). Output: a MetaImage (.mha) on the volume's grid as
 /// shellrt reads it (`shellrt info`), written atomically.
 #pragma once
 
@@ -19,11 +19,13 @@
 #include "shell/io/atomic_file.hpp"
 #include "shell/io/ray_file.hpp"
 
+#include <cmath>
 #include <cstddef>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <optional>
 #include <span>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -61,15 +63,24 @@ inline std::vector<double> read_weights(const std::string& path) {
         if (in.gcount() != 0)
             throw io::io_error(path + ": its size is not a whole number of float32 weights");
     } else {
+        // The dialect of ray files (io::csv_fields): `#` comments, a first row of names, no
+        // blank rows or empty fields.
         std::string line;
         for (std::size_t row = 1; std::getline(in, line); ++row) {
-            if (line.empty() || line == "\r") continue;
-            const std::string last = line.substr(line.find_last_of(',') + 1);
+            if (!line.empty() && line.back() == '\r') line.pop_back();
+            if (!line.empty() && line[0] == '#') continue;
+            auto refuse = [&](const std::string& why) {
+                return io::io_error(path + ": row " + std::to_string(row) + " " + why);
+            };
+            if (line.find_first_not_of(" \t") == std::string::npos) throw refuse("is blank");
+            const std::optional<std::vector<std::string>> fields = io::csv_fields(line);
+            if (!fields) throw refuse("has an empty field");
+            const std::string& last = fields->back();
             char* end = nullptr;
             const double w = std::strtod(last.c_str(), &end);
-            if (end == last.c_str()) {
-                if (row == 1) continue; // a header
-                throw io::io_error(path + ": row " + std::to_string(row) + " is not a number");
+            if (*end || end == last.c_str()) {
+                if (row == 1) continue; // a header of names
+                throw refuse("is not a number");
             }
             out.push_back(w);
         }

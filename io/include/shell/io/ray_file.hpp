@@ -16,6 +16,7 @@
 #include <fstream>
 #include <istream>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -25,6 +26,21 @@ namespace shell::io {
 /// Whether a file name says CSV.
 inline bool is_csv(const std::string& path) {
     return path.ends_with(".csv");
+}
+
+/// One CSV line's fields, each trimmed of blanks and tabs, or nothing where a field is empty (a
+/// trailing comma among them). The dialect of ray files and of the files read beside them.
+inline std::optional<std::vector<std::string>> csv_fields(const std::string& line) {
+    std::vector<std::string> out;
+    std::istringstream fields(line);
+    for (std::string field; std::getline(fields, field, ',');) {
+        const std::size_t first = field.find_first_not_of(" \t");
+        if (first == std::string::npos) return std::nullopt;
+        const std::size_t last = field.find_last_not_of(" \t");
+        out.push_back(field.substr(first, last - first + 1));
+    }
+    if (!line.empty() && line.back() == ',') return std::nullopt;
+    return out;
 }
 
 /// The rays of a ray file's contents, CSV or binary (`path` names it in errors); throws naming the
@@ -43,12 +59,9 @@ inline std::vector<ray> parse_rays(std::istream& in, const std::string& path, bo
             if (line.find_first_not_of(" \t") == std::string::npos) throw refuse("is blank");
             float v[8] = {0, 0, 0, 0, 0, 0, 0, std::numeric_limits<float>::infinity()};
             int read = 0, names = 0;
-            std::istringstream fields(line);
-            for (std::string field; std::getline(fields, field, ',');) {
-                const std::size_t first = field.find_first_not_of(" \t");
-                if (first == std::string::npos) throw refuse("has an empty field");
-                const std::size_t last = field.find_last_not_of(" \t");
-                const std::string token = field.substr(first, last - first + 1);
+            const std::optional<std::vector<std::string>> tokens = csv_fields(line);
+            if (!tokens) throw refuse("has an empty field");
+            for (const std::string& token : *tokens) {
                 char* end = nullptr;
                 const float value = std::strtof(token.c_str(), &end); // takes inf and nan
                 if (*end || end == token.c_str()) {
@@ -58,7 +71,6 @@ inline std::vector<ray> parse_rays(std::istream& in, const std::string& path, bo
                 }
                 ++read;
             }
-            if (line.back() == ',') throw refuse("has an empty field");
             if (names == read && number == 1) continue; // a header of names
             if (names > 0) throw refuse("holds a field that is not a number");
             if (read != 6 && read != 8) throw refuse("is not 6 or 8 numbers");

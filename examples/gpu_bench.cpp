@@ -12,7 +12,9 @@
 // views: the attenuation volume, each view's explicit geometry, its exact image (the 3D-DDA on
 // the device) and our per-view times. --labels takes the volume for a label map and times, instead,
 // its per-label chord lengths (every label present) on the views: Shell over its lossless BSP in
-// the paper and narrow layouts against the 3D-DDA over its voxels.
+// the paper and narrow layouts against the 3D-DDA over its voxels; with --export DIR it also writes
+// what scripts/gpu-label-peers.py needs to run nanodrr's per-class rendering on the same map and
+// views: the channel volume, each view's geometry and exact lengths, and our per-view times.
 #include "upsample.hpp"
 
 #include "shell/bench/evaluation.hpp"
@@ -128,10 +130,31 @@ double median(std::vector<double> x) {
     return x[x.size() / 2];
 }
 
+/// A view's geometry as views.json's fields (scripts/gpu-peers.py and gpu-label-peers.py read
+/// them), the detector's centre pixel resolved: a negative one means the middle.
+std::string view_json(const shell::drr_view& w) {
+    const double c0 = w.center_px[0] < 0.0 ? 0.5 * (w.resolution[0] - 1) : w.center_px[0];
+    const double r0 = w.center_px[1] < 0.0 ? 0.5 * (w.resolution[1] - 1) : w.center_px[1];
+    char centre[96];
+    std::snprintf(centre, sizeof centre, "%g, %g", c0, r0);
+    return "\"source\": " + json_vec(w.source) + ", \"center\": " + json_vec(w.center) +
+           ", \"u\": " + json_vec(w.u) + ", \"v\": " + json_vec(w.v) + ", \"resolution\": [" +
+           std::to_string(w.resolution[0]) + ", " + std::to_string(w.resolution[1]) +
+           "], \"center_px\": [" + centre + "]";
+}
+
 /// The medians of one timed operation's kernel seconds and whole-call seconds.
 struct timed {
     std::vector<double> kernel, total;
 };
+
+/// The medians as a views.json object, in full precision (a Shell kernel can take 0.09 ms).
+std::string timed_json(const timed& t) {
+    char text[96];
+    std::snprintf(text, sizeof text, "{\"kernel_s\": %.9g, \"total_s\": %.9g}", median(t.kernel),
+                  median(t.total));
+    return text;
+}
 
 // Our default exact path on the device, per view: the 3D-DDA's kernel time (profiling events),
 // and the whole call from the view's geometry to the image on the host (rays made and validated
@@ -191,15 +214,8 @@ void export_views(shell::volume<float> mu, const options& opt, const std::string
         for (std::size_t k = 0; k < adjoint.size(); ++k) right += double(mu.values[k]) * adjoint[k];
         const std::string exact = "exact-" + std::to_string(v) + ".raw";
         write_raw(dir + "/" + exact, image);
-        const shell::drr_view& w = views[v];
-        // The pixel the detector's centre lies on, resolved (a negative one means the middle).
-        const double c0 = w.center_px[0] < 0.0 ? 0.5 * (w.resolution[0] - 1) : w.center_px[0];
-        const double r0 = w.center_px[1] < 0.0 ? 0.5 * (w.resolution[1] - 1) : w.center_px[1];
-        json << (v ? "," : "") << "\n  {\"source\": " << json_vec(w.source)
-             << ", \"center\": " << json_vec(w.center) << ", \"u\": " << json_vec(w.u)
-             << ", \"v\": " << json_vec(w.v) << ", \"resolution\": [" << w.resolution[0] << ", "
-             << w.resolution[1] << "], \"center_px\": [" << c0 << ", " << r0 << "], \"exact\": \""
-             << exact << "\", \"ours_kernel_s\": " << median(kernel)
+        json << (v ? "," : "") << "\n  {" << view_json(views[v]) << ", \"exact\": \"" << exact
+             << "\", \"ours_kernel_s\": " << median(kernel)
              << ", \"ours_total_s\": " << median(total)
              << ", \"ours_gradient_kernel_s\": " << median(gradient.kernel)
              << ", \"ours_gradient_total_s\": " << median(gradient.total)
@@ -216,11 +232,14 @@ void export_views(shell::volume<float> mu, const options& opt, const std::string
     if (!json) throw std::runtime_error("cannot write " + dir + "/views.json");
 }
 
-/// Per-label chord lengths on the device: each view's kernel time (median of `repeat` after a
-/// warm-up) through the 3D-DDA and through Shell in two layouts over the same labels, each
-/// structure's lengths against the DDA's (equal bit for bit by construction), and the DDA's
-/// against the scalar backend's on a sample of rays. Returns whether everything agreed.
-bool label_views(const shell::volume<float>& labels, const options& opt) {
+/// Per-label chord lengths on the device: each view's kernel time and whole-call time (median of
+/// `repeat` after a warm-up) through the 3D-DDA and through Shell in two layouts over the same
+/// labels, each structure's lengths against the DDA's (equal bit for bit by construction), and
+/// the DDA's against the scalar backend's on a sample of rays. With `dir`, also writes there what
+/// scripts/gpu-label-peers.py needs: the channel volume (each voxel's channel, float32, x
+/// fastest), and views.json with each view's geometry, its exact lengths (the DDA's, float32,
+/// ray-major: (H, W, channels)) and every structure's times. Returns whether everything agreed.
+bool label_views(const shell::volume<float>& labels, const options& opt, const std::string& dir) {
     namespace p = shell::partitioners;
     using shell::label;
     const std::vector<std::uint32_t> chosen = shell::label_values(labels);
@@ -244,34 +263,61 @@ bool label_views(const shell::volume<float>& labels, const options& opt) {
                 shell::listed_labels(chosen).c_str(), g.dims[0], g.dims[1], g.dims[2],
                 double(g.voxel_count()) / 1e6, parts.regions(), parts.mean_voxels_per_region(),
                 build_s);
-    std::printf("| view | structure | MB | kernel ms | vs 3D-DDA | lengths differing from the "
-                "DDA's |\n|---|---|---:|---:|---:|---:|\n");
+    std::ofstream json;
+    if (!dir.empty()) {
+        write_raw(dir + "/channels.raw", channels.values);
+        json.open(dir + "/views.json");
+        json << "{\"device\": \"" << gpu.device().name << "\",\n \"dims\": [" << g.dims[0] << ", "
+             << g.dims[1] << ", " << g.dims[2] << "],\n \"spacing\": " << json_vec(g.spacing)
+             << ",\n \"origin\": " << json_vec(g.origin)
+             << ",\n \"channels\": \"channels.raw\",\n \"labels\": ["
+             << shell::listed_labels(chosen) << "],\n \"views\": [";
+    }
+    std::printf("| view | structure | MB | kernel ms | vs 3D-DDA | geometry to host lengths ms | "
+                "lengths differing from the DDA's |\n|---|---|---:|---:|---:|---:|---:|\n");
     bool agreed = true;
     const std::vector<shell::drr_view> views = shell::bench::drr_views(g, opt);
     for (std::size_t v = 0; v < views.size(); ++v) {
         const std::vector<shell::ray> rays = shell::drr_rays(views[v]);
-        const auto uploaded = gpu.upload(rays, g);
-        auto timed = [&](auto& on, std::vector<float>& lengths) {
-            std::vector<double> kernel;
+        // Every run is the whole call, as export_views times the DRR: rays made and validated on
+        // the host, uploaded, traced and read back; the kernel's share from profiling events.
+        auto timed_on = [&](auto& on, std::vector<float>& lengths) {
+            timed t;
             for (int r = 0; r <= opt.repeat; ++r) {
-                lengths = on.label_lengths(uploaded, count);
-                if (r > 0) kernel.push_back(on.last_timing().kernel_s);
+                const auto call = std::chrono::steady_clock::now();
+                lengths = on.label_lengths(gpu.upload(shell::drr_rays(views[v]), g), count);
+                if (r > 0) {
+                    t.total.push_back(shell::bench::seconds_since(call));
+                    t.kernel.push_back(on.last_timing().kernel_s);
+                }
             }
-            return median(kernel);
+            return t;
         };
         std::vector<float> exact, lengths;
-        const double dda_s = timed(dda, exact);
-        std::printf("| %zu | 3D-DDA | %.1f | %.3f | 1 | |\n", v, dda.bytes() / 1e6, dda_s * 1e3);
+        const timed dda_t = timed_on(dda, exact);
+        const double dda_s = median(dda_t.kernel);
+        std::printf("| %zu | 3D-DDA | %.1f | %.3f | 1 | %.3f | |\n", v, dda.bytes() / 1e6,
+                    dda_s * 1e3, median(dda_t.total) * 1e3);
+        std::string times = "\"3D-DDA\": " + timed_json(dda_t);
         auto row = [&](const char* name, auto& on) {
-            const double s = timed(on, lengths);
+            const timed t = timed_on(on, lengths);
+            const double s = median(t.kernel);
             std::size_t differ = 0;
             for (std::size_t i = 0; i < exact.size(); ++i) differ += lengths[i] != exact[i];
             agreed = agreed && differ == 0;
-            std::printf("| %zu | %s | %.1f | %.3f | %.2fx | %zu of %zu |\n", v, name,
-                        on.bytes() / 1e6, s * 1e3, dda_s / s, differ, exact.size());
+            std::printf("| %zu | %s | %.1f | %.3f | %.2fx | %.3f | %zu of %zu |\n", v, name,
+                        on.bytes() / 1e6, s * 1e3, dda_s / s, median(t.total) * 1e3, differ,
+                        exact.size());
+            times += std::string(", \"") + name + "\": " + timed_json(t);
         };
         row("Shell", paper);
         row("Shell narrow", narrow);
+        if (json.is_open()) {
+            const std::string file = "lengths-" + std::to_string(v) + ".raw";
+            write_raw(dir + "/" + file, exact);
+            json << (v ? "," : "") << "\n  {" << view_json(views[v]) << ", \"lengths\": \"" << file
+                 << "\", \"ours\": {" << times << "}}";
+        }
         // The device's DDA against the scalar backend's, on every 257th ray.
         std::vector<shell::ray> some;
         for (std::size_t i = 0; i < rays.size(); i += 257) some.push_back(rays[i]);
@@ -289,6 +335,10 @@ bool label_views(const shell::volume<float>& labels, const options& opt) {
                         "sampled rays: %.2e (relative to 1 mm + the length)\n",
                         worst);
     }
+    if (json.is_open()) {
+        json << "\n]}\n";
+        if (!json) throw std::runtime_error("cannot write " + dir + "/views.json");
+    }
     return agreed;
 }
 
@@ -301,7 +351,7 @@ int main(int argc, char** argv) try {
     auto volume =
         shell::examples::upsampled_xy(shell::io::read_metaimage(opt.volume), opt.upsample);
     if (c.labels) {
-        if (label_views(shell::io::read_metaimage(opt.volume), opt)) return 0;
+        if (label_views(shell::io::read_metaimage(opt.volume), opt, c.export_dir)) return 0;
         std::fprintf(stderr, "shell_gpu_bench: label lengths disagree\n");
         return 2;
     }

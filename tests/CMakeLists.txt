@@ -180,7 +180,7 @@ set_tests_properties(package.consumer_build PROPERTIES
 set_tests_properties(package.consumer_run PROPERTIES
     FIXTURES_REQUIRED consumer_built PASS_REGULAR_EXPRESSION "consumer: ok")
 set_tests_properties(package.readme_example_run PROPERTIES FIXTURES_REQUIRED consumer_built
-    PASS_REGULAR_EXPRESSION "[0-9]+ regions; the centre ray crosses [1-9][0-9]*; wrote ")
+    PASS_REGULAR_EXPRESSION "(dda|shell) \\([^)]+\\): [1-9][0-9]* (voxels|regions); wrote ")
 if(TARGET shell_io)
     add_test(NAME package.consumer_io_run COMMAND ${consumer_build}/shell_consumer_io ${consumer_ct})
     set_tests_properties(package.consumer_io_run PROPERTIES
@@ -268,7 +268,12 @@ if(TARGET shellrt)
              -t raw -r "8 8" -z "40 40" --force)
     set_tests_properties(shellrt.labels PROPERTIES
         PASS_REGULAR_EXPRESSION "1 view -> [^ ]*lab-0000-label65.raw; ")
-    shellrt_refuses(autoscale_png "--autoscale rescales raw and mha images"
+    shellrt_refuses(matrices_of_explicit_view "an explicit view has none"
+                    drr ${tiny} -O ${shellrt_scratch}/n- --projection-matrices --source "0 -500 0"
+                    --detector-center "0 500 0" --u-step "1 0 0" --v-step "0 0 -1")
+    shellrt_refuses(geometry_of_labels "-G writes the views' geometry of a CT"
+                    drr --labels ${tiny} -O ${shellrt_scratch}/n- -G)
+    shellrt_refuses(autoscale_png "--autoscale rescales raw, mha, pfm and pgm images"
                     drr ${tiny} -O ${shellrt_scratch}/n- -t png --autoscale)
     add_test(NAME shellrt.plastimatch_options
              COMMAND shellrt drr -I ${tiny} -O ${shellrt_scratch}/made/by/drr- -P none -y 30
@@ -320,6 +325,15 @@ if(TARGET shellrt)
     shellrt_refuses(trace_beyond_max_memory "100 rays would need 6800 bytes, more than --max-memory 1024 bytes"
                     trace ${shellrt_scratch}/garbage.mha --rays ${shellrt_scratch}/hundred-rays.bin
                     -o ${shellrt_scratch}/p.raw --force --max-memory 1K)
+    # A CSV file's lines bound its rays: counted before any row is parsed (the rows are garbage).
+    string(REPEAT "x\n" 100 hundred_lines)
+    file(WRITE ${shellrt_scratch}/hundred-rays.csv "${hundred_lines}")
+    shellrt_refuses(trace_csv_beyond_max_memory "up to 100 rays would need 6800 bytes, more than --max-memory 1024 bytes"
+                    trace ${shellrt_scratch}/garbage.mha --rays ${shellrt_scratch}/hundred-rays.csv
+                    -o ${shellrt_scratch}/p.raw --force --max-memory 1K)
+    shellrt_refuses(render_beyond_max_memory "an image of 4096 x 4096 pixels would need [0-9.]+ GB \\([0-9]+ bytes\\), more than --max-memory 1.1 GB"
+                    render ${shellrt_scratch}/no-such-mesh.obj -o ${shellrt_scratch}/r.png
+                    --size "4096 4096" --max-memory 1G)
     # -O "" through sh: CMake drops an empty argument.
     foreach(kind refuses exit_status)
         add_test(NAME shellrt.${kind}.empty_prefix
@@ -453,6 +467,13 @@ if(TARGET shellrt)
                          ${shellrt_scratch}/plastimatch)
         set_tests_properties(shellrt.same_drr_as_plastimatch PROPERTIES
             PASS_REGULAR_EXPRESSION "plastimatch: same DRR")
+        # Its projection-matrix files (-G), view sweeps and PFM/PGM images, on the same options.
+        add_test(NAME shellrt.same_geometry_as_plastimatch
+                 COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/support/compare_plastimatch_geometry.py
+                         ${SHELL_PLASTIMATCH} $<TARGET_FILE:shellrt> ${head_ct}
+                         ${shellrt_scratch}/plastimatch-geometry)
+        set_tests_properties(shellrt.same_geometry_as_plastimatch PROPERTIES
+            PASS_REGULAR_EXPRESSION "plastimatch: same geometry files and images")
     endif()
     if(DEFINED real_ct)
         shellrt_refuses(existing_output "exists \\(use --force"

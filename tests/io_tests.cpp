@@ -1,6 +1,7 @@
 // Volume input (shell::io): every format written by an independent writer (ITK's, or an INR
 // header spelled out here) reads back to the same voxels at the same world positions; axis flips
 // are undone; what cannot be read is refused with the file and the reason.
+#include "shell/io/camera_file.hpp"
 #include "shell/io/image_output.hpp"
 #include "shell/io/volume.hpp"
 #include "shell/phantom.hpp"
@@ -16,9 +17,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
+#include <vector>
 
 using namespace shell;
 namespace fs = std::filesystem;
@@ -282,4 +286,91 @@ TEST_CASE("io: a failed write keeps the existing file, and never touches a user'
     CHECK(fs::file_size(out) == 4);
     CHECK(fs::file_size(users) == std::string("the user's own file").size());
     CHECK(files_containing(out.parent_path(), "kept.raw.") == 1); // the user's file alone
+}
+
+TEST_CASE("io: PFM and PGM are written as plastimatch writes them") {
+    const std::vector<float> pixels{0.25f, -3.0f, 2.5f, 70000.0f, std::nanf(""), 1.49f};
+    const fs::path pfm = scratch("image.pfm"), pgm = scratch("image.pgm");
+    io::write_pfm(pfm.string(), 3, 2, pixels.data());
+    io::write_pgm(pgm.string(), 3, 2, pixels.data());
+
+    std::ifstream f(pfm, std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+    const std::string header = "Pf\n3 2\n-1\n";
+    REQUIRE(bytes.size() == header.size() + 6 * sizeof(float));
+    CHECK(bytes.substr(0, header.size()) == header);
+    // Row 0 first, as in plastimatch's raw files.
+    std::vector<float> back(6);
+    std::memcpy(back.data(), bytes.data() + header.size(), 6 * sizeof(float));
+    for (std::size_t i = 0; i < 6; ++i)
+        if (!std::isnan(pixels[i])) CHECK(back[i] == pixels[i]);
+
+    std::ifstream g(pgm);
+    std::string magic, comment, rest;
+    int w = 0, h = 0, top = 0;
+    g >> magic;
+    std::getline(g, rest);
+    std::getline(g, comment);
+    g >> w >> h >> top;
+    CHECK(magic == "P2");
+    CHECK(comment.front() == '#');
+    CHECK((w == 3 && h == 2 && top == 65535));
+    // Rounded to the nearest level, clamped to 0..65535, NaN to 0.
+    std::vector<long> levels;
+    for (long v; g >> v;) levels.push_back(v);
+    CHECK(levels == std::vector<long>{0, 0, 3, 65535, 0, 1});
+}
+
+TEST_CASE("io: a view's camera file maps every pixel's point to that pixel") {
+    drr_geometry g;
+    g.sad = 800.0;
+    g.sid = 1300.0;
+    g.normal = {0.3, -1.0, 0.2};
+    g.vup = {0.1, 0.0, 1.0};
+    g.resolution = {7, 5};
+    g.size_mm = {350.0, 210.0};
+    g.center_px = {2.0, 3.5};
+    g.isocenter = vec3{4.0, -2.0, 7.5};
+    const drr_view view = view_of(g, sample().grid);
+    const camera_matrices m = camera_of(view, g.sad);
+    const fs::path path = scratch("view.txt");
+    io::write_camera(path.string(), m);
+
+    // Read the file back as plastimatch's readers do: numbers in order, two headings.
+    std::ifstream in(path);
+    std::vector<double> numbers;
+    std::vector<std::string> headings;
+    for (std::string word; in >> word;) {
+        if (word == "Extrinsic" || word == "Intrinsic")
+            headings.push_back(word);
+        else
+            numbers.push_back(std::stod(word));
+    }
+    CHECK(headings == std::vector<std::string>{"Extrinsic", "Intrinsic"});
+    REQUIRE(numbers.size() == 2 + 12 + 2 + 3 + 16 + 12);
+    CHECK(numbers[14] == doctest::Approx(800.0));
+    CHECK(numbers[15] == doctest::Approx(1300.0));
+    // Every pixel's point on the detector, and a point halfway along its ray, land on the pixel.
+    for (int r = 0; r < 5; ++r)
+        for (int c = 0; c < 7; ++c) {
+            const ray pixel = drr_ray(view, std::size_t(r) * 7 + std::size_t(c));
+            for (double t : {1.0, 0.5}) {
+                double p[3];
+                for (int i = 0; i < 3; ++i) {
+                    p[i] = numbers[2 + 4 * i + 3];
+                    for (int a = 0; a < 3; ++a)
+                        p[i] += numbers[2 + 4 * i + a] *
+                                (double(pixel.origin[a]) + t * double(pixel.direction[a]));
+                }
+                CHECK(numbers[0] + p[0] / p[2] == doctest::Approx(c).epsilon(1e-5));
+                CHECK(numbers[1] + p[1] / p[2] == doctest::Approx(r).epsilon(1e-5));
+            }
+        }
+    // A detector not square to its central ray has no camera of this form.
+    drr_view skewed = view;
+    skewed.v[0] += 0.1 * skewed.u[0];
+    skewed.v[1] += 0.1 * skewed.u[1];
+    skewed.v[2] += 0.1 * skewed.u[2];
+    CHECK_THROWS_WITH_AS(camera_of(skewed, g.sad), doctest::Contains("not square"),
+                         std::invalid_argument);
 }

@@ -3,6 +3,7 @@
 // through a lossless partition equal the exact oracle per pixel, on every structure and backend.
 #include "backproject_command.hpp"
 #include "drr_command.hpp"
+#include "progress_line.hpp"
 #include "support/lung.hpp"
 #include "support/scratch.hpp"
 #include "trace_command.hpp"
@@ -17,7 +18,10 @@
 #include <png.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -300,6 +304,39 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
     const rt::drr_summary saved = rt::run_drr(q);
     CHECK(saved.regions == direct.regions);
     CHECK(read_raw(saved.files[0], 40 * 32) == read_raw(direct.files[0], 40 * 32));
+    // The scene states its partition's bound, and keeps it: every pixel within the largest
+    // deviation times its chord (the oracle's integral of ones) of the volume's exact DRR.
+    CHECK(built.max_deviation > 0.0);
+    CHECK(saved.max_deviation == doctest::Approx(built.max_deviation));
+    CHECK(direct.max_deviation == doctest::Approx(built.max_deviation));
+    {
+        rt::drr_request exact = q;
+        exact.volume = path.string();
+        exact.structure = pipeline::structure_kind::dda;
+        exact.prefix = scratch("exact-").string();
+        const std::vector<float> want = read_raw(rt::run_drr(exact).files[0], 40 * 32),
+                                 got = read_raw(saved.files[0], 40 * 32);
+        const std::vector<ray> rays = drr_rays(pipeline::views(q, v.grid)[0]);
+        const oracle::raw_grid ones{{v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]},
+                                    v.grid.spacing,
+                                    v.grid.origin,
+                                    std::vector<float>(v.values.size(), 1.0f)};
+        std::size_t beyond = 0, off = 0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            const ray& r = rays[i];
+            const double chord =
+                oracle::line_integral(ones, {{r.origin[0], r.origin[1], r.origin[2]},
+                                             {r.direction[0], r.direction[1], r.direction[2]},
+                                             r.t_min,
+                                             r.t_max})
+                    .value;
+            const double error = std::fabs(double(got[i]) - double(want[i]));
+            beyond += error > built.max_deviation * chord + 1e-5 * std::fabs(want[i]) + 1e-6;
+            off += error > 1e-5 * std::fabs(want[i]) + 1e-6;
+        }
+        CHECK(beyond == 0);
+        CHECK(off > 0); // lossy indeed, so the bound is what keeps these pixels
+    }
     q.structure = pipeline::structure_kind::kdrope;
     q.prefix = scratch("from-scene-kd-").string();
     const rt::drr_summary kd = rt::run_drr(q);
@@ -425,23 +462,40 @@ TEST_CASE("shellrt: every layout builds, saves and traces the same DRR, and limi
     CHECK_THROWS_WITH(rt::run_drr(fitting), doctest::Contains("(the smallest layout)"));
 }
 
-TEST_CASE("shellrt: a version-1 scene (before the layouts) still loads, as the paper layout") {
-    const std::vector<unsigned char> saved = phantom_scene("v2");
-    const fs::path scene = scratch("v2.shell");
+TEST_CASE("shellrt: version-1 and version-2 scenes still load, without deviations") {
+    const std::vector<unsigned char> saved = phantom_scene("v3");
+    const fs::path scene = scratch("v3.shell");
     const std::string bytes(saved.begin(), saved.end());
-    // Version 1 is version 2 without the layout word after the attribute, re-checksummed.
-    std::string old = bytes.substr(0, 8) + std::string("\x01\0\0\0", 4) + bytes.substr(12, 4) +
-                      bytes.substr(20, bytes.size() - 24);
-    const auto crc = std::uint32_t(
-        crc32(0L, reinterpret_cast<const Bytef*>(old.data()), static_cast<uInt>(old.size())));
-    old.append(reinterpret_cast<const char*>(&crc), 4);
-    std::ofstream(scratch("v1.shell"), std::ios::binary) << old;
+    std::uint64_t regions;
+    std::memcpy(&regions, saved.data() + 80, 8);
+    // Version 2 is version 3 without the deviations after the values (104-byte header, then
+    // 24-byte boxes and 4-byte values per region); version 1 is version 2 without the layout word
+    // after the attribute. Each re-checksummed.
+    const std::size_t deviations_at = 104 + 28 * std::size_t(regions);
+    const std::string v2 =
+        bytes.substr(0, 8) + std::string("\x02\0\0\0", 4) + bytes.substr(12, deviations_at - 12) +
+        bytes.substr(deviations_at + 4 * regions, bytes.size() - 4 - deviations_at - 4 * regions);
+    const std::string v1 =
+        v2.substr(0, 8) + std::string("\x01\0\0\0", 4) + v2.substr(12, 4) + v2.substr(20);
+    for (const auto& [name, content] : {std::pair{"v2.shell", v2}, std::pair{"v1.shell", v1}}) {
+        std::string file = content;
+        const auto crc = std::uint32_t(
+            crc32(0L, reinterpret_cast<const Bytef*>(file.data()), static_cast<uInt>(file.size())));
+        file.append(reinterpret_cast<const char*>(&crc), 4);
+        std::ofstream(scratch(name), std::ios::binary) << file;
+    }
     CHECK(io::scene_layout(scratch("v1.shell").string()) == SHELL_LAYOUT_PAPER);
     const auto a = io::load_scene<density>(scene.string());
-    const auto c = io::load_scene<density>(scratch("v1.shell").string());
-    CHECK(a.shell.units.size() == c.shell.units.size());
-    CHECK(std::memcmp(a.shell.units.data(), c.shell.units.data(),
-                      a.shell.units.size() * sizeof(shell_unit)) == 0);
+    CHECK(a.deviations.size() == regions);
+    CHECK(*std::max_element(a.deviations.begin(), a.deviations.end()) > 0.0f); // lossy: 30 HU
+    for (const char* old : {"v2.shell", "v1.shell"}) {
+        CAPTURE(old);
+        const auto c = io::load_scene<density>(scratch(old).string());
+        CHECK(c.deviations.empty());
+        CHECK(a.shell.units.size() == c.shell.units.size());
+        CHECK(std::memcmp(a.shell.units.data(), c.shell.units.data(),
+                          a.shell.units.size() * sizeof(shell_unit)) == 0);
+    }
     std::string future = bytes;
     future[8] = 9;
     std::ofstream(scratch("v9.shell"), std::ios::binary) << future;
@@ -453,8 +507,10 @@ TEST_CASE("shellrt: a scene altered behind a valid checksum is refused, not trac
     const std::vector<unsigned char> good = phantom_scene("altered");
     const auto loaded = io::parse_scene<density>(good, "good");
     const std::size_t regions = loaded.parts.regions(), units = loaded.shell.units.size();
-    // Sections after the 104-byte header: boxes, values, tree nodes, bases, units, checksum.
-    const std::size_t boxes_at = 104, nodes_at = boxes_at + 28 * regions,
+    // Sections after the 104-byte header: boxes, values, deviations, tree nodes, bases, units,
+    // checksum.
+    const std::size_t boxes_at = 104, deviations_at = boxes_at + 28 * regions,
+                      nodes_at = boxes_at + 32 * regions,
                       bases_at = nodes_at + 20 * (2 * regions - 1),
                       units_at = bases_at + 4 * regions;
     REQUIRE(units_at + 16 * units + 4 == good.size());
@@ -485,6 +541,8 @@ TEST_CASE("shellrt: a scene altered behind a valid checksum is refused, not trac
         {altered(20, 40), "split tree is invalid"},
         {altered(80, std::uint32_t(regions + 1)), "sizes are corrupt"},
         {altered(96, std::uint32_t(units - 1)), "trailing bytes"},
+        {altered(deviations_at, 0xbf800000u), "deviation that is negative"},     // -1.0f
+        {altered(deviations_at + 4, 0x7fc00000u), "deviation that is negative"}, // one NaN
     };
     for (const auto& [bytes, reason] : cases) {
         INFO(reason);
@@ -1074,4 +1132,33 @@ TEST_CASE("shellrt backproject: trace's adjoint, read back through ITK, and bad 
     q.output = scratch("backprojected.nii").string();
     CHECK_THROWS_WITH(rt::run_backproject(q), doctest::Contains("MetaImage"));
     CHECK(io::read_volume(scratch("backprojected.mha").string()).voxels.values == out.values);
+}
+
+TEST_CASE("shellrt: progress on a terminal, a count line once a run passes a second") {
+    char* text = nullptr;
+    std::size_t size = 0;
+    std::FILE* out = open_memstream(&text, &size);
+    REQUIRE(out);
+    using clock = rt::progress_line::clock;
+    clock::time_point now{};
+    {
+        rt::progress_line line(out, [&] { return now; });
+        const pipeline::progress_report report = line.report();
+        pipeline::report_phase(report, "reading ct.mha");
+        pipeline::report_count(report, 0, 4);
+        now += std::chrono::milliseconds(500);
+        pipeline::report_count(report, 1, 4); // under a second: quiet
+        now += std::chrono::milliseconds(1500);
+        pipeline::report_count(report, 2, 4); // 2 views in 2 s
+        pipeline::report_phase(report, "a phase ends the count's line");
+        now += std::chrono::seconds(2);
+        pipeline::report_count(report, 4, 4);
+    }
+    std::fclose(out);
+    const std::string printed(text, size);
+    std::free(text);
+    CHECK(printed == "shellrt: reading ct.mha\n"
+                     "\rshellrt: view 2/4, 1 views/s, 2 s left\x1b[K\n"
+                     "shellrt: a phase ends the count's line\n"
+                     "\rshellrt: view 4/4, 1 views/s, 0 s left\x1b[K\n");
 }

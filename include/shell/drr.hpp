@@ -10,6 +10,7 @@
 #include "shell/parallel.hpp"
 #include "shell/ray.hpp"
 
+#include <array>
 #include <cmath>
 #include <optional>
 #include <stdexcept>
@@ -91,6 +92,61 @@ inline ray drr_ray(const drr_view& view, std::size_t index) {
     out.t_min = 0.0f;
     out.t_max = 1.0f;
     return out;
+}
+
+/// A view as a pinhole camera, in the form plastimatch writes beside each image (its
+/// projection-matrix text files, which its reconstruction and registration tools read): world
+/// point X maps to pixel (image_center[0] + x / w, image_center[1] + y / w), where
+/// (x, y, w) = projection * (X, 1). The camera frame's rows are the unit pixel steps u and v and
+/// the unit normal from the source towards the detector, with the source at its origin.
+struct camera_matrices {
+    std::array<double, 2> image_center{}; ///< c0, r0: the pixel the central ray meets
+    std::array<double, 12> projection{};  ///< 3 x 4, row-major: intrinsic x extrinsic
+    double sad = 0.0;                     ///< source to isocenter, mm
+    double sid = 0.0;                     ///< source to detector plane, mm
+    vec3 normal{};                        ///< unit, from the source towards the detector
+    std::array<double, 16> extrinsic{};   ///< 4 x 4: world to camera frame
+    std::array<double, 12> intrinsic{};   ///< 3 x 4: diag(1/|u|, 1/|v|, 1/sid), last column 0
+};
+
+/// The camera of `view`, whose isocenter lies `sad` mm from its source. Only a detector square to
+/// its central ray has one: an explicit view whose u, v and centre - source are not mutually
+/// perpendicular (within 1e-9 of their lengths' products) is refused.
+inline camera_matrices camera_of(const drr_view& view, double sad) {
+    auto dot = [](const vec3& a, const vec3& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+    vec3 axis{};
+    for (int a = 0; a < 3; ++a) axis[a] = view.center[a] - view.source[a];
+    const double sid = std::sqrt(dot(axis, axis));
+    const double du = std::sqrt(dot(view.u, view.u)), dv = std::sqrt(dot(view.v, view.v));
+    if (!(sid > 0.0 && du > 0.0 && dv > 0.0 && std::isfinite(sid * du * dv)))
+        throw std::invalid_argument("a camera needs a detector away from the source and non-zero "
+                                    "pixel steps");
+    constexpr double square = 1e-9;
+    if (std::abs(dot(axis, view.u)) > square * sid * du ||
+        std::abs(dot(axis, view.v)) > square * sid * dv ||
+        std::abs(dot(view.u, view.v)) > square * du * dv)
+        throw std::invalid_argument("the view's detector is not square to its central ray (u, v "
+                                    "and centre - source must be perpendicular): it has no "
+                                    "projection matrix of this form");
+    camera_matrices m;
+    const int w = view.resolution[0], h = view.resolution[1];
+    m.image_center = {view.center_px[0] < 0.0 ? 0.5 * (w - 1) : view.center_px[0],
+                      view.center_px[1] < 0.0 ? 0.5 * (h - 1) : view.center_px[1]};
+    m.sad = sad;
+    m.sid = sid;
+    const std::array<vec3, 3> rows{{{view.u[0] / du, view.u[1] / du, view.u[2] / du},
+                                    {view.v[0] / dv, view.v[1] / dv, view.v[2] / dv},
+                                    {axis[0] / sid, axis[1] / sid, axis[2] / sid}}};
+    m.normal = rows[2];
+    const std::array<double, 3> scale{1.0 / du, 1.0 / dv, 1.0 / sid};
+    for (int r = 0; r < 3; ++r) {
+        for (int a = 0; a < 3; ++a) m.extrinsic[4 * r + a] = rows[r][a];
+        m.extrinsic[4 * r + 3] = -dot(rows[r], view.source);
+        m.intrinsic[4 * r + r] = scale[r];
+        for (int c = 0; c < 4; ++c) m.projection[4 * r + c] = scale[r] * m.extrinsic[4 * r + c];
+    }
+    m.extrinsic[15] = 1.0;
+    return m;
 }
 
 /// One ray per pixel, row 0 first, x (column) fastest, from the source (t = 0) to the pixel

@@ -182,7 +182,8 @@ NB_MODULE(_core, m) {
             [](const py_scene& s, const std::string& path, bool overwrite) {
                 nb::gil_scoped_release unlocked;
                 visit(s, [&](const auto& held) {
-                    shell::io::save_scene(path, held.parts, held.tree, held.shell, overwrite);
+                    shell::io::save_scene(path, held.parts, held.tree, held.shell, overwrite,
+                                          held.deviations);
                 });
             },
             "path"_a, "overwrite"_a = false,

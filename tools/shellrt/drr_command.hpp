@@ -6,6 +6,7 @@
 
 #include "shell/backends/choice.hpp"
 #include "shell/drr.hpp"
+#include "shell/io/camera_file.hpp"
 #include "shell/io/image_output.hpp"
 #include "shell/io/scene_file.hpp"
 #include "shell/io/volume.hpp"
@@ -14,6 +15,8 @@
 #include "shell/pipeline/values.hpp"
 #include "shell/pipeline/views.hpp"
 #include "shell/shell.hpp"
+
+#include "request_size.hpp"
 
 #include <algorithm>
 #include <array>
@@ -30,8 +33,6 @@
 #include <utility>
 #include <variant>
 #include <vector>
-
-#include <unistd.h>
 
 namespace shell::rt {
 
@@ -66,6 +67,9 @@ struct drr_request : scene_request, pipeline::view_request {
     /// PNG: the integrals spread over the grey levels (with -e too); unset: the 1st to 99th
     /// percentile of the view's body pixels.
     std::optional<std::array<double, 2>> window;
+    /// Beside each image, its camera as plastimatch's projection-matrix text file, PREFIX0000.txt.
+    bool projection_matrices = false;
+    bool geometry_only = false; ///< the camera files alone, nothing traced (plastimatch's -G)
 };
 
 /// What a run chose, built and measured (the pipeline's report), and what it read.
@@ -77,7 +81,8 @@ struct run_summary : pipeline::report {
 };
 
 struct drr_summary : run_summary {
-    std::vector<std::string> files;
+    std::vector<std::string> files;        ///< the images (none with geometry_only)
+    std::vector<std::string> camera_files; ///< the projection-matrix files, if asked for
 };
 
 namespace detail {
@@ -126,6 +131,15 @@ inline label_input read_labels(const scene_request& q) {
                                                "floats");
     std::vector<std::uint32_t> chosen = chosen_labels(in.voxels, q.label_values);
     return {label_channels(in.voxels, chosen), std::move(chosen)};
+}
+
+/// The grid of a request's input (a volume, a label map or a saved scene), for work that needs
+/// the geometry alone.
+inline grid input_grid(const scene_request& q, bool scene_input) {
+    if (scene_input)
+        return std::visit([](const auto& s) { return s.parts.grid; },
+                          *pipeline::load_scene(q.volume));
+    return io::read_volume(q.labels.empty() ? q.volume : q.labels).voxels.grid;
 }
 
 /// Refuses an explicit --layout that a scene's own does not match.
@@ -195,6 +209,7 @@ struct build_summary {
     std::size_t volume_bytes = 0; ///< the input's voxels at their stored width
     /// The scene file's: the Shell, and the partition's boxes, values and split tree beside it.
     std::uintmax_t file_bytes = 0;
+    double max_deviation = 0.0; ///< the largest |voxel - region value|, in the traced values' units
     double build_s = 0.0;
 };
 
@@ -219,10 +234,11 @@ inline build_summary run_build(const scene_request& q, const std::string& output
         const io::saved_scene<density, L> s =
             pipeline::build_scene<L>(c.job, v, device ? &*device : nullptr, progress);
         pipeline::report_phase(progress, "writing " + output);
-        io::save_scene(output, s.parts, s.tree, s.shell, force);
+        io::save_scene(output, s.parts, s.tree, s.shell, force, s.deviations);
         out.regions = s.parts.regions();
         out.voxels_per_region = s.parts.mean_voxels_per_region();
         out.structure_bytes = s.shell.bytes();
+        out.max_deviation = pipeline::max_deviation(s);
     });
     const std::string& type = c.in.info.voxel_type;
     const std::size_t width = type == "uint8" ? 1 : (type == "float" ? 4 : 2);
@@ -241,6 +257,8 @@ struct scene_info {
     std::size_t structure_bytes = 0;
     std::uintmax_t file_bytes = 0; ///< the Shell, and the partition and tree beside it
     float min = 0.0f, max = 0.0f;  ///< of the region values
+    /// The largest |voxel - region value| of the volume it was built from; NaN: not recorded.
+    double max_deviation = 0.0;
 };
 
 inline scene_info read_scene_info(const std::string& path) {
@@ -255,6 +273,7 @@ inline scene_info read_scene_info(const std::string& path) {
             const auto [lo, hi] = std::minmax_element(s.parts.values.begin(), s.parts.values.end());
             out.min = *lo;
             out.max = *hi;
+            out.max_deviation = pipeline::max_deviation(s);
         },
         *pipeline::load_scene(path));
     out.file_bytes = std::filesystem::file_size(path);
@@ -268,6 +287,13 @@ inline std::string output_name(const drr_request& q, std::size_t view,
     std::snprintf(index, sizeof index, "%04zu", view);
     const std::string channel = label ? "-label" + std::to_string(*label) : "";
     return q.prefix + index + channel + "." + name(q.format);
+}
+
+/// PREFIX0000.txt: a view's projection-matrix file, named as plastimatch names it.
+inline std::string camera_name(const drr_request& q, std::size_t view) {
+    char index[24];
+    std::snprintf(index, sizeof index, "%04zu", view);
+    return q.prefix + index + ".txt";
 }
 
 namespace detail {
@@ -349,40 +375,19 @@ inline void write_image(const drr_request& q, const drr_view& view, const std::s
     case pipeline::image_format::png:
         io::write_png(file, w, h, png_pixels(image, q.exponential, q.window));
         return;
+    case pipeline::image_format::pfm:
+        io::write_pfm(file, w, h, image.data());
+        return;
+    case pipeline::image_format::pgm:
+        io::write_pgm(file, w, h, image.data());
+        return;
     }
 }
 
-/// This machine's physical memory in bytes; 0 where the system does not say.
-inline std::uint64_t physical_memory() {
-    const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGESIZE);
-    return pages > 0 && page > 0 ? std::uint64_t(pages) * std::uint64_t(page) : 0;
-}
-
-/// "680.0 GB (680000000000 bytes)", "6800 bytes"; in double, as a request's estimate may pass
-/// 2^64 bytes.
-inline std::string bytes_text(double bytes) {
-    char text[80];
-    if (bytes >= 1e9)
-        std::snprintf(text, sizeof text, "%.1f GB (%.0f bytes)", bytes / 1e9, bytes);
-    else if (bytes >= 1e6)
-        std::snprintf(text, sizeof text, "%.1f MB (%.0f bytes)", bytes / 1e6, bytes);
-    else
-        std::snprintf(text, sizeof text, "%.0f bytes", bytes);
-    return text;
-}
-
-/// Refuses, before anything is read, what a request would hold at once (`bytes`, described by
-/// `what`) beyond --max-memory or beyond this machine's memory: a run that cannot fit would
-/// otherwise fail with std::bad_alloc after reading the volume, or be killed.
+/// Refuses, before anything is read, what a request would hold at once beyond --max-memory or
+/// this machine's memory (request_size.hpp).
 inline void check_request_fits(const std::string& what, double bytes, const scene_request& q) {
-    if (q.max_memory && bytes > double(q.max_memory))
-        throw std::invalid_argument(what + " would need " + bytes_text(bytes) +
-                                    ", more than --max-memory " + bytes_text(double(q.max_memory)));
-    const std::uint64_t machine = physical_memory();
-    if (machine && bytes > double(machine))
-        throw std::invalid_argument(what + " would need " + bytes_text(bytes) +
-                                    ", more than this machine's memory of " +
-                                    bytes_text(double(machine)));
+    check_fits_memory(what, bytes, q.max_memory);
 }
 
 /// Bytes a DRR request holds at once, from its options alone: for every view its geometry, its
@@ -434,11 +439,17 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     if (!(std::isfinite(q.intensity_scale) && q.intensity_scale > 0.0))
         throw std::invalid_argument("-s: the intensity scale must be positive");
     if (q.autoscale && q.format == pipeline::image_format::png)
-        throw std::invalid_argument("--autoscale rescales raw and mha images; a PNG's grey levels "
-                                    "are set by --window");
+        throw std::invalid_argument("--autoscale rescales raw, mha, pfm and pgm images; a PNG's "
+                                    "grey levels are set by --window");
     if (q.autoscale && !((*q.autoscale)[0] < (*q.autoscale)[1] &&
                          std::isfinite((*q.autoscale)[0]) && std::isfinite((*q.autoscale)[1])))
         throw std::invalid_argument("--autoscale-range needs LO below HI, both finite");
+    const bool cameras = q.projection_matrices || q.geometry_only;
+    if (cameras && q.explicit_view)
+        throw std::invalid_argument("projection-matrix files hold plastimatch's geometry (an "
+                                    "isocenter at --sad); an explicit view has none");
+    if (q.geometry_only && labelled)
+        throw std::invalid_argument("-G writes the views' geometry of a CT: give the CT as INPUT");
     if (q.prefix.empty())
         throw std::invalid_argument("-O: the output prefix is empty (outputs are PREFIX0000.EXT; "
                                     "-O views/drr- writes views/drr-0000." +
@@ -474,8 +485,20 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         }
         for (const std::string& file : summary.files) io::check_writable(file, q.force);
     };
-    if (!labelled) name_outputs();
+    if (cameras)
+        for (std::size_t k = 0; k < count; ++k) {
+            summary.camera_files.push_back(camera_name(q, k));
+            io::check_writable(summary.camera_files.back(), q.force);
+        }
     std::vector<drr_view> all;
+    if (q.geometry_only) {
+        pipeline::report_phase(progress, "reading " + q.volume);
+        all = pipeline::checked_views(q, detail::input_grid(q, scene_input));
+        for (std::size_t k = 0; k < all.size(); ++k)
+            io::write_camera(summary.camera_files[k], camera_of(all[k], q.geometry.sad));
+        return summary;
+    }
+    if (!labelled) name_outputs();
     std::vector<pipeline::ray_set> sets;
     const pipeline::job job = detail::input_job(
         q, scene_input, summary,
@@ -489,6 +512,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         },
         progress);
     static_cast<pipeline::report&>(summary) = job.chosen();
+    pipeline::report_count(progress, 0, all.size());
     const std::size_t channels = summary.labels.size();
     for (std::size_t k = 0; k < sets.size(); ++k) {
         pipeline::traced t = job.trace(sets[k], "view " + std::to_string(k));
@@ -500,8 +524,8 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
             for (std::size_t i = 0; i < image.size(); ++i) image[i] = t.values[i * channels + c];
             detail::write_image(q, all[k], summary.files[k * channels + c], image);
         }
-        pipeline::report_phase(progress,
-                               "view " + std::to_string(k + 1) + "/" + std::to_string(all.size()));
+        if (cameras) io::write_camera(summary.camera_files[k], camera_of(all[k], q.geometry.sad));
+        pipeline::report_count(progress, k + 1, all.size());
     }
     return summary;
 }

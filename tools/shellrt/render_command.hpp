@@ -15,6 +15,8 @@
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
 
+#include "request_size.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -48,6 +50,7 @@ struct render_request {
     /// The scalar backend by default: its first hits are as fast as the packets'.
     backend_kind backend = backend_kind::scalar;
     std::string device;
+    std::uint64_t max_memory = 0; ///< refuse an image whose rays and hits would take more (0: none)
 };
 
 struct render_summary {
@@ -97,6 +100,13 @@ inline std::vector<std::uint8_t> render_image(const render_request& q, render_su
                                     " for render (shell or kdrope)");
     if (q.width < 1 || q.height < 1)
         throw std::invalid_argument("the image size must be at least 1 pixel a side");
+    // What the image holds at once, per pixel: its primary and shadow rays and hits (off the
+    // scalar backend, their float records too) and its shade; refused before the mesh is read.
+    double per_pixel = 2.0 * double(sizeof(ray) + sizeof(hit)) + 1.0;
+    if (q.backend != backend_kind::scalar) per_pixel += 2.0 * double(sizeof(shell_ray_record));
+    detail::check_fits_memory("an image of " + std::to_string(q.width) + " x " +
+                                  std::to_string(q.height) + " pixels",
+                              per_pixel * double(q.width) * double(q.height), q.max_memory);
     shell::detail::unit(q.light); // a zero light is refused before any work
     const triangle_mesh m = io::read_mesh(q.mesh);
     const auto bounds = mesh_bounds(m);

@@ -7,6 +7,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -32,6 +33,10 @@ void print_accuracy(const shell::pipeline::report& a, const std::string& note, b
         std::printf("lossy partition, no tolerance: every voxel within %.3g of its region's value, "
                     "so a ray is off by at most that times its chord through the volume\n",
                     a.max_deviation);
+    if (std::isnan(a.max_deviation))
+        std::printf("no bound stated: the scene file does not record how far its regions' values "
+                    "lie from the volume's voxels (saved before scene file version 3; shellrt "
+                    "build saves it)\n");
     if (!a.measured) return;
     std::printf("measured on %zu random body rays (seed %llu, apart from the calibration's): worst "
                 "%.3g%%, mean %.3g%% off the exact DDA\n",
@@ -40,6 +45,16 @@ void print_accuracy(const shell::pipeline::report& a, const std::string& note, b
     if (a.tolerance > 0.0 && !a.bounded)
         std::printf("tolerance %g%%, sampled check: %s\n", 100.0 * a.tolerance,
                     shell::planner::sampled_claim(a.error, a.tolerance).c_str());
+}
+
+/// What a scene's largest deviation means, for build and info.
+std::string deviation_text(double max_deviation) {
+    if (std::isnan(max_deviation)) return "its deviation from the volume not recorded";
+    if (max_deviation == 0.0) return "lossless";
+    char text[96];
+    std::snprintf(text, sizeof text, "every voxel within %.3g of its region's value",
+                  max_deviation);
+    return text;
 }
 
 void accuracy_json(nlohmann::json& out, const shell::pipeline::report& a, const std::string& note) {

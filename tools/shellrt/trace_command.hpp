@@ -13,7 +13,10 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <random>
 #include <span>
 #include <string>
@@ -60,6 +63,22 @@ inline void write_regions(const std::string& output,
     });
 }
 
+/// A text file's lines (its line breaks, and an unterminated last line), counted without parsing.
+inline std::uint64_t line_count(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    std::vector<char> buffer(std::size_t(1) << 20);
+    std::uint64_t lines = 0;
+    char last = '\n';
+    while (in) {
+        in.read(buffer.data(), std::streamsize(buffer.size()));
+        const auto n = std::size_t(in.gcount());
+        if (n == 0) break;
+        lines += std::uint64_t(std::count(buffer.data(), buffer.data() + n, '\n'));
+        last = buffer[n - 1];
+    }
+    return lines + (last != '\n');
+}
+
 } // namespace detail
 
 inline trace_summary run_trace(const trace_request& q) {
@@ -73,18 +92,21 @@ inline trace_summary run_trace(const trace_request& q) {
     pipeline::check_trace(q, scene_input);
     pipeline::check_tolerance(q, scene_input);
     io::check_writable(q.output, q.force);
-    // A float32 ray file's size says how many rays it holds, so a file of more than the memory
-    // holds is refused before it is read; a CSV file's count is known only once it is parsed.
+    // A float32 ray file's size says how many rays it holds and a CSV file's lines bound them
+    // (one pass over its bytes, before any is parsed), so a file of more rays than the memory
+    // holds is refused before it is read.
     std::error_code unsized; // a folder, say: read_rays says what is wrong with it
     const std::uintmax_t file_bytes = std::filesystem::file_size(q.rays, unsized);
-    if (!io::is_csv(q.rays) && !unsized) {
-        const double count = double(file_bytes) / (8 * sizeof(float));
+    if (!unsized) {
+        const double count = io::is_csv(q.rays) ? double(detail::line_count(q.rays))
+                                                : double(file_bytes) / (8 * sizeof(float));
         double per_ray = sizeof(ray);
         if (q.backend != backend_kind::scalar) per_ray += sizeof(shell_ray_record);
         per_ray += q.query == pipeline::query_kind::integrals ? sizeof(float)
                                                               : sizeof(std::vector<region_segment>);
         char what[64];
-        std::snprintf(what, sizeof what, "%.0f rays", count);
+        std::snprintf(what, sizeof what, io::is_csv(q.rays) ? "up to %.0f rays" : "%.0f rays",
+                      count);
         detail::check_request_fits(what, count * per_ray, q);
     }
     const std::vector<ray> rays = io::read_rays(q.rays);

@@ -1,5 +1,5 @@
-/// Writing 2-D float images (target shell::images; needs libpng): raw float32, MetaImage 2-D and
-/// 8-bit windowed PNG, each written atomically (atomic_file.hpp).
+/// Writing 2-D float images (target shell::images; needs libpng): raw float32, MetaImage 2-D,
+/// plastimatch's PFM and PGM and 8-bit windowed PNG, each written atomically (atomic_file.hpp).
 #pragma once
 
 #include "shell/io/atomic_file.hpp"
@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -34,6 +35,45 @@ inline void write_mha_2d(const std::string& path, int width, int height,
                      "ElementDataFile = LOCAL\n",
                      spacing[0], spacing[1], width, height);
         std::fwrite(pixels, sizeof(float), std::size_t(width) * std::size_t(height), f);
+    });
+}
+
+/// A Portable Float Map as plastimatch writes it (-t pfm): "Pf", "W H", "-1" (little-endian),
+/// then float32 rows, row 0 first (plastimatch's order, as in its raw files; the PFM convention
+/// elsewhere stores the bottom row first).
+inline void write_pfm(const std::string& path, int width, int height, const float* pixels) {
+    static_assert(std::endian::native == std::endian::little, "PFM's -1 promises little-endian");
+    write_atomically(path, [&](std::FILE* f) {
+        std::fprintf(f, "Pf\n%d %d\n-1\n", width, height);
+        std::fwrite(pixels, sizeof(float), std::size_t(width) * std::size_t(height), f);
+    });
+}
+
+/// A plain (ASCII) 16-bit PGM as plastimatch writes it (-t pgm): each pixel rounded to the
+/// nearest integer and clamped to 0..65535 (NaN to 0), so meant for values scaled into that range
+/// (-s, --autoscale); at most 70 characters a line, as Netpbm asks.
+inline void write_pgm(const std::string& path, int width, int height, const float* pixels) {
+    write_atomically(path, [&](std::FILE* f) {
+        std::fprintf(f, "P2\n# shellrt\n%d %d\n65535\n", width, height);
+        const std::size_t count = std::size_t(width) * std::size_t(height);
+        std::size_t line = 0;
+        for (std::size_t i = 0; i < count; ++i) {
+            const float p = std::isnan(pixels[i]) ? 0.0f : pixels[i];
+            const long level = long(std::floor(std::clamp(p, 0.0f, 65535.0f) + 0.5f));
+            char text[8];
+            const int n = std::snprintf(text, sizeof text, "%ld", level);
+            if (line > 0 && line + 1 + std::size_t(n) > 70) {
+                std::fputc('\n', f);
+                line = 0;
+            }
+            if (line > 0) {
+                std::fputc(' ', f);
+                ++line;
+            }
+            std::fputs(text, f);
+            line += std::size_t(n);
+        }
+        std::fputc('\n', f);
     });
 }
 

@@ -1,8 +1,9 @@
 /// Saved scenes (`shellrt build` writes them, `shellrt drr` reads them): a partition, its split
 /// tree and its built Shell, so that a scene is built once and traced many times.
 ///
-/// Format, little-endian, version 2 (version 1, written before the unit layouts, is version 2
-/// without the layout word, and holds the paper layout):
+/// Format, little-endian, version 3 (version 2 is version 3 without the deviations; version 1,
+/// written before the unit layouts, is version 2 without the layout word and holds the paper
+/// layout):
 ///
 ///     "SHELLSCN"  u32 version  u32 attribute (0 density, 1 label)
 ///     u32 layout (SHELL_LAYOUT_*: 0 paper, 1 faces, 2 compressed, 3 narrow)
@@ -10,6 +11,8 @@
 ///     u64 regions  u64 tree_nodes  u64 units
 ///     regions x {i32 lo[3], i32 hi[3]}        the boxes
 ///     regions x u32                           encoded region values
+///     regions x f32                           each region's largest |voxel - value| (NaN: not
+///                                             known), so that a lossy scene states its bound
 ///     tree_nodes x {i32 axis, i32 position, u32 left, u32 right, u32 region}
 ///     regions x u32                           each region's first shell unit
 ///     units x {u32 lo, hi, base, attribute}   the Shell units (narrow: its words, 4 to a unit,
@@ -29,10 +32,13 @@
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <limits>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -40,13 +46,16 @@
 namespace shell::io {
 
 inline constexpr char scene_magic[8] = {'S', 'H', 'E', 'L', 'L', 'S', 'C', 'N'};
-inline constexpr std::uint32_t scene_version = 2;
+inline constexpr std::uint32_t scene_version = 3;
 
 template <attribute A, shell_layout L = paper_layout>
 struct saved_scene {
     partition<A> parts;
     split_tree tree;
     shell_structure<A, L> shell;
+    /// Per region, the largest |voxel - region value| of the volume it was built from (all 0:
+    /// lossless); empty where the file does not say (written before version 3, or without them).
+    std::vector<float> deviations;
 };
 
 /// The layout a scene file's SHELL_LAYOUT_* id names (shell::layouts), or what is wrong with it.
@@ -133,10 +142,18 @@ inline std::uint32_t crc(const unsigned char* data, std::size_t size, std::uint3
 
 } // namespace detail
 
-/// Writes a scene atomically; refuses an existing file unless `overwrite`.
+/// Writes a scene atomically; refuses an existing file unless `overwrite`. `deviations` (one per
+/// region, finite and >= 0) say how far each region's value lies from its voxels; empty: not
+/// known, and a scene traced from the file states no bound.
 template <attribute A, shell_layout L>
 void save_scene(const std::string& path, const partition<A>& parts, const split_tree& tree,
-                const shell_structure<A, L>& shell, bool overwrite) {
+                const shell_structure<A, L>& shell, bool overwrite,
+                const std::vector<float>& deviations = {}) {
+    if (!deviations.empty() && deviations.size() != parts.regions())
+        throw std::invalid_argument("a scene needs one deviation per region");
+    for (float d : deviations)
+        if (!(std::isfinite(d) && d >= 0.0f))
+            throw std::invalid_argument("a region's deviation must be finite and at least 0");
     check_writable(path, overwrite);
     detail::writer w;
     w.put_bytes(scene_magic, sizeof scene_magic);
@@ -153,6 +170,8 @@ void save_scene(const std::string& path, const partition<A>& parts, const split_
         for (const index3* corner : {&b.lo, &b.hi})
             for (int a = 0; a < 3; ++a) w.put(std::int32_t((*corner)[a]));
     for (const auto& value : parts.values) w.put(A::encode(value));
+    for (std::size_t i = 0; i < parts.regions(); ++i)
+        w.put(deviations.empty() ? std::numeric_limits<float>::quiet_NaN() : deviations[i]);
     for (const split_node& n : tree.nodes) {
         w.put(n.axis);
         w.put(n.position);
@@ -176,19 +195,21 @@ void save_scene(const std::string& path, const partition<A>& parts, const split_
 namespace detail {
 
 struct scene_header {
+    std::uint32_t version = scene_version;
     std::uint32_t attribute = 0;
     std::uint32_t layout = SHELL_LAYOUT_PAPER;
 };
 
 /// The header after the magic; version 1 has no layout word and holds the paper layout.
 inline scene_header read_header(reader& r, const std::string& path) {
-    const auto version = r.get<std::uint32_t>();
-    if (version != 1 && version != scene_version)
-        throw io_error(path + ": scene file version " + std::to_string(version) +
-                       " is not supported (this build reads versions 1 and 2)");
     scene_header h;
+    h.version = r.get<std::uint32_t>();
+    if (h.version < 1 || h.version > scene_version)
+        throw io_error(path + ": scene file version " + std::to_string(h.version) +
+                       " is not supported (this build reads versions 1 to " +
+                       std::to_string(scene_version) + ")");
     h.attribute = r.get<std::uint32_t>();
-    if (version == scene_version) h.layout = r.get<std::uint32_t>();
+    if (h.version >= 2) h.layout = r.get<std::uint32_t>();
     return h;
 }
 
@@ -236,7 +257,8 @@ inline scene_sizes read_sizes(reader& r, std::uint64_t file_size, const std::str
     if (z.regions == 0 || z.regions > file_size || z.nodes != 2 * z.regions - 1 ||
         z.units > file_size)
         throw io_error(name + ": scene file sizes are corrupt");
-    z.units_at = r.at + std::size_t(z.regions) * (24 + 4 + 4) + std::size_t(z.nodes) * 20;
+    const std::size_t per_region = 24 + 4 + 4 + (z.header.version >= 3 ? 4 : 0);
+    z.units_at = r.at + std::size_t(z.regions) * per_region + std::size_t(z.nodes) * 20;
     const std::uint64_t expected = z.units_at + z.units * sizeof(shell_unit) + 4;
     if (file_size > expected) throw io_error(name + ": scene file has trailing bytes");
     if (file_size < expected)
@@ -281,6 +303,18 @@ saved_scene<A, L> parse_sections(const std::vector<unsigned char>& head, std::ui
             if (!std::isfinite(s.parts.values.back()))
                 throw io_error(name + ": scene region " + std::to_string(i) +
                                " has a value that is not finite");
+    }
+    if (z.header.version >= 3) {
+        // All NaN: not known. Otherwise every one must be a distance.
+        std::vector<float> deviations = r.get_all<float>(z.regions);
+        if (!std::all_of(deviations.begin(), deviations.end(),
+                         [](float d) { return std::isnan(d); })) {
+            for (std::size_t i = 0; i < deviations.size(); ++i)
+                if (!(std::isfinite(deviations[i]) && deviations[i] >= 0.0f))
+                    throw io_error(name + ": scene region " + std::to_string(i) +
+                                   " has a deviation that is negative or not finite");
+            s.deviations = std::move(deviations);
+        }
     }
     static_assert(sizeof(split_node) == 20, "split nodes are stored as five 32-bit words");
     const auto raw_nodes = r.get_all<split_node>(z.nodes);
@@ -347,7 +381,7 @@ saved_scene<A, L> load_scene(const std::string& path) {
         if (size > 0 && !in.read(static_cast<char*>(to), std::streamsize(size)))
             throw io_error(path + ": reading the scene file failed");
     };
-    // The header's sizes first (a version-2 header is 104 bytes, version 1's shorter).
+    // The header's sizes first (a version-2 or 3 header is 104 bytes, version 1's shorter).
     std::vector<unsigned char> head(std::size_t(std::min<std::uint64_t>(file_size, 104)));
     read(head.data(), head.size());
     detail::check_magic(head, path);

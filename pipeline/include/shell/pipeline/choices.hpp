@@ -29,7 +29,7 @@ enum class hu_conversion {
 };
 
 /// How a DRR is written.
-enum class image_format { raw, mha, png };
+enum class image_format { raw, mha, png, pfm, pgm };
 
 /// What a ray set is traced to.
 enum class query_kind { integrals, regions };
@@ -58,10 +58,12 @@ struct shell::names_of<shell::pipeline::hu_conversion> {
 template <>
 struct shell::names_of<shell::pipeline::image_format> {
     static constexpr const char* what = "output format";
-    static constexpr std::array<std::pair<pipeline::image_format, const char*>, 3> table{
+    static constexpr std::array<std::pair<pipeline::image_format, const char*>, 5> table{
         {{pipeline::image_format::raw, "raw"},
          {pipeline::image_format::mha, "mha"},
-         {pipeline::image_format::png, "png"}}};
+         {pipeline::image_format::png, "png"},
+         {pipeline::image_format::pfm, "pfm"},
+         {pipeline::image_format::pgm, "pgm"}}};
 };
 
 template <>

@@ -35,6 +35,7 @@
 #include <chrono>
 #include <cstdio>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <span>
@@ -54,11 +55,27 @@ struct scenes_of<layout_list<L...>> {
 /// A saved scene (partition, split tree, Shell) in any of the layouts.
 using any_scene = scenes_of<layouts>::type;
 
-/// What a long run says it is doing (a phase's name), for a terminal; may be empty.
-using progress_report = std::function<void(const std::string&)>;
+/// A scene's largest |voxel - region value| (0: lossless); NaN where its file does not record it.
+template <shell_layout L>
+double max_deviation(const io::saved_scene<density, L>& s) {
+    return s.deviations.empty()
+               ? std::numeric_limits<double>::quiet_NaN()
+               : double(*std::max_element(s.deviations.begin(), s.deviations.end()));
+}
+
+/// What a long run tells a terminal: each phase's name as it starts, and how many of its items
+/// (views) are done; either may be empty.
+struct progress_report {
+    std::function<void(const std::string&)> phase;
+    std::function<void(std::size_t done, std::size_t total)> count;
+};
 
 inline void report_phase(const progress_report& progress, const std::string& phase) {
-    if (progress) progress(phase);
+    if (progress.phase) progress.phase(phase);
+}
+
+inline void report_count(const progress_report& progress, std::size_t done, std::size_t total) {
+    if (progress.count) progress.count(done, total);
 }
 
 using clock = std::chrono::steady_clock;
@@ -82,8 +99,9 @@ struct report {
     /// Whether `certificate` is there (a certified tolerance): every body pixel within it.
     bool bounded = false;
     planner::certification certificate;
-    /// A lossy partition of a volume: the largest |voxel - region value|, so a ray is off by at
-    /// most that times its chord through the volume; 0 where none is known (exact, or a scene).
+    /// A lossy partition: the largest |voxel - region value|, so a ray is off by at most that
+    /// times its chord through the volume; 0 for an exact result, NaN for a scene whose file
+    /// does not record it (saved before version 3 of the scene file).
     double max_deviation = 0.0;
     std::size_t regions = 0; ///< of the partition (voxels for the DDA)
     double voxels_per_region = 1.0;
@@ -321,6 +339,9 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
         structure = structure_kind::shell;
         r.plan = scene ? "the scene's Shell" : "Shell over the partition asked for";
     }
+    // A scene's values are its regions' (any structure traces them): off the volume's voxels by
+    // at most what the file records.
+    if (scene) r.max_deviation = std::visit([](const auto& s) { return max_deviation(s); }, *scene);
     std::shared_ptr<const dda_structure<density>> exact;
     std::vector<planner::ray_sample> samples;
     auto sample = [&](std::size_t count) {
@@ -464,6 +485,8 @@ io::saved_scene<density, L> build_scene(const request& q, const volume<float>& v
     io::saved_scene<density, L> s;
     s.parts = make_partition<density>(v, hp.boxes);
     s.tree = std::move(hp.tree);
+    // Saved beside the Shell, so that a lossy scene states its bound wherever it is traced.
+    s.deviations = planner::region_deviations(v, s.parts);
     report_phase(progress, "building the " + std::string(L::name) + "-layout Shell of " +
                                std::to_string(s.parts.regions()) + " regions");
     s.shell = planned_shell<L>(s.parts, q.max_memory, device);

@@ -113,8 +113,10 @@ inline std::vector<drr_view> views(const view_request& q, const grid& g) {
     std::vector<drr_view> out;
     for (int k = 0; k < q.angles; ++k) {
         drr_geometry view = base;
+        // Clockwise seen from vup's tip, as plastimatch's gantry turns (its source at angle a
+        // lies at (cos a, -sin a, 0) with vup +z): the same sweep, view for view.
         view.normal =
-            detail::rotated(base.normal, axis, (q.start_angle + k * step) * detail::pi / 180.0);
+            detail::rotated(base.normal, axis, -(q.start_angle + k * step) * detail::pi / 180.0);
         out.push_back(view_of(view, g));
     }
     return out;

@@ -317,10 +317,10 @@ TEST_CASE("shellrt: a saved and reloaded scene traces identically, and a damaged
         const std::vector<float> want = read_raw(rt::run_drr(exact).files[0], 40 * 32),
                                  got = read_raw(saved.files[0], 40 * 32);
         const std::vector<ray> rays = drr_rays(pipeline::views(q, v.grid)[0]);
-        const oracle::raw_grid ones{{v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]},
-                                    v.grid.spacing,
-                                    v.grid.origin,
-                                    std::vector<float>(v.values.size(), 1.0f)};
+        // The grid holds a view of its values: they must outlive it.
+        const std::vector<float> unit(v.values.size(), 1.0f);
+        const oracle::raw_grid ones{
+            {v.grid.dims[0], v.grid.dims[1], v.grid.dims[2]}, v.grid.spacing, v.grid.origin, unit};
         std::size_t beyond = 0, off = 0;
         for (std::size_t i = 0; i < rays.size(); ++i) {
             const ray& r = rays[i];

@@ -3,7 +3,6 @@
 #pragma once
 
 #include "shell/grid.hpp"
-#include "shell/io/volume.hpp"
 #include "shell/ray.hpp"
 
 #include <nanobind/nanobind.h>
@@ -13,6 +12,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <initializer_list>
+#include <limits>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -29,11 +29,19 @@ static_assert(offsetof(shell::ray, direction) == 3 * sizeof(float));
 static_assert(offsetof(shell::ray, t_min) == 6 * sizeof(float));
 static_assert(offsetof(shell::ray, t_max) == 7 * sizeof(float));
 
-/// A volume as the library holds it (x fastest) and what was known of its storage, which the
-/// HU detection of `hu_conversion='auto'` reads.
+/// What was known of a volume's storage: where it came from, and the voxel type and value range
+/// that the HU detection of `hu_conversion='auto'` reads. Its own, not shell::io::volume_info, so
+/// that a module built without ITK (python/CMakeLists.txt) holds volumes too.
+struct volume_storage {
+    std::string format;     ///< "MetaImage", "NRRD", "NIfTI", "DICOM series", "INR", "array", ...
+    std::string voxel_type; ///< "int16", "uint8", "uint16", "float", or the array's dtype
+    float min = 0.0f, max = 0.0f;
+};
+
+/// A volume as the library holds it (x fastest) and what was known of its storage.
 struct py_volume {
     shell::volume<float> voxels;
-    shell::io::volume_info info;
+    volume_storage info;
 };
 
 void set_range(py_volume& v) {
@@ -80,9 +88,6 @@ py_volume volume_from_array(const nb::ndarray<nb::device::cpu>& a, const vec3& s
     g.origin = origin;
     v.voxels = shell::volume<float>(g);
     v.info.format = "array";
-    v.info.dims = g.dims;
-    v.info.spacing = spacing;
-    v.info.origin = origin;
     const nb::dlpack::dtype t = a.dtype();
     auto is = [&](auto sample) { return t == nb::dtype<decltype(sample)>(); };
     std::vector<float>& out = v.voxels.values;

@@ -411,13 +411,6 @@ py_scene load_scene(const std::string& path) {
     return py_scene{pipeline::load_scene(path), {}};
 }
 
-py_volume read_volume(const std::string& path) {
-    nb::gil_scoped_release unlocked;
-    shell::io::require_exists(path);
-    shell::io::loaded_volume in = shell::io::read_volume(path);
-    return py_volume{std::move(in.voxels), std::move(in.info)};
-}
-
 nb::ndarray<nb::numpy, std::uint8_t> render(const std::string& mesh, std::array<int, 2> size,
                                             int resolution, const std::optional<vec3>& eye,
                                             const std::optional<vec3>& look_at, const vec3& from,

@@ -24,9 +24,25 @@
 #include <memory>
 #include <optional>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <variant>
 #include <vector>
+
+#if SHELLRT_WITH_ITK
+#include "volume_files.hpp"
+#else
+namespace shellrt_py {
+/// A module built without ITK (python/CMakeLists.txt): volumes come from arrays alone.
+py_volume read_volume(const std::string&) {
+    throw std::runtime_error(
+        "shellrt was built without ITK, so it reads no volume files: reinstall it where ITK and "
+        "CGAL's ImageIO are installed (Debian: libinsighttoolkit5-dev libcgal-dev; "
+        "scripts/install-deps), or pass the voxels as an array: shellrt.Volume(array, spacing, "
+        "origin)");
+}
+} // namespace shellrt_py
+#endif
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -244,16 +260,13 @@ NB_MODULE(_core, m) {
     m.def("read_volume", &read_volume, "path"_a,
           "Reads a volume: MetaImage, NRRD, NIfTI, a DICOM series (a folder) through ITK, INR "
           "through CGAL. Raises InputError (an OSError) for a missing, unreadable or corrupt "
-          "file.");
+          "file, and RuntimeError in a module built without ITK.");
     m.def(
         "phantom",
         [](const shell::index3& dims, const vec3& spacing, double noise_hu) {
             py_volume v{shell::thorax_phantom({dims[2], dims[1], dims[0]}, spacing, noise_hu), {}};
             v.info.format = "phantom";
             v.info.voxel_type = "int16";
-            v.info.dims = v.voxels.grid.dims;
-            v.info.spacing = v.voxels.grid.spacing;
-            v.info.origin = v.voxels.grid.origin;
             set_range(v);
             return v;
         },

@@ -13,6 +13,29 @@ import shellrt
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _reads_volume_files():
+    """Whether this build reads volume files: one built without ITK (-DSHELL_REQUIRE_IO=OFF,
+    python/CMakeLists.txt) refuses read_volume in one line."""
+    try:
+        shellrt.read_volume("")
+    except shellrt.InputError:
+        return True
+    except RuntimeError as e:
+        if "without ITK" in str(e):
+            return False
+        raise
+    return True
+
+
+READS_FILES = _reads_volume_files()
+
+
+def require_volume_files():
+    """Skips a test that reads volume files where this build reads none."""
+    if not READS_FILES:
+        pytest.skip("shellrt built without ITK: it reads no volume files")
+
+
 def write_mha(path, array, spacing, origin):
     """A MetaImage of an int16 (z, y, x) array, written here so that the CLI and the package
     read the very same file."""
@@ -54,6 +77,7 @@ def phantom():
 
 @pytest.fixture(scope="session")
 def phantom_file(tmp_path_factory, phantom):
+    require_volume_files()
     path = tmp_path_factory.mktemp("volumes") / "phantom.mha"
     return write_mha(path, phantom.array.astype(np.int16), phantom.spacing, phantom.origin)
 
@@ -63,6 +87,7 @@ def head_ct():
     """data/head-ct.mha (scripts/fetch-data); skipped without it. Only the head CT: the tests'
     geometry (a detector 300 mm from the isocenter) is the head's, and would lie inside a
     larger CT."""
+    require_volume_files()
     path = ROOT / "data" / "head-ct.mha"
     if not path.is_file():
         pytest.skip("no real CT (scripts/fetch-data writes data/head-ct.mha)")

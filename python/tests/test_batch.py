@@ -12,7 +12,7 @@ import pytest
 
 import shellrt
 import shellrt.batch as batch
-from conftest import write_mha
+from conftest import require_volume_files, write_mha
 
 distributed = pytest.importorskip("distributed")
 
@@ -32,6 +32,7 @@ def client():
 def cts(tmp_path_factory):
     """Two small CTs of different grids (the phantom in HU at two samplings) and a corrupt
     one: a MetaImage cut short in its voxels."""
+    require_volume_files()
     folder = tmp_path_factory.mktemp("cts")
     paths = []
     for name, shape, spacing in (("thorax", (24, 40, 40), (4.0, 4.0, 5.0)),

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import shellrt
+from conftest import READS_FILES, require_volume_files
 
 KW = dict(resolution=(16, 16), sad=400, sid=700, size=300)
 
@@ -17,23 +18,35 @@ def cli_message(cli, *args):
 
 
 def test_missing_file_is_an_input_error(tmp_path):
+    with pytest.raises(OSError):
+        shellrt.Scene.load(str(tmp_path / "none.shell"))
+    require_volume_files()
     with pytest.raises(shellrt.InputError) as e:
         shellrt.read_volume(str(tmp_path / "none.mha"))
     assert isinstance(e.value, OSError) and "no such file" in str(e.value)
-    with pytest.raises(OSError):
-        shellrt.Scene.load(str(tmp_path / "none.shell"))
 
 
 def test_corrupt_files_are_input_errors(tmp_path, phantom):
-    (tmp_path / "bad.mha").write_text("ObjectType = Image\nNDims = 3\nDimSize = 4 4\n")
-    with pytest.raises(shellrt.InputError):
-        shellrt.read_volume(str(tmp_path / "bad.mha"))
     shellrt.Scene(phantom).save(str(tmp_path / "s.shell"))
     data = bytearray((tmp_path / "s.shell").read_bytes())
     data[len(data) // 2] ^= 0xFF
     (tmp_path / "s.shell").write_bytes(bytes(data))
     with pytest.raises(shellrt.InputError):
         shellrt.Scene.load(str(tmp_path / "s.shell"))
+    require_volume_files()
+    (tmp_path / "bad.mha").write_text("ObjectType = Image\nNDims = 3\nDimSize = 4 4\n")
+    with pytest.raises(shellrt.InputError):
+        shellrt.read_volume(str(tmp_path / "bad.mha"))
+
+
+@pytest.mark.skipif(READS_FILES, reason="built with ITK: read_volume reads files")
+def test_a_build_without_itk_refuses_volume_files_in_one_line(tmp_path, phantom):
+    with pytest.raises(RuntimeError, match="built without ITK") as e:
+        shellrt.read_volume(str(tmp_path / "ct.mha"))
+    assert "\n" not in str(e.value) and "shellrt.Volume(array, spacing, origin)" in str(e.value)
+    # Volumes from arrays are whole volumes still.
+    volume = shellrt.Volume(phantom.array.astype(np.int16), phantom.spacing, phantom.origin)
+    assert volume.format == "array" and volume.voxel_type == "int16" and volume.holds_hu
 
 
 @pytest.mark.parametrize("python, flags", [

@@ -199,12 +199,20 @@ def test_opencl_walks_equal_the_hosts_to_float_rounding():
         project(v, rays, SPACING, ORIGIN, opencl=device).backward(y)
         adjoints.append(v.grad)
     assert adjoints[1].dtype == torch.float64
-    # The device walks the rays rounded to float in index space (origins some 30 voxels out, so
-    # chords some 2e-6 voxels off each) and sums terms of both signs: per voxel, errors within
-    # float rounding of the terms' magnitudes plus a few chords' rounding.
+    # The device walks the rays rounded to float in index space and sums terms of both signs:
+    # per voxel, errors within float rounding of the terms' magnitudes plus, for each ray through
+    # it, its chord's rounding: a few float ulps of the ray's reach (its origin's distance from
+    # voxel [0, 0, 0] plus the grid's diagonal, mm, some 60 for these rays) times its weight.
     magnitude = back_project(rays, y.abs(), volume.shape, SPACING, ORIGIN)
     assert float(magnitude.max()) > 1
-    assert bool(((adjoints[1] - adjoints[0]).abs() <= 1e-5 * magnitude + 1e-5).all())
+    diagonal = float(torch.tensor([n * h for n, h in zip(volume.shape[::-1], SPACING)]).norm())
+    reach = (rays[:, :3] - torch.tensor(ORIGIN, dtype=torch.float64)).norm(dim=1) + diagonal
+    one = torch.ones(1, dtype=torch.float64)
+    chords = sum(float(abs(y[r]) * reach[r]) *
+                 (back_project(rays[r:r + 1], one, volume.shape, SPACING, ORIGIN) > 0)
+                 for r in range(len(rays)))
+    bound = 1e-5 * magnitude + 4 * 2.0**-23 * chords
+    assert bool(((adjoints[1] - adjoints[0]).abs() <= bound).all())
     with pytest.raises(ValueError, match="opencl must name"):
         project(volume, rays, SPACING, ORIGIN, opencl="")
     with pytest.raises(RuntimeError, match="OpenCL"):

@@ -349,6 +349,67 @@ TEST_CASE("planner: piecewise-constant volumes and many rays make Shell the choi
     CHECK_THROWS_AS(pipeline::drrs(steps, views, bad), std::invalid_argument);
 }
 
+TEST_CASE("planner: a piecewise-constant volume is counted, not extrapolated, at any tolerance") {
+    // Checkerboards in the body, no noise: at a tolerance the old estimate, extrapolated from a
+    // CT's noise floor (0 here), expected almost no regions, and at 0 it guessed from the runs.
+    const auto board = [](int cell) {
+        return with_bone(
+            [cell](int x, int y, int z) { return (x / cell + y / cell + z / cell) % 2 == 0; });
+    };
+    const volume<float> fine = board(3), coarse = board(12);
+    const std::vector<drr_view> views = views_of(fine);
+    for (double tolerance : {0.0, 0.05}) {
+        CAPTURE(tolerance);
+        planner::request q;
+        q.tolerance = tolerance;
+        // Cells of 3: a run of one value per 3 voxel steps, each crossing dearer than 3 steps on
+        // the scalar backend: the DDA, with no partition made.
+        const dda_structure<density> fine_dda = build_dda(fine);
+        const auto fine_samples = planner::sample_views(fine_dda, views, 1024);
+        const planner::plan f = planner::choose(fine, fine_dda, fine_samples, std::size_t(1e9), q,
+                                                planner::scalar_costs());
+        CHECK(f.structure == planner::structure_kind::dda);
+        CHECK_FALSE(f.lossless);
+        CHECK(f.compared[1].note.find("not partitioned") != std::string::npos);
+        // Cells of 12: the lossless BSP made and counted. Its regions are the BSP's; its
+        // crossings per ray those a Shell over them walks on the same rays.
+        const dda_structure<density> dda = build_dda(coarse);
+        const auto samples = planner::sample_views(dda, views, 1024);
+        const planner::plan p =
+            planner::choose(coarse, dda, samples, std::size_t(1e9), q, planner::scalar_costs());
+        REQUIRE(p.lossless);
+        CHECK(p.structure == planner::structure_kind::shell);
+        const hierarchical_partition bsp =
+            partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(coarse);
+        CHECK(p.lossless->boxes.size() == bsp.boxes.size());
+        const auto shell = build_shell(make_partition<density>(coarse, bsp.boxes));
+        const double walked =
+            scalar::count_walks(shell, planner::detail::some_rays(samples, 128)).regions_per_ray();
+        const double counted = planner::detail::regions_per_ray(coarse.grid, bsp.boxes, samples);
+        CHECK(counted == doctest::Approx(walked).epsilon(0.02));
+        const double estimated =
+            p.compared[1].trace_s / (1e9 * planner::scalar_costs().shell_crossing_s);
+        CHECK(estimated == doctest::Approx(counted).epsilon(1e-9));
+    }
+    // Through the pipeline at a tolerance, planned for many rays: the fine board on the DDA, the
+    // coarse one on Shell over the lossless partition, exact, so no calibration and no bound to
+    // trace. Every body pixel of both equals the oracle.
+    pipeline::request q;
+    q.tolerance = 0.05;
+    const backend_choice scalar(backend_kind::scalar);
+    const pipeline::job on_fine(fine, pipeline::view_sets(views), std::size_t(1e9), q, scalar);
+    const pipeline::drr_result f = pipeline::trace_views(on_fine, views);
+    CHECK(f.chosen.structure == pipeline::structure_kind::dda);
+    CHECK(worst_against_oracle(fine, views, f.images) < 1e-5);
+    const pipeline::job j(coarse, pipeline::view_sets(views), std::size_t(1e9), q, scalar);
+    const pipeline::drr_result r = pipeline::trace_views(j, views);
+    CHECK(r.chosen.structure == pipeline::structure_kind::shell);
+    CHECK(r.chosen.partition.find("piecewise constant") != std::string::npos);
+    CHECK_FALSE(r.chosen.bounded);
+    CHECK(r.chosen.bound_bytes == 0);
+    CHECK(worst_against_oracle(coarse, views, r.images) < 1e-5);
+}
+
 TEST_CASE("pipeline: a job planned once traces other poses, each measured on its own") {
     // Noise over a thin plate: a lossy Shell; the poses traced are not those it was planned on.
     const volume<float> v =

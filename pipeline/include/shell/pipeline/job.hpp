@@ -276,8 +276,18 @@ class job {
     /// lossless BSP the planner estimated, or the request's own; with each region's largest
     /// deviation from its value where it is lossy (the certified bound's values).
     planner::calibrated_partition partition_for(const volume<float>& v, bool planned,
-                                                const std::vector<planner::ray_sample>& samples) {
+                                                const std::vector<planner::ray_sample>& samples,
+                                                const planner::plan* plan) {
         namespace p = partitioners;
+        if (plan && plan->lossless) {
+            // A piecewise-constant volume's lossless BSP, made and counted by the planner: exact,
+            // so it keeps any tolerance without a calibration or a bound.
+            planner::calibrated_partition c;
+            c.regions = *plan->lossless;
+            c.parts = make_partition<density>(v, c.regions.boxes);
+            chosen_.partition = "BSP lossless (piecewise constant: exact at any tolerance)";
+            return c;
+        }
         if (q_.tolerance > 0.0) {
             planner::calibrated_partition c =
                 planner::calibrate(v, samples, q_.planner_request(),
@@ -370,8 +380,9 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
 
     phase = clock::now();
     report_phase(progress, std::string("building the ") + name(structure) + " structure");
+    // A lossless partition needs no bound: nothing is left to certify.
     const bool certified = q.tolerance > 0.0 && q.check == tolerance_check::certified &&
-                           q.query == query_kind::integrals;
+                           q.query == query_kind::integrals && !(plan && plan->lossless);
     auto use_dda = [&] {
         const grid& g =
             v ? v->grid : std::visit([](const auto& s) { return s.parts.grid; }, *scene);
@@ -413,7 +424,8 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
             },
             *scene);
     } else {
-        planner::calibrated_partition c = partition_for(*v, planned, samples);
+        planner::calibrated_partition c =
+            partition_for(*v, planned, samples, plan ? &*plan : nullptr);
         const shell::partition<density>& parts = c.parts;
         r.regions = parts.regions();
         r.voxels_per_region = parts.mean_voxels_per_region();

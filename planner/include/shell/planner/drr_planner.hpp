@@ -27,6 +27,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <memory>
 #include <optional>
 #include <random>
 #include <span>
@@ -197,6 +198,9 @@ struct plan {
     double noise_floor = 0.0; ///< relative error the noise alone costs a ray (1 sd, p99)
     std::vector<estimate> compared;
     std::string why;
+    /// Where the volume is piecewise constant: the lossless BSP the estimate counted, which a
+    /// Shell of this plan is built on (lossless: it keeps any tolerance).
+    std::shared_ptr<const hierarchical_partition> lossless;
 };
 
 namespace detail {
@@ -242,27 +246,50 @@ inline double noise_floor(const dda_structure<density>& dda, const std::vector<r
     return floors[std::min(floors.size() - 1, floors.size() * 99 / 100)];
 }
 
-/// At most 512 rays of each sample, for statistics that need no more.
-inline std::vector<ray> some_rays(const std::vector<ray_sample>& samples) {
+/// At most `each` rays of each sample, for statistics that need no more.
+inline std::vector<ray> some_rays(const std::vector<ray_sample>& samples, std::size_t each = 512) {
     std::vector<ray> rays;
     for (const ray_sample& s : samples) {
-        const std::size_t stride = std::max<std::size_t>(1, s.rays.size() / 512);
+        const std::size_t stride = std::max<std::size_t>(1, s.rays.size() / each);
         for (std::size_t i = 0; i < s.rays.size(); i += stride) rays.push_back(s.rays[i]);
     }
     return rays;
 }
 
-/// The mean number of changes of value along the sampled rays' voxels.
-inline double value_changes_per_ray(const dda_structure<density>& dda,
-                                    const std::vector<ray_sample>& samples) {
-    const std::vector<ray> rays = some_rays(samples);
+/// The mean number of runs of one value along the sampled rays' voxels (a ray that misses the
+/// volume has none), on 128 rays of each sample: a mean, where the region lists of all of them
+/// would take a planned DDA run a tenth of its time.
+template <attribute A>
+double runs_per_ray(const dda_structure<A>& dda, const std::vector<ray_sample>& samples) {
+    const std::vector<ray> rays = some_rays(samples, 128);
     if (rays.empty()) return 0.0;
-    std::size_t changes = 0;
+    std::size_t runs = 0;
     for (const auto& list : scalar::region_lists(dda, rays))
-        for (std::size_t i = 1; i < list.size(); ++i)
-            changes += list[i].attribute != list[i - 1].attribute;
-    return double(changes) / double(rays.size());
+        for (std::size_t i = 0; i < list.size(); ++i)
+            runs += i == 0 || list[i].attribute != list[i - 1].attribute;
+    return double(runs) / double(rays.size());
 }
+
+/// The regions the sampled rays cross in a partition, counted: each ray's runs of one region id
+/// along its voxels (a box is convex, so a ray crosses it once, in one run).
+inline double regions_per_ray(const grid& g, const std::vector<box>& boxes,
+                              const std::vector<ray_sample>& samples) {
+    dda_structure<label> ids{g, std::vector<std::uint32_t>(g.voxel_count())};
+    parallel_for(boxes.size(), [&](std::size_t id) {
+        for_each_voxel(boxes[id], [&](const index3& p) {
+            ids.values[std::size_t(p[0]) +
+                       std::size_t(g.dims[0]) *
+                           (std::size_t(p[1]) + std::size_t(g.dims[1]) * std::size_t(p[2]))] =
+                std::uint32_t(id);
+        });
+    });
+    return runs_per_ray(ids, samples);
+}
+
+/// A volume is piecewise constant, and its lossless partition worth counting rather than
+/// estimating, where at most this share of its body's x-neighbours differ (a CT's noise: about
+/// all of them).
+inline constexpr double piecewise_constant = 0.5;
 
 /// Units of a paper-layout shell region of a cube holding `voxels`.
 inline double units_per_region(double voxels) {
@@ -334,24 +361,65 @@ inline plan choose(const volume<float>& v, const dda_structure<density>& dda,
     p.compared.push_back(exact);
 
     estimate shell{"shell", "", "", 0.0, 0.0, 0.0, true, ""};
-    if (q.tolerance == 0.0) {
-        // Lossless: a ray crosses at least one region per change of value along it, and the
+    // The share of x-neighbours that differ, over the volume and over the body (pairs one of
+    // which holds at least body_value): a CT's air is uniform once converted to attenuation, its
+    // tissue is not.
+    std::size_t equal = 0, pairs = 0, body_equal = 0, body_pairs = 0;
+    const float body = body_value(v);
+    const index3 n = v.grid.dims;
+    for (int z = 0; z < n[2]; ++z)
+        for (int y = 0; y < n[1]; ++y)
+            for (int x = 0; x + 1 < n[0]; ++x, ++pairs) {
+                const float a = v.at(x, y, z), b = v.at(x + 1, y, z);
+                equal += a == b;
+                if (std::max(a, b) >= body) {
+                    ++body_pairs;
+                    body_equal += a == b;
+                }
+            }
+    const double differ = pairs ? 1.0 - double(equal) / double(pairs) : 1.0;
+    const double body_differ = body_pairs ? 1.0 - double(body_equal) / double(body_pairs) : differ;
+    const double runs = body_differ <= detail::piecewise_constant || q.tolerance == 0.0
+                            ? detail::runs_per_ray(dda, samples)
+                            : 0.0;
+    shell.criterion = "lossless";
+    // What finding out costs at least: the partition, and a crossing per run of one value along
+    // each ray (a region holds one value). Where that alone passes the DDA's whole run (a
+    // checkerboard of small cells, or few rays), no partition is made.
+    const double partition_s = voxels * costs.partition_voxel_s;
+    if (body_differ <= detail::piecewise_constant &&
+        partition_s + double(rays) * runs * costs.shell_crossing_s >= exact.total_s()) {
+        shell.build_s = partition_s;
+        shell.trace_s = double(rays) * runs * costs.shell_crossing_s;
+        shell.note = detail::format("piecewise constant, but its partition and %.1f runs of one "
+                                    "value per ray (at least that many crossings) cost more than "
+                                    "the DDA: not partitioned",
+                                    runs);
+    } else if (body_differ <= detail::piecewise_constant) {
+        // A label map, a phantom, a voxelised mesh: its lossless BSP is cheap to make and keeps
+        // any tolerance, so it is made and its regions counted, along the sampled rays too,
+        // instead of extrapolated from a CT's noise; the job builds on this very partition, so
+        // what is left to estimate is the Shell's build and the trace.
+        p.lossless = std::make_shared<const hierarchical_partition>(
+            partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(v));
+        const double regions = double(p.lossless->boxes.size());
+        const double per_ray = detail::regions_per_ray(v.grid, p.lossless->boxes, samples);
+        shell.note = detail::format("piecewise constant (%.0f%% of the body's x-neighbours "
+                                    "differ): the lossless BSP's %.0f regions, %.1f crossed per "
+                                    "ray",
+                                    100.0 * body_differ, regions, per_ray);
+        detail::size_shell(shell, regions, voxels / regions, q.max_memory, costs);
+        shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;
+    } else if (q.tolerance == 0.0) {
+        // Lossless: a ray crosses at least one region per run of one value along it, and the
         // BSP's cuts about double that; regions number about the voxels that differ from their
         // x-neighbour. A CT's noise makes both nearly every voxel.
-        std::size_t equal = 0, pairs = 0;
-        const index3 n = v.grid.dims;
-        for (int z = 0; z < n[2]; ++z)
-            for (int y = 0; y < n[1]; ++y)
-                for (int x = 0; x + 1 < n[0]; ++x, ++pairs)
-                    equal += v.at(x, y, z) == v.at(x + 1, y, z);
-        const double differ = pairs ? 1.0 - double(equal) / double(pairs) : 1.0;
-        const double changes = detail::value_changes_per_ray(dda, samples);
-        const double per_ray = std::min(p.dda_steps_per_ray, 2.0 * (changes + 1.0));
+        const double per_ray = std::min(p.dda_steps_per_ray, 2.0 * runs);
         const double regions = std::max(1.0, voxels * differ);
         shell.criterion = "lossless";
-        shell.note = detail::format("%.0f changes of value per ray, %.0f%% of x-neighbours "
+        shell.note = detail::format("%.0f runs of one value per ray, %.0f%% of x-neighbours "
                                     "differ: about %.0f regions per ray",
-                                    changes, 100.0 * differ, per_ray);
+                                    runs, 100.0 * differ, per_ray);
         shell.build_s = voxels * costs.partition_voxel_s;
         detail::size_shell(shell, regions, voxels / regions, q.max_memory, costs);
         shell.trace_s = double(rays) * per_ray * costs.shell_crossing_s;

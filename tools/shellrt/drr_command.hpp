@@ -280,20 +280,23 @@ inline scene_info read_scene_info(const std::string& path) {
     return out;
 }
 
+/// PREFIX0000: a view's outputs' common stem.
+inline std::string view_stem(const drr_request& q, std::size_t view) {
+    char index[24];
+    std::snprintf(index, sizeof index, "%04zu", view);
+    return q.prefix + index;
+}
+
 /// PREFIX0000.EXT; with labels, one file per view and label: PREFIX0000-label85.EXT.
 inline std::string output_name(const drr_request& q, std::size_t view,
                                std::optional<std::uint32_t> label = {}) {
-    char index[24];
-    std::snprintf(index, sizeof index, "%04zu", view);
     const std::string channel = label ? "-label" + std::to_string(*label) : "";
-    return q.prefix + index + channel + "." + name(q.format);
+    return view_stem(q, view) + channel + "." + name(q.format);
 }
 
 /// PREFIX0000.txt: a view's projection-matrix file, named as plastimatch names it.
 inline std::string camera_name(const drr_request& q, std::size_t view) {
-    char index[24];
-    std::snprintf(index, sizeof index, "%04zu", view);
-    return q.prefix + index + ".txt";
+    return view_stem(q, view) + ".txt";
 }
 
 namespace detail {

@@ -277,10 +277,7 @@ inline double regions_per_ray(const grid& g, const std::vector<box>& boxes,
     dda_structure<label> ids{g, std::vector<std::uint32_t>(g.voxel_count())};
     parallel_for(boxes.size(), [&](std::size_t id) {
         for_each_voxel(boxes[id], [&](const index3& p) {
-            ids.values[std::size_t(p[0]) +
-                       std::size_t(g.dims[0]) *
-                           (std::size_t(p[1]) + std::size_t(g.dims[1]) * std::size_t(p[2]))] =
-                std::uint32_t(id);
+            ids.values[g.linear_index(p[0], p[1], p[2])] = std::uint32_t(id);
         });
     });
     return runs_per_ray(ids, samples);

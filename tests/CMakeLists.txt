@@ -28,7 +28,8 @@ add_executable(shell_tests
     conformance_tests.cpp
     opencl_tests.cpp
     multi_device_tests.cpp
-    planner_tests.cpp)
+    planner_tests.cpp
+    fifth_layout_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 # The conformance suite runs the simd backend on the widest instruction set this CPU has.
 target_link_libraries(shell_tests PRIVATE shell::testing shell::pipeline shell::simd_dispatch

@@ -257,3 +257,52 @@ TEST_CASE("OpenCL: ray gradients and the back projection equal the scalar backen
                         std::invalid_argument);
     }
 }
+
+namespace {
+
+/// A program of `source` built with argument information, as the walks' programs are.
+cl::Program program_of(const std::string& source) {
+    const cl::Device device = opencl_backend::device().device().handle;
+    cl::Program program(cl::Context(device), source);
+    program.build(std::vector<cl::Device>{device}, "-cl-std=CL1.2 -cl-kernel-arg-info");
+    return program;
+}
+
+/// A walk kernel's first eight parameters as kernel_arg names them, then `rest`.
+std::string walk_kernel(const std::string& name, const std::string& output,
+                        const std::string& rest) {
+    return "__kernel void " + name +
+           "(__global const uint* units, __global const uint* unused, __global const float* rays, "
+           "uint n, int4 dims, float4 spacing, __global uint* flags, __global float* " +
+           output + rest + ") { flags[0] = n; }\n";
+}
+
+} // namespace
+
+TEST_CASE("OpenCL: every walk kernel's parameters stand where kernel_arg places them, by name") {
+    // The walks' own programs pass (program() checks each one it builds).
+    opencl::context& c = opencl_backend::device();
+    for (const char* layout : {"paper", "narrow"})
+        CHECK_NOTHROW(opencl::check_kernel_args(c.program("as_float(bits)", layout)));
+    // A kernel laid out as kernel_arg says passes; one whose mode input is misnamed, or whose
+    // output and mode input are swapped, does not.
+    CHECK_NOTHROW(opencl::check_kernel_args(
+        program_of(walk_kernel("good_channels", "output", ", uint channels"))));
+    CHECK_THROWS_WITH_AS(opencl::check_kernel_args(program_of(
+                             walk_kernel("bad_channels", "output", ", uint channel_count"))),
+                         "OpenCL: argument 8 of kernel bad_channels is named channel_count, which "
+                         "opencl::kernel_arg does not place there",
+                         std::logic_error);
+    CHECK_THROWS_WITH_AS(opencl::check_kernel_args(program_of(walk_kernel(
+                             "swapped_visits", "offsets", ", __global const uint* output"))),
+                         doctest::Contains("argument 7 of kernel swapped_visits is named offsets"),
+                         std::logic_error);
+    // bind() refuses an argument where the kernel's parameter at its position has another name:
+    // slot 8 of a channels kernel is not a back projection's weights.
+    cl::Kernel channels(program_of(walk_kernel("good_channels", "output", ", uint channels")),
+                        "good_channels");
+    CHECK_NOTHROW(opencl::bind(channels, opencl::kernel_arg::channel_count, cl_uint(3)));
+    CHECK_THROWS_WITH_AS(opencl::bind(channels, opencl::kernel_arg::weights, cl_uint(3)),
+                         "OpenCL: argument 8 of kernel good_channels is not weights",
+                         std::logic_error);
+}

@@ -159,41 +159,6 @@ void for_each_entry_unit(const grid& g, Visit&& visit) {
     }
 }
 
-/// visit(offset, v) for every unit of the SR of box b (planned with `flags`): the outside voxel v
-/// it stands for, at its offset from the SR's base.
-template <shell_layout Layout, class Visit>
-void for_each_sr_unit(const box& b, std::uint32_t flags, Visit&& visit) {
-    const index3 d = b.extent();
-    if constexpr (Layout::id == SHELL_LAYOUT_PAPER) {
-        // The layer around the box, skipping its interior rows.
-        for (int z = b.lo[2] - 1; z <= b.hi[2] + 1; ++z)
-            for (int y = b.lo[1] - 1; y <= b.hi[1] + 1; ++y) {
-                const bool interior_row =
-                    z >= b.lo[2] && z <= b.hi[2] && y >= b.lo[1] && y <= b.hi[1];
-                for (int x = b.lo[0] - 1; x <= b.hi[0] + 1;
-                     x = (interior_row && x == b.lo[0] - 1) ? b.hi[0] + 1 : x + 1)
-                    visit(shell_unit_offset(x - b.lo[0], y - b.lo[1], z - b.lo[2],
-                                            std::uint32_t(d[0]), std::uint32_t(d[1]),
-                                            std::uint32_t(d[2])),
-                          index3{x, y, z});
-            }
-    } else {
-        const shell_box sb = to_shell_box(b);
-        auto at = [&](int face, const index3& v) {
-            visit(
-                Layout::face_unit(sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1], v[2] - b.lo[2]),
-                v);
-        };
-        for (int face = 0; face < 6; ++face) {
-            const box layer = face_layer(b, face);
-            if ((flags >> face) & 1u)
-                at(face, layer.lo); // one unit stands for the whole layer
-            else
-                for_each_voxel(layer, [&](const index3& v) { at(face, v); });
-        }
-    }
-}
-
 /// The unit that names region `id` of a planned partition (an outside voxel's is outside_unit).
 template <attribute A, shell_layout Layout>
 shell_unit region_unit(const partition<A>& p, const shell_plan<Layout>& plan,
@@ -252,7 +217,7 @@ shell_structure<A, Layout> build_shell(const partition<A>& p, const shell_plan<L
         g, [&](std::uint32_t offset, const index3& v) { put(offset, region_at, v); });
     parallel_for(p.boxes.size(), [&](std::size_t id) {
         const RegionAt at = region_at; // one per region: a lookup may keep a hint
-        detail::for_each_sr_unit<Layout>(
+        Layout::for_each_unit(
             p.boxes[id], plan.regions[id].flags,
             [&](std::uint32_t offset, const index3& v) { put(s.bases[id] + offset, at, v); });
     });
@@ -415,11 +380,11 @@ std::string shell_difference(const partition<A>& p, const shell_plan<Layout>& pl
     });
     parallel_for(p.boxes.size(), [&](std::size_t id) {
         std::uint32_t near = std::uint32_t(id);
-        detail::for_each_sr_unit<Layout>(p.boxes[id], plan.regions[id].flags,
-                                         [&](std::uint32_t offset, const index3& v) {
-                                             if (!holds_right_unit(near, bases[id] + offset, v))
-                                                 note_wrong(bases[id] + offset);
-                                         });
+        Layout::for_each_unit(p.boxes[id], plan.regions[id].flags,
+                              [&](std::uint32_t offset, const index3& v) {
+                                  if (!holds_right_unit(near, bases[id] + offset, v))
+                                      note_wrong(bases[id] + offset);
+                              });
     });
     return first_wrong == plan.cells ? std::string()
                                      : "unit " + std::to_string(first_wrong.load()) + " differs";

@@ -36,7 +36,7 @@
 /// (2(NyNz + NxNz + NxNy) units), so a ray entering from outside also finds its first region with
 /// one read. The SRs of the regions follow in region order. A unit whose voxel lies outside the
 /// grid (an OSU) carries base = SHELL_OUTSIDE: the ray has left the scene. The closed-form offsets
-/// are shell_unit_offset and shell_entry_offset in shell/device/shell_step.h.
+/// are shell_unit_offset and shell_entry_offset in shell/device/unit_layouts.h.
 ///
 /// Three more layouts trade the edges and corners for memory, chosen at compile time beside the
 /// paper's (a shell_structure's second parameter):
@@ -67,7 +67,7 @@
 #pragma once
 
 #include "shell/box.hpp"
-#include "shell/device/shell_step.h"
+#include "shell/device/unit_layouts.h"
 #include "shell/grid.hpp"
 
 #include <array>
@@ -139,6 +139,23 @@ struct layout_base {
         return L::records(1) > 0 ? L::cell_bytes + sizeof(shell_unit) : sizeof(shell_unit);
     }
     static std::uint64_t entry_units(const index3& n) { return detail::face_units(n); }
+    /// visit(offset, v) for every unit of the SR of box b (planned with `flags`): the outside
+    /// voxel v it stands for, at its offset from the SR's base. Here an SR of faces only, a face
+    /// whose flag is set standing as one unit for its whole layer (L::face_unit places each).
+    template <class Visit>
+    static void for_each_unit(const box& b, std::uint32_t flags, Visit&& visit) {
+        const shell_box sb = detail::to_shell_box(b);
+        const auto at = [&](int face, const index3& v) {
+            visit(L::face_unit(sb, flags, face, v[0] - b.lo[0], v[1] - b.lo[1], v[2] - b.lo[2]), v);
+        };
+        for (int face = 0; face < 6; ++face) {
+            const box layer = detail::face_layer(b, face);
+            if ((flags >> face) & 1u)
+                at(face, layer.lo);
+            else
+                for_each_voxel(layer, [&](const index3& v) { at(face, v); });
+        }
+    }
     /// Largest number of units one structure may hold.
     static constexpr std::uint64_t max_units = SHELL_OUTSIDE;
     /// Throws layout_error unless the grid's coordinates fit the packed box fields.
@@ -162,13 +179,30 @@ struct sized_by_extent : layout_base<L> {
     }
 };
 
-/// What a packet walk calls (shell/backends/simd.hpp): layout NAME's lane steps of shell_step.h,
-/// its units' boxes packed as PACKING's, over U lanes (lo, hi, flags, offsets) and I lanes (box
-/// corners, voxels).
-#define SHELL_LAYOUT_LANES(PACKING, NAME)                                                          \
+/// What a walk calls (shell/device/walks.h): layout NAME's functions of shell_step.h, every
+/// one named shell_FUNCTION_NAME there (an OpenCL program picks them by the same names). The
+/// lane functions serve one ray and a packet's lanes: U lanes for lo, hi, flags and offsets, I
+/// lanes for box corners and voxels.
+#define SHELL_LAYOUT_WALK(NAME)                                                                    \
+    static shell_box unit_box(shell_unit u) {                                                      \
+        return shell_unit_box_##NAME(u);                                                           \
+    }                                                                                              \
+    static shell_u32 unit_flags(shell_unit u) {                                                    \
+        return shell_unit_flags_##NAME(u);                                                         \
+    }                                                                                              \
+    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,         \
+                               shell_i32 ry, shell_i32 rz) {                                       \
+        return shell_face_unit_##NAME(b, flags, face, rx, ry, rz);                                 \
+    }                                                                                              \
+    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {                        \
+        return shell_read_unit_##NAME(units, index);                                               \
+    }                                                                                              \
+    static int one_face() {                                                                        \
+        return shell_one_face_##NAME();                                                            \
+    }                                                                                              \
     template <class U, class I>                                                                    \
-    static void corners(U lo, U hi, I* c) {                                                        \
-        shell_unit_corners_##PACKING(lo, hi, c);                                                   \
+    static void unit_corners(U lo, U hi, I* c) {                                                   \
+        shell_unit_corners_##NAME(lo, hi, c);                                                      \
     }                                                                                              \
     template <class U>                                                                             \
     static U flags(U lo, U hi) {                                                                   \
@@ -192,22 +226,25 @@ struct paper_layout : sized_by_extent<paper_layout> {
         return {shell_pack_voxel(b.lo[0], b.lo[1], b.lo[2]),
                 shell_pack_voxel(b.hi[0], b.hi[1], b.hi[2])};
     }
+    /// The whole layer around the box: faces, edges and corners (shell_unit_offset).
+    template <class Visit>
+    static void for_each_unit(const box& b, std::uint32_t, Visit&& visit) {
+        const index3 d = b.extent();
+        for (int z = b.lo[2] - 1; z <= b.hi[2] + 1; ++z)
+            for (int y = b.lo[1] - 1; y <= b.hi[1] + 1; ++y) {
+                // Rows through the box's interior hold only their two ends.
+                const bool interior_row =
+                    z >= b.lo[2] && z <= b.hi[2] && y >= b.lo[1] && y <= b.hi[1];
+                for (int x = b.lo[0] - 1; x <= b.hi[0] + 1;
+                     x = (interior_row && x == b.lo[0] - 1) ? b.hi[0] + 1 : x + 1)
+                    visit(shell_unit_offset(x - b.lo[0], y - b.lo[1], z - b.lo[2],
+                                            std::uint32_t(d[0]), std::uint32_t(d[1]),
+                                            std::uint32_t(d[2])),
+                          index3{x, y, z});
+            }
+    }
 
-    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
-    static shell_box unit_box(shell_unit u) { return shell_unit_box_paper(u); }
-    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_paper(u); }
-    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
-                               shell_i32 ry, shell_i32 rz) {
-        return shell_face_unit_paper(b, flags, face, rx, ry, rz);
-    }
-    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
-        return shell_next_offset_paper(u, b, x);
-    }
-    SHELL_LAYOUT_LANES(paper, paper)
-    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
-        return shell_read_unit_paper(units, index);
-    }
-    static constexpr int one_face() { return 0; }
+    SHELL_LAYOUT_WALK(paper)
 };
 
 /// Faces only: edge and corner exits resolved through zero-length passes. Units pack as the
@@ -222,21 +259,7 @@ struct faces_layout : sized_by_extent<faces_layout> {
         return paper_layout::pack(b, flags);
     }
 
-    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
-    static shell_box unit_box(shell_unit u) { return shell_unit_box_faces(u); }
-    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_faces(u); }
-    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
-                               shell_i32 ry, shell_i32 rz) {
-        return shell_face_unit_faces(b, flags, face, rx, ry, rz);
-    }
-    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
-        return shell_next_offset_faces(u, b, x);
-    }
-    SHELL_LAYOUT_LANES(paper, faces)
-    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
-        return shell_read_unit_faces(units, index);
-    }
-    static constexpr int one_face() { return 1; }
+    SHELL_LAYOUT_WALK(faces)
 };
 
 /// Faces only, a face with one region (or the outside) beyond it stored as one unit.
@@ -265,21 +288,7 @@ struct compressed_layout : layout_base<compressed_layout> {
                 shell_pack_compressed(b.hi[0], b.hi[1], b.hi[2], flags >> 3)};
     }
 
-    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
-    static shell_box unit_box(shell_unit u) { return shell_unit_box_compressed(u); }
-    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_compressed(u); }
-    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
-                               shell_i32 ry, shell_i32 rz) {
-        return shell_face_unit_compressed(b, flags, face, rx, ry, rz);
-    }
-    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
-        return shell_next_offset_compressed(u, b, x);
-    }
-    SHELL_LAYOUT_LANES(compressed, compressed)
-    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
-        return shell_read_unit_compressed(units, index);
-    }
-    static constexpr int one_face() { return 1; }
+    SHELL_LAYOUT_WALK(compressed)
 };
 
 /// The compressed layout's SRs in 4-byte words naming region records (the table after them).
@@ -300,21 +309,7 @@ struct narrow_layout : layout_base<narrow_layout> {
         return compressed_layout::pack(b, flags);
     }
 
-    // What a walk calls (shell/device/walks.h): this layout's functions of shell_step.h.
-    static shell_box unit_box(shell_unit u) { return shell_unit_box_narrow(u); }
-    static shell_u32 unit_flags(shell_unit u) { return shell_unit_flags_narrow(u); }
-    static shell_u32 face_unit(shell_box b, shell_u32 flags, shell_i32 face, shell_i32 rx,
-                               shell_i32 ry, shell_i32 rz) {
-        return shell_face_unit_narrow(b, flags, face, rx, ry, rz);
-    }
-    static shell_u32 next_offset(shell_unit u, shell_box b, shell_exit x) {
-        return shell_next_offset_narrow(u, b, x);
-    }
-    SHELL_LAYOUT_LANES(compressed, narrow)
-    static shell_unit read_unit(const shell_unit* units, shell_u32 index) {
-        return shell_read_unit_narrow(units, index);
-    }
-    static constexpr int one_face() { return 1; }
+    SHELL_LAYOUT_WALK(narrow)
 };
 
 /// What the builder, the walker and a scene file need of a layout policy. `id` is the tag a
@@ -322,7 +317,7 @@ struct narrow_layout : layout_base<narrow_layout> {
 template <class L>
 concept shell_layout = requires(const grid& g, const box& b,
                                 std::uint32_t (*region_at)(const index3&), shell_unit u,
-                                shell_box sb, shell_exit x) {
+                                shell_box sb) {
     { L::id } -> std::convertible_to<int>;
     { L::name } -> std::convertible_to<const char*>;
     { L::entry_units(b.extent()) } -> std::convertible_to<std::uint64_t>;
@@ -332,11 +327,11 @@ concept shell_layout = requires(const grid& g, const box& b,
     { L::least_units(b) } -> std::convertible_to<std::uint64_t>;
     { L::plan(g, b, region_at) } -> std::same_as<region_plan>;
     { L::pack(b, 0u) } -> std::convertible_to<std::array<std::uint32_t, 2>>;
+    L::for_each_unit(b, 0u, [](std::uint64_t, const index3&) {});
     L::check_grid(g);
     { L::unit_box(u) } -> std::same_as<shell_box>;
     { L::unit_flags(u) } -> std::convertible_to<std::uint32_t>;
     { L::face_unit(sb, 0u, 0, 0, 0, 0) } -> std::convertible_to<std::uint32_t>;
-    { L::next_offset(u, sb, x) } -> std::convertible_to<std::uint32_t>;
     { L::read_unit(&u, 0u) } -> std::same_as<shell_unit>;
     { L::one_face() } -> std::convertible_to<int>;
 };
@@ -348,20 +343,21 @@ template <shell_layout... L>
 struct layout_list {};
 using layouts = layout_list<paper_layout, faces_layout, compressed_layout, narrow_layout>;
 
-/// "paper, faces, compressed or narrow".
-inline std::string layout_names() {
+/// "paper, faces, compressed or narrow": the names of a layout list.
+template <class List = layouts>
+std::string layout_names() {
     return []<class... L>(layout_list<L...>) {
         std::string out;
         std::size_t k = 0;
         ((out += (k++ == 0 ? "" : (k == sizeof...(L) ? " or " : ", ")) + std::string(L::name)),
          ...);
         return out;
-    }(layouts{});
+    }(List{});
 }
 
-/// Calls f(std::type_identity<L>{}) with the layout `name` names; throws std::invalid_argument
-/// naming the layouts for any other name.
-template <class F>
+/// Calls f(std::type_identity<L>{}) with the layout of List that `name` names; throws
+/// std::invalid_argument naming the list's layouts for any other name.
+template <class List = layouts, class F>
 decltype(auto) with_layout(const std::string& name, F&& f) {
     return [&]<class First, class... Rest>(layout_list<First, Rest...>) -> decltype(auto) {
         using R = decltype(f(std::type_identity<First>{}));
@@ -370,25 +366,26 @@ decltype(auto) with_layout(const std::string& name, F&& f) {
                 ((name == First::name && (f(std::type_identity<First>{}), true)) || ... ||
                  (name == Rest::name && (f(std::type_identity<Rest>{}), true)));
             if (!found)
-                throw std::invalid_argument("unknown layout " + name + " (" + layout_names() + ")");
+                throw std::invalid_argument("unknown layout " + name + " (" + layout_names<List>() +
+                                            ")");
         } else {
             std::optional<R> out;
             ((name == First::name && (out.emplace(f(std::type_identity<First>{})), true)) || ... ||
              (name == Rest::name && (out.emplace(f(std::type_identity<Rest>{})), true)));
             if (!out)
-                throw std::invalid_argument("unknown layout " + name + " (" + layout_names() + ")");
+                throw std::invalid_argument("unknown layout " + name + " (" + layout_names<List>() +
+                                            ")");
             return R(std::move(*out));
         }
-    }(layouts{});
+    }(List{});
 }
 
-/// Calls f(std::type_identity<L>{}) for each layout, fastest first, until it returns true;
-/// returns whether one did.
-template <class F>
+/// Calls f(std::type_identity<L>{}) for each layout of List, fastest first, until it returns
+/// true; returns whether one did.
+template <class List = layouts, class F>
 bool any_layout(F&& f) {
-    return [&]<class... L>(layout_list<L...>) {
-        return (f(std::type_identity<L>{}) || ...);
-    }(layouts{});
+    return
+        [&]<class... L>(layout_list<L...>) { return (f(std::type_identity<L>{}) || ...); }(List{});
 }
 
 } // namespace shell

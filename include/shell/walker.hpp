@@ -16,9 +16,11 @@
 
 #include <atomic>
 #include <concepts>
+#include <cstddef>
 #include <cstdint>
 #include <span>
 #include <stdexcept>
+#include <vector>
 
 namespace shell {
 
@@ -73,12 +75,38 @@ inline std::uint32_t step_bound(const grid& g) {
     return shell_step_bound(g.dims[0], g.dims[1], g.dims[2]);
 }
 
-/// What a walk counted, with `bytes` as the structure's records weigh: `record` bytes per
-/// per-region read, `extra` per other read (point location, tree nodes).
-inline walk_stats stats_of(const shell_walk_counts& c, std::size_t record, std::size_t extra) {
-    return {c.regions, c.reads, c.passes, c.extra_reads,
-            std::uint64_t(c.reads) * record + std::uint64_t(c.extra_reads) * extra};
+/// What every backend needs to know of a structure type, held once beside the structure
+/// (specialised in shell/walker.hpp, shell/baselines/kdrope.hpp and shell/baselines/dda.hpp):
+///   name     its walks' name ("shell", "kdrope", "dda"), which names their device kernels
+///   layout   the Shell unit layout its device program is built for (paper where it has none)
+///   buffers  its arrays as bytes, in the order a walk takes them (one or two)
+///   stats    what one walk's counts (shell_walk_counts) come to: reads and the bytes they load
+template <class Structure>
+struct structure_traits;
+
+/// What a run's walks came to, from each ray's counts: the totals every backend reports.
+template <class Structure>
+walk_totals totals_of(std::span<const shell_walk_counts> counts) {
+    walk_totals out;
+    out.rays = counts.size();
+    for (const shell_walk_counts& c : counts) out.add(structure_traits<Structure>::stats(c));
+    return out;
 }
+
+/// A Shell structure reads one unit per region crossed (a narrow layout's word and the record it
+/// names) and one per region passed while locating a start inside the grid.
+template <attribute A, class L>
+struct structure_traits<shell_structure<A, L>> {
+    static constexpr const char* name = "shell";
+    static constexpr const char* layout = L::name;
+    static std::vector<std::span<const std::byte>> buffers(const shell_structure<A, L>& s) {
+        return {std::as_bytes(std::span(s.units))};
+    }
+    static walk_stats stats(const shell_walk_counts& c) {
+        return {c.regions, c.reads, c.passes, c.extra_reads,
+                std::uint64_t(c.reads + c.extra_reads) * L::read_bytes()};
+    }
+};
 
 /// What every walk starts from: the validated ray in index space and how it meets the grid.
 struct walk_start {
@@ -153,7 +181,7 @@ shell_walk_counts count_walk(const shell_structure<A, L>& s, const ray& r, Q& q)
 /// Walks a valid ray through s, feeding q. Throws invalid_ray for an invalid ray.
 template <walk_query Q, attribute A, class L>
 walk_stats walk(const shell_structure<A, L>& s, const ray& r, Q& q) {
-    return stats_of(count_walk(s, r, q), L::read_bytes(), L::read_bytes());
+    return structure_traits<shell_structure<A, L>>::stats(count_walk(s, r, q));
 }
 
 } // namespace shell

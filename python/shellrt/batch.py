@@ -14,7 +14,6 @@ cannot be read fails its own views with shellrt's one-line message. See docs/bat
 
 from __future__ import annotations
 
-import argparse
 import collections
 import contextlib
 import json
@@ -31,18 +30,18 @@ from typing import Callable, Optional, Sequence, Union
 import numpy as np
 
 import shellrt
+from shellrt._batch_folder import (MANIFEST, MANIFEST_FORMAT, _check_folder, _done_before,
+                                   _folder_name, _one_line, _read_manifest, _remove_partials,
+                                   _write_atomic, _write_manifest)
+from shellrt._batch_options import FORMATS, _Refusal, _cts, _numbers, _parser
 
 __all__ = ["BatchSummary", "expand_views", "run", "main"]
 
-MANIFEST = "manifest.json"
-MANIFEST_FORMAT = "shellrt.batch/1"
-PARTIAL = ".partial"
 """The suffix of a file still being written: never a finished output, removed by a re-run."""
 
 GEOMETRY_KEYS = ("sad", "sid", "resolution", "size", "normal", "vup", "center", "isocenter",
                  "angles", "start_angle", "angle_step")
 SCENE_KEYS = ("partitioner", "max_deviation", "threshold", "layout", "max_memory", "device")
-FORMATS = ("npy", "raw")
 
 
 @dataclass
@@ -196,40 +195,6 @@ def _source(task: dict):
     return _cache.get(key, load, _budget(task["cache_fraction"]))
 
 
-def _one_line(error: BaseException) -> str:
-    if isinstance(error, OSError) and error.filename is not None and error.strerror:
-        text = f"{error.filename}: {error.strerror}"
-    else:
-        text = " ".join(str(error).split())
-    return text or type(error).__name__
-
-
-def _write_atomic(path: str, data: Callable) -> int:
-    """Writes `data(file)` to a temporary name beside `path`, syncs it and renames it over
-    `path`: a reader (or a re-run) sees the old file or the whole new one, never a part."""
-    folder = os.path.dirname(path)
-    partial = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex[:12]}{PARTIAL}")
-    fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            data(f)
-            f.flush()
-            os.fsync(f.fileno())
-            size = f.tell()
-        os.replace(partial, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(partial)
-        raise
-    # The rename itself is durable only once the folder is synced.
-    dfd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(dfd)
-    finally:
-        os.close(dfd)
-    return size
-
-
 def _image_writer(image: np.ndarray, fmt: str) -> Callable:
     if fmt == "npy":
         return lambda f: np.save(f, image, allow_pickle=False)
@@ -312,65 +277,6 @@ def _trace_task(task: dict) -> list:
 
 
 # --- on the client ----------------------------------------------------------------------------
-
-def _folder_name(path: str) -> str:
-    name = os.path.basename(os.path.normpath(path))
-    for suffix in (".nii.gz", ".mha", ".mhd", ".nrrd", ".nhdr", ".nii", ".inr", ".shell"):
-        if name.lower().endswith(suffix) and len(name) > len(suffix):
-            return name[: -len(suffix)]
-    return name
-
-
-def _read_manifest(path: Path) -> dict:
-    try:
-        manifest = json.loads(path.read_text())
-    except (OSError, ValueError) as error:
-        raise shellrt.InputError(f"{path}: not a readable manifest ({_one_line(error)})")
-    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
-        raise shellrt.InputError(f"{path}: not a {MANIFEST_FORMAT} manifest")
-    return manifest
-
-
-def _write_manifest(path: Path, manifest: dict) -> None:
-    text = json.dumps(manifest, indent=1).encode()
-    _write_atomic(str(path), lambda f: f.write(text))
-
-
-def _done_before(entry: Optional[dict], root: Path) -> bool:
-    if not entry or entry.get("status") != "done":
-        return False
-    out = root / entry["output"]
-    return out.is_file() and out.stat().st_size == entry.get("bytes")
-
-
-def _partial_of(name: str) -> Optional[str]:
-    """The file a partial file was being written for, or None for any other name."""
-    if not (name.startswith(".") and name.endswith(PARTIAL)):
-        return None
-    return name[1:-len(PARTIAL)].rpartition(".")[0]
-
-
-def _check_folder(root: Path, ours: set) -> None:
-    """Refuses a folder holding anything a batch did not write: its manifest, the outputs the
-    manifest lists, and partial files of those (left by a worker killed while writing)."""
-    for folder, _, files in os.walk(root):
-        rel = Path(folder).relative_to(root)
-        for name in files:
-            path = rel / (_partial_of(name) or name)
-            if str(path) != MANIFEST and path.as_posix() not in ours:
-                raise shellrt.OutputError(
-                    f"{root / rel / name}: not written by shellrt.batch; a batch writes into a "
-                    f"new or empty folder, or one it wrote before (with its {MANIFEST})")
-
-
-def _remove_partials(root: Path, folders) -> None:
-    for folder in folders:
-        with contextlib.suppress(FileNotFoundError):
-            for name in os.listdir(root / folder):
-                if _partial_of(name) is not None:
-                    with contextlib.suppress(FileNotFoundError):
-                        os.unlink(root / folder / name)
-
 
 def _connect(client, scheduler, local_workers):
     """The client to send work to, and what to close after the run (none for the caller's)."""
@@ -589,83 +495,6 @@ def _finish(summary: BatchSummary, manifest: dict, path: Path, seconds: float) -
 
 
 # --- the command line -------------------------------------------------------------------------
-
-class _Refusal(Exception):
-    pass
-
-
-def _numbers(text: str, count: Sequence[int], option: str, kind=float):
-    try:
-        values = [kind(v) for v in text.replace(",", " ").split()]
-    except ValueError:
-        values = []
-    if len(values) not in count:
-        raise _Refusal(f"{option} takes {' or '.join(map(str, count))} numbers: {text!r}")
-    return values[0] if len(values) == 1 and 1 in count else values
-
-
-def _cts(args) -> list:
-    cts = list(args.cts)
-    for listing in args.list or []:
-        try:
-            lines = Path(listing).read_text().splitlines()
-        except OSError as error:
-            raise _Refusal(f"{listing}: {error.strerror or _one_line(error)}")
-        # Relative paths in a list are relative to the list's folder.
-        base = Path(listing).parent
-        cts += [str(base / line.strip()) for line in lines
-                if line.strip() and not line.lstrip().startswith("#")]
-    if not cts:
-        raise _Refusal("no CTs: give their paths or --list FILE")
-    return cts
-
-
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="shellrt-batch",
-        description="DRRs of many CTs on a Dask cluster: one file per view under OUTPUT, with "
-                    "a manifest; a re-run skips the views already done. Geometry options as "
-                    "shellrt drr's (plastimatch's names).")
-    p.add_argument("cts", nargs="*", metavar="CT", help="volumes (or .shell scenes)")
-    p.add_argument("--list", action="append", metavar="FILE",
-                   help="a file of CT paths, one a line (# comments)")
-    p.add_argument("-O", "--output", required=True, metavar="FOLDER")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="a running scheduler, tcp://host:8786")
-    where.add_argument("--local-workers", type=int, metavar="N",
-                       help="start a local cluster of N worker processes (default 1)")
-    p.add_argument("--sad", type=float, default=1000.0)
-    p.add_argument("--sid", type=float, default=1500.0)
-    p.add_argument("-r", default="512 512", metavar='"W H"', help="detector pixels")
-    p.add_argument("-z", default="400 400", metavar='"Wmm Hmm"', help="detector size")
-    p.add_argument("-n", default="0 -1 0", metavar='"x y z"', help="isocenter to source")
-    p.add_argument("--vup", default="0 0 1", metavar='"x y z"')
-    p.add_argument("-c", metavar='"c r"', help="detector centre pixel")
-    p.add_argument("-o", metavar='"x y z"', help="isocenter (default the volume's centre)")
-    p.add_argument("-a", type=int, default=1, metavar="N", help="views")
-    p.add_argument("--start-angle", type=float, default=0.0)
-    p.add_argument("-N", type=float, metavar="DEG", help="angle step (default 360 / N)")
-    p.add_argument("--tolerance", type=float, default=0.0)
-    p.add_argument("--structure", default="auto", help="auto, shell or dda")
-    p.add_argument("--hu-conversion", default="auto", help="auto, linear or none")
-    p.add_argument("--mu-water", type=float, default=shellrt.MU_WATER)
-    p.add_argument("-e", action="store_true", help="exp(-integral)")
-    p.add_argument("--backend", default="simd", help="simd (default), scalar or opencl")
-    p.add_argument("--device", default="", help="the OpenCL devices (shellrt drr's --device)")
-    p.add_argument("--partitioner", help="build each CT's Scene once per worker with this "
-                   "partitioner (octree, kdtree, bsp, voxels) and trace its Shell")
-    p.add_argument("--max-deviation", type=float, help="the Scene's bound (default 0: lossless)")
-    p.add_argument("--threshold", type=float, help="the Scene's std-dev threshold instead")
-    p.add_argument("--layout", help="the Scene's Shell layout: paper, faces or compressed")
-    p.add_argument("--format", default="npy", choices=FORMATS)
-    p.add_argument("--views-per-task", type=int, default=1)
-    p.add_argument("--retries", type=int, default=2)
-    p.add_argument("--overwrite", action="store_true",
-                   help="retrace views done before with other parameters")
-    p.add_argument("--json", action="store_true", help="the summary as JSON")
-    return p
-
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)

@@ -63,8 +63,7 @@ __kernel void baseline_probe(__global const kdrope_node* nodes, __global const k
     shell_u32 raised = kdrope_walk(nodes, leaves, r, e, 4, 4, 4, &sink, &c);
     kdrope_leaf l = leaves[leaf];
     shell_box b = shell_unpack_box(l.lo, l.hi);
-    dda_state s = dda_start(r, 0, 0, 0);
-    dda_advance(r, &s);
-    out[i] = (float)sink.sum + (float)raised + (float)dda_exit_t(s) +
-             (float)l.rope[kdrope_face_towards(b, s.x, s.y, s.z)];
+    raised |= dda_walk((__global const shell_u32*)leaves, r, e, 4, 4, 4, &sink, &c);
+    out[i] = (float)sink.sum + (float)raised + (float)c.reads +
+             (float)l.rope[kdrope_face_towards(b, 1, 2, 3)];
 }

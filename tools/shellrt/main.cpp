@@ -2,7 +2,7 @@
 //
 //   shellrt info VOLUME [--json]
 //   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
-//                 [--layout paper|faces|compressed] [--max-memory SIZE] [--device D]
+//                 [--layout paper|faces|compressed|narrow] [--max-memory SIZE] [--device D]
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
 //   shellrt backproject VOLUME --rays FILE --weights FILE -o OUT.mha
@@ -141,8 +141,7 @@ int main(int argc, char** argv) {
     std::vector<double> bench_tolerances;
     bench->add_option("--tolerance", bench_tolerances,
                       "tolerances on the DRR views' body rays, calibrated (repeatable)");
-    bench
-        ->add_option("--layout", bo.layouts, "Shell unit layouts: paper, faces, compressed, narrow")
+    bench->add_option("--layout", bo.layouts, "Shell unit layouts: " + shell::layout_names())
         ->check(CLI::IsMember(layout_choices()))
         ->capture_default_str();
     bench->add_option("--rays", bo.rays, "ray counts of the paper's sets (repeatable)")

@@ -176,49 +176,50 @@ SHELL_FN float shell_world_length(shell_ray_record r, float4 spacing) {
     }
 
 /// The six entry points of one structure's walk: NAME_integrals, NAME_counts, NAME_visits,
-/// NAME_hits, NAME_channels, NAME_gradients. Their parameters stand in the order of opencl::kernel_arg (opencl.hpp), which the
-/// host binds them by: the structure's two buffers, the rays, their count, the grid's size and
-/// spacing, the flag word, the output, then the inputs of the mode.
+/// NAME_hits, NAME_channels, NAME_gradients. Their parameters stand at the positions and carry the
+/// names of opencl::kernel_arg (shell/backends/opencl/device_traits.hpp), by which the host binds
+/// them and checks each program it builds: the structure's two buffers, the rays, their count,
+/// the grid's size and spacing, the flag word, the output, then the inputs of the mode.
 #define SHELL_WALK_PREFIX(NAME)                                                                    \
     SHELL_PARAMS_##NAME, __global const shell_ray_record *rays, uint n, int4 dims, float4 spacing, \
         __global uint *flags
 #define SHELL_WALK_KERNELS(NAME)                                                                   \
-    __kernel void NAME##_integrals(SHELL_WALK_PREFIX(NAME), __global float* integrals) {           \
+    __kernel void NAME##_integrals(SHELL_WALK_PREFIX(NAME), __global float* output) {              \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_INTEGRALS, i, 0, 0);                             \
         shell_walk_counts c = {0, 0, 0, 0};                                                        \
         shell_ray_record r = rays[i];                                                              \
         SHELL_RUN_WALK(NAME, r, &s, &c)                                                            \
-        integrals[i] = (float)s.sum * shell_world_length(r, spacing);                              \
+        output[i] = (float)s.sum * shell_world_length(r, spacing);                                 \
     }                                                                                              \
-    __kernel void NAME##_counts(SHELL_WALK_PREFIX(NAME), __global shell_walk_counts* counts) {     \
+    __kernel void NAME##_counts(SHELL_WALK_PREFIX(NAME), __global shell_walk_counts* output) {     \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_COUNTS, i, 0, 0);                                \
         shell_walk_counts c = {0, 0, 0, 0};                                                        \
         SHELL_RUN_WALK(NAME, rays[i], &s, &c)                                                      \
-        counts[i] = c;                                                                             \
+        output[i] = c;                                                                             \
     }                                                                                              \
-    __kernel void NAME##_visits(SHELL_WALK_PREFIX(NAME), __global shell_visit_record* visits,      \
+    __kernel void NAME##_visits(SHELL_WALK_PREFIX(NAME), __global shell_visit_record* output,      \
                                 __global const uint* offsets) {                                    \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
-        shell_sink s = shell_sink_open(SHELL_MODE_VISITS, i, offsets, visits);                     \
+        shell_sink s = shell_sink_open(SHELL_MODE_VISITS, i, offsets, output);                     \
         shell_walk_counts c = {0, 0, 0, 0};                                                        \
         SHELL_RUN_WALK(NAME, rays[i], &s, &c)                                                      \
     }                                                                                              \
-    __kernel void NAME##_hits(SHELL_WALK_PREFIX(NAME), __global shell_hit_record* hits,            \
+    __kernel void NAME##_hits(SHELL_WALK_PREFIX(NAME), __global shell_hit_record* output,          \
                               __global const shell_triangle* triangles,                            \
                               __global const uint* list_offsets, __global const uint* list_items,  \
-                              int any) {                                                           \
+                              int any_hit) {                                                       \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_HITS, i, 0, 0);                                  \
         s.triangles = triangles;                                                                   \
         s.list_offsets = list_offsets;                                                             \
         s.list_items = list_items;                                                                 \
-        s.any = any;                                                                               \
+        s.any = any_hit;                                                                           \
         s.hit.best.triangle = SHELL_NO_TRIANGLE;                                                   \
         s.hit.best.t = INFINITY;                                                                   \
         s.hit.best.u = s.hit.best.v = 0;                                                           \
@@ -229,15 +230,15 @@ SHELL_FN float shell_world_length(shell_ray_record r, float4 spacing) {
         h.t = h.triangle == SHELL_NO_TRIANGLE ? INFINITY : (float)s.hit.best.t;                    \
         h.u = h.triangle == SHELL_NO_TRIANGLE ? 0.0f : (float)s.hit.best.u;                        \
         h.v = h.triangle == SHELL_NO_TRIANGLE ? 0.0f : (float)s.hit.best.v;                        \
-        hits[i] = h;                                                                               \
+        output[i] = h;                                                                             \
     }                                                                                              \
-    __kernel void NAME##_channels(SHELL_WALK_PREFIX(NAME), __global float* lengths,                \
+    __kernel void NAME##_channels(SHELL_WALK_PREFIX(NAME), __global float* output,                 \
                                   uint channels) {                                                 \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_CHANNELS, i, 0, 0);                              \
         s.channels = channels;                                                                     \
-        s.lengths = lengths + (size_t)i * channels;                                                \
+        s.lengths = output + (size_t)i * channels;                                                 \
         for (uint k = 0; k < channels; ++k) s.lengths[k] = 0.0f;                                   \
         shell_ray_record r = rays[i];                                                              \
         s.scale = shell_world_length(r, spacing);                                                  \
@@ -245,7 +246,8 @@ SHELL_FN float shell_world_length(shell_ray_record r, float4 spacing) {
         SHELL_RUN_WALK(NAME, r, &s, &c)                                                            \
         if (s.run.channel < channels) shell_sink_add_run(&s, s.run);                               \
     }                                                                                              \
-    __kernel void NAME##_gradients(SHELL_WALK_PREFIX(NAME), __global shell_gradient_record* out) { \
+    __kernel void NAME##_gradients(SHELL_WALK_PREFIX(NAME),                                        \
+                                   __global shell_gradient_record* output) {                       \
         uint i = get_global_id(0);                                                                 \
         if (i >= n) return;                                                                        \
         shell_sink s = shell_sink_open(SHELL_MODE_GRADIENTS, i, 0, 0);                             \
@@ -260,7 +262,7 @@ SHELL_FN float shell_world_length(shell_ray_record r, float4 spacing) {
         }                                                                                          \
         g.d_t_min = (float)s.gradient.d_t_min;                                                     \
         g.d_t_max = (float)s.gradient.d_t_max;                                                     \
-        out[i] = g;                                                                                \
+        output[i] = g;                                                                             \
     }
 
 SHELL_WALK_KERNELS(shell)
@@ -268,14 +270,14 @@ SHELL_WALK_KERNELS(kdrope)
 SHELL_WALK_KERNELS(dda)
 
 /// The adjoint of dda_integrals: adds weights[i] x ray i's world length in each voxel into the
-/// float voxels of `volume` (x fastest; the DDA's handles are voxels), which the host zeroes.
-__kernel void dda_back_project(SHELL_WALK_PREFIX(dda), __global volatile uint* volume,
+/// float voxels of `output` (x fastest; the DDA's handles are voxels), which the host zeroes.
+__kernel void dda_back_project(SHELL_WALK_PREFIX(dda), __global volatile uint* output,
                                __global const float* weights) {
     uint i = get_global_id(0);
     if (i >= n) return;
     shell_sink s = shell_sink_open(SHELL_MODE_BACK_PROJECT, i, 0, 0);
     shell_ray_record r = rays[i];
-    s.volume = volume;
+    s.volume = output;
     s.weight = weights[i] * shell_world_length(r, spacing);
     shell_walk_counts c = {0, 0, 0, 0};
     SHELL_RUN_WALK(dda, r, &s, &c)

@@ -7,7 +7,9 @@
 #include "shell/ray.hpp"
 #include "shell/walker.hpp"
 
+#include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 namespace shell {
@@ -48,9 +50,23 @@ shell_walk_counts count_walk(const dda_structure<A>& s, const ray& r, Q& q) {
     return count_walk(s, start_walk(s.grid, r, q), q);
 }
 
+/// A 3D-DDA walk reads one 4-byte voxel per region.
+template <attribute A>
+struct structure_traits<dda_structure<A>> {
+    static constexpr const char* name = "dda";
+    static constexpr const char* layout = paper_layout::name;
+    static std::vector<std::span<const std::byte>> buffers(const dda_structure<A>& s) {
+        return {std::as_bytes(std::span(s.values))};
+    }
+    static walk_stats stats(const shell_walk_counts& c) {
+        return {c.regions, c.reads, c.passes, c.extra_reads,
+                std::uint64_t(c.reads) * sizeof(std::uint32_t)};
+    }
+};
+
 template <walk_query Q, attribute A>
 walk_stats walk(const dda_structure<A>& s, const ray& r, Q& q) {
-    return stats_of(count_walk(s, r, q), sizeof(std::uint32_t), 0);
+    return structure_traits<dda_structure<A>>::stats(count_walk(s, r, q));
 }
 
 } // namespace shell

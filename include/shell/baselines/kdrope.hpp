@@ -15,7 +15,9 @@
 #include "shell/walker.hpp"
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
+#include <span>
 #include <stdexcept>
 #include <vector>
 
@@ -131,15 +133,26 @@ shell_walk_counts count_walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
     return count_walk(s, start_walk(s.grid, r, q), q);
 }
 
-/// Walks a valid ray through s, feeding q. Reads count leaves and nodes; bytes weigh a leaf
-/// read as the whole 48-byte leaf.
+/// A Kd-rope walk reads leaves and, descending from a rope, nodes: both count as reads. A leaf
+/// read loads its 16-byte head and one 4-byte rope, a node read its 8 bytes.
+template <attribute A>
+struct structure_traits<kdrope_structure<A>> {
+    static constexpr const char* name = "kdrope";
+    static constexpr const char* layout = paper_layout::name;
+    static std::vector<std::span<const std::byte>> buffers(const kdrope_structure<A>& s) {
+        return {std::as_bytes(std::span(s.nodes)), std::as_bytes(std::span(s.leaves))};
+    }
+    static walk_stats stats(const shell_walk_counts& c) {
+        return {c.regions, c.reads + c.extra_reads, c.passes, 0,
+                std::uint64_t(c.reads) * (16 + sizeof(shell_u32)) +
+                    std::uint64_t(c.extra_reads) * sizeof(kdrope_node)};
+    }
+};
+
+/// Walks a valid ray through s, feeding q.
 template <walk_query Q, attribute A>
 walk_stats walk(const kdrope_structure<A>& s, const ray& r, Q& q) {
-    const shell_walk_counts c = count_walk(s, r, q);
-    walk_stats stats = stats_of(c, sizeof(kdrope_leaf), sizeof(kdrope_node));
-    stats.reads += c.extra_reads;
-    stats.locate_reads = 0;
-    return stats;
+    return structure_traits<kdrope_structure<A>>::stats(count_walk(s, r, q));
 }
 
 } // namespace shell

@@ -13,12 +13,6 @@
 
 #include "shell/device/shell_step.h"
 
-typedef struct {
-    shell_i32 x, y, z;
-    shell_real tx, ty, tz;    ///< parameter of the next plane on each axis
-    shell_real tx2, ty2, tz2; ///< and of the plane after it
-} dda_state;
-
 /// The parameter of the plane `planes` planes after the one a ray along d reaches first from
 /// voxel v (0: that one, as shell_axis_exit finds it); +inf where the ray does not move along d.
 SHELL_LANES_TEMPLATE
@@ -28,27 +22,9 @@ SHELL_FN shell_real dda_plane_after(shell_real o, shell_real d, shell_real inv, 
     return shell_axis_exit(o, d, inv, ahead, ahead);
 }
 
-SHELL_FN dda_state dda_start(shell_index_ray r, shell_i32 x, shell_i32 y, shell_i32 z) {
-    dda_state s;
-    s.x = x;
-    s.y = y;
-    s.z = z;
-    s.tx = dda_plane_after(r.ox, r.dx, r.ix, x, 0);
-    s.ty = dda_plane_after(r.oy, r.dy, r.iy, y, 0);
-    s.tz = dda_plane_after(r.oz, r.dz, r.iz, z, 0);
-    s.tx2 = dda_plane_after(r.ox, r.dx, r.ix, x, 1);
-    s.ty2 = dda_plane_after(r.oy, r.dy, r.iy, y, 1);
-    s.tz2 = dda_plane_after(r.oz, r.dz, r.iz, z, 1);
-    return s;
-}
-
 SHELL_LANES_TEMPLATE
 SHELL_FN shell_real dda_exit_of(shell_real tx, shell_real ty, shell_real tz) {
     return shell_min(tx, shell_min(ty, tz));
-}
-
-SHELL_FN shell_real dda_exit_t(dda_state s) {
-    return dda_exit_of(s.tx, s.ty, s.tz);
 }
 
 /// One axis of a step that leaves the voxel at t: where this axis's plane is the one reached, the
@@ -68,14 +44,6 @@ SHELL_FN SHELL_MASK(shell_real)
     *t_after = shell_select(
         on, ((shell_real)(*v + shell_select(up, (shell_i32)2, (shell_i32)-1)) - o) * inv, *t_after);
     return on;
-}
-
-/// Moves to the next voxel, leaving at t = dda_exit_t(*s).
-SHELL_FN void dda_advance(shell_index_ray r, dda_state* s) {
-    shell_real t = dda_exit_t(*s);
-    dda_axis_advance(r.ox, r.dx, r.ix, t, &s->x, &s->tx, &s->tx2);
-    dda_axis_advance(r.oy, r.dy, r.iy, t, &s->y, &s->ty, &s->ty2);
-    dda_axis_advance(r.oz, r.dz, r.iz, t, &s->z, &s->tz, &s->tz2);
 }
 
 #endif

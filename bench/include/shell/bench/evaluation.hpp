@@ -345,10 +345,12 @@ inline evaluation evaluate(shell::volume<float> mu, const std::string& scene, co
             if (!r.structure->layout.empty()) {
                 r.vs_kdrope = kernel_of(r, [](const candidate& c) { return c.name == "Kd-rope"; }) /
                               r.kernel_s;
-                if (r.structure->layout != "paper")
-                    r.vs_paper =
-                        kernel_of(r, [](const candidate& c) { return c.layout == "paper"; }) /
-                        r.kernel_s;
+                if (r.structure->layout != shell::paper_layout::name)
+                    r.vs_paper = kernel_of(r,
+                                           [](const candidate& c) {
+                                               return c.layout == shell::paper_layout::name;
+                                           }) /
+                                 r.kernel_s;
             }
             // A bound is no image: its error against the DDA means nothing.
             if (!rc.drr || r.structure->name == "Shell bound") continue;

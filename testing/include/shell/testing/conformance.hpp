@@ -21,7 +21,9 @@
 #include <boost/hana.hpp>
 #include <doctest/doctest.h>
 
+#include <array>
 #include <cmath>
+#include <cstddef>
 #include <limits>
 #include <optional>
 #include <tuple>
@@ -38,14 +40,31 @@ concept partitioner_policy = requires {
 }
 &&partitioner<decltype(P::make())>;
 
+namespace detail {
+/// "shell" for the paper layout, "shell (NAME)" for another.
+template <shell_layout L>
+constexpr std::array<char, 32> shell_policy_name() {
+    std::array<char, 32> out{};
+    std::size_t k = 0;
+    const auto put = [&](const char* text) {
+        for (; *text; ++text) out[k++] = *text;
+    };
+    put("shell");
+    if (L::id != SHELL_LAYOUT_PAPER) {
+        put(" (");
+        put(L::name);
+        put(")");
+    }
+    return out;
+}
+} // namespace detail
+
 /// Structure policies: each builds its structure over a scene's partition (nullopt where it
 /// cannot serve it: the Kd-rope needs a split tree).
 template <shell_layout L>
 struct shell_layout_policy {
-    static constexpr const char* name =
-        L::id == SHELL_LAYOUT_PAPER
-            ? "shell"
-            : (L::id == SHELL_LAYOUT_FACES ? "shell (faces)" : "shell (compressed)");
+    static constexpr std::array<char, 32> name_text = detail::shell_policy_name<L>();
+    static constexpr const char* name = name_text.data();
     template <attribute A>
     static std::optional<shell_structure<A, L>> build(const scene<A>& s) {
         if constexpr (std::is_same_v<L, paper_layout>)
@@ -120,12 +139,16 @@ constexpr auto combinations() {
 
 /// The policies a suite runs over unless told otherwise.
 using all_attributes = boost::hana::tuple<boost::hana::type<density>, boost::hana::type<label>>;
-using all_structures =
-    boost::hana::tuple<boost::hana::type<shell_policy>,
-                       boost::hana::type<shell_layout_policy<faces_layout>>,
-                       boost::hana::type<shell_layout_policy<compressed_layout>>,
-                       boost::hana::type<shell_layout_policy<narrow_layout>>,
-                       boost::hana::type<kdrope_policy>, boost::hana::type<dda_policy>>;
+/// Shell in every layout (shell::layouts), the Kd-rope and the 3D-DDA.
+template <class Layouts>
+struct structures_over;
+template <class... L>
+struct structures_over<layout_list<L...>> {
+    using type =
+        boost::hana::tuple<boost::hana::type<shell_layout_policy<L>>...,
+                           boost::hana::type<kdrope_policy>, boost::hana::type<dda_policy>>;
+};
+using all_structures = structures_over<layouts>::type;
 using scalar_only = boost::hana::tuple<boost::hana::type<scalar_backend>>;
 
 /// Every meaningful combination of the given policies, as the std::tuple doctest applies.

@@ -22,6 +22,7 @@
 #include "shell/backend.hpp"
 #include "shell/backends/opencl/device_traits.hpp"
 #include "shell/backends/opencl/devices.hpp"
+#include "shell/backends/opencl/session.hpp"
 #include "shell/backends/opencl/walks_source.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
@@ -57,144 +58,6 @@
 #include <vector>
 
 namespace shell::opencl {
-
-namespace detail {
-struct session;
-} // namespace detail
-
-/// Rays on the device for one grid, in batches that respect the device's largest allocation.
-class device_rays {
-  public:
-    std::size_t size() const { return count_; }
-    const shell::grid& grid() const { return grid_; }
-    /// Device seconds the upload took.
-    double upload_seconds() const { return upload_s_; }
-    /// Host seconds spent validating the rays and taking them to index space.
-    double prepare_seconds() const { return prepare_s_; }
-
-  private:
-    friend struct detail::session;
-    template <class>
-    friend class resident;
-    struct batch {
-        cl::Buffer buffer;
-        std::size_t first = 0;
-        std::size_t count = 0;
-    };
-    std::vector<batch> batches_;
-    std::size_t count_ = 0;
-    shell::grid grid_;
-    double upload_s_ = 0.0;
-    double prepare_s_ = 0.0;
-};
-
-/// A mesh scene's triangles and object lists on one device, for first-hit walks. It holds its
-/// buffers and the grid they lie on, not the scene.
-class device_mesh {
-  public:
-    const shell::grid& grid() const { return grid_; }
-    std::size_t bytes() const { return bytes_; }
-
-  private:
-    friend struct detail::session;
-    template <class>
-    friend class resident;
-    shell::grid grid_;
-    cl::Buffer triangles_, offsets_, items_;
-    std::size_t bytes_ = 0;
-};
-
-namespace detail {
-
-/// What a context shares with the structures uploaded through it: the device, its OpenCL context
-/// and queue, the launch shape. Each holds it by shared_ptr, so that a resident structure keeps
-/// its device's queue whatever the order of destruction.
-struct session {
-    device_info device;
-    cl::Context context;
-    cl::CommandQueue queue;
-    std::size_t work_group_size = 0;
-
-    /// A buffer of `bytes`, refused with the numbers when the device cannot hold it.
-    cl::Buffer allocate(std::size_t bytes, const std::string& what) {
-        if (bytes > device.max_allocation || bytes > device.global_memory)
-            throw error("OpenCL: " + what + " needs " + std::to_string(bytes >> 20) + " MiB; " +
-                        device.name + " allocates at most " +
-                        std::to_string(device.max_allocation >> 20) + " MiB at once");
-        return checked("allocating " + std::to_string(bytes) + " bytes for " + what, [&] {
-            return cl::Buffer(context, CL_MEM_READ_WRITE, std::max<std::size_t>(bytes, 1));
-        });
-    }
-
-    /// A buffer holding `bytes`, with the device seconds the copy took added to *seconds.
-    cl::Buffer put(std::span<const std::byte> bytes, const std::string& what,
-                   double* seconds = nullptr) {
-        cl::Buffer buffer = allocate(bytes.size(), what);
-        checked("uploading " + what, [&] {
-            if (bytes.empty()) return;
-            cl::Event done;
-            queue.enqueueWriteBuffer(buffer, CL_TRUE, 0, bytes.size(), bytes.data(), nullptr,
-                                     &done);
-            if (seconds) *seconds += event_seconds(done);
-        });
-        return buffer;
-    }
-
-    device_mesh upload_mesh(const mesh_scene& s) {
-        device_mesh out;
-        out.grid_ = s.grid;
-        auto put_part = [&](cl::Buffer& buffer, std::span<const std::byte> bytes,
-                            const char* what) {
-            buffer = put(bytes, what);
-            out.bytes_ += bytes.size();
-        };
-        put_part(out.triangles_, std::as_bytes(std::span(s.triangles)), "the mesh's triangles");
-        put_part(out.offsets_, std::as_bytes(std::span(s.lists.offsets)),
-                 "the object list offsets");
-        put_part(out.items_, std::as_bytes(std::span(s.lists.items)), "the object lists");
-        return out;
-    }
-
-    /// Validates the rays, takes them to the grid's index space and copies them to the device.
-    template <class T>
-    device_rays upload_rays(std::span<const basic_ray<T>> rays, const grid& g) {
-        const auto start = std::chrono::steady_clock::now();
-        require_valid_rays(rays);
-        std::vector<shell_ray_record> records(rays.size());
-        std::atomic<std::size_t> first_bad{rays.size()};
-        std::string problem;
-        std::mutex problem_mutex;
-        parallel_for(rays.size(), [&](std::size_t i) {
-            try {
-                records[i] = float_record(g, rays[i]);
-            } catch (const invalid_ray& e) {
-                const std::lock_guard lock(problem_mutex);
-                if (i < first_bad) {
-                    first_bad = i;
-                    problem = e.what();
-                }
-            }
-        });
-        if (first_bad < rays.size())
-            throw invalid_ray("ray " + std::to_string(first_bad.load()) + " is " + problem);
-        device_rays out;
-        out.count_ = rays.size();
-        out.grid_ = g;
-        out.prepare_s_ =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-        const std::size_t per_batch = std::size_t(std::min<std::uint64_t>(
-            device.max_allocation / sizeof(shell_ray_record), std::uint64_t(1) << 24));
-        for (std::size_t first = 0; first < rays.size(); first += per_batch) {
-            const std::size_t count = std::min(per_batch, rays.size() - first);
-            const cl::Buffer buffer = put(std::as_bytes(std::span(records).subspan(first, count)),
-                                          "a batch of rays", &out.upload_s_);
-            out.batches_.push_back({buffer, first, count});
-        }
-        return out;
-    }
-};
-
-} // namespace detail
 
 template <class Structure>
 class resident;
@@ -263,7 +126,9 @@ class context {
         cl::Program program =
             checked("creating the program", [&] { return cl::Program(session_->context, source); });
         try {
-            program.build(std::vector<cl::Device>{device().handle}, build_options().c_str());
+            // Argument information, for check_kernel_args and bind().
+            program.build(std::vector<cl::Device>{device().handle},
+                          (build_options() + " -cl-kernel-arg-info").c_str());
         } catch (const cl::Error& e) {
             std::string log;
             try {
@@ -277,6 +142,7 @@ class context {
         compile_s_ +=
             std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
         check_layout(program);
+        check_kernel_args(program);
         dump_binary(program, layout, decode);
         return programs_.emplace(key, std::move(program)).first->second;
     }
@@ -361,7 +227,7 @@ class context {
 /// context needs to outlive it.
 template <class Structure>
 class resident {
-    using traits = device_traits<Structure>;
+    using traits = structure_traits<Structure>;
     using A = typename Structure::attribute_type;
 
   public:
@@ -370,7 +236,7 @@ class resident {
         program_ = c.program(device_attribute<A>::decode, traits::layout);
         for (std::span<const std::byte> bytes : traits::buffers(*structure_)) {
             buffers_.push_back(
-                session_->put(bytes, std::string(traits::kernels) + " structure", &upload_s_));
+                session_->put(bytes, std::string(traits::name) + " structure", &upload_s_));
             bytes_ += bytes.size();
         }
         // Kernels take two structure buffers; a one-buffer structure's second is a placeholder.
@@ -479,11 +345,7 @@ class resident {
 
     /// walk_counts summed as count_walks sums them.
     static walk_totals totals(std::span<const shell_walk_counts> counts) {
-        walk_totals out;
-        out.rays = counts.size();
-        for (const shell_walk_counts& c : counts)
-            out.add({c.regions, c.reads, c.passes, c.extra_reads, traits::bytes(c)});
-        return out;
+        return totals_of<Structure>(counts);
     }
 
     /// The regions each ray crosses with positive length, in region ids (as scalar::region_lists).
@@ -568,9 +430,10 @@ class resident {
     /// The kernel `suffix` with every argument but its output and its mode's inputs bound, and
     /// the flag word cleared.
     cl::Kernel kernel(const char* suffix, const device_rays::batch& b) {
-        cl::Kernel k(program_, (std::string(traits::kernels) + suffix).c_str());
-        k.setArg(static_cast<cl_uint>(kernel_arg::structure), buffers_[0]);
-        k.setArg(static_cast<cl_uint>(kernel_arg::structure) + 1, buffers_[1]);
+        cl::Kernel k(program_, (std::string(traits::name) + suffix).c_str());
+        const cl_uint structure = kernel_arg_at(kernel_arg::structure).position;
+        k.setArg(structure, buffers_[0]);
+        k.setArg(structure + 1, buffers_[1]);
         bind(k, kernel_arg::rays, b.buffer);
         bind(k, kernel_arg::ray_count, cl_uint(b.count));
         bind(k, kernel_arg::grid_dims, dims_);
@@ -603,7 +466,7 @@ class resident {
             throw error("OpenCL: these rays were uploaded for another grid");
         last_ = timing{rays.upload_seconds(), 0.0, 0.0};
         for (const auto& b : rays.batches_) {
-            checked(std::string("running ") + traits::kernels + suffix, [&] {
+            checked(std::string("running ") + traits::name + suffix, [&] {
                 const std::size_t bytes = b.count * per_ray * sizeof(T);
                 cl::Buffer results = session_->allocate(bytes, "results");
                 cl::Kernel k = kernel(suffix, b);
@@ -630,7 +493,7 @@ class resident {
             session_->queue.enqueueReadBuffer(flags_, CL_TRUE, 0, sizeof flags, &flags);
         });
         if (flags & SHELL_FLAG_STEP_BOUND)
-            throw std::logic_error(std::string(traits::kernels) +
+            throw std::logic_error(std::string(traits::name) +
                                    " device walk exceeded its step bound");
         if (flags & SHELL_FLAG_DEGENERATE_RAY)
             throw invalid_ray("invalid ray: a direction vanishes at the device's float precision");

@@ -122,16 +122,7 @@ std::vector<shell_walk_counts> walk_counts(const Structure& s, std::span<const r
 /// Walks every ray once, counting regions visited, reads and bytes read.
 template <class Structure>
 walk_totals count_walks(const Structure& s, std::span<const ray> rays) {
-    require_valid(rays);
-    std::vector<walk_stats> stats(rays.size());
-    parallel_for(rays.size(), [&](std::size_t i) {
-        path_integral<typename Structure::attribute_type> q;
-        stats[i] = walk(s, rays[i], q);
-    });
-    walk_totals totals;
-    totals.rays = rays.size();
-    for (const walk_stats& w : stats) totals.add(w);
-    return totals;
+    return totals_of<Structure>(walk_counts(s, rays));
 }
 
 /// A structure held for the scalar backend: a model of shell::backend.

@@ -12,6 +12,7 @@ import pytest
 
 import shellrt
 import shellrt.batch as batch
+from shellrt._batch_folder import PARTIAL
 from conftest import require_volume_files, write_mha
 
 distributed = pytest.importorskip("distributed")
@@ -74,7 +75,7 @@ def test_views_equal_a_single_process_run_bit_for_bit(client, cts, tmp_path):
     # Each worker read each CT at most once, however many of its views it traced.
     loads = client.run(lambda: batch._cache.loads)
     assert sum(loads.values()) <= len(loads) * len(good)
-    assert not [p for p in out.rglob("*") if p.name.endswith(batch.PARTIAL)]
+    assert not [p for p in out.rglob("*") if p.name.endswith(PARTIAL)]
 
 
 def test_planned_views_and_scenes_equal_shellrt_drr(client, cts, tmp_path):
@@ -201,7 +202,7 @@ def test_a_worker_killed_mid_run_loses_nothing(client, cts, tmp_path):
         expected = shellrt.drr(shellrt.read_volume(path), **geometry, structure="dda")
         for k, image in enumerate(outputs(tmp_path / "out", name, geometry["angles"])):
             assert same_bits(image, expected.images[k])
-    assert not [p for p in (tmp_path / "out").rglob("*") if p.name.endswith(batch.PARTIAL)]
+    assert not [p for p in (tmp_path / "out").rglob("*") if p.name.endswith(PARTIAL)]
     # The nanny restarts the killed worker; later tests get two workers again.
     client.wait_for_workers(2, timeout=30)
     deadline = time.monotonic() + 30

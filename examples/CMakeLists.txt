@@ -30,11 +30,11 @@ shell_example(shell_bench bench.cpp shell::scalar shell::cgal_partitioners)
 # instruction set: the library is a template over it, so each build's packets are as wide as its
 # flags allow; scripts/cpu-drr-bench runs the widest the CPU has. GCC 12's AVX-512 intrinsics
 # headers raise a false -Wmaybe-uninitialized in xsimd's gathers.
-if(TARGET shell_io AND TARGET shell_simd)
-    shell_example(simd_bench simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
-    shell_example(simd_bench_avx2 simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
+if(TARGET shell_simd)
+    shell_example(simd_bench simd_bench.cpp shell::simd shell::cgal_partitioners)
+    shell_example(simd_bench_avx2 simd_bench.cpp shell::simd shell::cgal_partitioners)
     target_compile_options(simd_bench_avx2 PRIVATE -mavx2 -mfma)
-    shell_example(simd_bench_avx512 simd_bench.cpp shell::simd shell::cgal_partitioners shell::io)
+    shell_example(simd_bench_avx512 simd_bench.cpp shell::simd shell::cgal_partitioners)
     target_compile_options(simd_bench_avx512 PRIVATE -mavx512f -mavx512cd -mavx512dq -mavx512bw
                            -mavx512vl -mfma -Wno-maybe-uninitialized -Wno-uninitialized)
 endif()

@@ -38,10 +38,15 @@ struct label_length {
             sums[ended.channel] += ended.t_end - ended.t_start;
         return true;
     }
-    /// The lengths with the last run closed, in world units.
-    std::vector<float> result(const ray& r) const {
+    /// The sums with the last run closed, in the ray's parameter.
+    std::vector<double> totals() const {
         std::vector<double> total = sums;
         if (run.channel < channels) total[run.channel] += run.t_end - run.t_start;
+        return total;
+    }
+    /// The lengths with the last run closed, in world units.
+    std::vector<float> result(const ray& r) const {
+        const std::vector<double> total = totals();
         const double length = world_length(r);
         std::vector<float> out(channels);
         for (std::uint32_t c = 0; c < channels; ++c) out[c] = float(total[c] * length);

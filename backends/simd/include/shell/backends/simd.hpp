@@ -5,12 +5,13 @@
 ///     std::vector<float> drr = cpu.path_integrals(rays);
 ///
 /// Each ray is taken to index space in double and rounded once to float (float_record), as the
-/// OpenCL kernels take it. Path integrals and walk counts through the 3D-DDA and Shell (every
-/// layout) walk a whole packet at once: the walk loops of shell/device/walks.h, the scalar
-/// walk's and the OpenCL kernels' text, over xsimd batches (shell/backends/simd/packets.hpp). The
-/// other queries (region lists, label lengths, first hits), the Kd-rope and rays that start inside
-/// a Shell's grid walk each ray with the scalar walk, in double, over the same float record, so
-/// that every query agrees with the float conformance tolerances.
+/// OpenCL kernels take it. Path integrals, walk counts and label lengths through the 3D-DDA and
+/// Shell (every layout) walk a whole packet at once: the walk loops of shell/device/walks.h, the
+/// scalar walk's and the OpenCL kernels' text, over xsimd batches
+/// (shell/backends/simd/packets.hpp). The other queries (region lists, first hits), the Kd-rope
+/// and rays that start inside a Shell's grid (and, for label lengths, a DDA's) walk each ray with
+/// the scalar walk, in double, over the same float record, so that every query agrees with the
+/// float conformance tolerances.
 ///
 /// The packet walks are templates over the xsimd architecture: by default a resident's run on the
 /// instruction set its translation unit is compiled for; a program built for a baseline ISA picks
@@ -92,11 +93,26 @@ class resident {
         return per_ray(rays, region_list<Structure>{*structure_});
     }
 
-    /// Label lengths walk ray by ray (in double, from each ray's float record, as region lists
-    /// do): no packet walk carries per-lane channels.
+    /// Per-label chord lengths, `channels` per ray, in world units: as packets where the structure
+    /// has a packet walk, else ray by ray (in double, from each ray's float record, as region
+    /// lists do).
     std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) const {
-        const std::vector<std::vector<float>> per = per_ray(rays, label_length(channels));
         std::vector<float> out(rays.size() * channels);
+        if (walk_.walk && channels > 0) {
+            const std::vector<shell_ray_record> records = records_of(rays);
+            packets(records, {nullptr, nullptr, out.data(), channels});
+            // In the ray's parameter; its world length scales each ray's lengths once.
+            parallel_for(
+                rays.size(),
+                [&](std::size_t i) {
+                    const double length = world_length(rays[i]);
+                    for (std::uint32_t c = 0; c < channels; ++c)
+                        out[i * channels + c] = float(double(out[i * channels + c]) * length);
+                },
+                ray_chunk);
+            return out;
+        }
+        const std::vector<std::vector<float>> per = per_ray(rays, label_length(channels));
         parallel_for(
             rays.size(),
             [&](std::size_t i) {

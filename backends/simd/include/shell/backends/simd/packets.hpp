@@ -18,6 +18,7 @@
 #include <stdexcept>
 #include <tuple>
 #include <type_traits>
+#include <vector>
 
 namespace shell::simd {
 
@@ -78,6 +79,9 @@ inline constexpr std::size_t ray_chunk = 4096;
 struct packet_out {
     float* sums = nullptr;
     shell_walk_counts* counts = nullptr;
+    /// Label lengths instead of a sum: `channels` per ray, in the ray's parameter.
+    float* lengths = nullptr;
+    std::uint32_t channels = 0;
 };
 
 /// A mask over one lane type as a mask over another of the same width: the same register (a
@@ -259,6 +263,47 @@ struct packet_sum {
     }
 };
 
+/// A packet walk's sink for label lengths: each lane's run of one channel (as shell_channel_visit
+/// keeps a ray's), moved on in all lanes at once while the channel stays, and closed into the
+/// lane's sums, lane by lane, where it changes. Sums in double, in the ray's parameter, as the
+/// scalar label_length query adds them, so that every structure over the same labels adds the
+/// same differences of the same plane crossings.
+template <class Arch>
+struct packet_channels {
+    using real = xsimd::batch<float, Arch>;
+    using word = xsimd::batch<std::int32_t, Arch>;
+    static constexpr std::size_t lanes = real::size;
+    std::uint32_t channels = 0;
+    double* sums = nullptr; ///< lanes x channels
+    word channel = word(std::int32_t(SHELL_NO_CHANNEL));
+    real start = real(0.0f), end = real(0.0f);
+
+    void add(xsimd::batch_bool<float, Arch> m, real t_enter, real t_exit, word attribute) {
+        const auto positive = m && t_exit > t_enter;
+        const auto same = positive && mask_as<float>(attribute == channel);
+        end = xsimd::select(same, t_exit, end);
+        const auto change = positive && !same;
+        if (!xsimd::any(change)) return;
+        close(change);
+        channel = xsimd::select(mask_as<std::int32_t>(change), attribute, channel);
+        start = xsimd::select(change, t_enter, start);
+        end = xsimd::select(change, t_exit, end);
+    }
+    /// Adds the runs of the lanes of m to their channels (a run of no chosen channel adds
+    /// nothing).
+    void close(xsimd::batch_bool<float, Arch> m) const {
+        alignas(64) std::int32_t at[lanes];
+        alignas(64) float from[lanes], to[lanes], live[lanes];
+        channel.store_aligned(at);
+        start.store_aligned(from);
+        end.store_aligned(to);
+        xsimd::select(m, real(1.0f), real(0.0f)).store_aligned(live);
+        for (std::size_t l = 0; l < lanes; ++l)
+            if (live[l] != 0.0f && std::uint32_t(at[l]) < channels)
+                sums[l * channels + std::uint32_t(at[l])] += double(to[l]) - double(from[l]);
+    }
+};
+
 /// Writes a packet's path integrals and counts for its first `count` lanes.
 template <class Arch>
 void store_lanes(std::size_t first, std::size_t count, packet_out out,
@@ -277,19 +322,82 @@ void store_lanes(std::size_t first, std::size_t count, packet_out out,
     }
 }
 
+/// Writes a packet's label lengths (channel sums of packet_channels, lane by lane) for its first
+/// `count` lanes.
+inline void store_lengths(std::size_t first, std::size_t count, packet_out out,
+                          const double* sums) {
+    for (std::size_t l = 0; l < count; ++l)
+        for (std::uint32_t c = 0; c < out.channels; ++c)
+            out.lengths[(first + l) * out.channels + c] = float(sums[l * out.channels + c]);
+}
+
+/// Runs a packet walk `walk(sink, counts)` with the sink `out` asks for: label lengths where it
+/// names them, else the path integral, and writes what the packet found for its first `count`
+/// lanes.
+template <class Arch, attribute A, class Walk>
+void packet_into(std::size_t first, std::size_t count, packet_out out, Walk&& walk) {
+    typename packet_lanes<Arch>::counts c;
+    if (out.lengths) {
+        constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
+        std::vector<double> sums(lanes * out.channels, 0.0);
+        packet_channels<Arch> sink;
+        sink.channels = out.channels;
+        sink.sums = sums.data();
+        walk(sink, c);
+        sink.close(xsimd::batch_bool<float, Arch>(true));
+        store_lengths(first, count, out, sums.data());
+    } else {
+        packet_sum<Arch, A> sink;
+        walk(sink, c);
+        store_lanes<Arch>(first, count, out, sink.sum, c);
+    }
+}
+
+/// Walks the rays `inside[0..insides)` of a packet (lanes past `first`) with the scalar walk, in
+/// double from their float records, writing what `out` asks for.
+template <class Structure>
+void walk_lanes_apart(const Structure& s, const shell_ray_record* records, std::size_t first,
+                      const std::size_t* inside, std::size_t insides, packet_out out) {
+    using A = typename Structure::attribute_type;
+    for (std::size_t i = 0; i < insides; ++i) {
+        const std::size_t ray = first + inside[i];
+        const walk_start start = start_of(s.grid, records[ray]);
+        if (out.lengths) {
+            label_length q(out.channels);
+            count_walk(s, start, q);
+            const std::vector<double> sums = q.totals();
+            for (std::uint32_t k = 0; k < out.channels; ++k)
+                out.lengths[ray * out.channels + k] = float(sums[k]);
+            continue;
+        }
+        path_integral<A> q;
+        const shell_walk_counts counts = count_walk(s, start, q);
+        if (out.sums) out.sums[ray] = float(q.sum);
+        if (out.counts) out.counts[ray] = counts;
+    }
+}
+
 /// Walks rays [first, first + lanes) of `records` through a DDA grid as one packet: the 3D-DDA's
-/// loop of shell/device/walks.h (the scalar walk's and the OpenCL kernels' text) over lanes.
+/// loop of shell/device/walks.h (the scalar walk's and the OpenCL kernels' text) over lanes. For
+/// label lengths a ray that starts inside the grid is walked apart, by the scalar walk, as Shell's
+/// packets walk it: every structure then adds its lengths in the same precision, bit for bit.
 template <class Arch, attribute A>
 void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std::size_t first,
                 std::size_t count, packet_out out) {
     const index3 n = s.grid.dims;
-    lane_rays<Arch> r = lanes_of<Arch>(s.grid, records, first, count,
-                                       [](std::size_t, const walk_start&) { return true; });
-    packet_sum<Arch, A> sink;
-    typename packet_lanes<Arch>::counts c;
-    dda_walk_loop<packet_lanes<Arch>>(s.values.data(), r.o, r.d, r.inv, r.voxel, r.t, r.t_end,
-                                      r.active, n[0], n[1], n[2], &sink, &c);
-    store_lanes<Arch>(first, count, out, sink.sum, c);
+    std::size_t inside[xsimd::batch<float, Arch>::size];
+    std::size_t insides = 0;
+    lane_rays<Arch> r =
+        lanes_of<Arch>(s.grid, records, first, count, [&](std::size_t l, const walk_start& start) {
+            if (!out.lengths || start.entry.status != SHELL_ENTRY_INSIDE) return true;
+            inside[insides++] = l;
+            return false;
+        });
+    packet_into<Arch, A>(first, count, out, [&](auto& sink, auto& c) {
+        dda_walk_loop<packet_lanes<Arch>>(s.values.data(), r.o, r.d, r.inv, r.voxel, r.t, r.t_end,
+                                          r.active, n[0], n[1], n[2], &sink, &c);
+    });
+    walk_lanes_apart(s, records, first, inside, insides, out);
 }
 
 /// Walks rays [first, first + lanes) of `records` through a Shell structure as one packet:
@@ -318,21 +426,14 @@ void shell_packet(const shell_structure<A, L>& s, const shell_ray_record* record
         });
     const typename P::unit u =
         P::template read_unit<L>(s.units.data(), P::word::load_aligned(entry), r.active);
-    packet_sum<Arch, A> sink;
-    typename P::counts c;
-    P::count(&c.reads, r.active); // the entry table's read
-    if (shell_walk_loop<L, P>(s.units.data(), r.o, r.d, r.inv, u, r.voxel, r.t, r.t_end, r.active,
-                              shell_step_bound(n[0], n[1], n[2]), &sink, &c) &
-        SHELL_FLAG_STEP_BOUND)
-        throw std::logic_error("Shell walk exceeded its step bound");
-    store_lanes<Arch>(first, count, out, sink.sum, c);
-    for (std::size_t i = 0; i < insides; ++i) {
-        const std::size_t ray = first + inside[i];
-        path_integral<A> q;
-        const shell_walk_counts counts = count_walk(s, start_of(s.grid, records[ray]), q);
-        if (out.sums) out.sums[ray] = float(q.sum);
-        if (out.counts) out.counts[ray] = counts;
-    }
+    packet_into<Arch, A>(first, count, out, [&](auto& sink, auto& c) {
+        P::count(&c.reads, r.active); // the entry table's read
+        if (shell_walk_loop<L, P>(s.units.data(), r.o, r.d, r.inv, u, r.voxel, r.t, r.t_end,
+                                  r.active, shell_step_bound(n[0], n[1], n[2]), &sink, &c) &
+            SHELL_FLAG_STEP_BOUND)
+            throw std::logic_error("Shell walk exceeded its step bound");
+    });
+    walk_lanes_apart(s, records, first, inside, insides, out);
 }
 
 /// A structure's packet walk as compiled for one instruction set; a program picks one at run

@@ -29,7 +29,8 @@ add_executable(shell_tests
     opencl_tests.cpp
     multi_device_tests.cpp
     planner_tests.cpp
-    fifth_layout_tests.cpp)
+    fifth_layout_tests.cpp
+    label_drr_tests.cpp)
 target_include_directories(shell_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 # The conformance suite runs the simd backend on the widest instruction set this CPU has.
 target_link_libraries(shell_tests PRIVATE shell::testing shell::pipeline shell::simd_dispatch
@@ -207,6 +208,9 @@ if(TARGET shellrt)
     string(REPEAT "A" 256 tiny_float_voxels)
     file(WRITE ${shellrt_scratch}/tiny-float.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\n"
          "ElementType = MET_FLOAT\nElementDataFile = LOCAL\n${tiny_float_voxels}")
+    # The 4x4x4 uint8 volume again with voxels 2 mm wide in x: another grid.
+    file(WRITE ${shellrt_scratch}/tiny-wide.mha "ObjectType = Image\nNDims = 3\nDimSize = 4 4 4\n"
+         "ElementSpacing = 2 1 1\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n${tiny_voxels}")
     file(MAKE_DIRECTORY ${shellrt_scratch}/no-opencl-vendors)
     # shellrt_refuses(NAME MESSAGE ARGS...): exit status non-zero and MESSAGE on stderr.
     function(shellrt_refuses name message)
@@ -259,12 +263,16 @@ if(TARGET shellrt)
                     drr --labels ${shellrt_scratch}/nope-labels.mha -O ${shellrt_scratch}/n-)
     shellrt_refuses(label_values_alone "--label-values chooses labels of --labels LABELS"
                     drr ${tiny} -O ${shellrt_scratch}/n- --label-values 1,2)
-    shellrt_refuses(labels_and_ct "per-label DRRs of a CT are not built yet"
-                    drr ${tiny} --labels ${tiny} -O ${shellrt_scratch}/n-)
+    shellrt_refuses(labels_on_another_grid "the label map's grid \\(4x4x4 voxels of 1x1x1 mm from \\(0, 0, 0\\)\\) is not the volume's \\(4x4x4 voxels of 2x1x1 mm"
+                    drr ${shellrt_scratch}/tiny-wide.mha --labels ${tiny} -O ${shellrt_scratch}/n-)
     shellrt_refuses(labels_of_floats "a label map holds integers"
                     drr --labels ${shellrt_scratch}/tiny-float.mha -O ${shellrt_scratch}/n-)
     shellrt_refuses(label_not_in_map "label 7 is not in the label map \\(its labels: 65\\)"
                     drr --labels ${tiny} --label-values 7 -O ${shellrt_scratch}/n-)
+    add_test(NAME shellrt.per_label_drrs COMMAND shellrt drr ${tiny} --labels ${tiny}
+             -O ${shellrt_scratch}/perlab- -t raw -r "8 8" -z "40 40" --force)
+    set_tests_properties(shellrt.per_label_drrs PROPERTIES
+        PASS_REGULAR_EXPRESSION "1 view -> [^ ]*perlab-0000-label65.raw; .*line integral through its label's voxels")
     add_test(NAME shellrt.labels COMMAND shellrt drr --labels ${tiny} -O ${shellrt_scratch}/lab-
              -t raw -r "8 8" -z "40 40" --force)
     set_tests_properties(shellrt.labels PROPERTIES

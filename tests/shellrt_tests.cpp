@@ -1047,18 +1047,81 @@ TEST_CASE("shellrt drr --labels: per-label chord lengths equal the oracle's, She
     CHECK_THROWS_WITH(rt::run_drr(q), "label 5 is not in the label map (its labels: 0, 3, 7)");
     q.label_values.clear();
     q.tolerance = 0.01;
-    CHECK_THROWS_WITH(rt::run_drr(q), "label lengths are exact: drop --tolerance");
+    CHECK_THROWS_WITH(rt::run_drr(q), "labels are traced exactly: drop --tolerance");
     q.tolerance = 0.0;
     q.exponential = true;
-    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--labels writes chord lengths"));
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("--labels alone writes chord lengths"));
     q.exponential = false;
-    q.volume = path.string();
-    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("per-label DRRs of a CT are not built"));
-    q.volume.clear();
     const fs::path ct = scratch("labels-as-float.mha");
     write_volume(labels, ct);
     q.labels = ct.string();
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("a label map holds integers"));
+}
+
+TEST_CASE("shellrt drr CT --labels: per-label DRRs sum to the DRR, other grids and scenes "
+          "refused") {
+    // The phantom in HU (int16) and its labels 0, 3, 7 (uint8), on one grid.
+    const volume<float> ct = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5});
+    volume<float> labels = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5}, 0.0);
+    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const fs::path ct_path = scratch("per-label-ct.mha"), labels_path = scratch("per-label.mha");
+    write_volume<std::int16_t>(ct, ct_path);
+    write_volume<std::uint8_t>(labels, labels_path);
+    rt::drr_request q;
+    q.volume = ct_path.string();
+    q.format = pipeline::image_format::raw;
+    q.force = true;
+    q.angles = 2;
+    q.geometry.resolution = {24, 20};
+    q.geometry.size_mm = {200.0, 160.0};
+    q.prefix = scratch("per-label-drr-").string();
+    const rt::drr_summary whole = rt::run_drr(q);
+    q.labels = labels_path.string();
+    q.prefix = scratch("per-label-").string();
+    const rt::drr_summary per_label = rt::run_drr(q);
+    REQUIRE(per_label.labels == std::vector<std::uint32_t>{0, 3, 7});
+    REQUIRE(per_label.files.size() == 6);
+    CHECK(per_label.files[5] == scratch("per-label-0001-label7.raw").string());
+    CHECK(per_label.note.find("line integral through its label's voxels") != std::string::npos);
+    CHECK(per_label.note.find("HU") != std::string::npos); // the CT's conversion is stated
+    std::size_t failures = 0;
+    double bone = 0.0;
+    for (std::size_t k = 0; k < 2; ++k) {
+        const std::vector<float> image = read_raw(whole.files[k], 24 * 20);
+        std::vector<std::vector<float>> channels;
+        for (std::size_t c = 0; c < 3; ++c)
+            channels.push_back(read_raw(per_label.files[k * 3 + c], 24 * 20));
+        for (std::size_t i = 0; i < image.size(); ++i) {
+            const double sum = double(channels[0][i]) + channels[1][i] + channels[2][i];
+            bone = std::max(bone, double(channels[2][i]));
+            if (std::fabs(sum - image[i]) > 2e-5 * std::fabs(image[i]) + 1e-5 && ++failures <= 3)
+                CHECK(sum == doctest::Approx(image[i]));
+        }
+    }
+    CHECK(failures == 0);
+    CHECK(bone > 0.1);
+    // -e is transmission per label; -G writes the CT's geometry.
+    q.exponential = true;
+    q.prefix = scratch("per-label-e-").string();
+    const rt::drr_summary transmission = rt::run_drr(q);
+    CHECK(read_raw(transmission.files[1], 24 * 20)[240] ==
+          doctest::Approx(std::exp(-read_raw(per_label.files[1], 24 * 20)[240])));
+    q.exponential = false;
+
+    // A label map on another grid, and a saved scene for the CT.
+    volume<float> moved = labels;
+    moved.grid.origin[0] += 1.0;
+    const fs::path moved_path = scratch("per-label-moved.mha");
+    write_volume<std::uint8_t>(moved, moved_path);
+    q.labels = moved_path.string();
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("the label map's grid (24x20x16 voxels"));
+    q.labels = labels_path.string();
+    rt::scene_request build;
+    build.volume = ct_path.string();
+    const fs::path scene = scratch("per-label.scene");
+    rt::run_build(build, scene.string(), true);
+    q.volume = scene.string();
+    CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("per-label DRRs need the CT itself"));
 }
 
 TEST_CASE("shellrt backproject: trace's adjoint, read back through ITK, and bad input refused") {

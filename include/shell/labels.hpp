@@ -7,10 +7,13 @@
 #pragma once
 
 #include "shell/grid.hpp"
+#include "shell/queries.hpp"
+#include "shell/ray.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <set>
 #include <span>
@@ -98,6 +101,58 @@ inline volume<float> label_channels(const volume<float>& labels,
         }
         out.values[i] = last_channel;
     }
+    return out;
+}
+
+/// Refuses a label map whose grid is not the volume's (voxel for voxel: the same dimensions, and
+/// spacing and origin within a thousandth of a voxel), naming both grids.
+inline void require_same_grid(const grid& labels, const grid& volume) {
+    bool same = labels.dims == volume.dims;
+    for (int a = 0; a < 3; ++a)
+        same = same &&
+               std::abs(labels.spacing[a] - volume.spacing[a]) <= 1e-3 * volume.spacing[a] &&
+               std::abs(labels.origin[a] - volume.origin[a]) <= 1e-3 * volume.spacing[a];
+    if (same) return;
+    const auto text = [](const grid& g) {
+        char out[200];
+        std::snprintf(out, sizeof out, "%dx%dx%d voxels of %gx%gx%g mm from (%g, %g, %g)",
+                      g.dims[0], g.dims[1], g.dims[2], g.spacing[0], g.spacing[1], g.spacing[2],
+                      g.origin[0], g.origin[1], g.origin[2]);
+        return std::string(out);
+    };
+    throw std::invalid_argument("the label map's grid (" + text(labels) +
+                                ") is not the volume's (" + text(volume) +
+                                "): resample one onto the other");
+}
+
+/// A stretch of a ray through voxels of one channel, in the ray's parameter.
+struct channel_run {
+    std::uint32_t channel;
+    double t_start, t_end;
+};
+
+/// A ray's runs of one channel, from its region list over a label structure whose attribute is
+/// the channel: consecutive segments of one channel joined, those of a channel at or above
+/// `channels` (labels not chosen) left out.
+inline std::vector<channel_run> channel_runs(std::span<const region_segment> segments,
+                                             std::uint32_t channels) {
+    std::vector<channel_run> runs;
+    for (const region_segment& s : segments) {
+        if (!runs.empty() && runs.back().channel == s.attribute && runs.back().t_end == s.t_enter) {
+            runs.back().t_end = s.t_exit;
+            continue;
+        }
+        runs.push_back({s.attribute, s.t_enter, s.t_exit});
+    }
+    std::erase_if(runs, [&](const channel_run& r) { return r.channel >= channels; });
+    return runs;
+}
+
+/// The run as a ray of its own: `r` from the run's start to its end.
+inline ray run_ray(const ray& r, const channel_run& run) {
+    ray out = r;
+    out.t_min = run.t_start;
+    out.t_max = run.t_end;
     return out;
 }
 

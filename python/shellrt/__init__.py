@@ -119,6 +119,9 @@ def label_drr(
     labels: Volume,
     *,
     label_values: Optional[Sequence[int]] = None,
+    density: Optional[Volume] = None,
+    hu_conversion: str = "auto",
+    mu_water: float = MU_WATER,
     structure: str = "auto",
     backend: str = "simd",
     device: str = "",
@@ -136,18 +139,26 @@ def label_drr(
     segmentation is the case Shell is built for); 'shell', 'kdrope' and 'dda' force one. Every
     structure gives the same lengths (Shell's equal the DDA's bit for bit on the CPU).
 
+    density: a Volume on the labels' grid (a CT and its segmentation) makes per-label DRRs
+    instead: each ray's line integral of the density through each label's voxels, exact (the
+    channels of every label sum to drr's image). Its values are converted as drr converts them
+    (hu_conversion, mu_water); structure applies to the label map's walk and the density's alike.
+    A grid that differs from the labels' raises ValueError naming both.
+
     Returns a DRRResult whose images are (views, labels, rows, cols) float32 and whose labels
     list each channel's label.
     """
     geometry = {**_GEOMETRY, **_views(views)}
-    request = _request(**geometry, tolerance=0.0, structure=structure, hu_conversion="none",
-                       mu_water=MU_WATER, backend=backend, device=device,
-                       max_memory=max_memory, samples_per_view=16384)
+    request = _request(**geometry, tolerance=0.0, structure=structure,
+                       hu_conversion=hu_conversion, mu_water=mu_water, backend=backend,
+                       device=device, max_memory=max_memory, samples_per_view=16384)
     if not isinstance(labels, Volume):
         raise TypeError("label_drr takes a shellrt.Volume of labels "
                         "(shellrt.Volume(array, spacing, origin) wraps a numpy array)")
+    if density is not None and not isinstance(density, Volume):
+        raise TypeError("label_drr's density is a shellrt.Volume on the labels' grid")
     asked = [] if label_values is None else [int(v) for v in label_values]
-    return DRRResult(**_core._drr_labels(labels, request, asked))
+    return DRRResult(**_core._drr_labels(labels, request, asked, density))
 
 
 def backends() -> list:

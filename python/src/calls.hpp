@@ -8,6 +8,7 @@
 
 #include "shell/io/scene_file.hpp"
 #include "shell/pipeline/job.hpp"
+#include "shell/pipeline/label_drrs.hpp"
 #include "shell/pipeline/simd_dispatch.hpp"
 #include "shell/pipeline/values.hpp"
 #include "shell/pipeline/views.hpp"
@@ -213,11 +214,14 @@ py_projector make_projector(const py_volume& in, const py_request& q, std::size_
 }
 
 /// Projected masks of a label map, as shellrt drr --labels makes them: per view and label, each
-/// ray's chord length through the label, exact; images (views, labels, rows, cols).
+/// ray's chord length through the label, exact; or, with a `density` volume on the same grid
+/// (null: none), per-label DRRs, each ray's line integral through the label's voxels. Images
+/// (views, labels, rows, cols).
 nb::dict drr_labels(const py_volume& in, const py_request& q,
-                    const std::vector<std::uint32_t>& asked) {
+                    const std::vector<std::uint32_t>& asked, const py_volume* density) {
     pipeline::drr_result t;
     std::vector<std::uint32_t> chosen;
+    std::string note;
     {
         nb::gil_scoped_release unlocked;
         chosen = shell::chosen_labels(in.voxels, asked);
@@ -226,8 +230,17 @@ nb::dict drr_labels(const py_volume& in, const py_request& q,
         job.channels = std::uint32_t(chosen.size());
         pipeline::check_tolerance(job, false);
         pipeline::check_labels(job, false);
-        t = pipeline::drrs(channels, pipeline::checked_views(q.views, channels.grid), job,
-                           q.open());
+        const std::vector<shell::drr_view> views = pipeline::checked_views(q.views, channels.grid);
+        note = "labels " + shell::listed_labels(chosen) + " as channels";
+        if (density) {
+            const converted c = convert(*density, q.job, q.hu, q.mu_water);
+            t = pipeline::label_drrs(channels, job.channels, *c.voxels, views, job, c.job,
+                                     q.open());
+            note += ", each the line integral through its label's voxels" +
+                    (c.note.empty() ? "" : "; " + c.note);
+        } else {
+            t = pipeline::drrs(channels, views, job, q.open());
+        }
     }
     // Ray-major lengths (a pixel's channels together) to one image per label.
     const auto [w, h] = q.views.resolution();
@@ -239,7 +252,7 @@ nb::dict drr_labels(const py_volume& in, const py_request& q,
                 images[(v * c + k) * pixels + i] = t.images[v][i * c + k];
     const std::size_t views = t.images.size();
     t.images.clear();
-    nb::dict d = drr_result(t, q, false, "labels " + shell::listed_labels(chosen) + " as channels");
+    nb::dict d = drr_result(t, q, false, note);
     d["images"] = to_numpy(std::move(images), {views, c, std::size_t(h), std::size_t(w)});
     d["labels"] = chosen;
     return d;

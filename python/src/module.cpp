@@ -282,7 +282,8 @@ NB_MODULE(_core, m) {
           "backend"_a, "device"_a, "max_memory"_a, "samples_per_view"_a, "tolerance_check"_a,
           "seed"_a);
     m.def("_drr_volume", &drr_volume, "volume"_a, "request"_a, "exponential"_a);
-    m.def("_drr_labels", &drr_labels, "labels"_a, "request"_a, "label_values"_a);
+    m.def("_drr_labels", &drr_labels, "labels"_a, "request"_a, "label_values"_a,
+          "density"_a.none());
     m.def("_drr_scene", &drr_scene, "scene"_a, "request"_a, "exponential"_a);
     nb::class_<py_projector>(m, "_Projector")
         .def_prop_ro("structure",

@@ -57,3 +57,40 @@ def test_refusals(labels):
         shellrt.label_drr(labels, **GEOMETRY)
     with pytest.raises(TypeError, match="unknown view keyword"):
         shellrt.label_drr(volume(labels), tolerance=0.01)
+
+
+def ct_of(labels):
+    """A noisy CT in HU over the labels: air, soft tissue, bone."""
+    rng = np.random.default_rng(3)
+    hu = np.choose(np.searchsorted([3, 7], labels, side="right"), [-1000.0, 40.0, 900.0])
+    return (hu + rng.normal(0.0, 20.0, labels.shape)).astype(np.int16)
+
+
+def test_per_label_drrs_are_each_labels_masked_drr_and_sum_to_the_drr(labels):
+    ct = ct_of(labels)
+    per_label = shellrt.label_drr(volume(labels), density=volume(ct), **GEOMETRY)
+    assert per_label.images.shape == (2, 3, 20, 24)
+    assert "line integral through its label's voxels" in per_label.note
+    whole = shellrt.drr(volume(ct), structure="dda", **GEOMETRY)
+    np.testing.assert_allclose(per_label.images.sum(axis=1), whole.images, rtol=2e-5, atol=1e-4)
+    # Each channel is the DRR of the attenuation (clamped at 0 below air, as drr converts HU)
+    # with every other label's voxels cleared.
+    mu = np.maximum(0.0, shellrt.MU_WATER * (1.0 + ct.astype(np.float64) / 1000.0))
+    for channel, label in enumerate(per_label.labels):
+        masked = np.where(labels == label, mu, 0.0).astype(np.float32)
+        drr = shellrt.drr(volume(masked), hu_conversion="none", structure="dda", **GEOMETRY)
+        np.testing.assert_allclose(per_label.images[:, channel], drr.images, rtol=2e-5,
+                                   atol=1e-5)
+    assert per_label.images[:, 2].max() > 0.1  # the bone rod is crossed
+    for structure in ("shell", "dda"):
+        other = shellrt.label_drr(volume(labels), density=volume(ct), structure=structure,
+                                  **GEOMETRY)
+        np.testing.assert_allclose(other.images, per_label.images, rtol=2e-5, atol=1e-5)
+
+
+def test_per_label_drrs_refuse_another_grid(labels):
+    ct = shellrt.Volume(ct_of(labels), spacing=(1.5, 1.5, 2.5), origin=(-17.25, -14.25, -15.0))
+    with pytest.raises(ValueError, match=r"the label map's grid \(24x20x16 voxels of 1.5x1.5x2 mm"):
+        shellrt.label_drr(volume(labels), density=ct, **GEOMETRY)
+    with pytest.raises(TypeError, match="density is a shellrt.Volume"):
+        shellrt.label_drr(volume(labels), density=ct_of(labels), **GEOMETRY)

@@ -39,9 +39,10 @@ struct drr_cli {
         drr->add_option("-I,--input", q.volume, "the input, as plastimatch names it")
             ->excludes(drr_input);
         drr->add_option("--labels", q.labels,
-                        "a label map (segmentation, integer voxels) instead of INPUT: each view "
-                        "writes, per label, the chord length in mm of every ray through it "
-                        "(projected masks, exact), as PREFIX0000-labelL.EXT");
+                        "a label map (segmentation, integer voxels). Alone: each view writes, "
+                        "per label, the chord length in mm of every ray through it (projected "
+                        "masks); with INPUT, a CT on the same grid: per label, the line integral "
+                        "through its voxels (per-label DRRs); exact, as PREFIX0000-labelL.EXT");
         drr->add_option("--label-values", q.label_values,
                         "with --labels: the labels to project, e.g. 1,2,5 (default: every label "
                         "present)")

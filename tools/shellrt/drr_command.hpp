@@ -11,6 +11,7 @@
 #include "shell/io/scene_file.hpp"
 #include "shell/io/volume.hpp"
 #include "shell/pipeline/job.hpp"
+#include "shell/pipeline/label_drrs.hpp"
 #include "shell/pipeline/simd_dispatch.hpp"
 #include "shell/pipeline/values.hpp"
 #include "shell/pipeline/views.hpp"
@@ -49,8 +50,9 @@ struct scene_request : pipeline::request {
     /// The backend: simd by default (its exact DDA ~8x the scalar one's, docs/benchmarks.md);
     /// the scalar backend stays the double-precision reference.
     backend_kind backend = backend_kind::simd;
-    /// A label map: each ray's chord length through each label (projected masks) instead of
-    /// line integrals; `volume` stays empty.
+    /// A label map: alone (`volume` empty), each ray's chord length through each label
+    /// (projected masks) instead of line integrals; with a volume, per-label DRRs: each ray's
+    /// line integral through each label's voxels.
     std::string labels;
     std::vector<std::uint32_t> label_values; ///< the labels, one channel each; empty: all present
 };
@@ -196,6 +198,30 @@ pipeline::job input_job(const scene_request& q, bool scene_input, run_summary& s
     const auto [sets, rays] = sets_of(c.in.voxels.grid);
     summary.read_s = seconds_since(start);
     return pipeline::job(c.in.voxels, sets, rays, c.job, std::move(on), progress);
+}
+
+/// Per-label DRRs: the label map and the volume (read and converted) on one grid, each planned on
+/// `sets` (made once the grid is known) for `rays` rays.
+template <class SetsOf>
+pipeline::label_drr_job label_drr_job(const scene_request& q, run_summary& summary,
+                                      SetsOf&& sets_of, const progress_report& progress) {
+    const auto start = clock::now();
+    pipeline::report_phase(progress, "reading " + q.labels + " and " + q.volume);
+    backend_choice on = open_backend(q);
+    if (on.kind() != backend_kind::scalar) summary.device = on.description();
+    const label_input in = read_labels(q);
+    const converted_volume c = read_converted(q);
+    require_same_grid(in.channels.grid, c.in.voxels.grid);
+    summary.labels = in.labels;
+    const auto [sets, rays] = sets_of(in.channels.grid);
+    summary.read_s = seconds_since(start);
+    pipeline::label_drr_job job(in.channels, std::uint32_t(in.labels.size()), c.in.voxels, sets,
+                                rays, q, c.job, on, progress);
+    summary.note = std::to_string(in.labels.size()) + " label channel" +
+                   (in.labels.size() == 1 ? "" : "s") + " (" + listed_labels(in.labels) +
+                   "), each the line integral through its label's voxels; " + job.labels_walk() +
+                   (c.note.empty() ? "" : "; " + c.note);
+    return job;
 }
 
 } // namespace detail
@@ -417,22 +443,24 @@ inline double drr_request_bytes(const drr_request& q, std::size_t views) {
 /// Runs the whole command.
 inline drr_summary run_drr(const drr_request& q, const progress_report& progress = {}) {
     const bool labelled = !q.labels.empty();
-    if (labelled && !q.volume.empty())
-        throw std::invalid_argument("--labels " + q.labels + " and INPUT " + q.volume +
-                                    ": per-label DRRs of a CT are not built yet; --labels alone "
-                                    "projects the masks (chord lengths in mm)");
+    // Per-label DRRs: a label map and the CT it segments.
+    const bool weighted = labelled && !q.volume.empty();
     if (!labelled && !q.label_values.empty())
         throw std::invalid_argument("--label-values chooses labels of --labels LABELS");
     detail::require_input(labelled ? q.labels : q.volume);
+    if (weighted) detail::require_input(q.volume);
     const bool scene_input = !labelled && detail::is_scene(q.volume);
+    if (weighted && detail::is_scene(q.volume))
+        throw std::invalid_argument("per-label DRRs need the CT itself, not a saved scene: " +
+                                    q.volume);
     pipeline::check_tolerance(q, scene_input);
     if (labelled) {
         pipeline::request labels = q;
         labels.channels = 1;
         pipeline::check_labels(labels, detail::is_scene(q.labels));
-        if (q.exponential)
-            throw std::invalid_argument("-e makes transmission of line integrals; --labels writes "
-                                        "chord lengths");
+        if (q.exponential && !weighted)
+            throw std::invalid_argument("-e makes transmission of line integrals; --labels alone "
+                                        "writes chord lengths");
     }
     if (q.window && q.format != pipeline::image_format::png)
         throw std::invalid_argument("--window sets a PNG's grey levels: add -t png");
@@ -451,7 +479,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     if (cameras && q.explicit_view)
         throw std::invalid_argument("projection-matrix files hold plastimatch's geometry (an "
                                     "isocenter at --sad); an explicit view has none");
-    if (q.geometry_only && labelled)
+    if (q.geometry_only && labelled && !weighted)
         throw std::invalid_argument("-G writes the views' geometry of a CT: give the CT as INPUT");
     if (q.prefix.empty())
         throw std::invalid_argument("-O: the output prefix is empty (outputs are PREFIX0000.EXT; "
@@ -503,33 +531,38 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     }
     if (!labelled) name_outputs();
     std::vector<pipeline::ray_set> sets;
-    const pipeline::job job = detail::input_job(
-        q, scene_input, summary,
-        [&](const grid& g) {
-            if (labelled) name_outputs();
-            all = pipeline::checked_views(q, g);
-            sets = pipeline::view_sets(all);
-            std::size_t rays = 0;
-            for (const pipeline::ray_set& s : sets) rays += s.size();
-            return std::pair{std::span<const pipeline::ray_set>(sets), rays};
-        },
-        progress);
-    static_cast<pipeline::report&>(summary) = job.chosen();
-    pipeline::report_count(progress, 0, all.size());
-    const std::size_t channels = summary.labels.size();
-    for (std::size_t k = 0; k < sets.size(); ++k) {
-        pipeline::traced t = job.trace(sets[k], "view " + std::to_string(k));
-        pipeline::add(summary, t, sets[k].size());
-        if (!labelled) detail::write_image(q, all[k], summary.files[k], t.values);
-        // Label lengths come ray-major (a pixel's channels together): one image per label.
-        for (std::size_t c = 0; c < channels; ++c) {
-            std::vector<float> image(sets[k].size());
-            for (std::size_t i = 0; i < image.size(); ++i) image[i] = t.values[i * channels + c];
-            detail::write_image(q, all[k], summary.files[k * channels + c], image);
+    auto sets_of = [&](const grid& g) {
+        if (labelled) name_outputs();
+        all = pipeline::checked_views(q, g);
+        sets = pipeline::view_sets(all);
+        std::size_t rays = 0;
+        for (const pipeline::ray_set& s : sets) rays += s.size();
+        return std::pair{std::span<const pipeline::ray_set>(sets), rays};
+    };
+    auto trace_all = [&](const auto& job) {
+        static_cast<pipeline::report&>(summary) = job.chosen();
+        pipeline::report_count(progress, 0, all.size());
+        const std::size_t channels = summary.labels.size();
+        for (std::size_t k = 0; k < sets.size(); ++k) {
+            pipeline::traced t = job.trace(sets[k], "view " + std::to_string(k));
+            pipeline::add(summary, t, sets[k].size());
+            if (!labelled) detail::write_image(q, all[k], summary.files[k], t.values);
+            // Channels come ray-major (a pixel's channels together): one image per label.
+            for (std::size_t c = 0; c < channels; ++c) {
+                std::vector<float> image(sets[k].size());
+                for (std::size_t i = 0; i < image.size(); ++i)
+                    image[i] = t.values[i * channels + c];
+                detail::write_image(q, all[k], summary.files[k * channels + c], image);
+            }
+            if (cameras)
+                io::write_camera(summary.camera_files[k], camera_of(all[k], q.geometry.sad));
+            pipeline::report_count(progress, k + 1, all.size());
         }
-        if (cameras) io::write_camera(summary.camera_files[k], camera_of(all[k], q.geometry.sad));
-        pipeline::report_count(progress, k + 1, all.size());
-    }
+    };
+    if (weighted)
+        trace_all(detail::label_drr_job(q, summary, sets_of, progress));
+    else
+        trace_all(detail::input_job(q, scene_input, summary, sets_of, progress));
     return summary;
 }
 

@@ -529,8 +529,10 @@ struct drr_result {
     report chosen;
 };
 
-/// The views' images through `j`, each certified and measured as job::trace does it.
-inline drr_result trace_views(const job& j, std::span<const drr_view> views) {
+/// The views' images through `j` (a job, or any job of the pipeline with its trace and chosen),
+/// each certified and measured as its trace does it.
+template <class Job>
+drr_result trace_views(const Job& j, std::span<const drr_view> views) {
     drr_result out;
     out.chosen = j.chosen();
     const std::vector<ray_set> sets = view_sets(views);

@@ -54,6 +54,34 @@ struct label_length {
     }
 };
 
+/// Per-label line integrals in world units over a 3D-DDA, whose visits name their voxel:
+/// channel c sums value x length over the voxels whose entry of `channel_of` (one per voxel of
+/// the grid, shell/labels.hpp's channel volume) is c; a voxel of a channel at or above `channels`
+/// counts nowhere. A per-label DRR of a CT in one walk of its voxels.
+template <attribute A = density>
+struct voxel_label_integral {
+    const std::uint32_t* channel_of = nullptr;
+    std::uint32_t channels = 0;
+    std::vector<double> sums; ///< per channel, in attribute x ray-parameter units
+
+    voxel_label_integral(const std::uint32_t* channel_of_voxel, std::uint32_t channel_count)
+        : channel_of(channel_of_voxel), channels(channel_count), sums(channel_count, 0.0) {}
+
+    bool visit(const region_visit& v) {
+        const std::uint32_t c = channel_of[v.base];
+        if (c < channels)
+            sums[c] =
+                shell_path_add(sums[c], shell_real(A::decode(v.attribute)), v.t_enter, v.t_exit);
+        return true;
+    }
+    std::vector<float> result(const ray& r) const {
+        const double length = world_length(r);
+        std::vector<float> out(channels);
+        for (std::uint32_t c = 0; c < channels; ++c) out[c] = float(sums[c] * length);
+        return out;
+    }
+};
+
 /// One entry of the paper's output L.
 struct region_segment {
     std::uint32_t region; ///< region id (index into the partition's boxes)

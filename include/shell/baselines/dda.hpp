@@ -27,6 +27,12 @@ struct dda_structure {
 };
 
 /// The grid of a volume, every voxel's value encoded with the attribute policy.
+/// Whether S is a 3D-DDA grid (whose walks visit voxels: a visit's handle is the voxel's index).
+template <class S>
+inline constexpr bool is_dda = false;
+template <attribute A>
+inline constexpr bool is_dda<dda_structure<A>> = true;
+
 template <attribute A = density>
 dda_structure<A> build_dda(const volume<float>& v) {
     require_finite(v);

@@ -204,6 +204,8 @@ class job {
 
     /// What was chosen and built (no trace's results: those come with each trace).
     const report& chosen() const { return chosen_; }
+    /// The 3D-DDA it traces with, or null where it traces another structure or label lengths.
+    const std::shared_ptr<const dda_structure<density>>& traced_dda() const { return dda_; }
 
     /// Bytes of what it traces with (a certified bound's structure too), and of the exact DDA it
     /// keeps to measure lossy results.
@@ -323,6 +325,7 @@ class job {
     backend_choice on_;
     std::shared_ptr<const any_scene> scene_;
     std::shared_ptr<const dda_structure<density>> exact_; ///< the oracle of measurements
+    std::shared_ptr<const dda_structure<density>> dda_;   ///< what traces, where it is the DDA
     planner::tracer trace_;
     planner::tracer bound_;   ///< certified check: the bound's structure
     planner::tracer retrace_; ///< certified check: the exact DDA on the backend
@@ -402,6 +405,7 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
                   : std::visit(
                         [](const auto& s) { return planner::painted(s.parts, s.parts.values); },
                         *scene)));
+        dda_ = exact;
         serve(exact);
     };
     if (structure == structure_kind::dda) {

@@ -1,15 +1,13 @@
 /// Per-label DRRs of a CT (organ-wise line integrals): channel c of a ray is the integral of the
 /// density over the ray's stretches through voxels of the c-th chosen label, exact.
 ///
-/// Two jobs of the pipeline, each planned on its own volume: the label map's (its channel volume,
-/// as the projected masks plan it: a Shell over few large regions, or the DDA) walks each ray into
-/// runs of one channel; each run becomes a ray of its own from the run's start to its end, traced
-/// through the density's job (the exact DDA on a noisy CT; a Shell where the density is piecewise
-/// constant); a channel sums its runs. The labels cost one walk over their regions and the density
-/// one walk over its voxels, split where the label changes. The alternative, one partition
-/// constant in (label, value) pairs, has on a noisy CT the regions of the CT's own lossless
-/// partition (one or two voxels each), so it would walk as the DDA does and the label walk
-/// would not be saved; it is not built.
+/// The density's job is planned first, on its own volume. Where it traces with the 3D-DDA (a
+/// noisy CT) on a CPU backend, one walk of the voxels adds each voxel's value x length to the
+/// channel of its label (shell::voxel_label_integral): a per-label DRR costs about what the DRR
+/// costs. Elsewhere (a Shell over a piecewise-constant density, or an OpenCL device) the label
+/// map gets a job of its own (its channel volume, planned as the projected masks are), whose walk
+/// splits each ray into runs of one channel; each run becomes a ray of its own, from the run's
+/// start to its end, traced through the density's structure; a channel sums its runs.
 #pragma once
 
 #include "shell/labels.hpp"
@@ -17,6 +15,9 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdio>
+#include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -33,14 +34,23 @@ class label_drr_job {
                   const request& labels, const request& values, const backend_choice& on,
                   const progress_report& progress = {})
         : count_(checked(channels, density, count)),
-          labels_(channels, planning, expected_rays, channel_request(labels, count), on, progress),
           density_(density, planning, expected_rays, values, on, progress) {
         chosen_ = density_.chosen();
-        const report& l = labels_.chosen();
+        if (density_.traced_dda() && on.kind() != backend_kind::opencl) {
+            voxel_channels_.assign(channels.values.begin(), channels.values.end());
+            walk_ = std::make_shared<placed<dda_structure<shell::density>>>(
+                on.place(density_.traced_dda()));
+            labels_walk_ = "labels read voxel by voxel in the 3D-DDA's one walk";
+            return;
+        }
+        labels_.emplace(channels, planning, expected_rays, channel_request(labels, count), on,
+                        progress);
+        const report& l = labels_->chosen();
         chosen_.plan_s += l.plan_s;
         chosen_.build_s += l.build_s;
         char text[300];
-        std::snprintf(text, sizeof text, "labels walked by %s%s%s over %zu %s (%.1f MB)",
+        std::snprintf(text, sizeof text,
+                      "labels walked by %s%s%s over %zu %s (%.1f MB) into runs, each traced",
                       name(l.structure), l.layout.empty() ? "" : " ", l.layout.c_str(), l.regions,
                       l.structure == structure_kind::dda ? "voxels" : "regions",
                       double(l.structure_bytes) / 1e6);
@@ -49,9 +59,8 @@ class label_drr_job {
 
     /// The density's job's report, with the label job's plan and build times added.
     const report& chosen() const { return chosen_; }
-    /// How the label map is walked: its structure, regions and bytes.
+    /// How the labels are walked.
     const std::string& labels_walk() const { return labels_walk_; }
-    std::size_t bytes() const { return labels_.bytes() + density_.bytes(); }
 
     /// The set's per-label integrals, ray-major (ray i's channel c at i * count + c).
     traced trace(const ray_set& set, const std::string& what) const {
@@ -59,6 +68,18 @@ class label_drr_job {
         std::vector<ray> storage;
         const std::span<const ray> rays = set.rays(storage);
         const auto start = clock::now();
+        if (walk_) {
+            out.values = walk_->label_integrals(rays, voxel_channels_, count_);
+        } else {
+            out.values = run_integrals(rays, what);
+        }
+        out.trace_s = seconds_since(start);
+        return out;
+    }
+
+  private:
+    /// The label job's runs of each ray, each traced through the density's job.
+    std::vector<float> run_integrals(std::span<const ray> rays, const std::string& what) const {
         std::vector<double> sums(rays.size() * count_, 0.0);
         // A chunk's region lists at a time: a few tens of segments a ray.
         constexpr std::size_t chunk = 1 << 16;
@@ -68,7 +89,7 @@ class label_drr_job {
             const std::span<const ray> part =
                 rays.subspan(first, std::min(chunk, rays.size() - first));
             const std::vector<std::vector<region_segment>> lists =
-                labels_.region_lists(ray_set::of_rays(part));
+                labels_->region_lists(ray_set::of_rays(part));
             runs.clear();
             owner.clear();
             for (std::size_t i = 0; i < part.size(); ++i)
@@ -79,12 +100,9 @@ class label_drr_job {
             const std::vector<float> values = density_.trace(ray_set::of_rays(runs), what).values;
             for (std::size_t k = 0; k < runs.size(); ++k) sums[owner[k]] += values[k];
         }
-        out.values.assign(sums.begin(), sums.end());
-        out.trace_s = seconds_since(start);
-        return out;
+        return {sums.begin(), sums.end()};
     }
 
-  private:
     static request channel_request(request q, std::uint32_t count) {
         q.channels = count;
         return q;
@@ -97,8 +115,10 @@ class label_drr_job {
     }
 
     std::uint32_t count_;
-    job labels_;
     job density_;
+    std::optional<job> labels_; ///< the runs' walk, where the density's is not a CPU's DDA
+    std::vector<std::uint32_t> voxel_channels_;
+    std::shared_ptr<placed<dda_structure<shell::density>>> walk_; ///< the CPU's one DDA walk
     report chosen_;
     std::string labels_walk_;
 };

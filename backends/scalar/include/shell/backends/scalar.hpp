@@ -86,6 +86,25 @@ std::vector<double> back_project(const dda_structure<A>& s, std::span<const basi
     return out;
 }
 
+/// Per ray, `channels` line integrals by label over a 3D-DDA (shell::voxel_label_integral; one
+/// channel per voxel in `channel_of`), ray-major.
+template <attribute A>
+std::vector<float> label_integrals(const dda_structure<A>& s, std::span<const ray> rays,
+                                   std::span<const std::uint32_t> channel_of,
+                                   std::uint32_t channels) {
+    if (channel_of.size() != s.values.size())
+        throw std::invalid_argument("label_integrals: " + std::to_string(channel_of.size()) +
+                                    " channels for " + std::to_string(s.values.size()) + " voxels");
+    std::vector<float> out(rays.size() * channels);
+    for_each_valid_ray(rays, [&](std::size_t i) {
+        voxel_label_integral<A> q(channel_of.data(), channels);
+        count_walk(s, start_valid_walk(s.grid, rays[i], q), q);
+        const std::vector<float> sums = q.result(rays[i]);
+        std::copy(sums.begin(), sums.end(), out.begin() + std::ptrdiff_t(i * channels));
+    });
+    return out;
+}
+
 /// Per ray, `channels` chord lengths (shell::backend's label_lengths), ray-major.
 template <class Structure>
 std::vector<float> label_lengths(const Structure& s, std::span<const ray> rays,
@@ -143,6 +162,12 @@ class resident {
     }
     std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) const {
         return scalar::label_lengths(*structure_, rays, channels);
+    }
+    /// Over a 3D-DDA: per ray, `channels` line integrals by label (scalar::label_integrals).
+    std::vector<float> label_integrals(std::span<const ray> rays,
+                                       std::span<const std::uint32_t> channel_of,
+                                       std::uint32_t channels) const requires is_dda<Structure> {
+        return scalar::label_integrals(*structure_, rays, channel_of, channels);
     }
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene,
                                 bool any) const {

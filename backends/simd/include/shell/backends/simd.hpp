@@ -101,24 +101,32 @@ class resident {
         if (walk_.walk && channels > 0) {
             const std::vector<shell_ray_record> records = records_of(rays);
             packets(records, {nullptr, nullptr, out.data(), channels});
-            // In the ray's parameter; its world length scales each ray's lengths once.
-            parallel_for(
-                rays.size(),
-                [&](std::size_t i) {
-                    const double length = world_length(rays[i]);
-                    for (std::uint32_t c = 0; c < channels; ++c)
-                        out[i * channels + c] = float(double(out[i * channels + c]) * length);
-                },
-                ray_chunk);
+            scale_channels(rays, out, channels);
             return out;
         }
-        const std::vector<std::vector<float>> per = per_ray(rays, label_length(channels));
-        parallel_for(
-            rays.size(),
-            [&](std::size_t i) {
-                std::copy(per[i].begin(), per[i].end(), out.begin() + std::ptrdiff_t(i * channels));
-            },
-            ray_chunk);
+        return flattened(per_ray(rays, label_length(channels)), channels);
+    }
+
+    /// Over a 3D-DDA: per ray, `channels` line integrals by label (shell::voxel_label_integral;
+    /// one channel per voxel in `channel_of`), ray-major, in world units: as packets, else ray by
+    /// ray.
+    std::vector<float> label_integrals(std::span<const ray> rays,
+                                       std::span<const std::uint32_t> channel_of,
+                                       std::uint32_t channels) const requires is_dda<Structure> {
+        if (channel_of.size() != structure_->values.size())
+            throw std::invalid_argument("label_integrals: " + std::to_string(channel_of.size()) +
+                                        " channels for " +
+                                        std::to_string(structure_->values.size()) + " voxels");
+        if (!walk_.walk || channels == 0)
+            return flattened(per_ray(rays, voxel_label_integral<typename Structure::attribute_type>(
+                                               channel_of.data(), channels)),
+                             channels);
+        std::vector<float> out(rays.size() * channels);
+        const std::vector<shell_ray_record> records = records_of(rays);
+        // The channels as lanes gather them; every one is below 2^31 (a channel volume's).
+        packets(records, {nullptr, nullptr, out.data(), channels,
+                          reinterpret_cast<const std::int32_t*>(channel_of.data())});
+        scale_channels(rays, out, channels);
         return out;
     }
 
@@ -146,6 +154,31 @@ class resident {
     }
 
   private:
+    /// Packets' channels are in the ray's parameter: each ray's world length scales its own once.
+    static void scale_channels(std::span<const ray> rays, std::vector<float>& out,
+                               std::uint32_t channels) {
+        parallel_for(
+            rays.size(),
+            [&](std::size_t i) {
+                const double length = world_length(rays[i]);
+                for (std::uint32_t c = 0; c < channels; ++c)
+                    out[i * channels + c] = float(double(out[i * channels + c]) * length);
+            },
+            ray_chunk);
+    }
+    /// Per-ray channel vectors, ray-major in one.
+    static std::vector<float> flattened(const std::vector<std::vector<float>>& per,
+                                        std::uint32_t channels) {
+        std::vector<float> out(per.size() * channels);
+        parallel_for(
+            per.size(),
+            [&](std::size_t i) {
+                std::copy(per[i].begin(), per[i].end(), out.begin() + std::ptrdiff_t(i * channels));
+            },
+            ray_chunk);
+        return out;
+    }
+
     /// Ray i's float record. A ray float cannot carry is named as the OpenCL backend names it:
     /// "ray N is ...".
     shell_ray_record record_of(std::span<const ray> rays, std::size_t i) const {

@@ -82,6 +82,9 @@ struct packet_out {
     /// Label lengths instead of a sum: `channels` per ray, in the ray's parameter.
     float* lengths = nullptr;
     std::uint32_t channels = 0;
+    /// With `lengths`, over a 3D-DDA: the voxels' channels (one per voxel), and `lengths` gets
+    /// each channel's line integral instead of its chord length (shell::voxel_label_integral).
+    const std::int32_t* channel_of = nullptr;
 };
 
 /// A mask over one lane type as a mask over another of the same width: the same register (a
@@ -213,8 +216,8 @@ struct packet_lanes {
     static bool any(mask m) { return xsimd::any(m); }
     static void count(real* n, mask m) { *n = xsimd::select(m, *n + real(1.0f), *n); }
     template <class Sink>
-    static mask visit(Sink* s, mask m, word, real t_enter, real t_exit, word attribute, word) {
-        s->add(m, t_enter, t_exit, attribute);
+    static mask visit(Sink* s, mask m, word base, real t_enter, real t_exit, word attribute, word) {
+        s->add(m, base, t_enter, t_exit, attribute);
         return m;
     }
     /// The unit each lane of m reads at `cell` (the 16-byte unit, or in the narrow layout the
@@ -256,8 +259,8 @@ template <class Arch, attribute A>
 struct packet_sum {
     using real = xsimd::batch<float, Arch>;
     real sum = real(0.0f);
-    void add(xsimd::batch_bool<float, Arch> m, real t_enter, real t_exit,
-             xsimd::batch<std::int32_t, Arch> attribute) {
+    void add(xsimd::batch_bool<float, Arch> m, xsimd::batch<std::int32_t, Arch>, real t_enter,
+             real t_exit, xsimd::batch<std::int32_t, Arch> attribute) {
         const real value = lane_attribute<A>::decode(xsimd::bitwise_cast<real>(attribute));
         sum = xsimd::select(m, shell_path_add(sum, value, t_enter, t_exit), sum);
     }
@@ -278,7 +281,7 @@ struct packet_channels {
     word channel = word(std::int32_t(SHELL_NO_CHANNEL));
     real start = real(0.0f), end = real(0.0f);
 
-    void add(xsimd::batch_bool<float, Arch> m, real t_enter, real t_exit, word attribute) {
+    void add(xsimd::batch_bool<float, Arch> m, word, real t_enter, real t_exit, word attribute) {
         const auto positive = m && t_exit > t_enter;
         const auto same = positive && mask_as<float>(attribute == channel);
         end = xsimd::select(same, t_exit, end);
@@ -301,6 +304,49 @@ struct packet_channels {
         for (std::size_t l = 0; l < lanes; ++l)
             if (live[l] != 0.0f && std::uint32_t(at[l]) < channels)
                 sums[l * channels + std::uint32_t(at[l])] += double(to[l]) - double(from[l]);
+    }
+};
+
+/// A 3D-DDA packet walk's sink for line integrals by label (shell::voxel_label_integral): each
+/// lane's sum over its run of one channel, gathered from the voxels' channels by the visit's
+/// voxel index and added in all lanes at once while the channel stays, and closed into the
+/// lane's double sums, lane by lane, where it changes.
+template <class Arch, attribute A>
+struct packet_label_integrals {
+    using real = xsimd::batch<float, Arch>;
+    using word = xsimd::batch<std::int32_t, Arch>;
+    static constexpr std::size_t lanes = real::size;
+    const std::int32_t* channel_of = nullptr;
+    std::uint32_t channels = 0;
+    double* sums = nullptr; ///< lanes x channels
+    word channel = word(std::int32_t(SHELL_NO_CHANNEL));
+    real run = real(0.0f);
+
+    void add(xsimd::batch_bool<float, Arch> m, word voxel, real t_enter, real t_exit,
+             word attribute) {
+        const real value = lane_attribute<A>::decode(xsimd::bitwise_cast<real>(attribute));
+        const real part = shell_path_add(real(0.0f), value, t_enter, t_exit);
+        const word at =
+            word::gather(channel_of, xsimd::select(mask_as<std::int32_t>(m), voxel, word(0)));
+        const auto same = m && mask_as<float>(at == channel);
+        run = xsimd::select(same, run + part, run);
+        const auto change = m && !same;
+        if (!xsimd::any(change)) return;
+        close(change);
+        channel = xsimd::select(mask_as<std::int32_t>(change), at, channel);
+        run = xsimd::select(change, part, run);
+    }
+    /// Adds the runs of the lanes of m to their channels (a run of no chosen channel adds
+    /// nothing).
+    void close(xsimd::batch_bool<float, Arch> m) const {
+        alignas(64) std::int32_t at[lanes];
+        alignas(64) float sum[lanes], live[lanes];
+        channel.store_aligned(at);
+        run.store_aligned(sum);
+        xsimd::select(m, real(1.0f), real(0.0f)).store_aligned(live);
+        for (std::size_t l = 0; l < lanes; ++l)
+            if (live[l] != 0.0f && std::uint32_t(at[l]) < channels)
+                sums[l * channels + std::uint32_t(at[l])] += double(sum[l]);
     }
 };
 
@@ -331,14 +377,23 @@ inline void store_lengths(std::size_t first, std::size_t count, packet_out out,
             out.lengths[(first + l) * out.channels + c] = float(sums[l * out.channels + c]);
 }
 
-/// Runs a packet walk `walk(sink, counts)` with the sink `out` asks for: label lengths where it
-/// names them, else the path integral, and writes what the packet found for its first `count`
-/// lanes.
+/// Runs a packet walk `walk(sink, counts)` with the sink `out` asks for: label lengths, or (a
+/// 3D-DDA's) line integrals by label where it names them, else the path integral, and writes what
+/// the packet found for its first `count` lanes.
 template <class Arch, attribute A, class Walk>
 void packet_into(std::size_t first, std::size_t count, packet_out out, Walk&& walk) {
     typename packet_lanes<Arch>::counts c;
-    if (out.lengths) {
-        constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
+    constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
+    if (out.channel_of) {
+        std::vector<double> sums(lanes * out.channels, 0.0);
+        packet_label_integrals<Arch, A> sink;
+        sink.channel_of = out.channel_of;
+        sink.channels = out.channels;
+        sink.sums = sums.data();
+        walk(sink, c);
+        sink.close(xsimd::batch_bool<float, Arch>(true));
+        store_lengths(first, count, out, sums.data());
+    } else if (out.lengths) {
         std::vector<double> sums(lanes * out.channels, 0.0);
         packet_channels<Arch> sink;
         sink.channels = out.channels;
@@ -389,7 +444,8 @@ void dda_packet(const dda_structure<A>& s, const shell_ray_record* records, std:
     std::size_t insides = 0;
     lane_rays<Arch> r =
         lanes_of<Arch>(s.grid, records, first, count, [&](std::size_t l, const walk_start& start) {
-            if (!out.lengths || start.entry.status != SHELL_ENTRY_INSIDE) return true;
+            if (!out.lengths || out.channel_of || start.entry.status != SHELL_ENTRY_INSIDE)
+                return true;
             inside[insides++] = l;
             return false;
         });
@@ -410,6 +466,8 @@ void shell_packet(const shell_structure<A, L>& s, const shell_ray_record* record
                   std::size_t first, std::size_t count, packet_out out) {
     using P = packet_lanes<Arch>;
     constexpr std::size_t lanes = xsimd::batch<float, Arch>::size;
+    if (out.channel_of)
+        throw std::logic_error("line integrals by voxel label walk a 3D-DDA, not a Shell");
     const index3 n = s.grid.dims;
     alignas(64) std::int32_t entry[lanes] = {};
     std::size_t inside[lanes];

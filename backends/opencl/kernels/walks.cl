@@ -20,6 +20,7 @@
 #define SHELL_MODE_CHANNELS 4
 #define SHELL_MODE_GRADIENTS 5
 #define SHELL_MODE_BACK_PROJECT 6
+#define SHELL_MODE_LABEL_INTEGRALS 7
 
 /// What a walk feeds while it runs; its mode is a constant at every call, so the unused parts
 /// fold away.
@@ -40,6 +41,8 @@ typedef struct {
     shell_gradient_state gradient;
     __global volatile uint* volume; ///< the back projection's float voxels, added to atomically
     shell_real weight;              ///< the ray's weight x its world length per unit of t
+    __global const shell_u32* voxel_channels; ///< line integrals by label: each voxel's channel
+    shell_real run_sum; ///< line integrals by label: the sum over the run of run.channel
 } shell_sink;
 typedef shell_sink shell_sink_t;
 
@@ -61,6 +64,8 @@ SHELL_FN shell_sink shell_sink_open(int mode, uint ray, __global const uint* off
     s.scale = 0;
     s.volume = 0;
     s.weight = 0;
+    s.voxel_channels = 0;
+    s.run_sum = 0;
     return s;
 }
 
@@ -86,6 +91,13 @@ SHELL_FN void shell_sink_add_run(shell_sink* s, shell_channel_run r) {
     s->lengths[r.channel] += (float)((r.t_end - r.t_start) * s->scale);
 }
 
+/// Line integrals by label: the run of one channel ended, its sum goes to the ray's channel (a
+/// run of no chosen channel adds nothing).
+SHELL_FN void shell_sink_add_label_run(shell_sink* s) {
+    if (s->run.channel < s->channels)
+        s->lengths[s->run.channel] += (float)(s->run_sum * s->scale);
+}
+
 /// Feeds one region to the sink; returns 0 where the walk stops.
 SHELL_FN int shell_sink_visit(shell_sink* s, shell_region_visit v) {
     if (s->mode == SHELL_MODE_INTEGRALS) {
@@ -107,6 +119,19 @@ SHELL_FN int shell_sink_visit(shell_sink* s, shell_region_visit v) {
     if (s->mode == SHELL_MODE_GRADIENTS) {
         shell_u32 bits = v.attribute;
         shell_gradient_visit(&s->gradient, (shell_real)(SHELL_DECODE(bits)), v);
+    }
+    if (s->mode == SHELL_MODE_LABEL_INTEGRALS) {
+        // Over the 3D-DDA, whose visits name their voxel (shell::voxel_label_integral).
+        shell_u32 channel = s->voxel_channels[v.base];
+        shell_u32 bits = v.attribute;
+        shell_real part =
+            shell_path_add((shell_real)0, (shell_real)(SHELL_DECODE(bits)), v.t_enter, v.t_exit);
+        if (channel != s->run.channel) {
+            shell_sink_add_label_run(s);
+            s->run.channel = channel;
+            s->run_sum = 0;
+        }
+        s->run_sum += part;
     }
     if (s->mode == SHELL_MODE_BACK_PROJECT && v.t_exit > v.t_enter)
         shell_atomic_add_float(s->volume + v.base, (float)(s->weight * (v.t_exit - v.t_enter)));
@@ -281,6 +306,24 @@ __kernel void dda_back_project(SHELL_WALK_PREFIX(dda), __global volatile uint* o
     s.weight = weights[i] * shell_world_length(r, spacing);
     shell_walk_counts c = {0, 0, 0, 0};
     SHELL_RUN_WALK(dda, r, &s, &c)
+}
+
+/// Line integrals by label over the 3D-DDA's voxels (shell::voxel_label_integral): `channels`
+/// per ray into `output`, ray-major, each voxel's channel read from `voxel_channels`.
+__kernel void dda_label_integrals(SHELL_WALK_PREFIX(dda), __global float* output, uint channels,
+                                  __global const uint* voxel_channels) {
+    uint i = get_global_id(0);
+    if (i >= n) return;
+    shell_sink s = shell_sink_open(SHELL_MODE_LABEL_INTEGRALS, i, 0, 0);
+    s.channels = channels;
+    s.voxel_channels = voxel_channels;
+    s.lengths = output + (size_t)i * channels;
+    for (uint k = 0; k < channels; ++k) s.lengths[k] = 0.0f;
+    shell_ray_record r = rays[i];
+    s.scale = shell_world_length(r, spacing);
+    shell_walk_counts c = {0, 0, 0, 0};
+    SHELL_RUN_WALK(dda, r, &s, &c)
+    shell_sink_add_label_run(&s);
 }
 
 /// Writes the device's sizes and offsets of every shared record, in SHELL_DEVICE_LAYOUT's order.

@@ -317,7 +317,8 @@ SHELL_FN shell_u32 shell_walk_loop(SHELL_GLOBAL const shell_unit* units,
         active = go_on && !SHELL_LANE(real_mask)(shell_leaves_scene(u.base));
         t = t_out;
         for (int a = 0; a < 3; ++a) v[a] = next[a];
-        tied = ties > (shell_i32)(one_face ? 1 : 3);
+        // Only a one-face layout passes through an edge; elsewhere `ties` is never read.
+        if (one_face) tied = ties > (shell_i32)1;
     }
     return 0;
 }

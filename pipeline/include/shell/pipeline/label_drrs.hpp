@@ -2,10 +2,10 @@
 /// density over the ray's stretches through voxels of the c-th chosen label, exact.
 ///
 /// The density's job is planned first, on its own volume. Where it traces with the 3D-DDA (a
-/// noisy CT) on a CPU backend, one walk of the voxels adds each voxel's value x length to the
-/// channel of its label (shell::voxel_label_integral): a per-label DRR costs about what the DRR
-/// costs. Elsewhere (a Shell over a piecewise-constant density, or an OpenCL device) the label
-/// map gets a job of its own (its channel volume, planned as the projected masks are), whose walk
+/// noisy CT), one walk of the voxels adds each voxel's value x length to the channel of its
+/// label (shell::voxel_label_integral, on every backend): a per-label DRR costs about what the
+/// DRR costs. Elsewhere (a Shell over a piecewise-constant density) the label map gets a job of
+/// its own (its channel volume, planned as the projected masks are), whose walk
 /// splits each ray into runs of one channel; each run becomes a ray of its own, from the run's
 /// start to its end, traced through the density's structure; a channel sums its runs.
 #pragma once
@@ -36,7 +36,7 @@ class label_drr_job {
         : count_(checked(channels, density, count)),
           density_(density, planning, expected_rays, values, on, progress) {
         chosen_ = density_.chosen();
-        if (density_.traced_dda() && on.kind() != backend_kind::opencl) {
+        if (density_.traced_dda()) {
             voxel_channels_.assign(channels.values.begin(), channels.values.end());
             walk_ = std::make_shared<placed<dda_structure<shell::density>>>(
                 on.place(density_.traced_dda()));
@@ -116,9 +116,9 @@ class label_drr_job {
 
     std::uint32_t count_;
     job density_;
-    std::optional<job> labels_; ///< the runs' walk, where the density's is not a CPU's DDA
+    std::optional<job> labels_; ///< the runs' walk, where the density's is not the DDA
     std::vector<std::uint32_t> voxel_channels_;
-    std::shared_ptr<placed<dda_structure<shell::density>>> walk_; ///< the CPU's one DDA walk
+    std::shared_ptr<placed<dda_structure<shell::density>>> walk_; ///< the DDA's one walk
     report chosen_;
     std::string labels_walk_;
 };

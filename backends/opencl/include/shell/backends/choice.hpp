@@ -68,19 +68,13 @@ class placed {
     std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) {
         return std::visit([&](auto& on) { return on.label_lengths(rays, channels); }, on_);
     }
-    /// A 3D-DDA on a CPU backend: per ray, `channels` line integrals by label (one channel per
-    /// voxel in `channel_of`); OpenCL devices have no such walk (std::logic_error).
+    /// A 3D-DDA: per ray, `channels` line integrals by label (one channel per voxel in
+    /// `channel_of`), in one walk of the voxels.
     std::vector<float> label_integrals(std::span<const ray> rays,
                                        std::span<const std::uint32_t> channel_of,
                                        std::uint32_t channels) requires is_dda<Structure> {
-        return std::visit(
-            [&](auto& on) -> std::vector<float> {
-                if constexpr (requires { on.label_integrals(rays, channel_of, channels); })
-                    return on.label_integrals(rays, channel_of, channels);
-                else
-                    throw std::logic_error("line integrals by voxel label run on the CPU");
-            },
-            on_);
+        return std::visit([&](auto& on) { return on.label_integrals(rays, channel_of, channels); },
+                          on_);
     }
     std::vector<hit> first_hits(std::span<const ray> rays, const mesh_scene& scene, bool any) {
         return std::visit([&](auto& on) { return on.first_hits(rays, scene, any); }, on_);

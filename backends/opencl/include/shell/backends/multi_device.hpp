@@ -151,6 +151,20 @@ class pooled {
         return out;
     }
 
+    /// Over a 3D-DDA: per ray, `channels` line integrals by label (resident::label_integrals),
+    /// each device's share of the rays on it.
+    std::vector<float> label_integrals(std::span<const ray> rays,
+                                       std::span<const std::uint32_t> channel_of,
+                                       std::uint32_t channels) requires is_dda<Structure> {
+        std::vector<float> out(rays.size() * channels);
+        spread(rays, [&](std::size_t d, std::span<const ray> chunk, std::size_t first) {
+            const std::vector<float> part =
+                residents_[d]->label_integrals(chunk, channel_of, channels);
+            std::copy(part.begin(), part.end(), out.begin() + std::ptrdiff_t(first * channels));
+        });
+        return out;
+    }
+
     std::vector<shell_walk_counts> walk_counts(std::span<const ray> rays) {
         return gather<shell_walk_counts>(rays, [this](std::size_t d, std::span<const ray> chunk) {
             return residents_[d]->walk_counts(chunk);

@@ -282,6 +282,32 @@ class resident {
         return label_lengths(upload(rays), channels);
     }
 
+    /// Over a 3D-DDA: per ray, `channels` line integrals by label (one channel per voxel in
+    /// `channel_of`: shell::voxel_label_integral), ray-major, in one walk of the voxels.
+    std::vector<float> label_integrals(std::span<const ray> rays,
+                                       std::span<const std::uint32_t> channel_of,
+                                       std::uint32_t channels) requires is_dda<Structure> {
+        if (channel_of.size() != structure_->values.size())
+            throw std::invalid_argument("label_integrals: " + std::to_string(channel_of.size()) +
+                                        " channels for " +
+                                        std::to_string(structure_->values.size()) + " voxels");
+        std::vector<float> out(rays.size() * channels);
+        if (channels == 0 || rays.empty()) return out;
+        const device_rays uploaded = upload(rays);
+        double upload_s = 0.0;
+        const cl::Buffer voxels =
+            session_->put(std::as_bytes(channel_of), "the voxels' channels", &upload_s);
+        run<float>(
+            uploaded, "_label_integrals", out.data(),
+            [&](cl::Kernel& k) {
+                bind(k, kernel_arg::channel_count, cl_uint(channels));
+                bind(k, kernel_arg::voxel_channels, voxels);
+            },
+            channels);
+        last_.upload_s += upload_s;
+        return out;
+    }
+
     /// Per ray, the path integral and its derivatives with respect to the ray (the scalar
     /// backend's path_gradients), walked in float and taken to the world ray in double.
     template <class T>

@@ -53,10 +53,11 @@ enum class kernel_arg {
     grid_spacing,
     flags,
     output,
-    visit_offsets, ///< NAME_visits: where each ray's visits start
-    channel_count, ///< NAME_channels: lengths per ray
-    weights,       ///< dda_back_project: one per ray (its output is the volume)
-    triangles,     ///< NAME_hits: the mesh's triangles, its object lists, any or closest
+    visit_offsets,  ///< NAME_visits: where each ray's visits start
+    channel_count,  ///< NAME_channels, dda_label_integrals: channels per ray
+    voxel_channels, ///< dda_label_integrals: each voxel's channel
+    weights,        ///< dda_back_project: one per ray (its output is the volume)
+    triangles,      ///< NAME_hits: the mesh's triangles, its object lists, any or closest
     list_offsets,
     list_items,
     any_hit,
@@ -79,6 +80,7 @@ inline constexpr kernel_arg_place kernel_arg_places[] = {
     {7, "output"},
     {8, "offsets"},
     {8, "channels"},
+    {9, "voxel_channels"},
     {8, "weights"},
     {8, "triangles"},
     {9, "list_offsets"},

@@ -204,8 +204,10 @@ class job {
 
     /// What was chosen and built (no trace's results: those come with each trace).
     const report& chosen() const { return chosen_; }
-    /// The 3D-DDA it traces with, or null where it traces another structure or label lengths.
-    const std::shared_ptr<const dda_structure<density>>& traced_dda() const { return dda_; }
+    /// The 3D-DDA it traces with, on its backend (shared: another walk of the same voxels, such
+    /// as per-label DRRs', needs no copy of it), or null where it traces another structure or
+    /// label lengths.
+    const std::shared_ptr<placed<dda_structure<density>>>& traced_dda() const { return dda_; }
 
     /// Bytes of what it traces with (a certified bound's structure too), and of the exact DDA it
     /// keeps to measure lossy results.
@@ -250,9 +252,11 @@ class job {
     /// The structure on the backend, as the job traces it: path integrals, or over a label
     /// attribute the request's channels of label lengths.
     template <class S>
-    planner::tracer placed_tracer(std::shared_ptr<const S> s, lister* lists = nullptr) const {
+    planner::tracer placed_tracer(std::shared_ptr<const S> s, lister* lists = nullptr,
+                                  std::shared_ptr<placed<S>>* held = nullptr) const {
         auto on = std::make_shared<placed<S>>(on_.place(std::move(s)));
         if (lists) *lists = [on](std::span<const ray> r) { return on->region_lists(r); };
+        if (held) *held = on;
         if constexpr (std::is_same_v<typename S::attribute_type, label>)
             return [on, channels = q_.channels](std::span<const ray> r) {
                 return on->label_lengths(r, channels);
@@ -263,7 +267,9 @@ class job {
     template <class S>
     void serve(std::shared_ptr<const S> s) {
         chosen_.structure_bytes = s->bytes();
-        trace_ = placed_tracer(std::move(s), &lists_);
+        std::shared_ptr<placed<S>> held;
+        trace_ = placed_tracer(std::move(s), &lists_, &held);
+        if constexpr (std::is_same_v<S, dda_structure<density>>) dda_ = std::move(held);
     }
     /// A certified tolerance's bound: the same structure over the regions' deviations.
     template <class S>
@@ -325,7 +331,7 @@ class job {
     backend_choice on_;
     std::shared_ptr<const any_scene> scene_;
     std::shared_ptr<const dda_structure<density>> exact_; ///< the oracle of measurements
-    std::shared_ptr<const dda_structure<density>> dda_;   ///< what traces, where it is the DDA
+    std::shared_ptr<placed<dda_structure<density>>> dda_; ///< what traces, where it is the DDA
     planner::tracer trace_;
     planner::tracer bound_;   ///< certified check: the bound's structure
     planner::tracer retrace_; ///< certified check: the exact DDA on the backend
@@ -405,7 +411,6 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
                   : std::visit(
                         [](const auto& s) { return planner::painted(s.parts, s.parts.values); },
                         *scene)));
-        dda_ = exact;
         serve(exact);
     };
     if (structure == structure_kind::dda) {

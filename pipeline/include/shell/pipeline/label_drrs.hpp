@@ -38,8 +38,7 @@ class label_drr_job {
         chosen_ = density_.chosen();
         if (density_.traced_dda()) {
             voxel_channels_.assign(channels.values.begin(), channels.values.end());
-            walk_ = std::make_shared<placed<dda_structure<shell::density>>>(
-                on.place(density_.traced_dda()));
+            walk_ = density_.traced_dda();
             labels_walk_ = "labels read voxel by voxel in the 3D-DDA's one walk";
             return;
         }
@@ -118,7 +117,8 @@ class label_drr_job {
     job density_;
     std::optional<job> labels_; ///< the runs' walk, where the density's is not the DDA
     std::vector<std::uint32_t> voxel_channels_;
-    std::shared_ptr<placed<dda_structure<shell::density>>> walk_; ///< the DDA's one walk
+    /// The density job's DDA on its backend, where per-label DRRs take its one walk.
+    std::shared_ptr<placed<dda_structure<shell::density>>> walk_;
     report chosen_;
     std::string labels_walk_;
 };

@@ -5,6 +5,8 @@
 #include "shell/walker.hpp"
 
 #include <cstdint>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace shell {
@@ -20,6 +22,14 @@ struct path_integral {
     }
     float result(const ray& r) const { return float(sum * world_length(r)); }
 };
+
+/// Per-channel sums in the ray's parameter as floats in world units.
+inline std::vector<float> in_world_units(const std::vector<double>& sums, const ray& r) {
+    const double length = world_length(r);
+    std::vector<float> out(sums.size());
+    for (std::size_t c = 0; c < sums.size(); ++c) out[c] = float(sums[c] * length);
+    return out;
+}
 
 /// Chord lengths per channel in world units, over a structure whose attribute is a label naming
 /// the channel (shell/labels.hpp maps label values to channels): a projected mask per label. A
@@ -45,13 +55,7 @@ struct label_length {
         return total;
     }
     /// The lengths with the last run closed, in world units.
-    std::vector<float> result(const ray& r) const {
-        const std::vector<double> total = totals();
-        const double length = world_length(r);
-        std::vector<float> out(channels);
-        for (std::uint32_t c = 0; c < channels; ++c) out[c] = float(total[c] * length);
-        return out;
-    }
+    std::vector<float> result(const ray& r) const { return in_world_units(totals(), r); }
 };
 
 /// Per-label line integrals in world units over a 3D-DDA, whose visits name their voxel:
@@ -74,13 +78,15 @@ struct voxel_label_integral {
                 shell_path_add(sums[c], shell_real(A::decode(v.attribute)), v.t_enter, v.t_exit);
         return true;
     }
-    std::vector<float> result(const ray& r) const {
-        const double length = world_length(r);
-        std::vector<float> out(channels);
-        for (std::uint32_t c = 0; c < channels; ++c) out[c] = float(sums[c] * length);
-        return out;
-    }
+    std::vector<float> result(const ray& r) const { return in_world_units(sums, r); }
 };
+
+/// Refuses voxel channels (voxel_label_integral's `channel_of`) not one per voxel of the grid.
+inline void require_voxel_channels(std::size_t given, std::size_t voxels) {
+    if (given != voxels)
+        throw std::invalid_argument("label_integrals: " + std::to_string(given) + " channels for " +
+                                    std::to_string(voxels) + " voxels");
+}
 
 /// One entry of the paper's output L.
 struct region_segment {

@@ -126,6 +126,12 @@ struct label_input {
     std::vector<std::uint32_t> labels;
 };
 
+/// "3 label channels (0, 85, 127)"
+inline std::string channels_note(std::span<const std::uint32_t> labels) {
+    return std::to_string(labels.size()) + " label channel" + (labels.size() == 1 ? "" : "s") +
+           " (" + listed_labels(labels) + ")";
+}
+
 inline label_input read_labels(const scene_request& q) {
     const io::loaded_volume in = io::read_volume(q.labels);
     if (in.info.voxel_type == "float")
@@ -176,9 +182,7 @@ pipeline::job input_job(const scene_request& q, bool scene_input, run_summary& s
     if (!q.labels.empty()) {
         label_input in = read_labels(q);
         summary.labels = in.labels;
-        summary.note = std::to_string(in.labels.size()) + " label channel" +
-                       (in.labels.size() == 1 ? "" : "s") + " (" + listed_labels(in.labels) +
-                       "), chord lengths in mm";
+        summary.note = channels_note(in.labels) + ", chord lengths in mm";
         pipeline::request job = q;
         job.channels = std::uint32_t(in.labels.size());
         const auto [sets, rays] = sets_of(in.channels.grid);
@@ -211,15 +215,13 @@ pipeline::label_drr_job label_drr_job(const scene_request& q, run_summary& summa
     if (on.kind() != backend_kind::scalar) summary.device = on.description();
     const label_input in = read_labels(q);
     const converted_volume c = read_converted(q);
-    require_same_grid(in.channels.grid, c.in.voxels.grid);
     summary.labels = in.labels;
     const auto [sets, rays] = sets_of(in.channels.grid);
     summary.read_s = seconds_since(start);
     pipeline::label_drr_job job(in.channels, std::uint32_t(in.labels.size()), c.in.voxels, sets,
                                 rays, q, c.job, on, progress);
-    summary.note = std::to_string(in.labels.size()) + " label channel" +
-                   (in.labels.size() == 1 ? "" : "s") + " (" + listed_labels(in.labels) +
-                   "), each the line integral through its label's voxels; " + job.labels_walk() +
+    summary.note = channels_note(in.labels) +
+                   ", each the line integral through its label's voxels; " + job.labels_walk() +
                    (c.note.empty() ? "" : "; " + c.note);
     return job;
 }

@@ -16,7 +16,6 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
-#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -38,7 +37,6 @@ class label_drr_job {
         chosen_ = density_.chosen();
         if (density_.traced_dda()) {
             voxel_channels_.assign(channels.values.begin(), channels.values.end());
-            walk_ = density_.traced_dda();
             labels_walk_ = "labels read voxel by voxel in the 3D-DDA's one walk";
             return;
         }
@@ -67,8 +65,8 @@ class label_drr_job {
         std::vector<ray> storage;
         const std::span<const ray> rays = set.rays(storage);
         const auto start = clock::now();
-        if (walk_) {
-            out.values = walk_->label_integrals(rays, voxel_channels_, count_);
+        if (const auto& dda = density_.traced_dda()) {
+            out.values = dda->label_integrals(rays, voxel_channels_, count_);
         } else {
             out.values = run_integrals(rays, what);
         }
@@ -116,9 +114,7 @@ class label_drr_job {
     std::uint32_t count_;
     job density_;
     std::optional<job> labels_; ///< the runs' walk, where the density's is not the DDA
-    std::vector<std::uint32_t> voxel_channels_;
-    /// The density job's DDA on its backend, where per-label DRRs take its one walk.
-    std::shared_ptr<placed<dda_structure<shell::density>>> walk_;
+    std::vector<std::uint32_t> voxel_channels_; ///< where the density's DDA takes the one walk
     report chosen_;
     std::string labels_walk_;
 };

@@ -287,10 +287,7 @@ class resident {
     std::vector<float> label_integrals(std::span<const ray> rays,
                                        std::span<const std::uint32_t> channel_of,
                                        std::uint32_t channels) requires is_dda<Structure> {
-        if (channel_of.size() != structure_->values.size())
-            throw std::invalid_argument("label_integrals: " + std::to_string(channel_of.size()) +
-                                        " channels for " +
-                                        std::to_string(structure_->values.size()) + " voxels");
+        require_voxel_channels(channel_of.size(), structure_->values.size());
         std::vector<float> out(rays.size() * channels);
         if (channels == 0 || rays.empty()) return out;
         const device_rays uploaded = upload(rays);

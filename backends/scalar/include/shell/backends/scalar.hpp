@@ -92,9 +92,7 @@ template <attribute A>
 std::vector<float> label_integrals(const dda_structure<A>& s, std::span<const ray> rays,
                                    std::span<const std::uint32_t> channel_of,
                                    std::uint32_t channels) {
-    if (channel_of.size() != s.values.size())
-        throw std::invalid_argument("label_integrals: " + std::to_string(channel_of.size()) +
-                                    " channels for " + std::to_string(s.values.size()) + " voxels");
+    require_voxel_channels(channel_of.size(), s.values.size());
     std::vector<float> out(rays.size() * channels);
     for_each_valid_ray(rays, [&](std::size_t i) {
         voxel_label_integral<A> q(channel_of.data(), channels);

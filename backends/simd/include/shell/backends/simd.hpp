@@ -113,10 +113,7 @@ class resident {
     std::vector<float> label_integrals(std::span<const ray> rays,
                                        std::span<const std::uint32_t> channel_of,
                                        std::uint32_t channels) const requires is_dda<Structure> {
-        if (channel_of.size() != structure_->values.size())
-            throw std::invalid_argument("label_integrals: " + std::to_string(channel_of.size()) +
-                                        " channels for " +
-                                        std::to_string(structure_->values.size()) + " voxels");
+        require_voxel_channels(channel_of.size(), structure_->values.size());
         if (!walk_.walk || channels == 0)
             return flattened(per_ray(rays, voxel_label_integral<typename Structure::attribute_type>(
                                                channel_of.data(), channels)),

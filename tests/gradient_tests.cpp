@@ -1,13 +1,17 @@
 // The path integral's derivatives against the exact oracle: a ray's gradient against central
 // differences of the oracle's integral (which shares no code with the walks), Shell's and the
-// Kd-rope's equal to the 3D-DDA's, and the back projection as the matched adjoint.
+// Kd-rope's equal to the 3D-DDA's, the back projection as the matched adjoint, and per-label
+// chord lengths' gradients equal to each label mask's.
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/gradients.hpp"
+#include "shell/labels.hpp"
 #include "shell/oracle.hpp"
+#include "shell/partitioners/bsp.hpp"
 #include "shell/partitioners/octree.hpp"
 #include "shell/phantom.hpp"
+#include "shell/shell_builder.hpp"
 #include "shell/testing/scenes.hpp"
 
 #include <doctest/doctest.h>
@@ -226,5 +230,59 @@ TEST_CASE("the back projection is the path integrals' adjoint") {
         const std::vector<double> short_weights(rays.size() - 1, 1.0);
         CHECK_THROWS_AS(scalar::back_project(dda, span, std::span<const double>(short_weights)),
                         std::invalid_argument);
+    }
+}
+
+TEST_CASE("label lengths' ray gradients equal each label mask's path gradients") {
+    // Tissue classes of the thorax; label 1 is left out (channel 2: none), so a ray crosses
+    // regions that count nowhere between the chosen ones.
+    volume<float> labels = thorax_phantom({37, 29, 23}, {1.953, 1.953, 2.5}, 0.0);
+    for (float& v : labels.values) v = v < -500.0f ? 0.0f : (v < 100.0f ? 1.0f : 2.0f);
+    const std::vector<std::uint32_t> chosen{2, 0};
+    const volume<float> channels = label_channels(labels, chosen);
+    std::vector<exact_ray> rays = test_rays(labels.grid);
+    for (const ray& r : testing::adversarial_rays(labels.grid)) rays.push_back(exact(r));
+    const std::span<const exact_ray> span(rays);
+    const hierarchical_partition hp =
+        partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(channels);
+    const partition<label> parts = make_partition<label>(channels, hp.boxes);
+    CHECK(parts.boxes.size() * 4 < labels.grid.voxel_count());
+    const std::vector<ray_gradient> shell =
+        scalar::label_gradients(build_shell<label>(parts), span, 2);
+    const std::vector<ray_gradient> dda =
+        scalar::label_gradients(build_dda<label>(channels), span, 2);
+    REQUIRE(shell.size() == 2 * rays.size());
+    for (std::uint32_t c = 0; c < 2; ++c) {
+        // The mask of channel c as a density: its path gradients are the reference.
+        volume<float> mask = channels;
+        for (float& v : mask.values) v = v == float(c) ? 1.0f : 0.0f;
+        const std::vector<ray_gradient> reference = scalar::path_gradients(build_dda(mask), span);
+        std::size_t wrong = 0;
+        double largest = 0.0;
+        for (std::size_t i = 0; i < rays.size(); ++i)
+            for (const std::vector<ray_gradient>* walked : {&shell, &dda})
+                for (int k = -1; k < 8; ++k) {
+                    const ray_gradient& g = (*walked)[i * 2 + c];
+                    const double a = k < 0 ? reference[i].value : component(reference[i], k);
+                    const double b = k < 0 ? g.value : component(g, k);
+                    largest = std::max(largest, std::fabs(a));
+                    if (!std::isfinite(b) || std::fabs(a - b) > 1e-9 * (1.0 + std::fabs(a))) {
+                        if (++wrong <= 5)
+                            MESSAGE("channel ", c, " ray ", i, " parameter ", k, ": ", b,
+                                    ", the mask's ", a);
+                    }
+                }
+        CHECK(wrong == 0);
+        CHECK(largest > 1.0);
+        // And the mask's integral against the oracle's central differences (independent of the
+        // walks): the label Shell's derivatives are those of the chord length.
+        std::vector<ray_gradient> of_channel;
+        for (std::size_t i = 0; i < 700; ++i) of_channel.push_back(shell[i * 2 + c]);
+        const difference_check d = check_against_oracle(
+            mask, std::vector<exact_ray>(rays.begin(), rays.begin() + 700), of_channel);
+        MESSAGE("channel ", c, ": ", d.compared, " derivatives against the oracle, ", d.kinks,
+                " at a kink");
+        CHECK(d.wrong == 0);
+        CHECK(d.compared > 3000);
     }
 }

@@ -17,6 +17,8 @@
 
 #include <array>
 #include <atomic>
+#include <cstdint>
+#include <vector>
 
 namespace shell {
 
@@ -79,6 +81,74 @@ struct path_gradient {
         shell_gradient_state g = state;
         shell_gradient_finish(&g);
         return gradient_of(g, r);
+    }
+};
+
+/// Per-label chord lengths and their derivatives with respect to the ray, over a structure whose
+/// attribute is the channel (shell/labels.hpp; a channel at or above `channels` counts nowhere).
+/// Channel c's length is the path integral of c's indicator, so its derivatives are
+/// path_gradient's over that indicator: a step of 1 where the ray enters or leaves channel c.
+/// A crossing changes two channels at most and only those are stepped, so a region costs the same
+/// for any number of channels; over a label Shell a ray pays one term per region it crosses.
+struct label_gradient {
+    std::uint32_t channels = 0;
+    /// Per channel: its sum, jumps and end derivatives. Their value, axes and started are set
+    /// from the walk's own just before each step.
+    std::vector<shell_gradient_state> states;
+    shell_gradient_state walk{}; ///< the walk's last exit axes, where it ended, and started
+    std::uint32_t last = 0;      ///< the last region's channel (`channels`: none)
+
+    explicit label_gradient(std::uint32_t channel_count)
+        : channels(channel_count), last(channel_count) {
+        shell_entry none{};
+        none.status = SHELL_ENTRY_MISS;
+        states.assign(channel_count, shell_gradient_begin(none));
+    }
+
+    void enter(const shell_entry& e) { walk = shell_gradient_begin(e); }
+    bool visit(const region_visit& v) {
+        if (!(v.t_exit > v.t_enter)) return true; // a zero-length pass, as path_gradient skips it
+        const std::uint32_t c = v.attribute < channels ? v.attribute : channels;
+        if (c != last) {
+            step(last, 0, v.t_enter);
+            step(c, 1, v.t_enter);
+        }
+        if (c < channels)
+            states[c].sum = shell_path_add(states[c].sum, shell_real(1), v.t_enter, v.t_exit);
+        walk.axes = v.exit_axes;
+        walk.t = v.t_exit;
+        walk.started = 1u;
+        last = c;
+        return true;
+    }
+    /// Per channel, its length in world units and the length's derivatives.
+    template <class T>
+    std::vector<ray_gradient> result(const basic_ray<T>& r) const {
+        label_gradient finished = *this;
+        finished.finish();
+        std::vector<ray_gradient> out;
+        out.reserve(channels);
+        for (const shell_gradient_state& g : finished.states) out.push_back(gradient_of(g, r));
+        return out;
+    }
+
+  private:
+    /// Channel k's indicator steps to `next` at t, across the walk's last exit axes.
+    void step(std::uint32_t k, shell_real next, shell_real t) {
+        if (k >= channels) return;
+        shell_gradient_state& g = states[k];
+        g.value = 1 - next;
+        g.axes = walk.axes;
+        g.started = walk.started;
+        shell_gradient_step(&g, next, t);
+    }
+    /// After the last region: the ray leaves the grid out of its channel, or ends at t_max in it.
+    void finish() {
+        if (!walk.started || last >= channels) return;
+        if (walk.axes == 0u)
+            states[last].d_t_max = 1;
+        else
+            step(last, 0, walk.t);
     }
 };
 

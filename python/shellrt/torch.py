@@ -21,6 +21,13 @@ the results come back to the rays' device. In float the integrals and the adjoin
 double walks to float rounding, the ray derivatives too except for rays within float rounding of a
 voxel edge (where the derivative jumps).
 
+Label maps (segmentations) project too: :func:`project_labels` and :class:`LabelProjector` give
+each ray's chord length in mm through each chosen label, exact, with derivatives with respect to
+the rays and poses (a length moves where the ray enters or leaves its label: one term per label
+boundary the ray crosses). They walk Shell over the label map's lossless BSP, whose regions are
+large, on the host in double; with a CUDA label map or ``opencl=``, lengths without gradients
+walk on the OpenCL device in float, and a call that needs gradients walks on the host.
+
 Volumes are indexed ``[z, y, x]`` with ``spacing`` and ``origin`` in ``(x, y, z)`` order, mm, as
 everywhere in shellrt. Rays are ``(..., 8)``: origin, direction (world mm), t_min, t_max; the
 integral runs over t in [t_min, t_max] and is in value x mm.
@@ -35,7 +42,8 @@ import torch
 
 from . import _core, backproject, devices
 
-__all__ = ["Projector", "back_project", "detector_rays", "project", "rigid_pose"]
+__all__ = ["LabelProjector", "Projector", "back_project", "detector_rays", "project",
+           "project_labels", "rigid_pose"]
 
 
 def _triple(value, name: str) -> tuple:
@@ -126,6 +134,54 @@ def project(volume: torch.Tensor, rays: torch.Tensor, spacing, origin=(0.0, 0.0,
         return torch.stack([project(v, r, spacing, origin, opencl=opencl)
                             for v, r in zip(volume, rays)])
     return _Integrals.apply(volume, rays, _operator(volume, spacing, origin, opencl))
+
+
+def _label_operator(labels: torch.Tensor, spacing, origin, label_values,
+                    opencl=None) -> "_core._LabelOperator":
+    if labels.dim() != 3:
+        raise ValueError(
+            f"the label map must be a 3-D tensor indexed [z, y, x]; got shape {tuple(labels.shape)}"
+        )
+    if labels.is_floating_point() or labels.is_complex() or labels.dtype == torch.bool:
+        raise TypeError(f"a label map holds integers; this one holds {labels.dtype}")
+    device = _opencl_device(labels, opencl)
+    values = labels.detach().to("cpu").contiguous().numpy()
+    chosen = [int(v) for v in (label_values or [])]
+    return _core._LabelOperator(values, _triple(spacing, "spacing"), _triple(origin, "origin"),
+                                chosen, device)
+
+
+class _LabelLengths(torch.autograd.Function):
+    """Per-label chord lengths along rays; backward: their derivatives with respect to the rays."""
+
+    @staticmethod
+    def forward(ctx, rays, operator):
+        flat = _flat_rays(rays)
+        lengths, derivatives = operator.trace(flat, ctx.needs_input_grad[0])
+        ctx.derivatives = derivatives
+        channels = len(operator.labels)
+        dtype = rays.dtype if rays.is_floating_point() else torch.float32
+        return torch.from_numpy(lengths).reshape(rays.shape[:-1] + (channels,)).to(rays.device,
+                                                                                  dtype)
+
+    @staticmethod
+    def backward(ctx, grad):
+        channels = grad.shape[-1]
+        g = grad.detach().to("cpu", torch.float64).reshape(-1, channels, 1)
+        d = (torch.from_numpy(ctx.derivatives) * g).sum(1)
+        return d.reshape(grad.shape[:-1] + (8,)).to(grad.device, grad.dtype), None
+
+
+def project_labels(labels: torch.Tensor, rays: torch.Tensor, spacing, origin=(0.0, 0.0, 0.0), *,
+                   label_values: Optional[Sequence[int]] = None,
+                   opencl: Optional[str] = None) -> torch.Tensor:
+    """Each ray's chord length in mm through each label of ``labels``, shape
+    ``rays.shape[:-1] + (C,)``: channel c is ``label_values[c]`` (default: every label present,
+    ascending). ``labels`` is an integer tensor (D, H, W); the lengths are exact and
+    differentiable with respect to the rays. The label map's Shell is built on each call;
+    :class:`LabelProjector` keeps it."""
+    return _LabelLengths.apply(rays, _label_operator(labels, spacing, origin, label_values,
+                                                     opencl))
 
 
 def back_project(rays: torch.Tensor, weights: torch.Tensor, shape: Sequence[int], spacing,
@@ -229,3 +285,43 @@ class Projector(torch.nn.Module):
         """The device seconds of the last walk's uploads, kernels and downloads (None on the
         host)."""
         return self._operator.last_timing()
+
+
+class LabelProjector(torch.nn.Module):
+    """Projected masks of a fixed label map at camera poses, differentiable in the poses.
+
+    ``LabelProjector(labels, spacing, origin, sdd=..., rows=..., cols=..., delx=...)(pose)`` gives
+    (B, C, rows, cols) chord lengths in mm, channel c through label ``label_values[c]`` (default:
+    every label present, ascending; :attr:`label_values` lists them); ``pose`` is (B, 4, 4) as in
+    :func:`detector_rays`. The label map's Shell (over its lossless BSP) is built once, here.
+    """
+
+    def __init__(self, labels, spacing, origin=(0.0, 0.0, 0.0), *, sdd: float, rows: int,
+                 cols: Optional[int] = None, delx: float, dely: Optional[float] = None,
+                 x0: float = 0.0, y0: float = 0.0, label_values: Optional[Sequence[int]] = None,
+                 opencl: Optional[str] = None):
+        super().__init__()
+        self._operator = _label_operator(torch.as_tensor(labels), spacing, origin, label_values,
+                                         opencl)
+        self.sdd, self.rows, self.cols = float(sdd), int(rows), int(cols or rows)
+        self.delx, self.dely, self.x0, self.y0 = float(delx), dely, float(x0), float(y0)
+
+    def forward(self, pose: torch.Tensor) -> torch.Tensor:
+        rays = detector_rays(pose, self.sdd, self.rows, self.cols, self.delx, self.dely, self.x0,
+                             self.y0)
+        return _LabelLengths.apply(rays, self._operator).permute(0, 3, 1, 2)
+
+    @property
+    def label_values(self) -> list:
+        """The labels of the channels, in channel order."""
+        return list(self._operator.labels)
+
+    @property
+    def regions(self) -> int:
+        """The regions of the label map's Shell (its lossless BSP)."""
+        return self._operator.regions
+
+    @property
+    def device(self) -> Optional[str]:
+        """The OpenCL device lengths without gradients walk on, or None for the host."""
+        return self._operator.device

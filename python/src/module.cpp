@@ -316,6 +316,15 @@ NB_MODULE(_core, m) {
         .def("back_project", &py_ray_operator::back_project, "rays"_a, "weights"_a)
         .def_prop_ro("device", &py_ray_operator::device)
         .def("last_timing", &py_ray_operator::last_timing);
+    nb::class_<py_label_operator>(m, "_LabelOperator")
+        .def(nb::init<const nb::ndarray<nb::device::cpu>&, const vec3&, const vec3&,
+                      const std::vector<std::uint32_t>&, const std::string&>(),
+             "labels"_a, "spacing"_a, "origin"_a, "label_values"_a, "device"_a = "")
+        .def("trace", &py_label_operator::trace, "rays"_a, "gradients"_a)
+        .def_prop_ro("labels", &py_label_operator::labels)
+        .def_prop_ro("regions", &py_label_operator::regions)
+        .def_prop_ro("bytes", &py_label_operator::bytes)
+        .def_prop_ro("device", &py_label_operator::device);
     m.def("_render", &render, "mesh"_a, "size"_a, "resolution"_a, "eye"_a.none(),
           "look_at"_a.none(), "view_from"_a, "up"_a, "fov"_a, "light"_a, "structure"_a, "backend"_a,
           "device"_a);

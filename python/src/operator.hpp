@@ -11,6 +11,9 @@
 #include "shell/backends/scalar.hpp"
 #include "shell/baselines/dda.hpp"
 #include "shell/gradients.hpp"
+#include "shell/labels.hpp"
+#include "shell/partitioners/bsp.hpp"
+#include "shell/shell_builder.hpp"
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -146,6 +149,79 @@ class py_ray_operator {
     std::shared_ptr<const shell::dda_structure<>> dda_;
     shell::opencl::context* context_ = nullptr; ///< shared_context's, where on a device
     std::optional<shell::opencl::resident<shell::dda_structure<>>> resident_;
+};
+
+/// A label map's Shell, built once over the lossless BSP of its channel volume (a region per
+/// stretch of one label: few and large), and walked by every call: per ray and chosen label the
+/// chord length and, where asked, its derivatives with respect to the ray (shell::label_gradient),
+/// by the scalar backend in double; where an OpenCL device is named, lengths without derivatives
+/// in float on that device, the Shell resident there.
+class py_label_operator {
+  public:
+    py_label_operator(const nb::ndarray<nb::device::cpu>& labels, const vec3& spacing,
+                      const vec3& origin, const std::vector<std::uint32_t>& label_values,
+                      const std::string& device) {
+        const shell::volume<float> map = volume_from_array(labels, spacing, origin).voxels;
+        labels_ = shell::chosen_labels(map, label_values);
+        const shell::volume<float> channels = shell::label_channels(map, labels_);
+        namespace p = shell::partitioners;
+        const shell::hierarchical_partition hp =
+            p::bsp(p::max_deviation(0.0)).partition_tree(channels);
+        shell_ = std::make_shared<const label_shell>(shell::build_shell<shell::label>(
+            shell::make_partition<shell::label>(channels, hp.boxes)));
+        if (device.empty()) return;
+        context_ = &shared_context(device);
+        resident_.emplace(context_->upload(shell_));
+    }
+
+    /// The chosen labels, one channel each, in channel order.
+    const std::vector<std::uint32_t>& labels() const { return labels_; }
+    std::size_t regions() const { return shell_->boxes.size(); }
+    std::size_t bytes() const { return shell_->bytes(); }
+    nb::object device() const {
+        return context_ ? nb::cast(context_->device().description()) : nb::none();
+    }
+
+    /// Per ray and channel, the chord length in mm, (N, C), and where asked its derivatives with
+    /// respect to the ray's 8 numbers, (N, C, 8).
+    nb::tuple trace(const exact_ray_array& a, bool gradients) {
+        const std::span<const shell::exact_ray> rays = exact_rays_of(a);
+        const std::size_t n = rays.size(), c = labels_.size();
+        const auto channels = std::uint32_t(c);
+        std::vector<double> lengths(n * c);
+        std::vector<double> derivatives(gradients ? n * c * 8 : 0);
+        {
+            nb::gil_scoped_release unlocked;
+            if (resident_ && !gradients) {
+                const std::vector<float> on_device = resident_->label_lengths(rays, channels);
+                std::copy(on_device.begin(), on_device.end(), lengths.begin());
+            } else {
+                const std::vector<shell::ray_gradient> g =
+                    shell::scalar::label_gradients(*shell_, rays, channels);
+                for (std::size_t i = 0; i < g.size(); ++i) {
+                    lengths[i] = g[i].value;
+                    if (!gradients) continue;
+                    double* d = derivatives.data() + 8 * i;
+                    for (int k = 0; k < 3; ++k) {
+                        d[k] = g[i].d_origin[std::size_t(k)];
+                        d[3 + k] = g[i].d_direction[std::size_t(k)];
+                    }
+                    d[6] = g[i].d_t_min;
+                    d[7] = g[i].d_t_max;
+                }
+            }
+        }
+        nb::object d =
+            gradients ? nb::cast(to_numpy(std::move(derivatives), {n, c, 8})) : nb::none();
+        return nb::make_tuple(to_numpy(std::move(lengths), {n, c}), d);
+    }
+
+  private:
+    using label_shell = shell::shell_structure<shell::label>;
+    std::vector<std::uint32_t> labels_;
+    std::shared_ptr<const label_shell> shell_;
+    shell::opencl::context* context_ = nullptr;
+    std::optional<shell::opencl::resident<label_shell>> resident_;
 };
 
 } // namespace shellrt_py

@@ -281,6 +281,9 @@ class resident {
     std::vector<float> label_lengths(std::span<const ray> rays, std::uint32_t channels) {
         return label_lengths(upload(rays), channels);
     }
+    std::vector<float> label_lengths(std::span<const exact_ray> rays, std::uint32_t channels) {
+        return label_lengths(upload(rays), channels);
+    }
 
     /// Over a 3D-DDA: per ray, `channels` line integrals by label (one channel per voxel in
     /// `channel_of`: shell::voxel_label_integral), ray-major, in one walk of the voxels.

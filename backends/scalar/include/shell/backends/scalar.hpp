@@ -117,6 +117,21 @@ std::vector<float> label_lengths(const Structure& s, std::span<const ray> rays,
     return out;
 }
 
+/// Per ray, `channels` chord lengths and their derivatives with respect to the ray
+/// (shell::label_gradient), ray-major, in double: rays in double (exact_ray) are taken as they are.
+template <class Structure, class T>
+std::vector<ray_gradient> label_gradients(const Structure& s, std::span<const basic_ray<T>> rays,
+                                          std::uint32_t channels) {
+    std::vector<ray_gradient> out(rays.size() * channels);
+    for_each_valid_ray(rays, [&](std::size_t i) {
+        label_gradient q(channels);
+        count_walk(s, start_valid_walk(s.grid, rays[i], q), q);
+        const std::vector<ray_gradient> g = q.result(rays[i]);
+        std::copy(g.begin(), g.end(), out.begin() + std::ptrdiff_t(i * channels));
+    });
+    return out;
+}
+
 /// The closest hit (any = false) or some hit (any = true) of every ray on a mesh scene.
 template <class Structure>
 std::vector<hit> first_hits(const Structure& s, std::span<const ray> rays, const mesh_scene& scene,

@@ -375,6 +375,27 @@ if(TARGET shellrt)
                          shellrt.exit_status.scene_with_threshold
                          shellrt.exit_status.scene_with_tolerance PROPERTIES
                          DEPENDS shellrt.build.tiny_scene)
+    # A label scene: built from a label map, projected as masks, named by info.
+    add_test(NAME shellrt.build.label_scene
+             COMMAND shellrt build --labels ${tiny} -o ${shellrt_scratch}/tiny-labels.shell --force)
+    set_tests_properties(shellrt.build.label_scene PROPERTIES
+        PASS_REGULAR_EXPRESSION "1 regions?, .* 1 label channel \\(65\\)")
+    add_test(NAME shellrt.drr.label_scene COMMAND shellrt drr ${shellrt_scratch}/tiny-labels.shell
+             -O ${shellrt_scratch}/lab-scene- -t raw -r "8 8" -z "40 40" --force)
+    set_tests_properties(shellrt.drr.label_scene PROPERTIES
+        PASS_REGULAR_EXPRESSION "1 view -> [^ ]*lab-scene-0000-label65.raw; .*chord lengths in mm")
+    add_test(NAME shellrt.info.label_scene COMMAND shellrt info ${shellrt_scratch}/tiny-labels.shell)
+    set_tests_properties(shellrt.info.label_scene PROPERTIES
+        PASS_REGULAR_EXPRESSION "shell label scene, 4 x 4 x 4 voxels, .* 1 label channel \\(65\\)")
+    shellrt_refuses(label_scene_transmission "a label scene writes chord lengths"
+                    drr ${shellrt_scratch}/tiny-labels.shell -O ${shellrt_scratch}/n- -e)
+    shellrt_refuses(label_scene_trace "a label scene projects masks"
+                    trace ${shellrt_scratch}/tiny-labels.shell --rays ${tiny} -o ${shellrt_scratch}/n.csv)
+    set_tests_properties(shellrt.drr.label_scene shellrt.info.label_scene
+                         shellrt.refuses.label_scene_transmission
+                         shellrt.exit_status.label_scene_transmission
+                         shellrt.refuses.label_scene_trace shellrt.exit_status.label_scene_trace
+                         PROPERTIES DEPENDS shellrt.build.label_scene)
     # Summaries count in words ("1 view", "64 rays"); progress stays off a non-terminal.
     add_test(NAME shellrt.drr.one_view_summary
              COMMAND shellrt drr ${tiny} -O ${shellrt_scratch}/one-view- -r "8 8" -z "8 8" --force)

@@ -1058,6 +1058,149 @@ TEST_CASE("shellrt drr --labels: per-label chord lengths equal the oracle's, She
     CHECK_THROWS_WITH(rt::run_drr(q), doctest::Contains("a label map holds integers"));
 }
 
+TEST_CASE("shellrt build --labels: a label scene's masks equal the label map's, bit for bit") {
+    const volume<float> clean = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5}, 0.0);
+    volume<float> labels = clean;
+    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const fs::path map = scratch("scene-labels.mha");
+    write_volume<std::uint8_t>(labels, map);
+    rt::scene_request b;
+    b.labels = map.string();
+    b.label_values = {7, 0}; // a subset, out of order: label 3 counts nowhere
+    b.partitioner = pipeline::partitioner_kind::bsp;
+    const fs::path scene = scratch("labels.shell");
+    const rt::build_summary built = rt::run_build(b, scene.string(), true);
+    CHECK(built.labels == std::vector<std::uint32_t>{7, 0});
+    CHECK(built.regions * 10 < labels.grid.voxel_count());
+    const rt::scene_info info = rt::read_scene_info(scene.string());
+    CHECK(info.holds_labels);
+    CHECK(info.labels == std::vector<std::uint32_t>{7, 0});
+    CHECK(info.regions == built.regions);
+
+    rt::drr_request q;
+    q.labels = map.string();
+    q.label_values = {7, 0};
+    q.format = pipeline::image_format::raw;
+    q.force = true;
+    q.angles = 3;
+    q.geometry.resolution = {24, 20};
+    q.geometry.size_mm = {200.0, 160.0};
+    q.prefix = scratch("from-map-").string();
+    q.structure = pipeline::structure_kind::dda;
+    const rt::drr_summary from_map = rt::run_drr(q);
+    rt::drr_request s = q;
+    s.labels.clear();
+    s.label_values.clear();
+    s.volume = scene.string();
+    for (const auto structure : {pipeline::structure_kind::automatic,
+                                 pipeline::structure_kind::shell, pipeline::structure_kind::dda}) {
+        CAPTURE(int(structure));
+        s.structure = structure;
+        s.prefix = scratch("from-scene-").string();
+        const rt::drr_summary from_scene = rt::run_drr(s);
+        CHECK(from_scene.labels == from_map.labels);
+        REQUIRE(from_scene.files.size() == 6);
+        CHECK(from_scene.files[1] == scratch("from-scene-0000-label0.raw").string());
+        CHECK(from_scene.structure == (structure == pipeline::structure_kind::dda
+                                           ? pipeline::structure_kind::dda
+                                           : pipeline::structure_kind::shell));
+        for (std::size_t f = 0; f < from_map.files.size(); ++f)
+            CHECK(read_raw(from_scene.files[f], 24 * 20) == read_raw(from_map.files[f], 24 * 20));
+    }
+    // The Kd-rope over the scene's tree: the same lengths within the conformance suite's
+    // allowance for the Kd-rope.
+    s.structure = pipeline::structure_kind::kdrope;
+    const rt::drr_summary kd = rt::run_drr(s);
+    for (std::size_t f = 0; f < from_map.files.size(); ++f) {
+        const std::vector<float> a = read_raw(kd.files[f], 24 * 20),
+                                 e = read_raw(from_map.files[f], 24 * 20);
+        for (std::size_t i = 0; i < a.size(); ++i)
+            CHECK(std::fabs(a[i] - e[i]) <= 1e-4 * (1.0 + e[i])); // as the conformance suite
+    }
+
+    // What a label scene cannot be asked, each in one line.
+    s.structure = pipeline::structure_kind::automatic;
+    s.exponential = true;
+    CHECK_THROWS_WITH(rt::run_drr(s), doctest::Contains("a label scene writes chord lengths"));
+    s.exponential = false;
+    s.label_values = {7};
+    CHECK_THROWS_WITH(rt::run_drr(s), doctest::Contains("--label-values chooses labels of"));
+    s.label_values.clear();
+    s.tolerance = 0.01;
+    CHECK_THROWS(rt::run_drr(s));
+    b.volume = map.string();
+    CHECK_THROWS_WITH(rt::run_build(b, scene.string(), true),
+                      "build needs one input: VOLUME, or --labels LABELS");
+    b.volume.clear();
+    b.label_values = {5};
+    CHECK_THROWS_WITH(rt::run_build(b, scratch("other.shell").string(), true),
+                      doctest::Contains("label 5 is not in the label map"));
+    CHECK_FALSE(fs::exists(scratch("other.shell")));
+}
+
+TEST_CASE("scene files: a label scene keeps its channels' labels, and a bad table is refused") {
+    const volume<float> clean = thorax_phantom({12, 10, 8}, {1.953, 1.953, 2.5}, 0.0);
+    volume<float> labels = clean;
+    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const std::vector<std::uint32_t> chosen{3, 7};
+    const volume<float> channels = label_channels(labels, chosen);
+    const hierarchical_partition hp =
+        partitioners::bsp(partitioners::max_deviation(0.0)).partition_tree(channels);
+    const partition<label> parts = make_partition<label>(channels, hp.boxes);
+    const shell_structure<label> shell = build_shell<label>(parts);
+    const fs::path path = scratch("table.shell");
+    io::save_scene(path.string(), parts, hp.tree, shell, true, {}, chosen);
+    CHECK(io::holds_labels(path.string()));
+    const auto back = io::load_scene<label>(path.string());
+    CHECK(back.labels == chosen);
+    CHECK(back.parts.values == parts.values);
+    CHECK_THROWS_WITH(io::load_scene<density>(path.string()),
+                      doctest::Contains("scene holds another attribute type"));
+
+    // Refused when saved: a label twice, a region beyond the channels.
+    CHECK_THROWS_WITH(io::save_scene(scratch("bad.shell").string(), parts, hp.tree, shell, true, {},
+                                     std::vector<std::uint32_t>{3, 3}),
+                      doctest::Contains("label 3 stands for two channels"));
+    CHECK_THROWS_WITH(io::save_scene(scratch("bad.shell").string(), parts, hp.tree, shell, true, {},
+                                     std::vector<std::uint32_t>{3}),
+                      doctest::Contains("is channel 2 of 1"));
+    // Refused when read: a table whose label count is corrupt (re-checksummed), and the same
+    // table naming fewer channels than the regions use.
+    std::ifstream in(path, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::size_t count_at = 104; // after the header's sizes
+    std::uint32_t count;
+    std::memcpy(&count, bytes.data() + count_at, 4);
+    REQUIRE(count == 2);
+    auto rewrite = [&](std::string content, const char* name) {
+        content.resize(content.size() - 4);
+        const auto crc = std::uint32_t(crc32(0L, reinterpret_cast<const Bytef*>(content.data()),
+                                             static_cast<uInt>(content.size())));
+        content.append(reinterpret_cast<const char*>(&crc), 4);
+        std::ofstream(scratch(name), std::ios::binary) << content;
+        return scratch(name).string();
+    };
+    std::string huge = bytes;
+    const std::uint32_t many = 0x7fffffffu;
+    std::memcpy(huge.data() + count_at, &many, 4);
+    CHECK_THROWS_WITH(io::load_scene<label>(rewrite(huge, "huge.shell")),
+                      doctest::Contains("sizes are corrupt"));
+    // One channel, its label the first of the two: the regions of channel 1 are then beyond it.
+    std::string fewer = bytes.substr(0, count_at) + std::string("\x01\0\0\0", 4) +
+                        bytes.substr(count_at + 4, 4) + bytes.substr(count_at + 12);
+    CHECK_THROWS_WITH(io::load_scene<label>(rewrite(fewer, "fewer.shell")),
+                      doctest::Contains("is channel 2 of 1"));
+    // A label scene of version 3 (no table) loads, its values the labels themselves; the
+    // pipeline asks for a rebuild.
+    std::string v3 = bytes.substr(0, count_at) + bytes.substr(count_at + 12);
+    v3[8] = 3;
+    const std::string old = rewrite(v3, "v3-labels.shell");
+    CHECK(io::load_scene<label>(old).labels.empty());
+    CHECK_THROWS_WITH(pipeline::job(pipeline::load_label_scene(old), pipeline::request{},
+                                    backend_choice(backend_kind::scalar)),
+                      doctest::Contains("rebuild it"));
+}
+
 TEST_CASE("shellrt drr CT --labels: per-label DRRs sum to the DRR, other grids and scenes "
           "refused") {
     // The phantom in HU (int16) and its labels 0, 3, 7 (uint8), on one grid.

@@ -119,11 +119,22 @@ inline converted_volume read_converted(const scene_request& q) {
     return {std::move(in), std::move(how.job), std::move(how.note)};
 }
 
+/// The bytes of a volume's voxels at their stored width.
+inline std::size_t stored_bytes(const io::loaded_volume& v) {
+    const std::string& type = v.info.voxel_type;
+    const std::size_t width = type == "uint8" || type == "int8"                        ? 1
+                              : type == "float" || type == "int32" || type == "uint32" ? 4
+                              : type == "float64"                                      ? 8
+                                                                                       : 2;
+    return v.voxels.grid.voxel_count() * width;
+}
+
 /// A label map's channel volume for the request's labels (all present, ascending, by default);
 /// refuses a label the map does not hold, naming those it does.
 struct label_input {
     volume<float> channels;
     std::vector<std::uint32_t> labels;
+    std::size_t stored_bytes = 0; ///< the map's voxels at their stored width
 };
 
 /// "3 label channels (0, 85, 127)"
@@ -138,20 +149,22 @@ inline label_input read_labels(const scene_request& q) {
         throw std::invalid_argument(q.labels + ": a label map holds integers; this one holds "
                                                "floats");
     std::vector<std::uint32_t> chosen = chosen_labels(in.voxels, q.label_values);
-    return {label_channels(in.voxels, chosen), std::move(chosen)};
+    return {label_channels(in.voxels, chosen), std::move(chosen), stored_bytes(in)};
 }
 
 /// The grid of a request's input (a volume, a label map or a saved scene), for work that needs
 /// the geometry alone.
 inline grid input_grid(const scene_request& q, bool scene_input) {
-    if (scene_input)
-        return std::visit([](const auto& s) { return s.parts.grid; },
-                          *pipeline::load_scene(q.volume));
+    const auto grid_of = [](const auto& s) { return s.parts.grid; };
+    if (scene_input && io::holds_labels(q.volume))
+        return std::visit(grid_of, *pipeline::load_label_scene(q.volume));
+    if (scene_input) return std::visit(grid_of, *pipeline::load_scene(q.volume));
     return io::read_volume(q.labels.empty() ? q.volume : q.labels).voxels.grid;
 }
 
 /// Refuses an explicit --layout that a scene's own does not match.
-inline void require_scene_layout(const scene_request& q, const pipeline::any_scene& scene) {
+template <class AnyScene>
+void require_scene_layout(const scene_request& q, const AnyScene& scene) {
     const std::string held = std::visit(
         [](const auto& s) {
             return std::string(std::decay_t<decltype(s.shell)>::layout_type::name);
@@ -188,6 +201,21 @@ pipeline::job input_job(const scene_request& q, bool scene_input, run_summary& s
         const auto [sets, rays] = sets_of(in.channels.grid);
         summary.read_s = seconds_since(start);
         return pipeline::job(in.channels, sets, rays, job, std::move(on), progress);
+    }
+    if (scene_input && io::holds_labels(q.volume)) {
+        std::shared_ptr<const pipeline::any_label_scene> scene =
+            pipeline::load_label_scene(q.volume);
+        require_scene_layout(q, *scene);
+        const grid g = std::visit(
+            [&](const auto& s) {
+                summary.labels = s.labels;
+                return s.parts.grid;
+            },
+            *scene);
+        summary.note = channels_note(summary.labels) + ", chord lengths in mm";
+        sets_of(g);
+        summary.read_s = seconds_since(start);
+        return pipeline::job(std::move(scene), q, std::move(on), progress);
     }
     if (scene_input) {
         std::shared_ptr<const pipeline::any_scene> scene = pipeline::load_scene(q.volume);
@@ -229,6 +257,7 @@ pipeline::label_drr_job label_drr_job(const scene_request& q, run_summary& summa
 } // namespace detail
 
 struct build_summary {
+    std::vector<std::uint32_t> labels; ///< a label scene's channels
     std::string layout;
     std::string note; ///< what was recognised in the input (HU converted)
     std::size_t regions = 0;
@@ -241,10 +270,54 @@ struct build_summary {
     double build_s = 0.0;
 };
 
+namespace detail {
+
+/// `shellrt build --labels`: the label map's lossless partition (BSP unless --partitioner names
+/// another) and Shell, saved with the label of each channel.
+inline build_summary run_label_build(const scene_request& q, const std::string& output, bool force,
+                                     const progress_report& progress) {
+    require_input(q.labels);
+    pipeline::request asked = q;
+    asked.channels = 1;
+    pipeline::check_labels(asked, is_scene(q.labels));
+    io::check_writable(output, force);
+    const std::string layout = q.layout.empty() ? std::string(paper_layout::name) : q.layout;
+    std::optional<opencl::device_info> device;
+    if (!q.device.empty()) device = opencl::select_device(q.device);
+    const auto start = clock::now();
+    pipeline::report_phase(progress, "reading " + q.labels);
+    label_input in = read_labels(q);
+    build_summary out;
+    out.layout = layout;
+    out.labels = in.labels;
+    out.note = channels_note(in.labels);
+    with_layout(layout, [&](auto tag) {
+        using L = typename decltype(tag)::type;
+        const io::saved_scene<label, L> s = pipeline::build_label_scene<L>(
+            q, in.channels, in.labels, device ? &*device : nullptr, progress);
+        pipeline::report_phase(progress, "writing " + output);
+        io::save_scene(output, s.parts, s.tree, s.shell, force, {}, s.labels);
+        out.regions = s.parts.regions();
+        out.voxels_per_region = s.parts.mean_voxels_per_region();
+        out.structure_bytes = s.shell.bytes();
+    });
+    out.volume_bytes = in.stored_bytes;
+    out.file_bytes = std::filesystem::file_size(output);
+    out.build_s = seconds_since(start);
+    return out;
+}
+
+} // namespace detail
+
 /// `shellrt build`: partitions the volume, plans its Shell (refused beyond --max-memory or the
 /// chosen device), builds it and saves the scene to `output`.
 inline build_summary run_build(const scene_request& q, const std::string& output, bool force,
                                const progress_report& progress = {}) {
+    if (q.volume.empty() == q.labels.empty())
+        throw std::invalid_argument("build needs one input: VOLUME, or --labels LABELS");
+    if (q.labels.empty() && !q.label_values.empty())
+        throw std::invalid_argument("--label-values chooses labels of --labels LABELS");
+    if (!q.labels.empty()) return detail::run_label_build(q, output, force, progress);
     detail::require_input(q.volume);
     io::check_writable(output, force);
     const std::string layout = q.layout.empty() ? std::string(paper_layout::name) : q.layout;
@@ -268,9 +341,7 @@ inline build_summary run_build(const scene_request& q, const std::string& output
         out.structure_bytes = s.shell.bytes();
         out.max_deviation = pipeline::max_deviation(s);
     });
-    const std::string& type = c.in.info.voxel_type;
-    const std::size_t width = type == "uint8" ? 1 : (type == "float" ? 4 : 2);
-    out.volume_bytes = v.grid.voxel_count() * width;
+    out.volume_bytes = detail::stored_bytes(c.in);
     out.file_bytes = std::filesystem::file_size(output);
     out.build_s = detail::seconds_since(start);
     return out;
@@ -287,23 +358,39 @@ struct scene_info {
     float min = 0.0f, max = 0.0f;  ///< of the region values
     /// The largest |voxel - region value| of the volume it was built from; NaN: not recorded.
     double max_deviation = 0.0;
+    bool holds_labels = false;
+    std::vector<std::uint32_t> labels; ///< a label scene's channels
 };
 
 inline scene_info read_scene_info(const std::string& path) {
     scene_info out;
-    std::visit(
-        [&](const auto& s) {
-            out.layout = std::decay_t<decltype(s.shell)>::layout_type::name;
-            out.grid = s.parts.grid;
-            out.regions = s.parts.regions();
-            out.voxels_per_region = s.parts.mean_voxels_per_region();
-            out.structure_bytes = s.shell.bytes();
-            const auto [lo, hi] = std::minmax_element(s.parts.values.begin(), s.parts.values.end());
-            out.min = *lo;
-            out.max = *hi;
-            out.max_deviation = pipeline::max_deviation(s);
-        },
-        *pipeline::load_scene(path));
+    const auto common = [&](const auto& s) {
+        out.layout = std::decay_t<decltype(s.shell)>::layout_type::name;
+        out.grid = s.parts.grid;
+        out.regions = s.parts.regions();
+        out.voxels_per_region = s.parts.mean_voxels_per_region();
+        out.structure_bytes = s.shell.bytes();
+    };
+    if (io::holds_labels(path)) {
+        out.holds_labels = true;
+        std::visit(
+            [&](const auto& s) {
+                common(s);
+                out.labels = s.labels;
+            },
+            *pipeline::load_label_scene(path));
+    } else {
+        std::visit(
+            [&](const auto& s) {
+                common(s);
+                const auto [lo, hi] =
+                    std::minmax_element(s.parts.values.begin(), s.parts.values.end());
+                out.min = *lo;
+                out.max = *hi;
+                out.max_deviation = pipeline::max_deviation(s);
+            },
+            *pipeline::load_scene(path));
+    }
     out.file_bytes = std::filesystem::file_size(path);
     return out;
 }
@@ -452,6 +539,9 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     detail::require_input(labelled ? q.labels : q.volume);
     if (weighted) detail::require_input(q.volume);
     const bool scene_input = !labelled && detail::is_scene(q.volume);
+    // A label scene (shellrt build --labels) projects its labels' masks, as --labels does.
+    const bool label_scene = scene_input && io::holds_labels(q.volume);
+    const bool channelled = labelled || label_scene;
     if (weighted && detail::is_scene(q.volume))
         throw std::invalid_argument("per-label DRRs need the CT itself, not a saved scene: " +
                                     q.volume);
@@ -460,10 +550,11 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         pipeline::request labels = q;
         labels.channels = 1;
         pipeline::check_labels(labels, detail::is_scene(q.labels));
-        if (q.exponential && !weighted)
-            throw std::invalid_argument("-e makes transmission of line integrals; --labels alone "
-                                        "writes chord lengths");
     }
+    if (q.exponential && channelled && !weighted)
+        throw std::invalid_argument(std::string("-e makes transmission of line integrals; ") +
+                                    (labelled ? "--labels alone" : "a label scene") +
+                                    " writes chord lengths");
     if (q.window && q.format != pipeline::image_format::png)
         throw std::invalid_argument("--window sets a PNG's grey levels: add -t png");
     if (q.window && !((*q.window)[0] < (*q.window)[1] && std::isfinite((*q.window)[0]) &&
@@ -481,7 +572,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     if (cameras && q.explicit_view)
         throw std::invalid_argument("projection-matrix files hold plastimatch's geometry (an "
                                     "isocenter at --sad); an explicit view has none");
-    if (q.geometry_only && labelled && !weighted)
+    if (q.geometry_only && channelled && !weighted)
         throw std::invalid_argument("-G writes the views' geometry of a CT: give the CT as INPUT");
     if (q.prefix.empty())
         throw std::invalid_argument("-O: the output prefix is empty (outputs are PREFIX0000.EXT; "
@@ -512,7 +603,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
     // structure is built).
     auto name_outputs = [&] {
         for (std::size_t k = 0; k < count; ++k) {
-            if (!labelled) summary.files.push_back(output_name(q, k));
+            if (!channelled) summary.files.push_back(output_name(q, k));
             for (std::uint32_t label : summary.labels)
                 summary.files.push_back(output_name(q, k, label));
         }
@@ -531,10 +622,10 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
             io::write_camera(summary.camera_files[k], camera_of(all[k], q.geometry.sad));
         return summary;
     }
-    if (!labelled) name_outputs();
+    if (!channelled) name_outputs();
     std::vector<pipeline::ray_set> sets;
     auto sets_of = [&](const grid& g) {
-        if (labelled) name_outputs();
+        if (channelled) name_outputs();
         all = pipeline::checked_views(q, g);
         sets = pipeline::view_sets(all);
         std::size_t rays = 0;
@@ -548,7 +639,7 @@ inline drr_summary run_drr(const drr_request& q, const progress_report& progress
         for (std::size_t k = 0; k < sets.size(); ++k) {
             pipeline::traced t = job.trace(sets[k], "view " + std::to_string(k));
             pipeline::add(summary, t, sets[k].size());
-            if (!labelled) detail::write_image(q, all[k], summary.files[k], t.values);
+            if (!channelled) detail::write_image(q, all[k], summary.files[k], t.values);
             // Channels come ray-major (a pixel's channels together): one image per label.
             for (std::size_t c = 0; c < channels; ++c) {
                 std::vector<float> image(sets[k].size());

@@ -2,6 +2,7 @@
 //
 //   shellrt info VOLUME [--json]
 //   shellrt build VOLUME -o SCENE.shell [--partitioner ...] [--threshold T | --max-deviation E]
+//   shellrt build --labels LABELS -o SCENE.shell [--label-values 1,2,5]
 //                 [--layout paper|faces|compressed|narrow] [--max-memory SIZE] [--device D]
 //   shellrt drr VOLUME|SCENE.shell -O PREFIX [geometry] [--structure ...] [--backend ...]
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
@@ -57,10 +58,21 @@ int main(int argc, char** argv) {
     std::optional<double> build_threshold, build_max_deviation;
     CLI::App* build =
         app.add_subcommand("build", "partition a volume, build its Shell, save the scene");
-    build->add_option("VOLUME", b.volume, "the CT")->required();
+    auto* build_volume = build->add_option("VOLUME", b.volume, "the CT");
+    build
+        ->add_option("--labels", b.labels,
+                     "a label map instead of a CT: its lossless partition (BSP by default), "
+                     "whose scene shellrt drr projects as masks")
+        ->excludes(build_volume);
+    build
+        ->add_option("--label-values", b.label_values,
+                     "with --labels: the labels the scene projects, e.g. 1,2,5 (default: every "
+                     "label present)")
+        ->delimiter(',');
     build->add_option("-o,--output", scene_path, "the scene file to write")->required();
     build->add_flag("--force", build_force, "overwrite an existing scene file");
-    add_choice(build, "--partitioner", b.partitioner, "how the volume is cut into regions");
+    auto* build_partitioner =
+        add_choice(build, "--partitioner", b.partitioner, "how the volume is cut into regions");
     auto* bt =
         build->add_option("--threshold", build_threshold, "std-dev split criterion, input units");
     build
@@ -218,33 +230,41 @@ int main(int argc, char** argv) {
             shell::rt::detail::require_input(info_path);
             if (shell::rt::detail::is_scene(info_path)) {
                 const shell::rt::scene_info i = shell::rt::read_scene_info(info_path);
-                if (json)
-                    std::cout << nlohmann::json{{"format", "shell scene"},
-                                                {"dims", i.grid.dims},
-                                                {"spacing_mm", i.grid.spacing},
-                                                {"origin_mm", i.grid.origin},
-                                                {"layout", i.layout},
-                                                {"regions", i.regions},
-                                                {"voxels_per_region", i.voxels_per_region},
-                                                {"structure_bytes", i.structure_bytes},
-                                                {"file_bytes", i.file_bytes},
-                                                {"min", i.min},
-                                                {"max", i.max},
-                                                {"max_deviation", i.max_deviation}}
-                                     .dump(2)
-                              << "\n";
-                else
-                    std::printf("%s: shell scene, %d x %d x %d voxels, spacing %g x %g x %g mm, "
-                                "origin (%g, %g, %g) mm, %s (%.2f voxels/region), "
-                                "%s-layout Shell %.1f MB (file %.1f MB with the partition), "
-                                "region values [%g, %g], %s\n",
-                                info_path.c_str(), i.grid.dims[0], i.grid.dims[1], i.grid.dims[2],
-                                i.grid.spacing[0], i.grid.spacing[1], i.grid.spacing[2],
-                                i.grid.origin[0], i.grid.origin[1], i.grid.origin[2],
-                                plural(i.regions, "region").c_str(), i.voxels_per_region,
-                                i.layout.c_str(), i.structure_bytes / 1e6,
-                                double(i.file_bytes) / 1e6, double(i.min), double(i.max),
-                                deviation_text(i.max_deviation).c_str());
+                if (json) {
+                    nlohmann::json out{{"format", "shell scene"},
+                                       {"dims", i.grid.dims},
+                                       {"spacing_mm", i.grid.spacing},
+                                       {"origin_mm", i.grid.origin},
+                                       {"layout", i.layout},
+                                       {"regions", i.regions},
+                                       {"voxels_per_region", i.voxels_per_region},
+                                       {"structure_bytes", i.structure_bytes},
+                                       {"file_bytes", i.file_bytes}};
+                    if (i.holds_labels) {
+                        out["labels"] = i.labels;
+                    } else {
+                        out["min"] = i.min;
+                        out["max"] = i.max;
+                        out["max_deviation"] = i.max_deviation;
+                    }
+                    std::cout << out.dump(2) << "\n";
+                } else {
+                    char values[160];
+                    std::snprintf(values, sizeof values, "region values [%g, %g], %s",
+                                  double(i.min), double(i.max),
+                                  deviation_text(i.max_deviation).c_str());
+                    std::printf(
+                        "%s: shell %sscene, %d x %d x %d voxels, spacing %g x %g x %g mm, "
+                        "origin (%g, %g, %g) mm, %s (%.2f voxels/region), "
+                        "%s-layout Shell %.1f MB (file %.1f MB with the partition), %s\n",
+                        info_path.c_str(), i.holds_labels ? "label " : "", i.grid.dims[0],
+                        i.grid.dims[1], i.grid.dims[2], i.grid.spacing[0], i.grid.spacing[1],
+                        i.grid.spacing[2], i.grid.origin[0], i.grid.origin[1], i.grid.origin[2],
+                        plural(i.regions, "region").c_str(), i.voxels_per_region, i.layout.c_str(),
+                        i.structure_bytes / 1e6, double(i.file_bytes) / 1e6,
+                        i.holds_labels ? shell::rt::detail::channels_note(i.labels).c_str()
+                                       : values);
+                }
                 return 0;
             }
             const shell::io::volume_info i = shell::io::read_volume(info_path).info;
@@ -265,28 +285,35 @@ int main(int argc, char** argv) {
         if (*build) {
             b.bounded = !build_threshold.has_value();
             b.criterion = build_threshold ? *build_threshold : build_max_deviation.value_or(0.0);
+            // A label map's lossless BSP has the fewest regions of the partitioners.
+            if (!b.labels.empty() && build_partitioner->count() == 0)
+                b.partitioner = shell::pipeline::partitioner_kind::bsp;
             const shell::rt::build_summary s =
                 shell::rt::run_build(b, scene_path, build_force, progress);
-            if (json)
-                std::cout << nlohmann::json{{"scene", scene_path},
-                                            {"layout", s.layout},
-                                            {"regions", s.regions},
-                                            {"voxels_per_region", s.voxels_per_region},
-                                            {"structure_bytes", s.structure_bytes},
-                                            {"volume_bytes", s.volume_bytes},
-                                            {"file_bytes", s.file_bytes},
-                                            {"max_deviation", s.max_deviation},
-                                            {"build_s", s.build_s}}
-                                 .dump(2)
-                          << "\n";
-            else
+            const bool labelled = !s.labels.empty();
+            if (json) {
+                nlohmann::json out{{"scene", scene_path},
+                                   {"layout", s.layout},
+                                   {"regions", s.regions},
+                                   {"voxels_per_region", s.voxels_per_region},
+                                   {"structure_bytes", s.structure_bytes},
+                                   {"volume_bytes", s.volume_bytes},
+                                   {"file_bytes", s.file_bytes},
+                                   {"max_deviation", s.max_deviation},
+                                   {"build_s", s.build_s}};
+                if (labelled) out["labels"] = s.labels;
+                std::cout << out.dump(2) << "\n";
+            } else {
                 std::printf("%s: %zu regions, %.2f voxels/region, %s-layout Shell %.1f MB = %.1fx "
-                            "the volume's %.1f MB (the file %.1f MB, with the partition), %s, "
+                            "the %s's %.1f MB (the file %.1f MB, with the partition), %s, "
                             "built in %.2f s\n",
                             scene_path.c_str(), s.regions, s.voxels_per_region, s.layout.c_str(),
                             s.structure_bytes / 1e6, double(s.structure_bytes) / s.volume_bytes,
-                            s.volume_bytes / 1e6, double(s.file_bytes) / 1e6,
-                            deviation_text(s.max_deviation).c_str(), s.build_s);
+                            labelled ? "label map" : "volume", s.volume_bytes / 1e6,
+                            double(s.file_bytes) / 1e6,
+                            (labelled ? s.note : deviation_text(s.max_deviation)).c_str(),
+                            s.build_s);
+            }
             return 0;
         }
         if (*bench) {

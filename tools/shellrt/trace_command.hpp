@@ -89,6 +89,9 @@ inline trace_summary run_trace(const trace_request& q) {
     detail::require_input(q.volume);
     detail::require_input(q.rays);
     const bool scene_input = detail::is_scene(q.volume);
+    if (scene_input && io::holds_labels(q.volume))
+        throw std::invalid_argument(q.volume + ": a label scene projects masks (shellrt drr " +
+                                    q.volume + "); trace takes a CT or a density scene");
     pipeline::check_trace(q, scene_input);
     pipeline::check_tolerance(q, scene_input);
     io::check_writable(q.output, q.force);

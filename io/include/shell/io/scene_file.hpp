@@ -1,14 +1,18 @@
 /// Saved scenes (`shellrt build` writes them, `shellrt drr` reads them): a partition, its split
 /// tree and its built Shell, so that a scene is built once and traced many times.
 ///
-/// Format, little-endian, version 3 (version 2 is version 3 without the deviations; version 1,
-/// written before the unit layouts, is version 2 without the layout word and holds the paper
-/// layout):
+/// Format, little-endian, version 4 (version 3 is version 4 without the label table; version 2
+/// is version 3 without the deviations; version 1, written before the unit layouts, is version 2
+/// without the layout word and holds the paper layout):
 ///
 ///     "SHELLSCN"  u32 version  u32 attribute (0 density, 1 label)
 ///     u32 layout (SHELL_LAYOUT_*: 0 paper, 1 faces, 2 compressed, 3 narrow)
 ///     i32 dims[3]  f64 spacing[3]  f64 origin[3]
 ///     u64 regions  u64 tree_nodes  u64 units
+///     label scenes only: u32 channels, channels x u32 labels
+///                                             the label of each channel (a region value); a
+///                                             region of value `channels` holds a label not
+///                                             chosen. 0 channels: the region values are labels
 ///     regions x {i32 lo[3], i32 hi[3]}        the boxes
 ///     regions x u32                           encoded region values
 ///     regions x f32                           each region's largest |voxel - value| (NaN: not
@@ -26,6 +30,7 @@
 
 #include "shell/io/atomic_file.hpp"
 #include "shell/io/io_error.hpp"
+#include "shell/labels.hpp"
 #include "shell/parallel.hpp"
 #include "shell/shell.hpp"
 #include "shell/split_tree.hpp"
@@ -46,7 +51,7 @@
 namespace shell::io {
 
 inline constexpr char scene_magic[8] = {'S', 'H', 'E', 'L', 'L', 'S', 'C', 'N'};
-inline constexpr std::uint32_t scene_version = 3;
+inline constexpr std::uint32_t scene_version = 4;
 
 template <attribute A, shell_layout L = paper_layout>
 struct saved_scene {
@@ -56,6 +61,10 @@ struct saved_scene {
     /// Per region, the largest |voxel - region value| of the volume it was built from (all 0:
     /// lossless); empty where the file does not say (written before version 3, or without them).
     std::vector<float> deviations;
+    /// A label scene's channels: the label each region value stands for (a value of
+    /// labels.size() holds a label not chosen); empty where the values are labels themselves,
+    /// and for densities.
+    std::vector<std::uint32_t> labels;
 };
 
 /// The layout a scene file's SHELL_LAYOUT_* id names (shell::layouts), or what is wrong with it.
@@ -142,18 +151,50 @@ inline std::uint32_t crc(const unsigned char* data, std::size_t size, std::uint3
 
 } // namespace detail
 
+namespace detail {
+
+/// Refuses a label table that is not distinct labels up to 2^24 - 1, or region values beyond it
+/// (a channel, or `labels.size()` for a label not chosen); `where` opens the message.
+template <class Values>
+void check_label_table(const std::vector<std::uint32_t>& labels, const Values& values,
+                       const std::string& where) {
+    std::vector<std::uint32_t> sorted = labels;
+    std::sort(sorted.begin(), sorted.end());
+    if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
+        throw std::invalid_argument(
+            where + "label " + std::to_string(*std::adjacent_find(sorted.begin(), sorted.end())) +
+            " stands for two channels");
+    if (!sorted.empty() && sorted.back() > max_label)
+        throw std::invalid_argument(where + "label " + std::to_string(sorted.back()) +
+                                    " is beyond the largest label, 16777215");
+    if (labels.empty()) return;
+    for (std::size_t i = 0; i < values.size(); ++i)
+        if (values[i] > labels.size())
+            throw std::invalid_argument(where + "region " + std::to_string(i) + " is channel " +
+                                        std::to_string(values[i]) + " of " +
+                                        std::to_string(labels.size()));
+}
+
+} // namespace detail
+
 /// Writes a scene atomically; refuses an existing file unless `overwrite`. `deviations` (one per
 /// region, finite and >= 0) say how far each region's value lies from its voxels; empty: not
-/// known, and a scene traced from the file states no bound.
+/// known, and a scene traced from the file states no bound. `labels` (label scenes only): the
+/// label of each channel the region values name (saved_scene::labels).
 template <attribute A, shell_layout L>
 void save_scene(const std::string& path, const partition<A>& parts, const split_tree& tree,
                 const shell_structure<A, L>& shell, bool overwrite,
-                const std::vector<float>& deviations = {}) {
+                const std::vector<float>& deviations = {},
+                const std::vector<std::uint32_t>& labels = {}) {
     if (!deviations.empty() && deviations.size() != parts.regions())
         throw std::invalid_argument("a scene needs one deviation per region");
     for (float d : deviations)
         if (!(std::isfinite(d) && d >= 0.0f))
             throw std::invalid_argument("a region's deviation must be finite and at least 0");
+    if constexpr (std::is_same_v<A, label>)
+        detail::check_label_table(labels, parts.values, "a scene's ");
+    else if (!labels.empty())
+        throw std::invalid_argument("only a label scene has a label table");
     check_writable(path, overwrite);
     detail::writer w;
     w.put_bytes(scene_magic, sizeof scene_magic);
@@ -166,6 +207,10 @@ void save_scene(const std::string& path, const partition<A>& parts, const split_
     w.put(std::uint64_t(parts.boxes.size()));
     w.put(std::uint64_t(tree.nodes.size()));
     w.put(std::uint64_t(shell.units.size()));
+    if constexpr (std::is_same_v<A, label>) {
+        w.put(std::uint32_t(labels.size()));
+        w.put_all(labels);
+    }
     for (const box& b : parts.boxes)
         for (const index3* corner : {&b.lo, &b.hi})
             for (int a = 0; a < 3; ++a) w.put(std::int32_t((*corner)[a]));
@@ -215,8 +260,9 @@ inline scene_header read_header(reader& r, const std::string& path) {
 
 } // namespace detail
 
-/// The Shell layout a scene file holds (a SHELL_LAYOUT_* id), read from its header.
-inline std::uint32_t scene_layout(const std::string& path) {
+namespace detail {
+
+inline scene_header read_scene_header(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw io_error(path + ": cannot open the scene file");
     std::vector<unsigned char> head(8 + 3 * 4, 0);
@@ -224,8 +270,23 @@ inline std::uint32_t scene_layout(const std::string& path) {
     head.resize(std::size_t(in.gcount()));
     if (head.size() < 8 || std::memcmp(head.data(), scene_magic, 8) != 0)
         throw io_error(path + ": not a shell scene file");
-    detail::reader r{head, 8, path};
-    return detail::read_header(r, path).layout;
+    reader r{head, 8, path};
+    return read_header(r, path);
+}
+
+} // namespace detail
+
+/// The Shell layout a scene file holds (a SHELL_LAYOUT_* id), read from its header.
+inline std::uint32_t scene_layout(const std::string& path) {
+    return detail::read_scene_header(path).layout;
+}
+
+/// Whether a scene file holds labels (a label attribute) rather than densities, from its header.
+inline bool holds_labels(const std::string& path) {
+    const std::uint32_t attribute = detail::read_scene_header(path).attribute;
+    if (attribute > 1)
+        throw io_error(path + ": scene holds unknown attribute type " + std::to_string(attribute));
+    return attribute == 1;
 }
 
 namespace detail {
@@ -235,8 +296,13 @@ struct scene_sizes {
     scene_header header;
     grid g;
     std::uint64_t regions = 0, nodes = 0, units = 0;
+    std::uint32_t labels = 0; ///< a label scene's channels (version 4 on)
     std::size_t units_at = 0; ///< byte offset of the first Shell unit
 };
+
+/// Bytes load_scene reads before it knows the sizes: a version-4 label scene's header with its
+/// channel count (the other headers are shorter).
+inline constexpr std::size_t header_bytes = 108;
 
 /// Reads the header (r just past the magic) of a file of `file_size` bytes: nothing is sized
 /// from a count before the count is checked against the length.
@@ -257,8 +323,13 @@ inline scene_sizes read_sizes(reader& r, std::uint64_t file_size, const std::str
     if (z.regions == 0 || z.regions > file_size || z.nodes != 2 * z.regions - 1 ||
         z.units > file_size)
         throw io_error(name + ": scene file sizes are corrupt");
+    if (z.header.version >= 4 && z.header.attribute == 1) {
+        z.labels = r.get<std::uint32_t>();
+        if (z.labels > file_size / 4) throw io_error(name + ": scene file sizes are corrupt");
+    }
     const std::size_t per_region = 24 + 4 + 4 + (z.header.version >= 3 ? 4 : 0);
-    z.units_at = r.at + std::size_t(z.regions) * per_region + std::size_t(z.nodes) * 20;
+    z.units_at = r.at + std::size_t(z.labels) * 4 + std::size_t(z.regions) * per_region +
+                 std::size_t(z.nodes) * 20;
     const std::uint64_t expected = z.units_at + z.units * sizeof(shell_unit) + 4;
     if (file_size > expected) throw io_error(name + ": scene file has trailing bytes");
     if (file_size < expected)
@@ -284,6 +355,7 @@ saved_scene<A, L> parse_sections(const std::vector<unsigned char>& head, std::ui
                        " layout, not the " + L::name + " layout");
     const grid& g = z.g;
     saved_scene<A, L> s;
+    s.labels = r.get_all<std::uint32_t>(z.labels);
     const auto raw_boxes = r.get_all<std::int32_t>(z.regions * 6);
     const auto encoded = r.get_all<std::uint32_t>(z.regions);
     s.parts.grid = g;
@@ -303,6 +375,11 @@ saved_scene<A, L> parse_sections(const std::vector<unsigned char>& head, std::ui
             if (!std::isfinite(s.parts.values.back()))
                 throw io_error(name + ": scene region " + std::to_string(i) +
                                " has a value that is not finite");
+    }
+    try {
+        detail::check_label_table(s.labels, s.parts.values, name + ": scene's ");
+    } catch (const std::invalid_argument& e) {
+        throw io_error(e.what());
     }
     if (z.header.version >= 3) {
         // All NaN: not known. Otherwise every one must be a distance.
@@ -381,8 +458,9 @@ saved_scene<A, L> load_scene(const std::string& path) {
         if (size > 0 && !in.read(static_cast<char*>(to), std::streamsize(size)))
             throw io_error(path + ": reading the scene file failed");
     };
-    // The header's sizes first (a version-2 or 3 header is 104 bytes, version 1's shorter).
-    std::vector<unsigned char> head(std::size_t(std::min<std::uint64_t>(file_size, 104)));
+    // The header's sizes first (at most detail::header_bytes).
+    std::vector<unsigned char> head(
+        std::size_t(std::min<std::uint64_t>(file_size, detail::header_bytes)));
     read(head.data(), head.size());
     detail::check_magic(head, path);
     detail::reader r{head, 8, path};

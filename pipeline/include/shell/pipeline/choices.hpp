@@ -148,7 +148,8 @@ inline void check_labels(const request& q, bool scene) {
     if (q.channels == 0) return;
     if (scene)
         throw std::invalid_argument("--labels needs the label map itself, not a saved scene");
-    if (q.tolerance > 0.0) throw std::invalid_argument("labels are traced exactly: drop --tolerance");
+    if (q.tolerance > 0.0)
+        throw std::invalid_argument("labels are traced exactly: drop --tolerance");
     if (q.criterion > 0.0)
         throw std::invalid_argument("labels are traced exactly: a label region holds one label, so "
                                     "--threshold and --max-deviation have nothing to merge");

@@ -37,15 +37,14 @@ inline void check_fits(const std::string& what, std::uint64_t bytes, std::uint64
 }
 
 /// A partition's Shell in layout L, planned and checked against the limits before it is built.
-template <shell_layout L>
-shell_structure<density, L> planned_shell(const shell::partition<density>& parts,
-                                          std::uint64_t max_memory,
-                                          const opencl::device_info* device) {
+template <shell_layout L, attribute A>
+shell_structure<A, L> planned_shell(const shell::partition<A>& parts, std::uint64_t max_memory,
+                                    const opencl::device_info* device) {
     const shell_plan<L> plan = plan_shell<L>(parts);
     check_fits("the " + std::string(L::name) + "-layout Shell of " +
                    std::to_string(parts.regions()) + " regions",
                plan.bytes(), max_memory, device);
-    return build_shell<density, L>(parts, plan);
+    return build_shell<A, L>(parts, plan);
 }
 
 /// Calls f(std::type_identity<L>{}, plan) with the layout `layout` names, or without one the

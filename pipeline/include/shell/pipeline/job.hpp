@@ -55,6 +55,16 @@ struct scenes_of<layout_list<L...>> {
 /// A saved scene (partition, split tree, Shell) in any of the layouts.
 using any_scene = scenes_of<layouts>::type;
 
+template <class List>
+struct label_scenes_of;
+template <class... L>
+struct label_scenes_of<layout_list<L...>> {
+    using type = std::variant<io::saved_scene<label, L>...>;
+};
+/// A saved label scene (a label map's lossless partition, its channels' labels, split tree and
+/// Shell) in any of the layouts.
+using any_label_scene = label_scenes_of<layouts>::type;
+
 /// A scene's largest |voxel - region value| (0: lossless); NaN where its file does not record it.
 template <shell_layout L>
 double max_deviation(const io::saved_scene<density, L>& s) {
@@ -202,6 +212,11 @@ class job {
         prepare(nullptr, scene_.get(), {}, 0, progress);
     }
 
+    /// A saved label scene: label lengths in its channels, through its Shell, a Kd-rope over its
+    /// split tree, or the DDA over its regions' channels.
+    job(std::shared_ptr<const any_label_scene> scene, const request& q, backend_choice on,
+        const progress_report& progress = {});
+
     /// What was chosen and built (no trace's results: those come with each trace).
     const report& chosen() const { return chosen_; }
     /// The 3D-DDA it traces with, on its backend (shared: another walk of the same voxels, such
@@ -330,6 +345,7 @@ class job {
     request q_;
     backend_choice on_;
     std::shared_ptr<const any_scene> scene_;
+    std::shared_ptr<const any_label_scene> label_scene_;
     std::shared_ptr<const dda_structure<density>> exact_; ///< the oracle of measurements
     std::shared_ptr<placed<dda_structure<density>>> dda_; ///< what traces, where it is the DDA
     planner::tracer trace_;
@@ -494,6 +510,53 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
     r.bounded = bool(bound_);
 }
 
+inline job::job(std::shared_ptr<const any_label_scene> scene, const request& q, backend_choice on,
+                const progress_report& progress)
+    : q_(q), on_(std::move(on)), label_scene_(std::move(scene)) {
+    report& r = chosen_;
+    const opencl::device_info* device = on_.smallest_device();
+    std::visit(
+        [&](const auto& s) {
+            if (s.labels.empty())
+                throw std::invalid_argument("the label scene names no channels (saved before "
+                                            "version 4 of the scene file): rebuild it");
+            q_.channels = std::uint32_t(s.labels.size());
+            check_labels(q_, false);
+            const auto phase = clock::now();
+            report_phase(progress,
+                         std::string("building the ") +
+                             name(q_.structure == structure_kind::automatic ? structure_kind::shell
+                                                                            : q_.structure) +
+                             " structure");
+            r.structure =
+                q_.structure == structure_kind::automatic ? structure_kind::shell : q_.structure;
+            if (q_.structure == structure_kind::automatic) r.plan = "the scene's Shell";
+            r.regions = s.parts.regions();
+            r.voxels_per_region = s.parts.mean_voxels_per_region();
+            using S = std::decay_t<decltype(s.shell)>;
+            if (r.structure == structure_kind::shell) {
+                check_fits("the scene's Shell", s.shell.bytes(), q_.max_memory, device);
+                r.layout = S::layout_type::name;
+                // Aliases the scene, which outlives every trace: no copy of the Shell.
+                serve(std::shared_ptr<const S>(label_scene_, &s.shell));
+            } else if (r.structure == structure_kind::kdrope) {
+                serve(
+                    std::make_shared<const kdrope_structure<label>>(build_kdrope(s.parts, s.tree)));
+            } else {
+                const grid& g = s.parts.grid;
+                r.regions = g.voxel_count();
+                r.voxels_per_region = 1.0;
+                check_fits("the 3D-DDA grid", g.voxel_count() * sizeof(std::uint32_t),
+                           q_.max_memory, device);
+                const std::vector<float> channels(s.parts.values.begin(), s.parts.values.end());
+                serve(std::make_shared<const dda_structure<label>>(
+                    build_dda<label>(planner::painted(s.parts, channels))));
+            }
+            r.build_s = seconds_since(phase);
+        },
+        *label_scene_);
+}
+
 /// A volume partitioned as the request names (its criterion in the volume's units), with its
 /// split tree and its Shell in layout L, planned and refused beyond the limits before it is built:
 /// what shellrt build saves and Python's Scene holds.
@@ -514,12 +577,43 @@ io::saved_scene<density, L> build_scene(const request& q, const volume<float>& v
     return s;
 }
 
+/// A label map's scene: the lossless partition the request names of its channel volume
+/// (shell/labels.hpp; channel c is labels[c]), with its split tree and its Shell in layout L,
+/// planned and refused beyond the limits before it is built.
+template <shell_layout L>
+io::saved_scene<label, L> build_label_scene(const request& q, const volume<float>& channels,
+                                            std::vector<std::uint32_t> labels,
+                                            const opencl::device_info* device,
+                                            const progress_report& progress = {}) {
+    request lossless = q;
+    lossless.criterion = 0.0;
+    report_phase(progress, std::string("partitioning (") + name(q.partitioner) + ", lossless)");
+    hierarchical_partition hp = partition_tree(lossless, channels);
+    io::saved_scene<label, L> s;
+    s.parts = make_partition<label>(channels, hp.boxes);
+    s.tree = std::move(hp.tree);
+    s.labels = std::move(labels);
+    report_phase(progress, "building the " + std::string(L::name) + "-layout Shell of " +
+                               std::to_string(s.parts.regions()) + " regions");
+    s.shell = planned_shell<L>(s.parts, q.max_memory, device);
+    return s;
+}
+
 /// A saved scene, in whichever layout it holds.
 inline std::shared_ptr<const any_scene> load_scene(const std::string& path) {
     io::require_exists(path);
     return with_layout(io::layout_name(io::scene_layout(path)), [&](auto tag) {
         using L = typename decltype(tag)::type;
         return std::make_shared<const any_scene>(io::load_scene<density, L>(path));
+    });
+}
+
+/// A saved label scene, in whichever layout it holds.
+inline std::shared_ptr<const any_label_scene> load_label_scene(const std::string& path) {
+    io::require_exists(path);
+    return with_layout(io::layout_name(io::scene_layout(path)), [&](auto tag) {
+        using L = typename decltype(tag)::type;
+        return std::make_shared<const any_label_scene>(io::load_scene<label, L>(path));
     });
 }
 

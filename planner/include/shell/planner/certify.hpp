@@ -57,7 +57,8 @@ inline partition<density> revalued(const partition<density>& parts, std::vector<
 
 /// A volume with every voxel set to its region's entry of `values`: what the DDA through it
 /// returns is what any structure over the partition with those values returns, up to rounding.
-inline volume<float> painted(const partition<density>& parts, std::span<const float> values) {
+template <attribute A>
+volume<float> painted(const partition<A>& parts, std::span<const float> values) {
     volume<float> out(parts.grid);
     parallel_for(parts.boxes.size(), [&](std::size_t id) {
         for_each_voxel(parts.boxes[id], [&](const index3& p) { out.at(p) = values[id]; });

@@ -117,7 +117,7 @@ if(TARGET shell_opencl AND CGAL_FOUND)
                           shell_cgal_partitioners)
 endif()
 
-# 2-D image output (raw float32, MetaImage, 8-bit PNG), atomic.
+# 2-D image output (raw float32, MetaImage, 8-bit PNG) and 3-D label maps (MetaImage), atomic.
 find_package(PNG QUIET)
 if(PNG_FOUND)
     add_library(shell_images INTERFACE)
@@ -126,7 +126,7 @@ if(PNG_FOUND)
     target_include_directories(shell_images INTERFACE
         $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/io/include>
         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-    target_link_libraries(shell_images INTERFACE PNG::PNG)
+    target_link_libraries(shell_images INTERFACE shell PNG::PNG)
     install(TARGETS shell_images EXPORT shellTargets)
 endif()
 

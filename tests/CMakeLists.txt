@@ -446,6 +446,21 @@ if(TARGET shellrt)
     file(WRITE ${shellrt_scratch}/existing.png "keep me")
     file(WRITE ${shellrt_scratch}/mesh.xyz "0 0 0")
     set(bunny ${SHELL_MESH_DIR}/bunny00.off)
+    # A closed mesh as a label map, projected as a mask (the bunny is 1 mm across: a detector of
+    # 2 mm at 10 mm from the source).
+    add_test(NAME shellrt.voxelize.bunny
+             COMMAND shellrt voxelize ${bunny} -o ${shellrt_scratch}/bunny-labels.mha
+                     --resolution 40 --force)
+    set_tests_properties(shellrt.voxelize.bunny PROPERTIES
+        PASS_REGULAR_EXPRESSION "bunny-labels.mha: [0-9]+ x [0-9]+ x [0-9]+ voxels of .*label 1: [1-9][0-9]*\\)")
+    add_test(NAME shellrt.voxelize.mask
+             COMMAND shellrt drr --labels ${shellrt_scratch}/bunny-labels.mha --label-values 1
+                     -O ${shellrt_scratch}/bunny-mask- -r "16 16" -z "2 2" --sad 5 --sid 10
+                     -t raw --force)
+    set_tests_properties(shellrt.voxelize.mask PROPERTIES DEPENDS shellrt.voxelize.bunny
+        PASS_REGULAR_EXPRESSION "1 view -> [^ ]*bunny-mask-0000-label1.raw; ")
+    shellrt_refuses(voxelize_not_mha "label maps are written as MetaImage \\(.mha\\)"
+                    voxelize ${bunny} -o ${shellrt_scratch}/bunny.nii)
     foreach(backend scalar opencl)
         foreach(structure shell kdrope)
             add_test(NAME shellrt.render.${backend}_${structure}

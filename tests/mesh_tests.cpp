@@ -4,19 +4,26 @@
 #include "shell/backends/opencl.hpp"
 #include "shell/backends/scalar.hpp"
 #include "shell/backends/simd.hpp"
+#include "shell/baselines/dda.hpp"
 #include "shell/baselines/kdrope.hpp"
 #include "shell/io/mesh.hpp"
+#include "shell/labels.hpp"
 #include "shell/mesh.hpp"
+#include "shell/partitioners/mesh_labels.hpp"
 #include "shell/partitioners/mesh_voxels.hpp"
 #include "shell/render.hpp"
 #include "shell/shell.hpp"
 #include "shell/testing/opencl_backend.hpp"
 #include "support/scratch.hpp"
 
+#include <CGAL/AABB_face_graph_triangle_primitive.h>
 #include <CGAL/AABB_traits.h>
 #include <CGAL/AABB_tree.h>
 #include <CGAL/AABB_triangle_primitive.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/polygon_soup_to_polygon_mesh.h>
+#include <CGAL/Side_of_triangle_mesh.h>
+#include <CGAL/Surface_mesh.h>
 
 #include <doctest/doctest.h>
 
@@ -25,6 +32,8 @@
 #include <cmath>
 #include <cstdint>
 #include <fstream>
+#include <map>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -464,4 +473,262 @@ TEST_CASE("bunny: every pixel's first hit equals brute force and CGAL's AABB_tre
 
 TEST_CASE("armadillo, from behind and finer: every pixel's first hit equals CGAL's AABB_tree") {
     check_against_cgal("armadillo.off", 100, 80, {-0.2, 0.4, -1.0});
+}
+
+namespace {
+
+using exact_kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using world_surface = CGAL::Surface_mesh<exact_kernel::Point_3>;
+
+/// The mesh as CGAL's surface in world units, for its own exact queries.
+world_surface world_solid(const triangle_mesh& m) {
+    std::vector<exact_kernel::Point_3> points;
+    for (const vec3& p : m.points) points.emplace_back(p[0], p[1], p[2]);
+    std::vector<std::array<std::size_t, 3>> faces;
+    for (const auto& t : m.triangles) faces.push_back({t[0], t[1], t[2]});
+    world_surface s;
+    CGAL::Polygon_mesh_processing::polygon_soup_to_polygon_mesh(points, faces, s);
+    return s;
+}
+
+/// A ray's exact chord through the solid (world units) and how many separate stretches it has:
+/// CGAL's segment-triangle intersections cut the ray, CGAL's point-in-mesh test at each piece's
+/// middle says which pieces are inside.
+struct exact_chord {
+    double length = 0.0;
+    int stretches = 0;
+};
+
+exact_chord chord_of(const world_surface& s, const ray& r) {
+    using primitive = CGAL::AABB_face_graph_triangle_primitive<world_surface>;
+    using tree = CGAL::AABB_tree<CGAL::AABB_traits<exact_kernel, primitive>>;
+    static thread_local const world_surface* built_for = nullptr;
+    static thread_local std::unique_ptr<tree> aabb;
+    if (built_for != &s) {
+        aabb = std::make_unique<tree>(faces(s).first, faces(s).second, s);
+        built_for = &s;
+    }
+    const CGAL::Side_of_triangle_mesh<world_surface, exact_kernel> side(*aabb);
+    const exact_kernel::Point_3 a(r.origin[0], r.origin[1], r.origin[2]);
+    const double far = r.t_max;
+    const exact_kernel::Point_3 b(r.origin[0] + far * r.direction[0],
+                                  r.origin[1] + far * r.direction[1],
+                                  r.origin[2] + far * r.direction[2]);
+    const exact_kernel::Segment_3 segment(a, b);
+    std::vector<double> cuts{double(r.t_min), far};
+    std::vector<tree::Intersection_and_primitive_id<exact_kernel::Segment_3>::Type> hits;
+    aabb->all_intersections(segment, std::back_inserter(hits));
+    const double length2 = CGAL::to_double(segment.squared_length());
+    for (const auto& h : hits)
+        if (const auto* p = boost::get<exact_kernel::Point_3>(&h.first))
+            cuts.push_back(far *
+                           std::sqrt(CGAL::to_double(CGAL::squared_distance(a, *p)) / length2));
+    std::sort(cuts.begin(), cuts.end());
+    const double scale = std::sqrt(double(r.direction[0]) * r.direction[0] +
+                                   double(r.direction[1]) * r.direction[1] +
+                                   double(r.direction[2]) * r.direction[2]);
+    exact_chord out;
+    bool was_inside = false;
+    for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
+        if (!(cuts[i + 1] > cuts[i])) continue;
+        const double mid = 0.5 * (cuts[i] + cuts[i + 1]);
+        const bool in = side(exact_kernel::Point_3(
+                            r.origin[0] + mid * r.direction[0], r.origin[1] + mid * r.direction[1],
+                            r.origin[2] + mid * r.direction[2])) == CGAL::ON_BOUNDED_SIDE;
+        if (in) out.length += (cuts[i + 1] - cuts[i]) * scale;
+        out.stretches += in && !was_inside;
+        was_inside = in;
+    }
+    return out;
+}
+
+/// An icosphere: the icosahedron's faces split `levels` times, the points pushed onto the sphere.
+triangle_mesh icosphere(const vec3& centre, double radius, int levels) {
+    const double p = (1.0 + std::sqrt(5.0)) / 2.0;
+    std::vector<vec3> v{{-1, p, 0},  {1, p, 0},  {-1, -p, 0}, {1, -p, 0}, {0, -1, p},  {0, 1, p},
+                        {0, -1, -p}, {0, 1, -p}, {p, 0, -1},  {p, 0, 1},  {-p, 0, -1}, {-p, 0, 1}};
+    std::vector<std::array<std::uint32_t, 3>> f{
+        {0, 11, 5},  {0, 5, 1},  {0, 1, 7},  {0, 7, 10}, {0, 10, 11}, {1, 5, 9}, {5, 11, 4},
+        {11, 10, 2}, {10, 7, 6}, {7, 1, 8},  {3, 9, 4},  {3, 4, 2},   {3, 2, 6}, {3, 6, 8},
+        {3, 8, 9},   {4, 9, 5},  {2, 4, 11}, {6, 2, 10}, {8, 6, 7},   {9, 8, 1}};
+    for (int l = 0; l < levels; ++l) {
+        std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> middle;
+        auto mid = [&](std::uint32_t a, std::uint32_t b) {
+            const auto key = std::minmax(a, b);
+            auto [at, added] = middle.try_emplace(key, std::uint32_t(v.size()));
+            if (added)
+                v.push_back(
+                    {(v[a][0] + v[b][0]) / 2, (v[a][1] + v[b][1]) / 2, (v[a][2] + v[b][2]) / 2});
+            return at->second;
+        };
+        std::vector<std::array<std::uint32_t, 3>> next;
+        for (const auto& t : f) {
+            const std::uint32_t a = mid(t[0], t[1]), b = mid(t[1], t[2]), c = mid(t[2], t[0]);
+            next.insert(next.end(), {{t[0], a, c}, {t[1], b, a}, {t[2], c, b}, {a, b, c}});
+        }
+        f = std::move(next);
+    }
+    triangle_mesh m;
+    for (const vec3& q : v) {
+        const double n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
+        m.points.push_back({centre[0] + radius * q[0] / n, centre[1] + radius * q[1] / n,
+                            centre[2] + radius * q[2] / n});
+    }
+    m.triangles = std::move(f);
+    return m;
+}
+
+/// The mesh's label map on grid g: 1 inside, 0 outside.
+volume<float> mesh_labels(const triangle_mesh& m, const grid& g) {
+    const std::vector<std::uint8_t> in = partitioners::inside_voxels(m, g);
+    volume<float> out(g, 0.0f);
+    std::copy(in.begin(), in.end(), out.values.begin());
+    return out;
+}
+
+/// Per ray, its chord length through the label map's label 1 (the mesh), by the label DDA.
+std::vector<float> mask_lengths(const volume<float>& labels, std::span<const ray> rays) {
+    const std::vector<std::uint32_t> one{1};
+    return scalar::label_lengths(build_dda<label>(label_channels(labels, one)), rays, 1);
+}
+
+} // namespace
+
+TEST_CASE("a closed mesh as labels: each voxel is CGAL's inside test of its centre") {
+    // The voxels no triangle touches are classified a connected set at a time: against CGAL's
+    // test of every voxel centre on its own, on a sphere, the bunny and a cube off the lattice.
+    std::vector<std::pair<std::string, triangle_mesh>> meshes{
+        {"icosphere", icosphere({1.0, -2.0, 0.5}, 7.3, 3)},
+        {"bunny", io::read_mesh(mesh_dir + "/bunny00.off")},
+        {"cube", lattice_cube(-1.3, 2.45)}};
+    for (const auto& [name, m] : meshes) {
+        CAPTURE(name);
+        const grid g = mesh_grid(m, 36);
+        const std::vector<std::uint8_t> in = partitioners::inside_voxels(m, g);
+        // CGAL's own test, in index space on the float points the voxeliser sees.
+        std::vector<exact_kernel::Point_3> points;
+        for (const vec3& p : m.points) {
+            const vec3 q = g.world_to_index(p);
+            points.emplace_back(double(float(q[0])), double(float(q[1])), double(float(q[2])));
+        }
+        std::vector<std::array<std::size_t, 3>> faces;
+        for (const auto& t : m.triangles) faces.push_back({t[0], t[1], t[2]});
+        world_surface index_solid;
+        CGAL::Polygon_mesh_processing::polygon_soup_to_polygon_mesh(points, faces, index_solid);
+        const CGAL::Side_of_triangle_mesh<world_surface, exact_kernel> side(index_solid);
+        std::size_t inside = 0, differ = 0;
+        for (int z = 0; z < g.dims[2]; ++z)
+            for (int y = 0; y < g.dims[1]; ++y)
+                for (int x = 0; x < g.dims[0]; ++x) {
+                    const bool expected = side(exact_kernel::Point_3(x + 0.5, y + 0.5, z + 0.5)) !=
+                                          CGAL::ON_UNBOUNDED_SIDE;
+                    differ += expected != bool(in[g.linear_index(x, y, z)]);
+                    inside += expected;
+                }
+        CHECK(differ == 0);
+        CHECK(inside > g.voxel_count() / 20);
+    }
+    // The cube's inside is known in closed form: voxel centres within [-1.3, 2.45] on each axis.
+    const triangle_mesh cube = lattice_cube(-1.3, 2.45);
+    const grid g = mesh_grid(cube, 36);
+    const std::vector<std::uint8_t> in = partitioners::inside_voxels(cube, g);
+    std::size_t wrong = 0;
+    for (int z = 0; z < g.dims[2]; ++z)
+        for (int y = 0; y < g.dims[1]; ++y)
+            for (int x = 0; x < g.dims[0]; ++x) {
+                const vec3 c = g.index_to_world({x + 0.5, y + 0.5, z + 0.5});
+                bool expected = true;
+                for (int a = 0; a < 3; ++a) expected = expected && c[a] >= -1.3 && c[a] <= 2.45;
+                wrong += expected != bool(in[g.linear_index(x, y, z)]);
+            }
+    CHECK(wrong == 0);
+
+    // What has no inside is refused.
+    triangle_mesh open = cube;
+    open.triangles.pop_back();
+    CHECK_THROWS_WITH(partitioners::inside_voxels(open, g), doctest::Contains("not closed"));
+}
+
+TEST_CASE("a closed mesh's projected masks: within a voxel per stretch of CGAL's exact chords") {
+    // Along lattice lines through voxel centres the mask counts the centres inside: each of the
+    // ray's stretches through the mesh (CGAL's exact chord) holds its length / h centres, give
+    // or take one. Oblique rays: the error shrinks with the voxel size.
+    const triangle_mesh bunny = io::read_mesh(mesh_dir + "/bunny00.off");
+    const world_surface solid = world_solid(bunny);
+    const grid g = mesh_grid(bunny, 48);
+    const volume<float> labels = mesh_labels(bunny, g);
+    const double h = g.spacing[0];
+    std::vector<ray> lines;
+    for (int a = 0; a < 3; ++a) {
+        const int b = (a + 1) % 3, c = (a + 2) % 3;
+        for (int i = 0; i < g.dims[b]; i += 3)
+            for (int j = 0; j < g.dims[c]; j += 3) {
+                vec3 from{}, to{};
+                from[a] = -1.0;
+                to[a] = g.dims[a] + 1.0;
+                from[b] = to[b] = i + 0.5;
+                from[c] = to[c] = j + 0.5;
+                const vec3 o = g.index_to_world(from), e = g.index_to_world(to);
+                ray r;
+                for (int k = 0; k < 3; ++k) {
+                    r.origin[k] = float(o[k]);
+                    r.direction[k] = float(e[k] - o[k]);
+                }
+                r.t_min = 0.0f;
+                r.t_max = 1.0f;
+                lines.push_back(r);
+            }
+    }
+    const std::vector<float> along = mask_lengths(labels, lines);
+    std::size_t crossing = 0, beyond = 0;
+    for (std::size_t i = 0; i < lines.size(); ++i) {
+        const exact_chord e = chord_of(solid, lines[i]);
+        crossing += e.stretches > 0;
+        if (std::fabs(along[i] - e.length) > h * e.stretches + 1e-4 * (1.0 + e.length) &&
+            ++beyond <= 5)
+            MESSAGE("line ", i, ": mask ", along[i], " mm, CGAL's chord ", e.length, " mm in ",
+                    e.stretches, " stretches, voxel ", h, " mm");
+    }
+    CHECK(beyond == 0);
+    CHECK(crossing > lines.size() / 4);
+
+    // Oblique rays: the mean error per stretch, in voxels, at two resolutions.
+    std::mt19937 rng(3);
+    std::normal_distribution<double> normal;
+    const auto b = mesh_bounds(bunny);
+    const vec3 mid{(b[0][0] + b[1][0]) / 2, (b[0][1] + b[1][1]) / 2, (b[0][2] + b[1][2]) / 2};
+    const double radius = diagonal(bunny);
+    std::vector<ray> rays;
+    std::uniform_real_distribution<double> u(-0.35, 0.35);
+    for (int i = 0; i < 400; ++i) {
+        vec3 d{normal(rng), normal(rng), normal(rng)};
+        const double n = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        ray r;
+        for (int k = 0; k < 3; ++k) {
+            const double target = mid[k] + u(rng) * radius;
+            r.origin[k] = float(target - radius * d[k] / n);
+            r.direction[k] = float(2.0 * radius * d[k] / n);
+        }
+        r.t_min = 0.0f;
+        r.t_max = 1.0f;
+        rays.push_back(r);
+    }
+    std::vector<exact_chord> exact;
+    for (const ray& r : rays) exact.push_back(chord_of(solid, r));
+    double errors[2];
+    for (int level = 0; level < 2; ++level) {
+        const grid fine = mesh_grid(bunny, level == 0 ? 24 : 48);
+        const std::vector<float> masks = mask_lengths(mesh_labels(bunny, fine), rays);
+        double sum = 0.0;
+        std::size_t stretches = 0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            sum += std::fabs(masks[i] - exact[i].length);
+            stretches += std::size_t(exact[i].stretches);
+        }
+        errors[level] = sum / double(stretches) / fine.spacing[0];
+        MESSAGE("resolution ", level == 0 ? 24 : 48, ": mean |mask - CGAL's chord| per stretch ",
+                errors[level], " voxels over ", stretches, " stretches");
+        CHECK(stretches > 150);
+        CHECK(errors[level] < 1.0);
+    }
 }

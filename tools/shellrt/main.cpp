@@ -8,6 +8,7 @@
 //   shellrt trace VOLUME|SCENE.shell --rays FILE -o OUT [--query integrals|regions]
 //   shellrt backproject VOLUME --rays FILE --weights FILE -o OUT.mha
 //   shellrt bench VOLUME [--threshold HU ...] [--max-deviation HU ...] [--rays N ...] [--json]
+//   shellrt voxelize MESH... -o LABELS.mha [--resolution N]
 //   shellrt render MESH -o IMAGE.png [camera] [--resolution N] [--structure ...] [--backend ...]
 //
 // Every failure is one line on stderr and exit status 1, or 2 for a malformed command line.
@@ -19,6 +20,7 @@
 #include "render_command.hpp"
 #include "summaries.hpp"
 #include "trace_command.hpp"
+#include "voxelize_command.hpp"
 
 #include "shell/bench/evaluation.hpp"
 
@@ -178,6 +180,19 @@ int main(int argc, char** argv) {
 
     drr_cli drr_line;
     drr_line.add_to(app, json);
+
+    shell::rt::voxelize_request vq;
+    CLI::App* voxelize = app.add_subcommand(
+        "voxelize", "closed meshes as a label map: mesh k's inside (voxel centres) label k + 1");
+    voxelize->add_option("MESH", vq.meshes, "closed .off, .obj, .ply or .stl meshes")->required();
+    voxelize->add_option("-o,--output", vq.output, "the label map to write (.mha)")->required();
+    voxelize->add_flag("--force", vq.force, "overwrite an existing file");
+    voxelize
+        ->add_option("--resolution", vq.resolution,
+                     "voxels along the longest side of the meshes' common box")
+        ->transform(whole<int>())
+        ->capture_default_str();
+    voxelize->add_flag("--json", json, "print a JSON summary");
 
     shell::rt::render_request rq;
     std::string render_size = "1024 1024", render_eye, render_look_at, render_from = "0.3 0.2 1",
@@ -357,6 +372,28 @@ int main(int argc, char** argv) {
             }
             if (e.worst_check() > 1e-3)
                 throw std::runtime_error("device and scalar results disagree");
+            return 0;
+        }
+        if (*voxelize) {
+            const shell::rt::voxelize_summary s = shell::rt::run_voxelize(vq);
+            if (json) {
+                std::cout << nlohmann::json{{"labels", vq.output},
+                                            {"dims", s.g.dims},
+                                            {"spacing_mm", s.g.spacing},
+                                            {"origin_mm", s.g.origin},
+                                            {"voxels_per_label", s.voxels},
+                                            {"seconds", s.seconds}}
+                                 .dump(2)
+                          << "\n";
+            } else {
+                std::string counts;
+                for (std::size_t k = 0; k < s.voxels.size(); ++k)
+                    counts += (k ? ", " : "") + std::string("label ") + std::to_string(k + 1) +
+                              ": " + std::to_string(s.voxels[k]);
+                std::printf("%s: %d x %d x %d voxels of %g mm, voxels inside (%s), in %.2f s\n",
+                            vq.output.c_str(), s.g.dims[0], s.g.dims[1], s.g.dims[2],
+                            s.g.spacing[0], counts.c_str(), s.seconds);
+            }
             return 0;
         }
         if (*render) {

@@ -1,7 +1,9 @@
 /// Writing 2-D float images (target shell::images; needs libpng): raw float32, MetaImage 2-D,
-/// plastimatch's PFM and PGM and 8-bit windowed PNG, each written atomically (atomic_file.hpp).
+/// plastimatch's PFM and PGM and 8-bit windowed PNG, and 3-D label maps as MetaImage, each written
+/// atomically (atomic_file.hpp).
 #pragma once
 
+#include "shell/grid.hpp"
 #include "shell/io/atomic_file.hpp"
 
 #include <png.h>
@@ -35,6 +37,43 @@ inline void write_mha_2d(const std::string& path, int width, int height,
                      "ElementDataFile = LOCAL\n",
                      spacing[0], spacing[1], width, height);
         std::fwrite(pixels, sizeof(float), std::size_t(width) * std::size_t(height), f);
+    });
+}
+
+/// A 3-D label map as a MetaImage (.mha), its grid's spacing and origin, in the narrowest
+/// unsigned type that holds its largest label (MET_UCHAR, MET_USHORT or MET_UINT). Its voxels
+/// must be labels (integers from 0 to 2^24 - 1).
+inline void write_label_map(const std::string& path, const volume<float>& labels) {
+    static_assert(std::endian::native == std::endian::little, "MetaImage data is little-endian");
+    const float largest = labels.values.empty()
+                              ? 0.0f
+                              : *std::max_element(labels.values.begin(), labels.values.end());
+    const char* type = largest <= 255.0f     ? "MET_UCHAR"
+                       : largest <= 65535.0f ? "MET_USHORT"
+                                             : "MET_UINT";
+    const grid& g = labels.grid;
+    write_atomically(path, [&](std::FILE* f) {
+        std::fprintf(f,
+                     "ObjectType = Image\nNDims = 3\nBinaryData = True\n"
+                     "BinaryDataByteOrderMSB = False\nCompressedData = False\n"
+                     "TransformMatrix = 1 0 0 0 1 0 0 0 1\nOffset = %.17g %.17g %.17g\n"
+                     "ElementSpacing = %.17g %.17g %.17g\nDimSize = %d %d %d\n"
+                     "ElementType = %s\nElementDataFile = LOCAL\n",
+                     g.origin[0], g.origin[1], g.origin[2], g.spacing[0], g.spacing[1],
+                     g.spacing[2], g.dims[0], g.dims[1], g.dims[2], type);
+        auto put = [&](auto sample) {
+            using T = decltype(sample);
+            std::vector<T> out(labels.values.size());
+            std::transform(labels.values.begin(), labels.values.end(), out.begin(),
+                           [](float v) { return T(v); });
+            std::fwrite(out.data(), sizeof(T), out.size(), f);
+        };
+        if (largest <= 255.0f)
+            put(std::uint8_t{});
+        else if (largest <= 65535.0f)
+            put(std::uint16_t{});
+        else
+            put(std::uint32_t{});
     });
 }
 

@@ -111,7 +111,7 @@ add_test(NAME headers.compile_alone
 set(headers_without_cgal ${shell_public_headers})
 list(FILTER headers_without_cgal INCLUDE REGEX
      "^(include|backends/scalar/include|partitioners/include)/")
-list(FILTER headers_without_cgal EXCLUDE REGEX "/partitioners/(octree|kdtree|mesh_voxels)\\.hpp$")
+list(FILTER headers_without_cgal EXCLUDE REGEX "/partitioners/(octree|kdtree|mesh_voxels|mesh_labels)\\.hpp$")
 string(JOIN "," headers_without_cgal ${headers_without_cgal})
 add_test(NAME headers.compile_without_cgal
          COMMAND ${CMAKE_COMMAND} -DCOMPILER=${CMAKE_CXX_COMPILER} -DROOT=${PROJECT_SOURCE_DIR}

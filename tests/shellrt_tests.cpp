@@ -37,6 +37,13 @@ fs::path scratch(const std::string& name) {
     return test::scratch_file("shell-shellrt-tests", name);
 }
 
+/// The noise-free phantom's tissue classes as labels: 0 (air), 3 (soft tissue), 7 (bone).
+volume<float> tissue_labels(const index3& dims) {
+    volume<float> labels = thorax_phantom(dims, {1.953, 1.953, 2.5}, 0.0);
+    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    return labels;
+}
+
 /// Writes a volume as MetaImage through ITK (an independent writer), its voxels as Pixel.
 template <class Pixel = float>
 void write_volume(const volume<float>& v, const fs::path& path) {
@@ -959,9 +966,7 @@ TEST_CASE("shellrt drr: a sampled check refuses a view one of its random rays fi
 
 TEST_CASE("shellrt drr --labels: per-label chord lengths equal the oracle's, Shell's the DDA's") {
     // Labels 0 (air), 3 (soft tissue), 7 (bone) of the noise-free phantom, as uint8.
-    const volume<float> clean = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5}, 0.0);
-    volume<float> labels = clean;
-    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const volume<float> labels = tissue_labels({24, 20, 16});
     const fs::path path = scratch("labels.mha");
     write_volume<std::uint8_t>(labels, path);
     rt::drr_request q;
@@ -1059,9 +1064,7 @@ TEST_CASE("shellrt drr --labels: per-label chord lengths equal the oracle's, She
 }
 
 TEST_CASE("shellrt build --labels: a label scene's masks equal the label map's, bit for bit") {
-    const volume<float> clean = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5}, 0.0);
-    volume<float> labels = clean;
-    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const volume<float> labels = tissue_labels({24, 20, 16});
     const fs::path map = scratch("scene-labels.mha");
     write_volume<std::uint8_t>(labels, map);
     rt::scene_request b;
@@ -1139,9 +1142,7 @@ TEST_CASE("shellrt build --labels: a label scene's masks equal the label map's, 
 }
 
 TEST_CASE("scene files: a label scene keeps its channels' labels, and a bad table is refused") {
-    const volume<float> clean = thorax_phantom({12, 10, 8}, {1.953, 1.953, 2.5}, 0.0);
-    volume<float> labels = clean;
-    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const volume<float> labels = tissue_labels({12, 10, 8});
     const std::vector<std::uint32_t> chosen{3, 7};
     const volume<float> channels = label_channels(labels, chosen);
     const hierarchical_partition hp =
@@ -1205,8 +1206,7 @@ TEST_CASE("shellrt drr CT --labels: per-label DRRs sum to the DRR, other grids a
           "refused") {
     // The phantom in HU (int16) and its labels 0, 3, 7 (uint8), on one grid.
     const volume<float> ct = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5});
-    volume<float> labels = thorax_phantom({24, 20, 16}, {1.953, 1.953, 2.5}, 0.0);
-    for (float& x : labels.values) x = x < -500.0f ? 0.0f : (x < 100.0f ? 3.0f : 7.0f);
+    const volume<float> labels = tissue_labels({24, 20, 16});
     const fs::path ct_path = scratch("per-label-ct.mha"), labels_path = scratch("per-label.mha");
     write_volume<std::int16_t>(ct, ct_path);
     write_volume<std::uint8_t>(labels, labels_path);

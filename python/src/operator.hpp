@@ -56,6 +56,23 @@ inline shell::opencl::context& shared_context(const std::string& request) {
     return *c;
 }
 
+/// Values, and where `derivatives` is not empty the 8 derivatives of each (origin, direction,
+/// t_min, t_max), of walked gradients, in their order.
+inline void unpack_gradients(std::span<const shell::ray_gradient> g, std::span<double> values,
+                             std::span<double> derivatives) {
+    for (std::size_t i = 0; i < g.size(); ++i) {
+        values[i] = g[i].value;
+        if (derivatives.empty()) continue;
+        double* d = derivatives.data() + 8 * i;
+        for (int k = 0; k < 3; ++k) {
+            d[k] = g[i].d_origin[std::size_t(k)];
+            d[3 + k] = g[i].d_direction[std::size_t(k)];
+        }
+        d[6] = g[i].d_t_min;
+        d[7] = g[i].d_t_max;
+    }
+}
+
 /// A volume's 3D-DDA, built once and walked by every call, on the host or on one OpenCL device.
 class py_ray_operator {
   public:
@@ -88,20 +105,9 @@ class py_ray_operator {
                 const std::vector<float> integrals = resident_->path_integrals(rays);
                 std::copy(integrals.begin(), integrals.end(), values.begin());
             } else {
-                const std::vector<shell::ray_gradient> g =
-                    resident_ ? resident_->path_gradients(rays)
-                              : shell::scalar::path_gradients(*dda_, rays);
-                for (std::size_t i = 0; i < n; ++i) {
-                    values[i] = g[i].value;
-                    if (!gradients) continue;
-                    double* d = derivatives.data() + 8 * i;
-                    for (int k = 0; k < 3; ++k) {
-                        d[k] = g[i].d_origin[std::size_t(k)];
-                        d[3 + k] = g[i].d_direction[std::size_t(k)];
-                    }
-                    d[6] = g[i].d_t_min;
-                    d[7] = g[i].d_t_max;
-                }
+                unpack_gradients(resident_ ? resident_->path_gradients(rays)
+                                           : shell::scalar::path_gradients(*dda_, rays),
+                                 values, derivatives);
             }
         }
         nb::object d = gradients ? nb::cast(to_numpy(std::move(derivatives), {n, 8})) : nb::none();
@@ -196,19 +202,8 @@ class py_label_operator {
                 const std::vector<float> on_device = resident_->label_lengths(rays, channels);
                 std::copy(on_device.begin(), on_device.end(), lengths.begin());
             } else {
-                const std::vector<shell::ray_gradient> g =
-                    shell::scalar::label_gradients(*shell_, rays, channels);
-                for (std::size_t i = 0; i < g.size(); ++i) {
-                    lengths[i] = g[i].value;
-                    if (!gradients) continue;
-                    double* d = derivatives.data() + 8 * i;
-                    for (int k = 0; k < 3; ++k) {
-                        d[k] = g[i].d_origin[std::size_t(k)];
-                        d[3 + k] = g[i].d_direction[std::size_t(k)];
-                    }
-                    d[6] = g[i].d_t_min;
-                    d[7] = g[i].d_t_max;
-                }
+                unpack_gradients(shell::scalar::label_gradients(*shell_, rays, channels), lengths,
+                                 derivatives);
             }
         }
         nb::object d =

@@ -169,7 +169,8 @@ inline void check_trace(const request& q, bool scene) {
 inline planner::cost_model costs_of(const backend_choice& chosen) {
     const opencl::device_info* device = chosen.smallest_device();
     if (device && device->gpu) return planner::gpu_costs(device->name);
-    if (chosen.kind() == backend_kind::simd) return planner::simd_costs(chosen.description());
+    if (chosen.kind() == backend_kind::simd)
+        return planner::simd_costs(chosen.description(), chosen.lanes());
     planner::cost_model costs = planner::scalar_costs();
     costs.backend = chosen.description();
     return costs;

@@ -37,18 +37,20 @@ inline cost_model scalar_costs(unsigned threads = hardware_threads()) {
             1.15e-8};
 }
 
-/// The simd backend (`description` names its instruction set and threads), with AVX-512 on the
-/// CI machine against the scalar backend in the same runs (examples/simd_bench.cpp;
-/// docs/benchmarks.md): the DDA's packets stepped 7.8x the scalar DDA's voxel steps on the head
-/// CT, and Shell's packets (paper layout) crossed 3.7-3.75x the scalar Shell's regions on the
-/// lung CT's std-dev partitions and 4.0-4.1x at --tolerance 0.005; a crossing here costs the
-/// scalar one over 3.8. The partition and the build run at the scalar backend's costs.
-inline cost_model simd_costs(const std::string& description,
+/// The simd backend (`description` names its instruction set and threads) with packets of
+/// `lanes` rays, against the scalar backend in the same runs. 16 lanes (AVX-512), on the CI
+/// machine's Xeon (examples/simd_bench.cpp; docs/benchmarks.md): the DDA's packets stepped 7.8x
+/// the scalar DDA's voxel steps on the head CT, Shell's packets (paper layout) crossed 3.7-4.1x
+/// the scalar Shell's regions on the lung CT. 8 lanes (AVX2) and 4 (SSE2), on a 2-core AMD EPYC
+/// (docs/results/planner-calibration.md, 2026-12-24): the DDA 2.16-2.23x and 1.87-1.99x on the
+/// lung CT and the liver map, Shell 3.47-4.95x and 1.90-2.52x over their lossless octrees. The
+/// partition and the build run at the scalar backend's costs.
+inline cost_model simd_costs(const std::string& description, unsigned lanes,
                              unsigned threads = hardware_threads()) {
     cost_model c = scalar_costs(threads);
     c.backend = description;
-    c.dda_step_s /= 7.8;
-    c.shell_crossing_s /= 3.8;
+    c.dda_step_s /= lanes >= 16 ? 7.8 : lanes >= 8 ? 2.2 : 1.9;
+    c.shell_crossing_s /= lanes >= 16 ? 3.8 : lanes >= 8 ? 4.2 : 2.2;
     return c;
 }
 

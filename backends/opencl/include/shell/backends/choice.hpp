@@ -111,6 +111,9 @@ class backend_choice {
     /// The devices, or null on a CPU backend.
     opencl::device_pool* devices() const { return pool_.get(); }
 
+    /// The simd backend's rays per packet (its instruction set's lanes).
+    unsigned lanes() const { return unsigned(walks_.lanes); }
+
     /// The devices' descriptions, or the CPU backend, its instruction set and its threads.
     std::string description() const {
         if (pool_) return pool_->description();

@@ -309,6 +309,8 @@ SHELL_FN shell_u32 shell_walk_loop(SHELL_GLOBAL const shell_unit* units,
                           SHELL_LANE(bit)(crosses && (next[2] < box[2] || next[2] > box[5]), 2);
         active = pass || SHELL_LANE(visit)(sink, visit, u.base, t, t_out, u.attribute, axes);
         SHELL_MASK(shell_real) go_on = active && t_exit < t_end;
+        // Where no lane goes on, out before the next unit's address is computed and read.
+        if (!SHELL_LANE(any)(go_on)) return 0;
         shell_ints to[3];
         for (int a = 0; a < 3; ++a) to[a] = SHELL_LANE(ints_of)(next[a]);
         shell_word cell = u.base + SHELL_L(exit_offset)(SHELL_L(flags)(u.lo, u.hi), c6, to);

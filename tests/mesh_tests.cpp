@@ -33,7 +33,6 @@
 #include <cstdint>
 #include <fstream>
 #include <map>
-#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -480,10 +479,8 @@ namespace {
 using exact_kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
 using world_surface = CGAL::Surface_mesh<exact_kernel::Point_3>;
 
-/// The mesh as CGAL's surface in world units, for its own exact queries.
-world_surface world_solid(const triangle_mesh& m) {
-    std::vector<exact_kernel::Point_3> points;
-    for (const vec3& p : m.points) points.emplace_back(p[0], p[1], p[2]);
+/// The mesh's triangles over `points` (one per mesh point) as CGAL's surface.
+world_surface surface_of(const triangle_mesh& m, const std::vector<exact_kernel::Point_3>& points) {
     std::vector<std::array<std::size_t, 3>> faces;
     for (const auto& t : m.triangles) faces.push_back({t[0], t[1], t[2]});
     world_surface s;
@@ -491,56 +488,69 @@ world_surface world_solid(const triangle_mesh& m) {
     return s;
 }
 
-/// A ray's exact chord through the solid (world units) and how many separate stretches it has:
-/// CGAL's segment-triangle intersections cut the ray, CGAL's point-in-mesh test at each piece's
-/// middle says which pieces are inside.
+/// The mesh as CGAL's surface in world units, for its own exact queries.
+world_surface world_solid(const triangle_mesh& m) {
+    std::vector<exact_kernel::Point_3> points;
+    for (const vec3& p : m.points) points.emplace_back(p[0], p[1], p[2]);
+    return surface_of(m, points);
+}
+
+/// A ray's exact chord through the solid (world units) and how many separate stretches it has.
 struct exact_chord {
     double length = 0.0;
     int stretches = 0;
 };
 
-exact_chord chord_of(const world_surface& s, const ray& r) {
+/// Exact chords through a closed mesh: CGAL's segment-triangle intersections cut the ray, CGAL's
+/// point-in-mesh test at each piece's middle says which pieces are inside.
+class exact_chords {
+  public:
+    explicit exact_chords(const triangle_mesh& m)
+        : solid_(world_solid(m)), tree_(faces(solid_).first, faces(solid_).second, solid_),
+          side_(tree_) {}
+
+    exact_chord operator()(const ray& r) const {
+        const exact_kernel::Point_3 a(r.origin[0], r.origin[1], r.origin[2]);
+        const double far = r.t_max;
+        const exact_kernel::Point_3 b(r.origin[0] + far * r.direction[0],
+                                      r.origin[1] + far * r.direction[1],
+                                      r.origin[2] + far * r.direction[2]);
+        const exact_kernel::Segment_3 segment(a, b);
+        std::vector<double> cuts{double(r.t_min), far};
+        std::vector<tree::Intersection_and_primitive_id<exact_kernel::Segment_3>::Type> hits;
+        tree_.all_intersections(segment, std::back_inserter(hits));
+        const double length2 = CGAL::to_double(segment.squared_length());
+        for (const auto& h : hits)
+            if (const auto* p = boost::get<exact_kernel::Point_3>(&h.first))
+                cuts.push_back(far *
+                               std::sqrt(CGAL::to_double(CGAL::squared_distance(a, *p)) / length2));
+        std::sort(cuts.begin(), cuts.end());
+        const double scale = std::sqrt(double(r.direction[0]) * r.direction[0] +
+                                       double(r.direction[1]) * r.direction[1] +
+                                       double(r.direction[2]) * r.direction[2]);
+        exact_chord out;
+        bool was_inside = false;
+        for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
+            if (!(cuts[i + 1] > cuts[i])) continue;
+            const double mid = 0.5 * (cuts[i] + cuts[i + 1]);
+            const bool in = side_(exact_kernel::Point_3(r.origin[0] + mid * r.direction[0],
+                                                        r.origin[1] + mid * r.direction[1],
+                                                        r.origin[2] + mid * r.direction[2])) ==
+                            CGAL::ON_BOUNDED_SIDE;
+            if (in) out.length += (cuts[i + 1] - cuts[i]) * scale;
+            out.stretches += in && !was_inside;
+            was_inside = in;
+        }
+        return out;
+    }
+
+  private:
     using primitive = CGAL::AABB_face_graph_triangle_primitive<world_surface>;
     using tree = CGAL::AABB_tree<CGAL::AABB_traits<exact_kernel, primitive>>;
-    static thread_local const world_surface* built_for = nullptr;
-    static thread_local std::unique_ptr<tree> aabb;
-    if (built_for != &s) {
-        aabb = std::make_unique<tree>(faces(s).first, faces(s).second, s);
-        built_for = &s;
-    }
-    const CGAL::Side_of_triangle_mesh<world_surface, exact_kernel> side(*aabb);
-    const exact_kernel::Point_3 a(r.origin[0], r.origin[1], r.origin[2]);
-    const double far = r.t_max;
-    const exact_kernel::Point_3 b(r.origin[0] + far * r.direction[0],
-                                  r.origin[1] + far * r.direction[1],
-                                  r.origin[2] + far * r.direction[2]);
-    const exact_kernel::Segment_3 segment(a, b);
-    std::vector<double> cuts{double(r.t_min), far};
-    std::vector<tree::Intersection_and_primitive_id<exact_kernel::Segment_3>::Type> hits;
-    aabb->all_intersections(segment, std::back_inserter(hits));
-    const double length2 = CGAL::to_double(segment.squared_length());
-    for (const auto& h : hits)
-        if (const auto* p = boost::get<exact_kernel::Point_3>(&h.first))
-            cuts.push_back(far *
-                           std::sqrt(CGAL::to_double(CGAL::squared_distance(a, *p)) / length2));
-    std::sort(cuts.begin(), cuts.end());
-    const double scale = std::sqrt(double(r.direction[0]) * r.direction[0] +
-                                   double(r.direction[1]) * r.direction[1] +
-                                   double(r.direction[2]) * r.direction[2]);
-    exact_chord out;
-    bool was_inside = false;
-    for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
-        if (!(cuts[i + 1] > cuts[i])) continue;
-        const double mid = 0.5 * (cuts[i] + cuts[i + 1]);
-        const bool in = side(exact_kernel::Point_3(
-                            r.origin[0] + mid * r.direction[0], r.origin[1] + mid * r.direction[1],
-                            r.origin[2] + mid * r.direction[2])) == CGAL::ON_BOUNDED_SIDE;
-        if (in) out.length += (cuts[i + 1] - cuts[i]) * scale;
-        out.stretches += in && !was_inside;
-        was_inside = in;
-    }
-    return out;
-}
+    world_surface solid_;
+    tree tree_;
+    CGAL::Side_of_triangle_mesh<world_surface, exact_kernel> side_;
+};
 
 /// An icosphere: the icosahedron's faces split `levels` times, the points pushed onto the sphere.
 triangle_mesh icosphere(const vec3& centre, double radius, int levels) {
@@ -611,10 +621,7 @@ TEST_CASE("a closed mesh as labels: each voxel is CGAL's inside test of its cent
             const vec3 q = g.world_to_index(p);
             points.emplace_back(double(float(q[0])), double(float(q[1])), double(float(q[2])));
         }
-        std::vector<std::array<std::size_t, 3>> faces;
-        for (const auto& t : m.triangles) faces.push_back({t[0], t[1], t[2]});
-        world_surface index_solid;
-        CGAL::Polygon_mesh_processing::polygon_soup_to_polygon_mesh(points, faces, index_solid);
+        const world_surface index_solid = surface_of(m, points);
         const CGAL::Side_of_triangle_mesh<world_surface, exact_kernel> side(index_solid);
         std::size_t inside = 0, differ = 0;
         for (int z = 0; z < g.dims[2]; ++z)
@@ -654,7 +661,7 @@ TEST_CASE("a closed mesh's projected masks: within a voxel per stretch of CGAL's
     // ray's stretches through the mesh (CGAL's exact chord) holds its length / h centres, give
     // or take one. Oblique rays: the error shrinks with the voxel size.
     const triangle_mesh bunny = io::read_mesh(mesh_dir + "/bunny00.off");
-    const world_surface solid = world_solid(bunny);
+    const exact_chords chord_of(bunny);
     const grid g = mesh_grid(bunny, 48);
     const volume<float> labels = mesh_labels(bunny, g);
     const double h = g.spacing[0];
@@ -682,7 +689,7 @@ TEST_CASE("a closed mesh's projected masks: within a voxel per stretch of CGAL's
     const std::vector<float> along = mask_lengths(labels, lines);
     std::size_t crossing = 0, beyond = 0;
     for (std::size_t i = 0; i < lines.size(); ++i) {
-        const exact_chord e = chord_of(solid, lines[i]);
+        const exact_chord e = chord_of(lines[i]);
         crossing += e.stretches > 0;
         if (std::fabs(along[i] - e.length) > h * e.stretches + 1e-4 * (1.0 + e.length) &&
             ++beyond <= 5)
@@ -714,7 +721,7 @@ TEST_CASE("a closed mesh's projected masks: within a voxel per stretch of CGAL's
         rays.push_back(r);
     }
     std::vector<exact_chord> exact;
-    for (const ray& r : rays) exact.push_back(chord_of(solid, r));
+    for (const ray& r : rays) exact.push_back(chord_of(r));
     double errors[2];
     for (int level = 0; level < 2; ++level) {
         const grid fine = mesh_grid(bunny, level == 0 ? 24 : 48);

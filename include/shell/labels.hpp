@@ -70,19 +70,24 @@ inline std::vector<std::uint32_t> chosen_labels(const volume<float>& labels,
     return {asked.begin(), asked.end()};
 }
 
+/// Refuses channels' labels that are not distinct labels up to max_label: a label twice is
+/// named as `where` + "label L" + `twice`.
+inline void require_channel_labels(std::span<const std::uint32_t> labels, const std::string& where,
+                                   const std::string& twice) {
+    std::vector<std::uint32_t> sorted(labels.begin(), labels.end());
+    std::sort(sorted.begin(), sorted.end());
+    if (const auto at = std::adjacent_find(sorted.begin(), sorted.end()); at != sorted.end())
+        throw std::invalid_argument(where + "label " + std::to_string(*at) + twice);
+    if (!sorted.empty() && sorted.back() > max_label)
+        throw std::invalid_argument(where + "label " + std::to_string(sorted.back()) +
+                                    " is beyond the largest label, 16777215");
+}
+
 /// The channel volume of a label map for the labels `chosen` (distinct; channel c is chosen[c]).
 inline volume<float> label_channels(const volume<float>& labels,
                                     std::span<const std::uint32_t> chosen) {
     if (chosen.empty()) throw std::invalid_argument("no labels chosen");
-    std::vector<std::uint32_t> sorted(chosen.begin(), chosen.end());
-    std::sort(sorted.begin(), sorted.end());
-    if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
-        throw std::invalid_argument(
-            "label " + std::to_string(*std::adjacent_find(sorted.begin(), sorted.end())) +
-            " is chosen twice");
-    if (sorted.back() > max_label)
-        throw std::invalid_argument("label " + std::to_string(sorted.back()) +
-                                    " is beyond the largest label, 16777215");
+    require_channel_labels(chosen, "", " is chosen twice");
     // (label, channel) pairs by label, for a binary search per voxel.
     std::vector<std::pair<std::uint32_t, float>> channel_of;
     for (std::size_t c = 0; c < chosen.size(); ++c) channel_of.emplace_back(chosen[c], float(c));

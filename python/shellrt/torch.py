@@ -249,7 +249,20 @@ def detector_rays(pose: torch.Tensor, sdd, rows: int, cols: int, delx, dely=None
     return torch.cat([source, direction, bounds], -1)
 
 
-class Projector(torch.nn.Module):
+class _DetectorModule(torch.nn.Module):
+    """A flat detector's geometry (:func:`detector_rays`), kept for a module's poses."""
+
+    def __init__(self, sdd, rows, cols, delx, dely, x0, y0):
+        super().__init__()
+        self.sdd, self.rows, self.cols = float(sdd), int(rows), int(cols or rows)
+        self.delx, self.dely, self.x0, self.y0 = float(delx), dely, float(x0), float(y0)
+
+    def _rays(self, pose: torch.Tensor) -> torch.Tensor:
+        return detector_rays(pose, self.sdd, self.rows, self.cols, self.delx, self.dely, self.x0,
+                             self.y0)
+
+
+class Projector(_DetectorModule):
     """DRRs of a fixed volume at camera poses, differentiable in the poses.
 
     ``Projector(volume, spacing, origin, sdd=..., rows=..., cols=..., delx=...)(pose)`` gives
@@ -262,18 +275,14 @@ class Projector(torch.nn.Module):
     def __init__(self, volume, spacing, origin=(0.0, 0.0, 0.0), *, sdd: float, rows: int,
                  cols: Optional[int] = None, delx: float, dely: Optional[float] = None,
                  x0: float = 0.0, y0: float = 0.0, opencl: Optional[str] = None):
-        super().__init__()
+        super().__init__(sdd, rows, cols, delx, dely, x0, y0)
         volume = torch.as_tensor(volume)
         self._operator = _operator(volume, spacing, origin, opencl)
         # The operator holds the volume; autograd needs only a tensor in its place, of no size.
         self.register_buffer("_volume", torch.empty(0, dtype=torch.float32), persistent=False)
-        self.sdd, self.rows, self.cols = float(sdd), int(rows), int(cols or rows)
-        self.delx, self.dely, self.x0, self.y0 = float(delx), dely, float(x0), float(y0)
 
     def forward(self, pose: torch.Tensor) -> torch.Tensor:
-        rays = detector_rays(pose, self.sdd, self.rows, self.cols, self.delx, self.dely, self.x0,
-                             self.y0)
-        images = _Integrals.apply(self._volume, rays, self._operator)
+        images = _Integrals.apply(self._volume, self._rays(pose), self._operator)
         return images[:, None]
 
     @property
@@ -287,7 +296,7 @@ class Projector(torch.nn.Module):
         return self._operator.last_timing()
 
 
-class LabelProjector(torch.nn.Module):
+class LabelProjector(_DetectorModule):
     """Projected masks of a fixed label map at camera poses, differentiable in the poses.
 
     ``LabelProjector(labels, spacing, origin, sdd=..., rows=..., cols=..., delx=...)(pose)`` gives
@@ -300,16 +309,12 @@ class LabelProjector(torch.nn.Module):
                  cols: Optional[int] = None, delx: float, dely: Optional[float] = None,
                  x0: float = 0.0, y0: float = 0.0, label_values: Optional[Sequence[int]] = None,
                  opencl: Optional[str] = None):
-        super().__init__()
+        super().__init__(sdd, rows, cols, delx, dely, x0, y0)
         self._operator = _label_operator(torch.as_tensor(labels), spacing, origin, label_values,
                                          opencl)
-        self.sdd, self.rows, self.cols = float(sdd), int(rows), int(cols or rows)
-        self.delx, self.dely, self.x0, self.y0 = float(delx), dely, float(x0), float(y0)
 
     def forward(self, pose: torch.Tensor) -> torch.Tensor:
-        rays = detector_rays(pose, self.sdd, self.rows, self.cols, self.delx, self.dely, self.x0,
-                             self.y0)
-        return _LabelLengths.apply(rays, self._operator).permute(0, 3, 1, 2)
+        return _LabelLengths.apply(self._rays(pose), self._operator).permute(0, 3, 1, 2)
 
     @property
     def label_values(self) -> list:

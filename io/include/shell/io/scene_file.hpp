@@ -149,24 +149,12 @@ inline std::uint32_t crc(const unsigned char* data, std::size_t size, std::uint3
     return std::uint32_t(out);
 }
 
-} // namespace detail
-
-namespace detail {
-
 /// Refuses a label table that is not distinct labels up to 2^24 - 1, or region values beyond it
 /// (a channel, or `labels.size()` for a label not chosen); `where` opens the message.
 template <class Values>
 void check_label_table(const std::vector<std::uint32_t>& labels, const Values& values,
                        const std::string& where) {
-    std::vector<std::uint32_t> sorted = labels;
-    std::sort(sorted.begin(), sorted.end());
-    if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
-        throw std::invalid_argument(
-            where + "label " + std::to_string(*std::adjacent_find(sorted.begin(), sorted.end())) +
-            " stands for two channels");
-    if (!sorted.empty() && sorted.back() > max_label)
-        throw std::invalid_argument(where + "label " + std::to_string(sorted.back()) +
-                                    " is beyond the largest label, 16777215");
+    require_channel_labels(labels, where, " stands for two channels");
     if (labels.empty()) return;
     for (std::size_t i = 0; i < values.size(); ++i)
         if (values[i] > labels.size())
@@ -258,10 +246,7 @@ inline scene_header read_header(reader& r, const std::string& path) {
     return h;
 }
 
-} // namespace detail
-
-namespace detail {
-
+/// A scene file's header, read from its first bytes alone.
 inline scene_header read_scene_header(const std::string& path) {
     std::ifstream in(path, std::ios::binary);
     if (!in) throw io_error(path + ": cannot open the scene file");

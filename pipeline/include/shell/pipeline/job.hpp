@@ -286,6 +286,23 @@ class job {
         trace_ = placed_tracer(std::move(s), &lists_, &held);
         if constexpr (std::is_same_v<S, dda_structure<density>>) dda_ = std::move(held);
     }
+    /// A saved scene's own Shell, aliased (`owner` holds the scene, which outlives every trace:
+    /// no copy of the Shell), or a Kd-rope over its split tree.
+    template <class Scene>
+    void serve_scene(const Scene& s, std::shared_ptr<const void> owner, structure_kind structure,
+                     const opencl::device_info* device) {
+        chosen_.regions = s.parts.regions();
+        chosen_.voxels_per_region = s.parts.mean_voxels_per_region();
+        using S = std::decay_t<decltype(s.shell)>;
+        if (structure == structure_kind::shell) {
+            check_fits("the scene's Shell", s.shell.bytes(), q_.max_memory, device);
+            chosen_.layout = S::layout_type::name;
+            serve(std::shared_ptr<const S>(std::move(owner), &s.shell));
+        } else {
+            serve(std::make_shared<const kdrope_structure<typename S::attribute_type>>(
+                build_kdrope(s.parts, s.tree)));
+        }
+    }
     /// A certified tolerance's bound: the same structure over the regions' deviations.
     template <class S>
     void serve_bound(S built, const std::string& what, const opencl::device_info* device) {
@@ -432,22 +449,7 @@ inline void job::prepare(const volume<float>* v, const any_scene* scene,
     if (structure == structure_kind::dda) {
         use_dda();
     } else if (scene) {
-        std::visit(
-            [&](const auto& s) {
-                r.regions = s.parts.regions();
-                r.voxels_per_region = s.parts.mean_voxels_per_region();
-                using S = std::decay_t<decltype(s.shell)>;
-                if (structure == structure_kind::shell) {
-                    check_fits("the scene's Shell", s.shell.bytes(), q.max_memory, device);
-                    r.layout = S::layout_type::name;
-                    // Aliases the scene, which outlives every trace: no copy of the Shell.
-                    serve(std::shared_ptr<const S>(scene_, &s.shell));
-                } else {
-                    serve(std::make_shared<const kdrope_structure<density>>(
-                        build_kdrope(s.parts, s.tree)));
-                }
-            },
-            *scene);
+        std::visit([&](const auto& s) { serve_scene(s, scene_, structure, device); }, *scene);
     } else {
         planner::calibrated_partition c =
             partition_for(*v, planned, samples, plan ? &*plan : nullptr);
@@ -523,25 +525,12 @@ inline job::job(std::shared_ptr<const any_label_scene> scene, const request& q, 
             q_.channels = std::uint32_t(s.labels.size());
             check_labels(q_, false);
             const auto phase = clock::now();
-            report_phase(progress,
-                         std::string("building the ") +
-                             name(q_.structure == structure_kind::automatic ? structure_kind::shell
-                                                                            : q_.structure) +
-                             " structure");
             r.structure =
                 q_.structure == structure_kind::automatic ? structure_kind::shell : q_.structure;
             if (q_.structure == structure_kind::automatic) r.plan = "the scene's Shell";
-            r.regions = s.parts.regions();
-            r.voxels_per_region = s.parts.mean_voxels_per_region();
-            using S = std::decay_t<decltype(s.shell)>;
-            if (r.structure == structure_kind::shell) {
-                check_fits("the scene's Shell", s.shell.bytes(), q_.max_memory, device);
-                r.layout = S::layout_type::name;
-                // Aliases the scene, which outlives every trace: no copy of the Shell.
-                serve(std::shared_ptr<const S>(label_scene_, &s.shell));
-            } else if (r.structure == structure_kind::kdrope) {
-                serve(
-                    std::make_shared<const kdrope_structure<label>>(build_kdrope(s.parts, s.tree)));
+            report_phase(progress, std::string("building the ") + name(r.structure) + " structure");
+            if (r.structure != structure_kind::dda) {
+                serve_scene(s, label_scene_, r.structure, device);
             } else {
                 const grid& g = s.parts.grid;
                 r.regions = g.voxel_count();
